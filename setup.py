@@ -50,6 +50,7 @@ setup(
         "python-neo-lzf>=0.3",  # the `lzf` module read_pcd/write_pcd use (also a pypcd4 dependency)
         "PyYAML>=6",
         "tqdm>=4.60",
+        "rosbags>=0.10",  # rosbag2 (mcap, sqlite3) in and out, pure Python
         "matplotlib>=3.7",
         "numba>=0.58",
     ],

@@ -1,4 +1,4 @@
-"""nodes.common: QoS compatibility, parameter specs, throttled warnings, diagnostics, run_node."""
+"""nodes.common: parameter specs, throttled warnings, diagnostics, run_node."""
 import time
 
 import pytest
@@ -8,24 +8,11 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import (LivelinessPolicy, QoSCompatibility, QoSProfile, ReliabilityPolicy,  # noqa: E402
-                       qos_check_compatible)
 
-from clothgrasp_ros.nodes.common import (PUBLISHER_QOS, SUBSCRIBER_QOS, ClothgraspNode, NodeError,  # noqa: E402
-                                         ParamSpec, check_value, run_node)
+from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError, ParamSpec, check_value, run_node  # noqa: E402
 from ros_helpers import ctx  # noqa: E402,F401  (fixture)
 
 pytestmark = pytest.mark.ros
-
-
-def test_qos_interoperates():
-    assert PUBLISHER_QOS.reliability == ReliabilityPolicy.RELIABLE and PUBLISHER_QOS.depth == 5
-    assert SUBSCRIBER_QOS.reliability == ReliabilityPolicy.BEST_EFFORT and SUBSCRIBER_QOS.depth == 1
-    camera_driver = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, liveliness=LivelinessPolicy.AUTOMATIC)
-    rviz = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, liveliness=LivelinessPolicy.AUTOMATIC)
-    assert qos_check_compatible(PUBLISHER_QOS, SUBSCRIBER_QOS)[0] == QoSCompatibility.OK
-    assert qos_check_compatible(camera_driver, SUBSCRIBER_QOS)[0] == QoSCompatibility.OK
-    assert qos_check_compatible(PUBLISHER_QOS, rviz)[0] == QoSCompatibility.OK
 
 
 SPECS = (

@@ -20,7 +20,8 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2  # noqa: E402
 import msg_adapters  # noqa: E402
 from clothgrasp_ros import OrganizedCloud  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd, write_pcd  # noqa: E402
-from clothgrasp_ros.nodes.common import SUBSCRIBER_QOS, NodeError  # noqa: E402
+from clothgrasp_ros.nodes.common import NodeError  # noqa: E402
+from clothgrasp_ros.nodes.qos import subscriber_qos  # noqa: E402
 from clothgrasp_ros.nodes.replay_node import ReplayNode, resolve_paths  # noqa: E402
 from ros_helpers import ctx  # noqa: E402,F401  (fixture)
 from ros_helpers import spin_until as _spin_until  # noqa: E402
@@ -52,8 +53,9 @@ class Probe:
 
         for key, (topic, cls) in TOPICS.items():
             self.node.create_subscription(cls, topic, keep(self.got[key]), RELIABLE)
-        if extra_best_effort:  # the QoS every clothgrasp subscriber uses
-            self.node.create_subscription(PointCloud2, TOPICS["cloud"][0], keep(self.best_effort), SUBSCRIBER_QOS)
+        if extra_best_effort:  # a best-effort subscriber (e.g. rviz set to sensor-data QoS) is served too
+            self.node.create_subscription(PointCloud2, TOPICS["cloud"][0], keep(self.best_effort),
+                                          subscriber_qos(ReliabilityPolicy.BEST_EFFORT))
 
     def stamps(self, key):
         return {(m.header.stamp.sec, m.header.stamp.nanosec) for m in self.got[key]}

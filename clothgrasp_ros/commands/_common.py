@@ -51,6 +51,40 @@ def detector_from_args(args):
     return detector
 
 
+def add_topic_argument(p):
+    """``--topic``: the PointCloud2 topic read from bag inputs."""
+    p.add_argument("--topic", metavar="TOPIC",
+                   help="PointCloud2 topic of bag inputs (default: /camera/depth_registered/points when the bag "
+                        "has it, else the bag's only PointCloud2 topic)")
+
+
+def input_frames(path, topic=None, use_dataset_mask=False):
+    """The frames of one input: a PCD file (one frame) or a rosbag2 bag (each cloud of ``topic``).
+
+    Yields
+    ------
+    (cloud, mask or None, bag : BagCloud or None)
+        ``bag`` says where in the bag the frame was (index, stamp, the message).
+
+    Raises
+    ------
+    ValueError
+        Naming the file: unreadable PCD, no or damaged bag, no cloud topic.
+    """
+    from ..io.bag import is_bag, read_bag_clouds
+
+    if is_bag(path):
+        if use_dataset_mask:
+            raise ValueError(f"{path}: --mask dataset needs PCD files, not a bag")
+        if not os.path.exists(path):
+            raise ValueError(f"{path}: no such bag")
+        for frame in read_bag_clouds(path, topic=topic):
+            yield frame.cloud, None, frame
+        return
+    cloud, mask = load_cloud_for_detection(path, use_dataset_mask=use_dataset_mask)
+    yield cloud, mask, None
+
+
 def load_cloud_for_detection(path, use_dataset_mask=False):
     """Read ``path`` and, with ``use_dataset_mask``, the ``NAME_mask.png`` beside it."""
     from ..io.pcd import read_pcd
@@ -58,7 +92,7 @@ def load_cloud_for_detection(path, use_dataset_mask=False):
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
     if os.path.isdir(path):
-        raise ValueError(f"{path}: is a directory, not a PCD file")
+        raise ValueError(f"{path}: is a directory, neither a PCD file nor a rosbag2 bag (no metadata.yaml)")
     if not os.path.isfile(path):  # a FIFO or a device would block or never end
         raise ValueError(f"{path}: not a regular file")
     cloud = read_pcd(path)

@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from ._common import add_config_arguments, detector_from_args
+from ._common import add_config_arguments, add_topic_argument, detector_from_args, input_frames
 
 HELP = "per-stage timings of the pipeline"
 
@@ -38,10 +38,11 @@ DEFAULT_SYNTHETIC = 6
 
 
 def register(p):
-    p.add_argument("files", nargs="*", metavar="FILE.pcd",
-                   help="frames to time, e.g. ../shared/realdata/*.pcd (default: synthetic frames made "
-                        "in a temporary folder)")
+    p.add_argument("files", nargs="*", metavar="FILE.pcd|BAG",
+                   help="frames to time, e.g. ../shared/realdata/*.pcd, or rosbag2 bags (every cloud of the bag) "
+                        "(default: synthetic frames made in a temporary folder)")
     add_config_arguments(p)
+    add_topic_argument(p)
     p.add_argument("--frames", type=int, default=60,
                    help="timed frames, cycling over the files (default 60; 500 to check memory growth)")
     p.add_argument("--warmup", type=int, default=3, help="untimed frames after the first one (default 3)")
@@ -218,6 +219,7 @@ def _run_graph(args) -> int:
 def run(args) -> int:
     import tempfile
 
+    from ..io.bag import is_bag
     from ..io.pcd import read_pcd
 
     if args.graph:
@@ -238,13 +240,22 @@ def run(args) -> int:
     if args.serial and hasattr(detector, "parallel"):
         detector.parallel = False
     with tempfile.TemporaryDirectory() as tmp:
-        files = [os.fspath(f) for f in args.files] or _synthetic_files(tmp, args.synthetic, args.seed)
-        for f in files:
+        paths = [os.fspath(f) for f in args.files] or _synthetic_files(tmp, args.synthetic, args.seed)
+        files, clouds = [], []
+        for f in paths:
+            if is_bag(f):
+                for cloud, _, frame in input_frames(f, topic=args.topic):
+                    files.append(f"{f}#{frame.index}")
+                    clouds.append(cloud)
+                continue
             if not os.path.isfile(f):
                 raise ValueError(f"{f}: no such file")
-        clouds = [read_pcd(f) for f in files]
+            files.append(f)
+            clouds.append(read_pcd(f))
         if args.files == []:
             files = [f"synthetic:{os.path.basename(f)}" for f in files]
+        if not clouds:
+            raise ValueError(f"{', '.join(paths)}: no frame to time")
     rss_before = _rss_mib()
     warmup_ms = None
     if not args.cold and hasattr(detector, "warmup"):

@@ -28,7 +28,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from sensor_msgs.msg import PointCloud2
 
-from .common import SUBSCRIBER_QOS, NodeError, init_rclpy
+from .common import NodeError, init_rclpy
 from .grasp_node import GraspNode
 from .keypart_node import KeypartNode
 from .params import command_line_overrides
@@ -79,7 +79,7 @@ def share_input(keypart: KeypartNode, wrinkle: WrinkleNode):
             prep = keypart.last_prep[1]
         wrinkle.guarded("PointCloud2", lambda m: wrinkle.process(m, prep=prep), msg)
 
-    return keypart.create_subscription(PointCloud2, keypart.params["cloud_topic"], on_cloud, SUBSCRIBER_QOS)
+    return keypart.subscribe(PointCloud2, keypart.params["cloud_topic"], on_cloud)
 
 
 def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Optional[dict] = None,
@@ -127,9 +127,8 @@ def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Opti
                 share_input(keypart, wrinkle)
             else:
                 for n in (keypart, wrinkle):
-                    n._sub = n.create_subscription(
-                        PointCloud2, n.params["cloud_topic"],
-                        (lambda node: lambda m: node.guarded("PointCloud2", node.process, m))(n), SUBSCRIBER_QOS)
+                    n._sub = n.subscribe(PointCloud2, n.params["cloud_topic"],
+                                         (lambda node: lambda m: node.guarded("PointCloud2", node.process, m))(n))
     except Exception:
         for n in nodes:
             n.destroy_node()

@@ -1,12 +1,9 @@
 """Utilities shared by every clothgrasp_ros node.
 
-* QoS: :data:`PUBLISHER_QOS` (RELIABLE, KEEP_LAST 5, VOLATILE) and
-  :data:`SUBSCRIBER_QOS` (BEST_EFFORT, KEEP_LAST 1, VOLATILE).  A BEST_EFFORT
-  subscriber matches both RELIABLE and BEST_EFFORT publishers (a camera
-  driver using the sensor-data profile, another clothgrasp node), and a
-  RELIABLE publisher also serves RELIABLE subscribers such as RViz's or
-  ``ros2 topic echo``'s defaults.  Depth 1 on the subscriber drops stale
-  frames instead of queueing them behind a slow pipeline.
+* QoS (:mod:`.qos`): publishers RELIABLE, KEEP_LAST 5; subscriptions
+  KEEP_LAST 1 with the reliability of the topic's publishers
+  (:meth:`ClothgraspNode.subscribe`), overridable with the standard
+  ``qos_overrides.<topic>.subscription.reliability`` parameter.
 * Parameters from a compact table of :class:`ParamSpec`: declared with a
   ``ParameterDescriptor`` (description, range, read-only), checked at start-up
   and on every later ``set_parameters`` (a refused value keeps the old one and
@@ -32,20 +29,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+
+from .qos import DIAGNOSTICS_QOS, PUBLISHER_QOS, MatchedSubscription
 
 __all__ = [
-    "PUBLISHER_QOS", "SUBSCRIBER_QOS", "DIAGNOSTICS_QOS", "ParamSpec", "declare_parameters",
+    "PUBLISHER_QOS", "DIAGNOSTICS_QOS", "ParamSpec", "declare_parameters",
     "make_parameter_validator", "check_value", "FrameStats", "ClothgraspNode", "NodeError", "run_node",
     "init_rclpy",
 ]
-
-PUBLISHER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5,
-                           durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
-SUBSCRIBER_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1,
-                            durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
-DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10,
-                             durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
 
 
 class NodeError(RuntimeError):
@@ -277,6 +268,7 @@ class ClothgraspNode(Node):
         self.add_on_set_parameters_callback(make_parameter_validator(self.PARAMS))
         self.add_post_set_parameters_callback(self._after_set)
         self.stats = FrameStats()
+        self.inputs = []  # MatchedSubscription of every input topic
         self._warned = {}
         self._diag_pub = None
         if diagnostics_period_s > 0:
@@ -291,6 +283,15 @@ class ClothgraspNode(Node):
 
     def on_parameters_changed(self, changed: dict) -> None:
         """Hook called after accepted parameter changes (name -> new value)."""
+
+    def subscribe(self, msg_type, topic: str, callback) -> MatchedSubscription:
+        """Subscribe to an input topic: KEEP_LAST 1, reliability matching its publishers (see :mod:`.qos`)."""
+        try:
+            sub = MatchedSubscription(self, msg_type, topic, callback)
+        except ValueError as exc:
+            raise NodeError(str(exc)) from None
+        self.inputs.append(sub)
+        return sub
 
     def warn_throttled(self, key: str, message: str, period_s: float = 5.0) -> bool:
         """Log ``message`` as a warning at most once per ``period_s`` for each ``key``.
@@ -315,6 +316,13 @@ class ClothgraspNode(Node):
         if self.stats.frames_dropped:
             level = DiagnosticStatus.WARN
             message = f"{self.stats.frames_dropped} frames dropped; last: {self.stats.last_drop_reason}"[:200]
+        for sub in self.inputs:
+            prefix = "" if len(self.inputs) == 1 else sub.topic.rsplit("/", 1)[-1] + "."
+            s.update({prefix + k: v for k, v in sub.diagnostics().items()})
+        lost = sum(sub.messages_lost for sub in self.inputs)
+        if lost and level == DiagnosticStatus.OK:
+            level = DiagnosticStatus.WARN
+            message = f"{lost} input messages lost by the middleware"
         s.update(self.extra_diagnostics())
         values = [KeyValue(key=k, value=(f"{v:.3f}" if isinstance(v, float) else str(v))) for k, v in s.items()]
         return DiagnosticStatus(level=level, name=self.get_fully_qualified_name(), message=message,

@@ -1,6 +1,6 @@
 """grasp_node: the two grasp points from the key-part mask and the wrinkle candidates.
 
-Subscribes (BEST_EFFORT, depth 1)
+Subscribes (depth 1, reliability matching the publishers')
 
 * ``clothgrasp/keypart/mask`` Image mono8 (label-coded, from keypart_node),
 * ``clothgrasp/wrinkles/candidates`` PointCloud2 ``u v x y z nx ny nz score``
@@ -57,7 +57,7 @@ import msg_adapters
 from ..perception import labels as L
 from ..perception.pipeline import GraspResult, select_grasps
 from ._base import DetectorNode
-from .common import PUBLISHER_QOS, SUBSCRIBER_QOS, ParamSpec, run_node
+from .common import PUBLISHER_QOS, ParamSpec, run_node
 from .params import NODE_STAGES, detector_specs
 from .wrinkle_node import CANDIDATE_FIELDS
 
@@ -196,14 +196,11 @@ class GraspNode(DetectorNode):
         self.last = None  # (key, label, GraspResult, header) of the last published frame
         self._pub_poses = self.create_publisher(PoseArray, POSES_TOPIC, PUBLISHER_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, MARKERS_TOPIC, PUBLISHER_QOS)
-        self.create_subscription(Image, MASK_TOPIC, lambda m: self.guarded("mask Image", self.on_mask, m),
-                                 SUBSCRIBER_QOS)
-        self.create_subscription(PointCloud2, CANDIDATES_TOPIC,
-                                 lambda m: self.guarded("candidates PointCloud2", self.on_candidates, m),
-                                 SUBSCRIBER_QOS)
-        self.create_subscription(PolygonStamped, CONTOUR_TOPIC,
-                                 lambda m: self.guarded("contour PolygonStamped", self.on_contour, m),
-                                 SUBSCRIBER_QOS)
+        self.subscribe(Image, MASK_TOPIC, lambda m: self.guarded("mask Image", self.on_mask, m))
+        self.subscribe(PointCloud2, CANDIDATES_TOPIC,
+                       lambda m: self.guarded("candidates PointCloud2", self.on_candidates, m))
+        self.subscribe(PolygonStamped, CONTOUR_TOPIC,
+                       lambda m: self.guarded("contour PolygonStamped", self.on_contour, m))
         self._timer = self.create_timer(0.1, self.expire)
 
     # ------------------------------------------------------------------ cache

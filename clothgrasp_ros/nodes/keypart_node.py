@@ -1,7 +1,7 @@
 """keypart_node: the garment's key part (neck of a shirt / t-shirt, waist of pants) in each cloud.
 
 Subscribes ``cloud_topic`` (organized sensor_msgs/PointCloud2 with x y z
-[rgb], BEST_EFFORT depth 1) and runs stages 1-7 of the paper
+[rgb], depth 1, reliability matching the publisher's) and runs stages 1-7 of the paper
 (:meth:`GraspDetector.prepare` + :meth:`GraspDetector.detect_keypart`:
 segmentation, normals, orientation entropy, candidates, active contours,
 VFH + k-NN).  Publishes, with the cloud's header (RELIABLE):
@@ -45,7 +45,7 @@ import msg_adapters
 from ..perception import labels as L
 from ..perception.pipeline import MIN_SIDE, GraspDetector, KeypartResult, bundled_model_path
 from ._base import MAX_RATE_DESCRIPTION, DetectorNode
-from .common import PUBLISHER_QOS, SUBSCRIBER_QOS, NodeError, ParamSpec, run_node
+from .common import PUBLISHER_QOS, NodeError, ParamSpec, run_node
 from .params import NODE_STAGES, detector_specs
 
 __all__ = ["KeypartNode", "header_key", "load_model", "contour_points_3d", "candidates_overlay", "main"]
@@ -181,9 +181,8 @@ class KeypartNode(DetectorNode):
         self.last_prep = None  # (header key, Prepared) of the last frame, for a composed wrinkle_node
         self._sub = None
         if subscribe:
-            self._sub = self.create_subscription(PointCloud2, self.params["cloud_topic"],
-                                                 lambda m: self.guarded("PointCloud2", self.process, m),
-                                                 SUBSCRIBER_QOS)
+            self._sub = self.subscribe(PointCloud2, self.params["cloud_topic"],
+                                       lambda m: self.guarded("PointCloud2", self.process, m))
         self.get_logger().info(f"key-part model {self.params['model_path'] or bundled_model_path()}"
                                + (f"; listening on {self._sub.topic_name}" if self._sub else ""))
 

@@ -36,6 +36,15 @@ NODE_STAGES = {
 #: Parameters every rclpy node has (allowed in any section).
 ALWAYS_ALLOWED = frozenset({"use_sim_time", "start_type_description_service"})
 
+#: Prefix of ROS 2's standard QoS override parameters (``qos_overrides.<topic>.subscription.<policy>``),
+#: checked by rclpy and :class:`~.qos.MatchedSubscription`, not here.
+QOS_OVERRIDES_PREFIX = "qos_overrides."
+
+
+def _always_allowed(key: str) -> bool:
+    key = str(key)  # the nested YAML form is one key "qos_overrides" holding a mapping
+    return key in ALWAYS_ALLOWED or key == QOS_OVERRIDES_PREFIX[:-1] or key.startswith(QOS_OVERRIDES_PREFIX)
+
 
 def known_node_specs() -> Dict[str, Tuple[ParamSpec, ...]]:
     """name -> PARAMS of every clothgrasp node (what ``/**`` and ``-p`` keys may name)."""
@@ -188,7 +197,7 @@ def check_params_file(path, specs_by_node: Dict[str, Sequence[ParamSpec]], known
         node = _section_node(section)
         if node == "**":
             for key, value in values.items():
-                if key in ALWAYS_ALLOWED:
+                if _always_allowed(key):
                     continue
                 if key not in every:
                     raise NodeError(f"{path}: section {section!r}: unknown parameter {key!r} "
@@ -200,7 +209,7 @@ def check_params_file(path, specs_by_node: Dict[str, Sequence[ParamSpec]], known
         elif node in specs_by_node:
             table = {s.name: s for s in specs_by_node[node]}
             for key, value in values.items():
-                if key in ALWAYS_ALLOWED:
+                if _always_allowed(key):
                     continue
                 if key not in table:
                     raise NodeError(f"{path}: section {section!r}: unknown parameter {key!r} of {node} "
@@ -238,7 +247,7 @@ def check_ros_args(args: Sequence[str], specs_by_node: Dict[str, Sequence[ParamS
         for s in specs:
             every.setdefault(s.name, []).append(s)
     for node, name, text in ros["params"]:
-        if name in ALWAYS_ALLOWED:
+        if _always_allowed(name):
             continue
         if node is not None and node not in specs_by_node:
             continue  # meant for another node of the process

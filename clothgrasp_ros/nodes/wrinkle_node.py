@@ -1,7 +1,7 @@
 """wrinkle_node: wrinkle candidates and roughness of the garment in each cloud.
 
 Subscribes ``cloud_topic`` (organized sensor_msgs/PointCloud2 with x y z,
-BEST_EFFORT depth 1) and runs :meth:`GraspDetector.prepare` +
+depth 1, reliability matching the publisher's) and runs :meth:`GraspDetector.prepare` +
 :meth:`GraspDetector.analyse_wrinkles` (segmentation, normals, multiscale
 Frangi vesselness on the depth image, its local maxima, the roughness
 index).  Publishes (RELIABLE):
@@ -36,7 +36,7 @@ import msg_adapters
 
 from ..perception.pipeline import MIN_SIDE, WrinkleResult
 from ._base import MAX_RATE_DESCRIPTION, DetectorNode
-from .common import PUBLISHER_QOS, SUBSCRIBER_QOS, ParamSpec, run_node
+from .common import PUBLISHER_QOS, ParamSpec, run_node
 from .params import NODE_STAGES, detector_specs
 
 __all__ = ["WrinkleNode", "CANDIDATE_FIELDS", "candidates_message", "main"]
@@ -95,9 +95,8 @@ class WrinkleNode(DetectorNode):
         self._pub_rough = self.create_publisher(Float32, ROUGHNESS_TOPIC, PUBLISHER_QOS)
         self._sub = None
         if subscribe:
-            self._sub = self.create_subscription(PointCloud2, self.params["cloud_topic"],
-                                                 lambda m: self.guarded("PointCloud2", self.process, m),
-                                                 SUBSCRIBER_QOS)
+            self._sub = self.subscribe(PointCloud2, self.params["cloud_topic"],
+                                       lambda m: self.guarded("PointCloud2", self.process, m))
             self.get_logger().info(f"listening on {self._sub.topic_name}")
 
     def on_config_changed(self, changed):

@@ -1,0 +1,74 @@
+"""``clothgrasp detect --bag OUT``: a detection run as a rosbag2 bag, with the node graph's messages."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["DetectionBag", "CLOUD_TOPIC", "RGB_TOPIC"]
+
+CLOUD_TOPIC = "/camera/depth_registered/points"
+RGB_TOPIC = "/camera/rgb/image_raw"
+
+
+class DetectionBag:
+    """Writes, per frame, what the node graph would publish for it.
+
+    Topics (those of the graph, so a Foxglove or RViz layout made for the
+    live graph shows the bag too): the input cloud on ``CLOUD_TOPIC`` (a bag
+    input's own message, unchanged) and its colour image, and the outputs of
+    keypart_node (mask, contour) and grasp_node (PoseArray, markers), built by
+    the same functions the nodes use, with the frame's header.
+
+    Parameters
+    ----------
+    path : str
+        New bag folder (never overwritten).
+    storage : {"mcap", "sqlite3"}
+    frame_id : str
+        Header frame_id of PCD inputs (a bag input keeps its recorded header).
+    """
+
+    def __init__(self, path, storage: str = "mcap", frame_id: str = "camera_rgb_optical_frame"):
+        from ..io.bag import BagWriter
+
+        self.frame_id = frame_id
+        self._bag = BagWriter(path, storage=storage).__enter__()
+        self._last_ns = 0
+
+    def _header(self, frame):
+        from std_msgs.msg import Header
+
+        if frame is not None:
+            return Header(stamp=frame.msg.header.stamp, frame_id=frame.msg.header.frame_id)
+        t = max(time.time_ns(), self._last_ns + 1)  # strictly increasing even within one clock tick
+        self._last_ns = t
+        h = Header(frame_id=self.frame_id)
+        h.stamp.sec, h.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+        return h
+
+    def add(self, cloud, det, frame=None) -> None:
+        """Write one frame: ``cloud`` (OrganizedCloud), its :class:`Detection`, its bag origin or None."""
+        import msg_adapters
+
+        from ..nodes.grasp_node import MARKERS_TOPIC, POSES_TOPIC, grasp_markers
+        from ..nodes.keypart_node import CONTOUR_TOPIC, MASK_TOPIC, contour_points_3d
+
+        header = self._header(frame)
+        t_ns = frame.t_ns if frame is not None else header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+        write = self._bag.write
+        write(CLOUD_TOPIC, frame.msg if frame is not None else msg_adapters.to_pointcloud2(cloud, header), t_ns)
+        if cloud.rgb is not None:
+            write(RGB_TOPIC, msg_adapters.array_to_image(cloud.rgb, "rgb8", header), t_ns)
+        contour = contour_points_3d(det.keypart.contour_rc, cloud.xyz) if det.label else np.zeros((0, 3))
+        write("/" + CONTOUR_TOPIC, msg_adapters.make_polygon_stamped(header, contour), t_ns)
+        write("/" + MASK_TOPIC, msg_adapters.array_to_image(det.keypart.label_mask, "mono8", header), t_ns)
+        write("/" + POSES_TOPIC, msg_adapters.make_pose_array(header, det.grasp.xyz, det.grasp.normals), t_ns)
+        write("/" + MARKERS_TOPIC, grasp_markers(header, det.label, det.grasp, contour), t_ns)
+
+    def summary(self) -> str:
+        counts = self._bag.counts
+        return f"{counts.get(CLOUD_TOPIC, 0)} frame(s) on {len(counts)} topics"
+
+    def close(self) -> None:
+        self._bag.__exit__(None, None, None)

@@ -104,15 +104,23 @@
 
 replay_node:
   ros__parameters:
-    # PCD file, folder of *.pcd files, or glob pattern; played in file-name order.
+    # PCD file, folder of *.pcd files, or glob pattern, played in file-name order; or a rosbag2
+    # bag (folder with metadata.yaml, .mcap or .db3 file), played at its recorded timing.
     # Empty here: give it on the command line, e.g. -p path:=/data/frames
     # (clothgrasp_bringup starts replay_node only when a path is given).
     path: ""
-    # Frames per second (0.01 - 100). Files are decoded once and cached, so this is cheap.
+    # PCD frames per second (0.01 - 100). Files are decoded once and cached, so this is cheap.
     rate_hz: 5.0
-    # Start again at the first file after the last one.
+    # Bag playback speed (0.01 - 100): 1.0 the recorded timing, 2.0 twice as fast.
+    bag_rate: 1.0
+    # The bag's PointCloud2 topic to play (read-only); empty: cloud_topic when the bag has it,
+    # else its only PointCloud2 topic.
+    bag_cloud_topic: ""
+    # Start again at the first file (or bag message) after the last one; a bag's later passes
+    # get later stamps.
     loop: true
-    # frame_id of every published header (camera optical frame: x right, y down, z forward).
+    # frame_id of every header published from PCD files (camera optical frame: x right, y down,
+    # z forward); a bag keeps its recorded headers.
     frame_id: camera_rgb_optical_frame
     # Topics (read-only: set at start-up). Same names as an OpenNI / Kinect driver.
     cloud_topic: /camera/depth_registered/points
@@ -134,6 +142,12 @@ keypart_node:
     max_rate_hz: 0.0
     # Also publish clothgrasp/debug/entropy (32FC1) and clothgrasp/debug/candidates (rgb8 overlay).
     debug: false
+    # The cloud subscription's reliability follows the camera's publisher (reliable unless it is
+    # best effort); ROS 2's standard override fixes it (read-only; auto, reliable or best_effort):
+    # qos_overrides:
+    #   /camera/depth_registered/points:
+    #     subscription:
+    #       reliability: reliable
 
 wrinkle_node:
   ros__parameters:

@@ -6,11 +6,12 @@
 Starts keypart_node, wrinkle_node and grasp_node as separate processes with
 the package's ``config/clothgrasp.yaml`` (or ``params_file``), the camera's
 cloud remapped to ``cloud_topic``, and replay_node when ``replay_path`` is
-given.  ``fastdds_profile`` (default: the package's
-``config/fastdds_large_messages.xml``, ``''`` for Fast DDS's defaults) is
-exported to the nodes so that a 4.9 MB cloud crosses processes in shared
-memory; give the camera driver the same profile.  To run everything in one
-process instead, use ``ros2 run clothgrasp_ros clothgrasp_bringup``.
+given.  No DDS profile is needed: the nodes subscribe with the reliability
+of the camera's publisher.  ``fastdds_profile`` (default ``''``, Fast DDS's
+defaults) exports an XML profile to the nodes, e.g. the package's
+``config/fastdds_large_messages.xml``, with which a 4.9 MB cloud crosses
+processes in shared memory (give the camera driver the same profile).  To run
+everything in one process instead, use ``ros2 run clothgrasp_ros clothgrasp_bringup``.
 
 The pip install has no ``launch``; there, start the executables directly or
 use ``clothgrasp_bringup`` (see the README).
@@ -51,12 +52,12 @@ def generate_launch_description():
             description="keypart_node publishes its entropy image and candidates overlay"),
         DeclareLaunchArgument(
             "replay_path", default_value="",
-            description="PCD file, folder or glob for replay_node (empty: no replay_node)"),
+            description="PCD file, folder, glob or rosbag2 bag for replay_node (empty: no replay_node)"),
         DeclareLaunchArgument("rate_hz", default_value="5.0", description="replay_node rate in Hz"),
         DeclareLaunchArgument(
-            "fastdds_profile",
-            default_value=PathJoinSubstitution([share, "config", "fastdds_large_messages.xml"]),
-            description="Fast DDS XML profile of the nodes (empty: Fast DDS defaults)"),
+            "fastdds_profile", default_value="",
+            description="Fast DDS XML profile of the nodes (empty, the default: Fast DDS defaults; a performance "
+                        "option: the package's config/fastdds_large_messages.xml puts clouds in shared memory)"),
     ]
     environment = [
         SetEnvironmentVariable(name, profile, condition=LaunchConfigurationNotEquals("fastdds_profile", ""))

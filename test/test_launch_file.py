@@ -112,9 +112,10 @@ def test_arguments_default_to_installed_files(description):
     assert set(args) == {"params_file", "cloud_topic", "namespace", "debug", "replay_path", "rate_hz",
                          "fastdds_profile"}
     # the files the defaults point at exist in the source tree and setup.py installs them (share/<pkg>/config)
-    for name in ("params_file", "fastdds_profile"):
-        rel = _substituted_path(args[name])
-        assert (ROOT / rel).is_file(), rel
+    rel = _substituted_path(args["params_file"])
+    assert (ROOT / rel).is_file(), rel
+    assert args["fastdds_profile"] == ""  # no profile unless asked for: none is needed for correctness
+    assert (ROOT / "config" / "fastdds_large_messages.xml").is_file()  # the one the description names
     setup = (ROOT / "setup.py").read_text()
     assert '"/config", glob("config/*.yaml") + glob("config/*.xml")' in setup
     assert '"/launch", glob("launch/*.launch.py")' in setup

@@ -1,4 +1,6 @@
 """nodes.qos: subscriptions take the reliability of their publishers, overrides fix it, losses are counted."""
+import time
+
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -153,3 +155,25 @@ def test_command_line_accepts_qos_overrides(tmp_path):
     check_ros_args(["x", "--ros-args", "--params-file", str(nested)], {"keypart_node": specs["keypart_node"]}, specs)
     with pytest.raises(NodeError, match="unknown parameter 'qos_override'"):
         check_ros_args(["x", "--ros-args", "-p", "qos_override:=x"], {"keypart_node": specs["keypart_node"]}, specs)
+
+
+def test_reliable_subscription_keeps_only_the_newest(ctx):
+    """A node that was busy gets the newest message, not a queue of old ones (reliable, depth 1)."""
+    listener = Listener(context=ctx)
+    talker, pub = _talker(ctx, REL)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(listener)
+    ex.add_node(talker)
+    try:
+        assert _receives(ex, listener, pub, "hello")  # matched
+        listener.got.clear()
+        for i in range(10):  # while the listener does not spin (busy with a frame)
+            pub.publish(String(data=str(i)))
+        time.sleep(0.5)  # all ten delivered to the reader's history, which keeps one
+        assert spin_until(ex, lambda: listener.got, timeout=5)
+        spin_until(ex, lambda: False, timeout=0.5)
+        assert listener.got == ["9"]
+    finally:
+        ex.shutdown()
+        talker.destroy_node()
+        listener.destroy_node()

@@ -124,10 +124,12 @@ class GraphProcesses:
     extra : dict, optional
         Node name -> more ``--ros-args`` items.
     dds_profile : str or None or "auto"
-        Fast DDS XML profile of the children (``FASTRTPS_DEFAULT_PROFILES_FILE``).
+        Fast DDS XML profile of the children (``FASTDDS_DEFAULT_PROFILES_FILE``).
         "auto" (default): the caller's, when its environment names one, else
-        :func:`loopback_dds_profile` (a large shared-memory segment: without
-        it most 4.9 MB clouds are lost between processes).
+        none; None: Fast DDS's defaults (an inherited profile is removed from
+        the children's environment).  No profile is needed: the nodes'
+        subscriptions are reliable for a reliable publisher (:mod:`..nodes.qos`);
+        :func:`loopback_dds_profile` (shared memory) is a performance option.
     threads : int or None
         ``OMP_NUM_THREADS`` / ``NUMBA_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS``
         of each child (default 1: four processes share the cores, and
@@ -142,7 +144,10 @@ class GraphProcesses:
         self.params_file, self.model_path, self.log_dir = params_file, model_path, log_dir
         self.extra = extra or {}
         if dds_profile == "auto":
-            dds_profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or loopback_dds_profile(log_dir)
+            dds_profile = (os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
+                           or os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or None)
+        elif dds_profile == "shm":
+            dds_profile = loopback_dds_profile(log_dir)
         self.dds_profile = dds_profile
         self.threads = threads
         self.procs: Dict[str, subprocess.Popen] = {}
@@ -161,6 +166,9 @@ class GraphProcesses:
                 env[var] = str(int(self.threads))
         if self.dds_profile:
             env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(self.dds_profile)
+        else:
+            env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+            env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
         return env
 
     def command(self, name: str) -> List[str]:

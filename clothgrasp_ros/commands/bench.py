@@ -74,9 +74,10 @@ def register(p):
                    help="run the four nodes in one clothgrasp_bringup process instead of four")
     g.add_argument("--threads", type=int, default=1,
                    help="OMP/NUMBA/OPENBLAS threads per node process (default 1; 0: the environment's)")
-    g.add_argument("--dds-profile", default="auto", metavar="XML|auto|none",
-                   help="Fast DDS profile of the nodes: auto (default: $FASTRTPS_DEFAULT_PROFILES_FILE, else "
-                        "config/fastdds_large_messages.xml on loopback), none (Fast DDS defaults) or a file")
+    g.add_argument("--dds-profile", default="auto", metavar="XML|auto|none|shm",
+                   help="Fast DDS profile of the nodes: auto (default: $FASTDDS_DEFAULT_PROFILES_FILE when set, "
+                        "else none), none (Fast DDS defaults), shm (config/fastdds_large_messages.xml on loopback: "
+                        "clouds in shared memory) or an XML file")
 
 
 
@@ -189,6 +190,8 @@ def _run_graph(args) -> int:
     frames = args.files[0] if args.files else None
     if frames is not None and not (os.path.exists(frames) or glob.glob(frames)):
         raise ValueError(f"{frames}: no such file, folder or matching glob")
+    if frames is not None:
+        frames = os.path.abspath(frames)  # the nodes run in their log folder
     params_file = args.config
     if params_file is None:
         default = os.path.join(os.path.dirname(__file__), "..", "..", "config", "clothgrasp.yaml")
@@ -199,13 +202,13 @@ def _run_graph(args) -> int:
         raise ValueError(f"--max-rate must be in [0, 1000] Hz, got {args.max_rate}")
     if args.threads < 0:
         raise ValueError(f"--threads must be >= 0, got {args.threads}")
-    if args.dds_profile not in ("auto", "none") and not os.path.isfile(args.dds_profile):
+    if args.dds_profile not in ("auto", "none", "shm") and not os.path.isfile(args.dds_profile):
         raise ValueError(f"{args.dds_profile}: no such Fast DDS profile (--dds-profile)")
     report = run_graph_benchmark(frames, rate_hz=args.rate, duration_s=args.duration, warmup_s=args.warmup_s,
                                  params_file=params_file,
                                  model_path=os.path.abspath(args.model) if args.model else None,
                                  log_dir=args.logs, progress=lambda s: print(s, file=sys.stderr, flush=True),
-                                 dds_profile=None if args.dds_profile == "none" else args.dds_profile,
+                                 dds_profile={"none": None}.get(args.dds_profile, args.dds_profile),
                                  threads=args.threads or None, max_rate_hz=args.max_rate,
                                  bringup=args.bringup)
     print(format_report(report))

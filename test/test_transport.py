@@ -1,0 +1,134 @@
+"""Separate processes with no DDS profile: a plain camera-driver publisher and the three nodes, each in its own process.
+
+No Fast DDS profile is exported anywhere (the children's environment has none,
+see ``GraphProcesses(dds_profile=None)``); traffic stays on loopback in this
+test process's own ROS_DOMAIN_ID.
+"""
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+
+from clothgrasp_ros.benchmark.graph import GraphProcesses  # noqa: E402
+from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
+from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
+from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
+
+from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+HERE = pathlib.Path(__file__).resolve().parent
+YAML = str(HERE.parent / "config" / "clothgrasp.yaml")
+NODES = ("keypart_node", "wrinkle_node", "grasp_node")
+
+
+class _Probe:
+    """PoseArrays by stamp, and the nodes' last /diagnostics values."""
+
+    def __init__(self, context, frame_id):
+        self.node = rclpy.create_node("transport_probe", context=context)
+        self.poses = {}
+        self.diag = {}
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(
+            PoseArray, "/clothgrasp/grasp_points",
+            lambda m: self.poses.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), m)
+            if m.header.frame_id == frame_id else None, reliable)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
+
+    def _on_diag(self, msg):
+        for s in msg.status:
+            self.diag[s.hardware_id] = {v.key: v.value for v in s.values}
+
+
+def _run_graph(tmp_path, pcd, model_path, qos, rate, count):
+    """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output)."""
+    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        assert var not in os.environ, f"{var} is set: this test is about running without a DDS profile"
+    frame_id = f"transport_{qos}_{os.getpid()}"
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    probe = _Probe(context, frame_id)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(probe.node)
+    graph = GraphProcesses(pcd, rate, context.get_domain_id(), frame_id, str(tmp_path), params_file=YAML,
+                           model_path=model_path, dds_profile=None)
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in graph.env() and "FASTRTPS_DEFAULT_PROFILES_FILE" not in graph.env()
+    driver = None
+    try:
+        for name in NODES:
+            graph.start(name)
+        # the nodes are up when each has published its diagnostics
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (set(NODES) <= set(probe.diag)) and not graph.failed():
+            ex.spin_once(timeout_sec=0.1)
+        assert graph.failed() is None and set(NODES) <= set(probe.diag), graph.failed()
+        env = graph.env()
+        env["PYTHONPATH"] = str(HERE.parent) + os.pathsep + env.get("PYTHONPATH", "")
+        driver = subprocess.Popen([sys.executable, str(HERE / "cloud_publisher.py"), pcd, str(rate), str(count), qos,
+                                   frame_id], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        end = time.monotonic() + count / rate + 60
+        while time.monotonic() < end and driver.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+        settle = time.monotonic() + 5  # the last frames' poses and a fresh /diagnostics
+        while time.monotonic() < settle and len(probe.poses) < count:
+            ex.spin_once(timeout_sec=0.1)
+        out = driver.communicate(timeout=30)[0].decode() if driver.poll() is not None else ""
+        assert driver.returncode == 0 and f"sent {count}" in out, out
+        return probe, graph, out
+    finally:
+        if driver is not None and driver.poll() is None:
+            driver.kill()
+        status = graph.stop()
+        ex.shutdown()
+        probe.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        assert status == {n: 0 for n in NODES}, status
+
+
+def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(synth_dir, model_path, tmp_path):
+    pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
+    count = 120  # 60 s at 2 Hz
+    probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "default", 2.0, count)
+    answered = len(probe.poses)
+    print(f"PoseArrays for {answered} of {count} frames (default reliable driver, no DDS profile)")
+    assert answered >= 0.95 * count, (answered, [graph.log_tail(n) for n in NODES])
+    for name in ("keypart_node", "wrinkle_node"):
+        assert probe.diag[name]["reliability"] == "reliable"  # matched the driver's reliable publisher
+        assert probe.diag[name]["messages_lost"] == "0"
+    expected = GraspDetector(model=load_model(model_path)).detect(read_pcd(pcd)).grasp.xyz.astype(np.float64)
+    for msg in probe.poses.values():
+        np.testing.assert_array_equal([[p.position.x, p.position.y, p.position.z] for p in msg.poses], expected)
+
+
+def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, tmp_path):
+    pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
+    count = 30
+    probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count)
+    keypart, wrinkle = probe.diag["keypart_node"], probe.diag["wrinkle_node"]
+    print(f"best-effort driver: PoseArrays for {len(probe.poses)} of {count} frames; messages lost reported: "
+          f"keypart_node {keypart['messages_lost']}, wrinkle_node {wrinkle['messages_lost']}")
+    # connected: the subscriptions switched to best effort, and the nodes processed frames
+    assert keypart["reliability"] == wrinkle["reliability"] == "best_effort"
+    for name, d in (("keypart_node", keypart), ("wrinkle_node", wrinkle)):
+        received, lost = int(d["frames_in"]), int(d["messages_lost"])
+        assert received >= 1 and int(d["frames_out"]) == received
+        # every frame sent is accounted for in /diagnostics: received, or reported lost by the middleware
+        # (a loss is seen when a later sample arrives, so the last one or two may be neither)
+        assert count - 3 <= received + lost <= count, (name, received, lost)
+        if lost:  # warned once, naming the remedy
+            log = (tmp_path / f"{name}.log").read_text()
+            assert log.count("message(s) lost by the middleware") == 1 and "publish RELIABLE" in log
+    # the grasp node's inputs come from reliable clothgrasp publishers
+    assert probe.diag["grasp_node"]["mask.reliability"] == "reliable"

@@ -52,19 +52,23 @@ class _Probe:
             self.diag[s.hardware_id] = {v.key: v.value for v in s.values}
 
 
-def _run_graph(tmp_path, pcd, model_path, qos, rate, count):
-    """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output)."""
+def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
+    """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output).
+
+    ``dds_profile``: None (Fast DDS defaults everywhere) or "shm" (the package's shared-memory
+    profile in every process, the driver's too).
+    """
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         assert var not in os.environ, f"{var} is set: this test is about running without a DDS profile"
-    frame_id = f"transport_{qos}_{os.getpid()}"
+    frame_id = f"transport_{qos}_{dds_profile}_{os.getpid()}"
     context = rclpy.Context()
     rclpy.init(context=context)
     probe = _Probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(probe.node)
     graph = GraphProcesses(pcd, rate, context.get_domain_id(), frame_id, str(tmp_path), params_file=YAML,
-                           model_path=model_path, dds_profile=None)
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in graph.env() and "FASTRTPS_DEFAULT_PROFILES_FILE" not in graph.env()
+                           model_path=model_path, dds_profile=dds_profile)
+    assert ("FASTDDS_DEFAULT_PROFILES_FILE" in graph.env()) == (dds_profile is not None)
     driver = None
     try:
         for name in NODES:
@@ -132,3 +136,51 @@ def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, t
             assert log.count("message(s) lost by the middleware") == 1 and "publish RELIABLE" in log
     # the grasp node's inputs come from reliable clothgrasp publishers
     assert probe.diag["grasp_node"]["mask.reliability"] == "reliable"
+
+
+def test_best_effort_driver_with_the_shared_memory_profile(synth_dir, model_path, tmp_path):
+    """The remedy the nodes name: with the profile in every process a best-effort driver's clouds arrive."""
+    pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
+    count = 30
+    probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count, dds_profile="shm")
+    print(f"best-effort driver, shared-memory profile: PoseArrays for {len(probe.poses)} of {count} frames")
+    assert probe.diag["keypart_node"]["reliability"] == "best_effort"
+    assert len(probe.poses) >= 0.9 * count
+
+
+def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
+    """replay_node playing an mcap bag in its own process, the three nodes in theirs: detect's poses per frame."""
+    from bag_helpers import write_bag
+
+    pcds = [str(p) for p in sorted(pathlib.Path(synth_dir).glob("*.pcd"))]
+    bag = tmp_path / "frames"
+    stamps = write_bag(bag, pcds, storage="mcap", period_ns=500_000_000, frame_id=f"bagproc_{os.getpid()}")
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    probe = _Probe(context, f"bagproc_{os.getpid()}")
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(probe.node)
+    graph = GraphProcesses(str(bag), 2.0, context.get_domain_id(), "unused", str(tmp_path), params_file=YAML,
+                           model_path=model_path, dds_profile=None,
+                           extra={"replay_node": ["-p", "loop:=false"]})
+    try:
+        for name in NODES:
+            graph.start(name)
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (set(NODES) <= set(probe.diag)) and not graph.failed():
+            ex.spin_once(timeout_sec=0.1)
+        graph.start("replay_node")
+        end = time.monotonic() + 60
+        while time.monotonic() < end and len(probe.poses) < len(pcds):
+            ex.spin_once(timeout_sec=0.1)
+        assert sorted(probe.poses) == sorted(stamps), graph.log_tail("replay_node")
+        detector = GraspDetector(model=load_model(model_path))
+        for pcd, stamp in zip(pcds, stamps):
+            expected = detector.detect(read_pcd(pcd)).grasp.xyz.astype(np.float64).reshape(-1, 3)
+            got = [[p.position.x, p.position.y, p.position.z] for p in probe.poses[stamp].poses]
+            np.testing.assert_array_equal(np.array(got).reshape(-1, 3), expected)
+    finally:
+        graph.stop()
+        ex.shutdown()
+        probe.node.destroy_node()
+        rclpy.try_shutdown(context=context)

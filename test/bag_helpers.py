@@ -54,3 +54,16 @@ def storage_file(bag):
     """The one storage file of a bag folder."""
     (f,) = [n for n in os.listdir(bag) if n.endswith((".mcap", ".db3"))]
     return os.path.join(bag, f)
+
+
+def frame_of(stamp, stamps, period_ns=200_000_000):
+    """Index of the bag frame a (sec, nanosec) stamp is, in any pass of a looped replay (None: none).
+
+    replay_node moves each pass's stamps on by the bag's length plus one period,
+    i.e. ``len(stamps) * period_ns``.
+    """
+    ns = [s * 10**9 + n for s, n in stamps]
+    t = stamp[0] * 10**9 + stamp[1]
+    passes, rest = divmod(t - ns[0], len(ns) * period_ns)
+    i, off = divmod(rest, period_ns)
+    return int(i) if passes >= 0 and off == 0 else None

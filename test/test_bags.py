@@ -28,7 +28,7 @@ from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
 from clothgrasp_ros.nodes.replay_node import ReplayNode  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
-from bag_helpers import CLOUD, T0_NS, storage_file, write_bag  # noqa: E402
+from bag_helpers import CLOUD, T0_NS, frame_of, storage_file, write_bag  # noqa: E402
 from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
 from ros_helpers import ctx, spin_until  # noqa: E402,F401  (ctx: fixture)
 
@@ -318,17 +318,24 @@ def test_replay_node_bag_errors(ctx, tmp_path, pcds):
 
 
 def test_bag_through_the_graph_gives_the_poses_of_detect(ctx, bag, pcds, model_path):
-    """A bag played by replay_node through keypart, wrinkle and grasp nodes: detect's poses, frame by frame."""
+    """A bag played by replay_node through keypart, wrinkle and grasp nodes: detect's poses, frame by frame.
+
+    The bag loops (a frame published before discovery matched the subscriptions is
+    seen in a later pass, with its stamp moved on by whole passes).
+    """
     path, stamps = bag
     nodes = make_graph(ctx, with_replay=True, overrides={
-        "replay_node": [Parameter("path", value=path), Parameter("bag_rate", value=0.5),
-                        Parameter("loop", value=False)],
+        "replay_node": [Parameter("path", value=path), Parameter("bag_rate", value=0.5)],
         "keypart_node": [Parameter("model_path", value=model_path)]}, diagnostics_period_s=0.0)
     got = {}
+
+    def keep(m):
+        i = frame_of(_stamp(m), stamps) if m.header.frame_id == "bag_frame" else None
+        if i is not None:
+            got.setdefault(i, m)
+
     probe = rclpy.create_node("poses_probe", context=ctx)
-    probe.create_subscription(PoseArray, "/clothgrasp/grasp_points",
-                              lambda m: got.setdefault(_stamp(m), m) if m.header.frame_id == "bag_frame" else None,
-                              RELIABLE)
+    probe.create_subscription(PoseArray, "/clothgrasp/grasp_points", keep, RELIABLE)
     ex = SingleThreadedExecutor(context=ctx)
     for n in nodes + [probe]:
         ex.add_node(n)
@@ -337,9 +344,9 @@ def test_bag_through_the_graph_gives_the_poses_of_detect(ctx, bag, pcds, model_p
         keypart = nodes[1]
         detector = GraspDetector(keypart.config, model=load_model(model_path))
         found = 0
-        for pcd, stamp in zip(pcds, stamps):
+        for i, pcd in enumerate(pcds):
             det = detector.detect(read_pcd(pcd))
-            pos = np.array([[p.position.x, p.position.y, p.position.z] for p in got[stamp].poses]).reshape(-1, 3)
+            pos = np.array([[p.position.x, p.position.y, p.position.z] for p in got[i].poses]).reshape(-1, 3)
             np.testing.assert_array_equal(pos, det.grasp.xyz.astype(np.float64).reshape(-1, 3))
             found += len(pos) == 2
         assert found >= 2

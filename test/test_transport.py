@@ -117,18 +117,20 @@ def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(synth_dir
 
 
 def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, tmp_path):
+    """640 x 480 clouds from a best-effort driver: matched, and every cloud received or reported lost."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
     count = 30
     probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count)
     keypart, wrinkle = probe.diag["keypart_node"], probe.diag["wrinkle_node"]
-    print(f"best-effort driver: PoseArrays for {len(probe.poses)} of {count} frames; messages lost reported: "
-          f"keypart_node {keypart['messages_lost']}, wrinkle_node {wrinkle['messages_lost']}")
-    # connected: the subscriptions switched to best effort, and the nodes processed frames
+    print(f"best-effort driver: PoseArrays for {len(probe.poses)} of {count} frames; received / reported lost: "
+          f"keypart_node {keypart['frames_in']} / {keypart['messages_lost']}, "
+          f"wrinkle_node {wrinkle['frames_in']} / {wrinkle['messages_lost']}")
+    # connected: the subscriptions switched to best effort (a reliable one would match no best-effort writer)
     assert keypart["reliability"] == wrinkle["reliability"] == "best_effort"
     for name, d in (("keypart_node", keypart), ("wrinkle_node", wrinkle)):
         received, lost = int(d["frames_in"]), int(d["messages_lost"])
-        assert received >= 1 and int(d["frames_out"]) == received
-        # every frame sent is accounted for in /diagnostics: received, or reported lost by the middleware
+        assert int(d["frames_out"]) == received
+        # every cloud sent is accounted for in /diagnostics: received, or reported lost by the middleware
         # (a loss is seen when a later sample arrives, so the last one or two may be neither)
         assert count - 3 <= received + lost <= count, (name, received, lost)
         if lost:  # warned once, naming the remedy
@@ -136,6 +138,22 @@ def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, t
             assert log.count("message(s) lost by the middleware") == 1 and "publish RELIABLE" in log
     # the grasp node's inputs come from reliable clothgrasp publishers
     assert probe.diag["grasp_node"]["mask.reliability"] == "reliable"
+
+
+def test_best_effort_driver_small_clouds_are_processed(synth_dir, model_path, tmp_path):
+    """A best-effort driver whose clouds fit Fast DDS's default shared-memory segment: frames processed end to end."""
+    from clothgrasp_ros.io.pcd import write_pcd
+    from clothgrasp_ros.types import OrganizedCloud
+
+    full = read_pcd(str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3]))
+    small = OrganizedCloud(xyz=full.xyz[::4, ::4].copy(), rgb=full.rgb[::4, ::4].copy())  # 160 x 120, 0.3 MB
+    pcd = str(tmp_path / "small.pcd")
+    write_pcd(pcd, small)
+    count = 20
+    probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count)
+    print(f"best-effort driver, 160 x 120 clouds: PoseArrays for {len(probe.poses)} of {count} frames")
+    assert probe.diag["keypart_node"]["reliability"] == "best_effort"
+    assert len(probe.poses) >= 0.9 * count
 
 
 def test_best_effort_driver_with_the_shared_memory_profile(synth_dir, model_path, tmp_path):
@@ -149,35 +167,40 @@ def test_best_effort_driver_with_the_shared_memory_profile(synth_dir, model_path
 
 
 def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
-    """replay_node playing an mcap bag in its own process, the three nodes in theirs: detect's poses per frame."""
-    from bag_helpers import write_bag
+    """replay_node playing an mcap bag in its own process, the three nodes in theirs: detect's poses per frame.
+
+    The bag loops: a frame sent before discovery matched is seen in a later pass.
+    """
+    from bag_helpers import frame_of, write_bag
 
     pcds = [str(p) for p in sorted(pathlib.Path(synth_dir).glob("*.pcd"))]
     bag = tmp_path / "frames"
-    stamps = write_bag(bag, pcds, storage="mcap", period_ns=500_000_000, frame_id=f"bagproc_{os.getpid()}")
+    frame_id = f"bagproc_{os.getpid()}"
+    stamps = write_bag(bag, pcds, storage="mcap", period_ns=500_000_000, frame_id=frame_id)
     context = rclpy.Context()
     rclpy.init(context=context)
-    probe = _Probe(context, f"bagproc_{os.getpid()}")
+    probe = _Probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(probe.node)
     graph = GraphProcesses(str(bag), 2.0, context.get_domain_id(), "unused", str(tmp_path), params_file=YAML,
-                           model_path=model_path, dds_profile=None,
-                           extra={"replay_node": ["-p", "loop:=false"]})
+                           model_path=model_path, dds_profile=None)
     try:
-        for name in NODES:
+        for name in NODES + ("replay_node",):
             graph.start(name)
-        end = time.monotonic() + 60
-        while time.monotonic() < end and not (set(NODES) <= set(probe.diag)) and not graph.failed():
+        frames = {}
+        end = time.monotonic() + 90
+        while time.monotonic() < end and len(frames) < len(pcds) and not graph.failed():
             ex.spin_once(timeout_sec=0.1)
-        graph.start("replay_node")
-        end = time.monotonic() + 60
-        while time.monotonic() < end and len(probe.poses) < len(pcds):
-            ex.spin_once(timeout_sec=0.1)
-        assert sorted(probe.poses) == sorted(stamps), graph.log_tail("replay_node")
+            for stamp, msg in probe.poses.items():
+                i = frame_of(stamp, stamps, 500_000_000)
+                if i is not None:
+                    frames.setdefault(i, msg)
+        assert graph.failed() is None, graph.failed()
+        assert sorted(frames) == list(range(len(pcds))), (sorted(probe.poses), graph.log_tail("replay_node"))
         detector = GraspDetector(model=load_model(model_path))
-        for pcd, stamp in zip(pcds, stamps):
+        for i, pcd in enumerate(pcds):
             expected = detector.detect(read_pcd(pcd)).grasp.xyz.astype(np.float64).reshape(-1, 3)
-            got = [[p.position.x, p.position.y, p.position.z] for p in probe.poses[stamp].poses]
+            got = [[p.position.x, p.position.y, p.position.z] for p in frames[i].poses]
             np.testing.assert_array_equal(np.array(got).reshape(-1, 3), expected)
     finally:
         graph.stop()

@@ -7,11 +7,14 @@ install the ament index marker, ``package.xml`` and ``config/`` where ROS
 tools look for them.
 """
 import os
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
-package_name = "clothgrasp_ros"
+# The node graph's names (executables and their modules), read by file path: the package is not installed yet.
+names = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), "clothgrasp_ros", "nodes", "names.py"))
+package_name = names["PACKAGE"]
 
 # colcon (ROS from apt, AMENT_PREFIX_PATH set, no virtual environment) wants the
 # executables in lib/<package> so that `ros2 run clothgrasp_ros replay_node`
@@ -73,13 +76,6 @@ setup(
     license="BSD-3-Clause",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": [
-            "clothgrasp = clothgrasp_ros.cli:main",
-            "replay_node = clothgrasp_ros.nodes.replay_node:main",
-            "keypart_node = clothgrasp_ros.nodes.keypart_node:main",
-            "wrinkle_node = clothgrasp_ros.nodes.wrinkle_node:main",
-            "grasp_node = clothgrasp_ros.nodes.grasp_node:main",
-            "clothgrasp_bringup = clothgrasp_ros.nodes.bringup:main",
-        ],
+        "console_scripts": ["clothgrasp = clothgrasp_ros.cli:main"] + names["console_scripts"](),
     },
 )

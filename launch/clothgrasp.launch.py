@@ -24,10 +24,11 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
-PACKAGE = "clothgrasp_ros"
-# The topic every node subscribes to (or replay_node publishes) by default,
-# the `cloud_topic` of config/clothgrasp.yaml.
-DEFAULT_CLOUD_TOPIC = "/camera/depth_registered/points"
+from clothgrasp_ros.nodes import names as N
+
+PACKAGE = N.PACKAGE
+# The topic every node subscribes to (or replay_node publishes) by default, the nodes' `cloud_topic`.
+DEFAULT_CLOUD_TOPIC = N.CLOUD_TOPIC
 
 
 def generate_launch_description():
@@ -63,16 +64,18 @@ def generate_launch_description():
         SetEnvironmentVariable(name, profile, condition=LaunchConfigurationNotEquals("fastdds_profile", ""))
         for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
     ]
+
+    def node(name, *parameters, **kwargs):
+        """One of the package's nodes, run by its executable of the same name, with the params file first."""
+        return Node(executable=name, name=name, parameters=[params_file, *parameters], **common, **kwargs)
+
     nodes = [
-        Node(executable="replay_node", name="replay_node", remappings=remap,
-             parameters=[params_file, {"path": replay_path,
-                                       "rate_hz": ParameterValue(LaunchConfiguration("rate_hz"), value_type=float)}],
-             condition=LaunchConfigurationNotEquals("replay_path", ""), **common),
-        Node(executable="keypart_node", name="keypart_node", remappings=remap,
-             parameters=[params_file, {"debug": ParameterValue(LaunchConfiguration("debug"), value_type=bool)}],
-             **common),
-        Node(executable="wrinkle_node", name="wrinkle_node", remappings=remap,
-             parameters=[params_file], **common),
-        Node(executable="grasp_node", name="grasp_node", parameters=[params_file], **common),
+        node(N.REPLAY_NODE, {"path": replay_path,
+                             "rate_hz": ParameterValue(LaunchConfiguration("rate_hz"), value_type=float)},
+             remappings=remap, condition=LaunchConfigurationNotEquals("replay_path", "")),
+        node(N.KEYPART_NODE, {"debug": ParameterValue(LaunchConfiguration("debug"), value_type=bool)},
+             remappings=remap),
+        node(N.WRINKLE_NODE, remappings=remap),
+        node(N.GRASP_NODE),
     ]
     return LaunchDescription(arguments + environment + nodes)

@@ -17,6 +17,16 @@ def copy_header(header) -> Header:
     return Header(stamp=Time(sec=header.stamp.sec, nanosec=header.stamp.nanosec), frame_id=header.frame_id)
 
 
+def header_key(header) -> tuple:
+    """``(sec, nanosec, frame_id)`` of a ``std_msgs/Header``: what identifies one frame across topics."""
+    return (int(header.stamp.sec), int(header.stamp.nanosec), header.frame_id)
+
+
+def stamp_ns(header) -> int:
+    """A header's stamp in integer nanoseconds (``builtin_interfaces/Time`` sec * 10^9 + nanosec)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
 def to_byte_array(buf) -> array.array:
     """Bytes-like -> ``array.array('B')``, the type rosidl stores ``uint8[]`` in.
 

@@ -1,18 +1,22 @@
-"""launch/clothgrasp.launch.py against the package it launches.
+"""launch/clothgrasp.launch.py and setup.py against the package they launch and install.
 
 The pip wheels of ROS 2 have no ``launch``/``launch_ros``, so the file runs
-here against stand-ins that record what it builds; the checks are that every
-executable, node name, parameter, remapped topic and installed file it names
-exists in this package."""
-import ast
+here against stand-ins that record what it builds (it imports the package's
+own ``clothgrasp_ros.nodes.names``, as it does when installed); the checks are
+that every executable, node name, parameter, remapped topic and installed file
+it names exists in this package."""
 import importlib.util
 import re
+import runpy
 import sys
 import types
 from pathlib import Path
 
 import pytest
+import setuptools
 import yaml
+
+from clothgrasp_ros.nodes import names as N
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "launch" / "clothgrasp.launch.py"
@@ -59,14 +63,29 @@ def _of(entities, cls):
     return [e for e in entities if type(e).__name__ == cls]
 
 
-def _console_scripts():
-    tree = ast.parse((ROOT / "setup.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == "console_scripts":
-                    return {re.split(r"\s*=", ast.literal_eval(s))[0] for s in v.elts}
-    raise AssertionError("setup.py has no console_scripts")
+def _setup_kwargs(monkeypatch):
+    """What setup.py passes to ``setuptools.setup`` (run as pip runs it, with a recording ``setup``)."""
+    got = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kwargs: got.update(kwargs))
+    monkeypatch.chdir(ROOT)
+    runpy.run_path(str(ROOT / "setup.py"), run_name="__main__")
+    return got
+
+
+def _console_scripts(monkeypatch) -> dict:
+    """executable -> "module:function" of setup.py's entry points."""
+    items = _setup_kwargs(monkeypatch)["entry_points"]["console_scripts"]
+    return dict(re.split(r"\s*=\s*", s) for s in items)
+
+
+def test_setup_installs_every_executable_of_the_graph(monkeypatch):
+    scripts = _console_scripts(monkeypatch)
+    assert scripts == {"clothgrasp": "clothgrasp_ros.cli:main",
+                       **{exe: f"{module}:main" for exe, module in N.EXECUTABLES.items()}}
+    assert set(N.EXECUTABLES) == {"replay_node", "keypart_node", "wrinkle_node", "grasp_node", "clothgrasp_bringup"}
+    for module in N.EXECUTABLES.values():  # each entry point's module exists and has main()
+        path = ROOT / (module.replace(".", "/") + ".py")
+        assert "\ndef main(" in path.read_text(), module
 
 
 def _substituted_path(sub):
@@ -77,12 +96,13 @@ def _substituted_path(sub):
     return "/".join(rest)
 
 
-def test_nodes_are_this_packages_executables_with_its_params(description):
+def test_nodes_are_this_packages_executables_with_its_params(description, monkeypatch):
     (entities,) = description.args
     nodes = _of(entities, "Node")
     params = yaml.safe_load((ROOT / "config" / "clothgrasp.yaml").read_text())
-    scripts = _console_scripts()
+    scripts = _console_scripts(monkeypatch)
     assert [n.kwargs["executable"] for n in nodes] == ["replay_node", "keypart_node", "wrinkle_node", "grasp_node"]
+    assert [n.kwargs["name"] for n in nodes] == list(N.NODE_NAMES)
     for n in nodes:
         kw = n.kwargs
         assert kw["package"] == "clothgrasp_ros"

@@ -1,4 +1,4 @@
-"""nodes.common: parameter specs, throttled warnings, diagnostics, run_node."""
+"""nodes.common and nodes.lifecycle: parameter specs, throttled warnings, diagnostics, run_node."""
 import time
 
 import pytest
@@ -9,7 +9,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError, ParamSpec, check_value, run_node  # noqa: E402
+from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError, ParamSpec, check_value  # noqa: E402
+from clothgrasp_ros.nodes.lifecycle import run_node  # noqa: E402
 from ros_helpers import ctx  # noqa: E402,F401  (fixture)
 
 pytestmark = pytest.mark.ros

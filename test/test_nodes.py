@@ -29,6 +29,7 @@ from clothgrasp_ros import OrganizedCloud  # noqa: E402
 from clothgrasp_ros.io.params import read_params_file  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes import params as P  # noqa: E402
+from clothgrasp_ros.nodes.ros_args import check_ros_args  # noqa: E402
 from clothgrasp_ros.nodes.bringup import make_graph  # noqa: E402
 from clothgrasp_ros.nodes.common import PUBLISHER_QOS, NodeError  # noqa: E402
 from clothgrasp_ros.nodes.grasp_node import GraspNode, decode_candidates, grasp_markers  # noqa: E402
@@ -263,7 +264,7 @@ def test_params_file_checks(tmp_path):
     ok = _write(tmp_path / "ok.yaml", {"/**": {"ros__parameters": {"entropy_bins": 32, "use_sim_time": False}},
                                       "keypart_node": {"ros__parameters": {"debug": True}},
                                       "some_other_node": {"ros__parameters": {"anything": 1}}})
-    P.check_ros_args(["x", "--ros-args", "--params-file", ok, "-p", "max_wrinkles:=10"], mine, specs)
+    check_ros_args(["x", "--ros-args", "--params-file", ok, "-p", "max_wrinkles:=10"], mine, specs)
     cases = [
         ({"keypart_node": {"ros__parameters": {"entropy_binz": 3}}}, "unknown parameter 'entropy_binz'"),
         ({"keypart_node": {"ros__parameters": {"frangi_alpha": 0.3}}}, "unknown parameter 'frangi_alpha'"),
@@ -277,21 +278,21 @@ def test_params_file_checks(tmp_path):
     for i, (data, message) in enumerate(cases):
         path = _write(tmp_path / f"bad{i}.yaml", data)
         with pytest.raises(NodeError) as err:
-            P.check_ros_args(["x", "--ros-args", "--params-file", path], mine, specs)
+            check_ros_args(["x", "--ros-args", "--params-file", path], mine, specs)
         assert path in str(err.value) and message in str(err.value), (data, str(err.value))
     with pytest.raises(NodeError, match="missing.yaml: no such parameter file"):
-        P.check_ros_args(["x", "--ros-args", "--params-file", str(tmp_path / "missing.yaml")], mine, specs)
+        check_ros_args(["x", "--ros-args", "--params-file", str(tmp_path / "missing.yaml")], mine, specs)
     (tmp_path / "broken.yaml").write_text("a: [1,\n")
     with pytest.raises(NodeError, match="broken.yaml: not valid YAML"):
-        P.check_ros_args(["--ros-args", "--params-file", str(tmp_path / "broken.yaml")], mine, specs)
+        check_ros_args(["--ros-args", "--params-file", str(tmp_path / "broken.yaml")], mine, specs)
     with pytest.raises(NodeError, match="-p entropy_binz:=3: unknown parameter"):
-        P.check_ros_args(["--ros-args", "-p", "entropy_binz:=3"], mine, specs)
+        check_ros_args(["--ros-args", "-p", "entropy_binz:=3"], mine, specs)
     with pytest.raises(NodeError, match="out of range"):
-        P.check_ros_args(["--ros-args", "-p", "keypart_node:entropy_bins:=1"], mine, specs)
+        check_ros_args(["--ros-args", "-p", "keypart_node:entropy_bins:=1"], mine, specs)
     # -r __node:=other renames the section the node reads
     renamed = _write(tmp_path / "renamed.yaml", {"other": {"ros__parameters": {"bogus": 1}}})
     with pytest.raises(NodeError, match="bogus"):
-        P.check_ros_args(["--ros-args", "-r", "__node:=other", "--params-file", renamed], mine, specs)
+        check_ros_args(["--ros-args", "-r", "__node:=other", "--params-file", renamed], mine, specs)
 
 
 def test_model_errors(tmp_path, model_path):

@@ -12,7 +12,8 @@ from rclpy.qos import QoSCompatibility, QoSProfile, ReliabilityPolicy, qos_check
 from std_msgs.msg import String  # noqa: E402
 
 from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError  # noqa: E402
-from clothgrasp_ros.nodes.params import check_ros_args, known_node_specs  # noqa: E402
+from clothgrasp_ros.nodes.params import known_node_specs  # noqa: E402
+from clothgrasp_ros.nodes.ros_args import check_ros_args  # noqa: E402
 from clothgrasp_ros.nodes.qos import (LOST_MESSAGES_REMEDY, PUBLISHER_QOS, matching_reliability,  # noqa: E402
                                       reliability_parameter, subscriber_qos)
 from ros_helpers import ctx, spin_until  # noqa: E402,F401  (fixture)

@@ -20,7 +20,7 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from clothgrasp_ros.benchmark.graph import GraphProcesses  # noqa: E402
+from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402

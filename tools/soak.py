@@ -31,8 +31,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from clothgrasp_ros.benchmark.graph import (PACKAGE_ROOT, counter_resets, format_report,  # noqa: E402
-                                            run_graph_benchmark, rss_growth)
+from clothgrasp_ros.benchmark.graph import counter_resets, format_report, run_graph_benchmark, rss_growth  # noqa: E402
+from clothgrasp_ros.benchmark.processes import PACKAGE_ROOT  # noqa: E402
 
 NODES = ("replay_node", "keypart_node", "wrinkle_node", "grasp_node")
 

@@ -1,8 +1,7 @@
 """``clothgrasp bench --graph``: the node graph as separate processes, measured end to end.
 
 replay_node, keypart_node, wrinkle_node and grasp_node each run as their own
-process (``sys.executable -m clothgrasp_ros.nodes.X``) on loopback
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) with a private
+process (:class:`~.processes.GraphProcesses`) on loopback with a private
 ``ROS_DOMAIN_ID``; replay_node plays the frames at ``rate_hz``.  A probe node
 in this process subscribes
 
@@ -26,70 +25,16 @@ from __future__ import annotations
 
 import os
 import pathlib
-import signal
-import subprocess
-import sys
 import tempfile
 import time
-from typing import Dict, List, Optional
+from typing import List, Optional
 
 import numpy as np
 
-__all__ = ["NODE_MODULES", "GraphProcesses", "loopback_dds_profile", "proc_cpu_seconds", "proc_rss_mib",
-           "default_frames",
-           "run_graph_benchmark", "format_report", "rss_growth", "counter_resets"]
+from ..nodes import names as N
+from .processes import PACKAGE_ROOT, GraphProcesses, private_domain_id, proc_cpu_seconds, proc_rss_mib
 
-#: Node name -> module of the separate processes, in start order (replay last).
-NODE_MODULES = {
-    "keypart_node": "clothgrasp_ros.nodes.keypart_node",
-    "wrinkle_node": "clothgrasp_ros.nodes.wrinkle_node",
-    "grasp_node": "clothgrasp_ros.nodes.grasp_node",
-    "replay_node": "clothgrasp_ros.nodes.replay_node",
-    "clothgrasp_bringup": "clothgrasp_ros.nodes.bringup",  # all of them in one process (--bringup)
-}
-PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[2]
-#: Fast DDS profile for 4.9 MB clouds between processes (a big shared-memory segment).
-DDS_PROFILE = PACKAGE_ROOT / "config" / "fastdds_large_messages.xml"
-
-
-def loopback_dds_profile(out_dir: str) -> Optional[str]:
-    """:data:`DDS_PROFILE` with its UDP transport limited to 127.0.0.1, written in ``out_dir``.
-
-    None when the profile is not there (an installed package without the
-    source tree's ``config/``): the children then use Fast DDS's defaults.
-    """
-    if not DDS_PROFILE.is_file():
-        return None
-    text = DDS_PROFILE.read_text()
-    text = text.replace("<type>UDPv4</type>", "<type>UDPv4</type>\n      <interfaceWhiteList><address>127.0.0.1"
-                        "</address></interfaceWhiteList>", 1)
-    path = os.path.join(out_dir, "fastdds_loopback.xml")
-    with open(path, "w") as f:
-        f.write(text)
-    return path
-
-
-def proc_cpu_seconds(pid: int) -> Optional[float]:
-    """utime + stime of a process (s) from ``/proc/<pid>/stat``; None when it is gone."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            data = f.read().decode()
-    except OSError:
-        return None
-    fields = data[data.rindex(")") + 2:].split()  # after "pid (comm) "; comm may hold spaces
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # fields 14 and 15 of stat(5)
-
-
-def proc_rss_mib(pid: int) -> Optional[float]:
-    """Resident memory of a process (MiB) from ``/proc/<pid>/status``; None when it is gone."""
-    try:
-        with open(f"/proc/{pid}/status", "r") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
+__all__ = ["default_frames", "run_graph_benchmark", "format_report", "rss_growth", "counter_resets"]
 
 
 def default_frames(tmp: str) -> str:
@@ -103,137 +48,8 @@ def default_frames(tmp: str) -> str:
     return tmp
 
 
-class GraphProcesses:
-    """The graph's nodes as child processes; a context manager that always stops them.
-
-    Parameters
-    ----------
-    frames : str
-        replay_node's ``path`` (file, folder or glob).
-    rate_hz : float
-    domain_id : int
-        ``ROS_DOMAIN_ID`` of the children (and of the caller's probe).
-    frame_id : str
-        replay_node's ``frame_id`` (the caller filters on it).
-    params_file : str, optional
-        ``--params-file`` of every node (e.g. ``config/clothgrasp.yaml``).
-    model_path : str, optional
-        keypart_node's model (default: its own default, the bundled model).
-    log_dir : str
-        Where each child's stdout + stderr go (``<node>.log``).
-    extra : dict, optional
-        Node name -> more ``--ros-args`` items.
-    dds_profile : str or None or "auto"
-        Fast DDS XML profile of the children (``FASTDDS_DEFAULT_PROFILES_FILE``).
-        "auto" (default): the caller's, when its environment names one, else
-        none; None: Fast DDS's defaults (an inherited profile is removed from
-        the children's environment).  No profile is needed: the nodes'
-        subscriptions are reliable for a reliable publisher (:mod:`..nodes.qos`);
-        :func:`loopback_dds_profile` (shared memory) is a performance option.
-    threads : int or None
-        ``OMP_NUM_THREADS`` / ``NUMBA_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS``
-        of each child (default 1: four processes share the cores, and
-        spinning worker threads of one slow the others); None leaves the
-        environment's.
-    """
-
-    def __init__(self, frames: str, rate_hz: float, domain_id: int, frame_id: str, log_dir: str,
-                 params_file: Optional[str] = None, model_path: Optional[str] = None, extra: Optional[dict] = None,
-                 dds_profile: Optional[str] = "auto", threads: Optional[int] = 1):
-        self.frames, self.rate_hz, self.domain_id, self.frame_id = frames, float(rate_hz), int(domain_id), frame_id
-        self.params_file, self.model_path, self.log_dir = params_file, model_path, log_dir
-        self.extra = extra or {}
-        if dds_profile == "auto":
-            dds_profile = (os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
-                           or os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or None)
-        elif dds_profile == "shm":
-            dds_profile = loopback_dds_profile(log_dir)
-        self.dds_profile = dds_profile
-        self.threads = threads
-        self.procs: Dict[str, subprocess.Popen] = {}
-        self._logs = {}
-        #: name -> exit status of the last :meth:`stop` (None: killed after the timeout).
-        self.exit_status: Dict[str, Optional[int]] = {}
-
-    def env(self) -> dict:
-        env = dict(os.environ)
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        env["ROS_DOMAIN_ID"] = str(self.domain_id)
-        env["PYTHONPATH"] = str(PACKAGE_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-        env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
-        if self.threads:
-            for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-                env[var] = str(int(self.threads))
-        if self.dds_profile:
-            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(self.dds_profile)
-        else:
-            env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-            env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
-        return env
-
-    def command(self, name: str) -> List[str]:
-        cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args"]
-        if self.params_file:
-            cmd += ["--params-file", str(self.params_file)]
-        if name in ("replay_node", "clothgrasp_bringup"):
-            cmd += ["-p", f"path:={self.frames}", "-p", f"rate_hz:={self.rate_hz!r}",
-                    "-p", f"frame_id:={self.frame_id}",
-                    "-p", "loop:=true"]
-        if name in ("keypart_node", "clothgrasp_bringup") and self.model_path:
-            cmd += ["-p", f"model_path:={self.model_path}"]
-        cmd += list(self.extra.get(name, []))
-        return cmd
-
-    def start(self, name: str) -> subprocess.Popen:
-        log = open(os.path.join(self.log_dir, f"{name}.log"), "wb")
-        self._logs[name] = log
-        self.procs[name] = subprocess.Popen(self.command(name), env=self.env(), stdout=log, stderr=subprocess.STDOUT,
-                                            cwd=self.log_dir)
-        return self.procs[name]
-
-    def failed(self) -> Optional[str]:
-        """'<node> exited with status N: <last log line>' for the first child that stopped, else None."""
-        for name, p in self.procs.items():
-            if p.poll() is not None:
-                return f"{name} exited with status {p.returncode}: {self.log_tail(name)}"
-        return None
-
-    def log_tail(self, name: str, lines: int = 3) -> str:
-        try:
-            self._logs[name].flush()
-            text = pathlib.Path(self.log_dir, f"{name}.log").read_text(errors="replace").strip().splitlines()
-        except (OSError, KeyError):
-            return ""
-        return " | ".join(text[-lines:])
-
-    def stop(self, timeout: float = 10.0) -> Dict[str, Optional[int]]:
-        """SIGINT every child, wait up to ``timeout`` s, then SIGKILL; returns name -> exit status."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                try:
-                    p.send_signal(signal.SIGINT)
-                except OSError:
-                    pass
-        deadline = time.monotonic() + timeout
-        status = {}
-        for name, p in self.procs.items():
-            try:
-                status[name] = p.wait(timeout=max(deadline - time.monotonic(), 0.1))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-                status[name] = None
-        for log in self._logs.values():
-            log.close()
-        self.exit_status = dict(status)
-        return status
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-        return False
+#: The grasp poses, resolved in the root namespace of the children.
+POSES_TOPIC = "/" + N.POSES_TOPIC
 
 
 class _Probe:
@@ -244,19 +60,18 @@ class _Probe:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo
 
+        from msg_adapters import stamp_ns
+
+        self._ns = stamp_ns
         self.node = rclpy.create_node("clothgrasp_graph_probe", context=context)
         self.frame_id = frame_id
         self.sent = {}  # stamp ns -> arrival time (s) of its CameraInfo
         self.poses = {}  # stamp ns -> (arrival time (s), number of poses)
         self.diag = {}
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(CameraInfo, "/camera/rgb/camera_info", self._on_info, reliable)
-        self.node.create_subscription(PoseArray, "/clothgrasp/grasp_points", self._on_poses, reliable)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
-
-    @staticmethod
-    def _ns(header):
-        return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+        self.node.create_subscription(CameraInfo, N.CAMERA_INFO_TOPIC, self._on_info, reliable)
+        self.node.create_subscription(PoseArray, POSES_TOPIC, self._on_poses, reliable)
+        self.node.create_subscription(DiagnosticArray, N.DIAGNOSTICS_TOPIC, self._on_diag, reliable)
 
     def _on_info(self, msg):
         if msg.header.frame_id == self.frame_id:
@@ -269,7 +84,7 @@ class _Probe:
     def _on_diag(self, msg):
         for s in msg.status:
             name = s.name.lstrip("/")
-            if name in NODE_MODULES:
+            if name in N.NODE_NAMES:
                 self.diag[name] = {kv.key: kv.value for kv in s.values}
 
 
@@ -345,12 +160,6 @@ def rss_growth(samples: List[dict], node: str, warm_window_s=None, final_window_
     return {"first_mib": pts[0][1], "warm_mib": w, "final_mib": f, "last_mib": pts[-1][1],
             "max_mib": max(v for _, v in pts), "growth_percent": 100.0 * (f - w) / w,
             "warm_window_s": [lo, hi], "final_window_s": [total - float(final_window_s), total]}
-
-
-def _private_domain() -> int:
-    # 0-101 and 215-232 are the IDs whose ports stay out of Linux's ephemeral range;
-    # the tests use 100-199, so take one of 215-231.
-    return 215 + os.getpid() % 17
 
 
 def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, duration_s: float = 30.0,
@@ -430,7 +239,7 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
     if not sample_period_s >= 0:
         raise ValueError(f"sample_period_s must be >= 0, got {sample_period_s!r}")
     say = progress or (lambda s: None)
-    domain_id = _private_domain() if domain_id is None else int(domain_id)
+    domain_id = private_domain_id() if domain_id is None else int(domain_id)
     frame_id = f"bench_graph_{os.getpid()}"
     with tempfile.TemporaryDirectory() as tmp:
         frames = frames or default_frames(tmp)
@@ -453,12 +262,12 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
         extra = {}
         if max_rate_hz:
             extra = {n: ["-p", f"max_rate_hz:={float(max_rate_hz)!r}"]
-                     for n in ("keypart_node", "wrinkle_node", "clothgrasp_bringup")}
+                     for n in (N.KEYPART_NODE, N.WRINKLE_NODE, N.BRINGUP)}
         try:
             with GraphProcesses(frames, rate_hz, domain_id, frame_id, logs, params_file, model_path, extra=extra,
                                 dds_profile=dds_profile, threads=threads) as graph:
                 t0 = time.monotonic()
-                for name in (("clothgrasp_bringup",) if bringup else ("keypart_node", "wrinkle_node", "grasp_node")):
+                for name in ((N.BRINGUP,) if bringup else (N.KEYPART_NODE, N.WRINKLE_NODE, N.GRASP_NODE)):
                     graph.start(name)
                 say(f"starting nodes (ROS_DOMAIN_ID={domain_id}, DDS profile {graph.dds_profile or 'default'}, "
                     f"logs in {logs})")
@@ -466,21 +275,21 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
 
                 def ready():
                     n = probe.node
-                    return (n.count_subscribers("/camera/depth_registered/points") >= 2
-                            and n.count_publishers("/clothgrasp/grasp_points") >= 1) or graph.failed() is not None
+                    return (n.count_subscribers(N.CLOUD_TOPIC) >= 2
+                            and n.count_publishers(POSES_TOPIC) >= 1) or graph.failed() is not None
 
                 if not bringup:  # the bringup process replays as soon as it is up
                     spin_for(startup_timeout_s, ready)
                     if graph.failed():
                         raise RuntimeError(graph.failed())
-                    graph.start("replay_node")
+                    graph.start(N.REPLAY_NODE)
                 say(f"nodes up after {time.monotonic() - t0:.1f} s; replaying {frames} at {rate_hz} Hz")
                 ok = spin_for(max(startup_timeout_s - (time.monotonic() - t0), 5.0),
                               lambda: bool(probe.poses) or graph.failed() is not None)
                 if graph.failed():
                     raise RuntimeError(graph.failed())
                 if not ok:
-                    source = "clothgrasp_bringup" if bringup else "replay_node"
+                    source = N.BRINGUP if bringup else N.REPLAY_NODE
                     raise RuntimeError(f"no PoseArray within {startup_timeout_s:.0f} s "
                                        f"({source}: {graph.log_tail(source)})")
                 spin_for(warmup_s)
@@ -547,8 +356,8 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
     back = [s for s in sent if s in probe.poses]
     lat = np.array([(probe.poses[s][0] - s / 1e9) * 1e3 for s in back], float)
     nodes = {}
-    for name in (["replay_node", "keypart_node", "wrinkle_node", "grasp_node"] if bringup else pids):
-        proc = "clothgrasp_bringup" if bringup else name
+    for name in (N.NODE_NAMES if bringup else pids):
+        proc = N.BRINGUP if bringup else name
         c0, c1 = cpu0.get(proc), cpu1.get(proc)
         nodes[name] = {"cpu_percent": None if c0 is None or c1 is None else 100.0 * (c1 - c0) / wall,
                        "rss_mib": rss.get(proc), "diagnostics": diag.get(name, {}), "process": proc}

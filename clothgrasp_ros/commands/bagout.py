@@ -5,18 +5,22 @@ import time
 
 import numpy as np
 
-__all__ = ["DetectionBag", "CLOUD_TOPIC", "RGB_TOPIC"]
+from ..nodes import names as N
 
-CLOUD_TOPIC = "/camera/depth_registered/points"
-RGB_TOPIC = "/camera/rgb/image_raw"
+__all__ = ["DetectionBag"]
+
+
+def _absolute(topic: str) -> str:
+    """A graph topic as it is recorded: resolved in the root namespace."""
+    return topic if topic.startswith("/") else "/" + topic
 
 
 class DetectionBag:
     """Writes, per frame, what the node graph would publish for it.
 
     Topics (those of the graph, so a Foxglove or RViz layout made for the
-    live graph shows the bag too): the input cloud on ``CLOUD_TOPIC`` (a bag
-    input's own message, unchanged) and its colour image, and the outputs of
+    live graph shows the bag too): the input cloud on the camera's cloud topic
+    (a bag input's own message, unchanged) and its colour image, and the outputs of
     keypart_node (mask, contour) and grasp_node (PoseArray, markers), built by
     the same functions the nodes use, with the frame's header.
 
@@ -51,24 +55,27 @@ class DetectionBag:
         """Write one frame: ``cloud`` (OrganizedCloud), its :class:`Detection`, its bag origin or None."""
         import msg_adapters
 
-        from ..nodes.grasp_node import MARKERS_TOPIC, POSES_TOPIC, grasp_markers
-        from ..nodes.keypart_node import CONTOUR_TOPIC, MASK_TOPIC, contour_points_3d
+        from ..nodes.grasp_node import grasp_markers
+        from ..nodes.keypart_node import contour_points_3d
 
         header = self._header(frame)
-        t_ns = frame.t_ns if frame is not None else header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-        write = self._bag.write
-        write(CLOUD_TOPIC, frame.msg if frame is not None else msg_adapters.to_pointcloud2(cloud, header), t_ns)
-        if cloud.rgb is not None:
-            write(RGB_TOPIC, msg_adapters.array_to_image(cloud.rgb, "rgb8", header), t_ns)
+        t_ns = frame.t_ns if frame is not None else msg_adapters.stamp_ns(header)
         contour = contour_points_3d(det.keypart.contour_rc, cloud.xyz) if det.label else np.zeros((0, 3))
-        write("/" + CONTOUR_TOPIC, msg_adapters.make_polygon_stamped(header, contour), t_ns)
-        write("/" + MASK_TOPIC, msg_adapters.array_to_image(det.keypart.label_mask, "mono8", header), t_ns)
-        write("/" + POSES_TOPIC, msg_adapters.make_pose_array(header, det.grasp.xyz, det.grasp.normals), t_ns)
-        write("/" + MARKERS_TOPIC, grasp_markers(header, det.label, det.grasp, contour), t_ns)
+        messages = [
+            (N.CLOUD_TOPIC, frame.msg if frame is not None else msg_adapters.to_pointcloud2(cloud, header)),
+            (N.RGB_TOPIC, msg_adapters.array_to_image(cloud.rgb, "rgb8", header) if cloud.rgb is not None else None),
+            (N.CONTOUR_TOPIC, msg_adapters.make_polygon_stamped(header, contour)),
+            (N.MASK_TOPIC, msg_adapters.array_to_image(det.keypart.label_mask, "mono8", header)),
+            (N.POSES_TOPIC, msg_adapters.make_pose_array(header, det.grasp.xyz, det.grasp.normals)),
+            (N.MARKERS_TOPIC, grasp_markers(header, det.label, det.grasp, contour)),
+        ]
+        for topic, msg in messages:
+            if msg is not None:
+                self._bag.write(_absolute(topic), msg, t_ns)
 
     def summary(self) -> str:
         counts = self._bag.counts
-        return f"{counts.get(CLOUD_TOPIC, 0)} frame(s) on {len(counts)} topics"
+        return f"{counts.get(N.CLOUD_TOPIC, 0)} frame(s) on {len(counts)} topics"
 
     def close(self) -> None:
         self._bag.__exit__(None, None, None)

@@ -17,6 +17,8 @@ import struct
 from dataclasses import dataclass
 from typing import Dict, Iterator, Optional, Sequence, Tuple
 
+from ..nodes.names import CLOUD_TOPIC as DEFAULT_CLOUD_TOPIC
+
 __all__ = ["CLOUD_TYPE", "IMAGE_TYPE", "CAMERA_INFO_TYPE", "DEFAULT_CLOUD_TOPIC", "STORAGES", "is_bag",
            "bag_topics", "pick_cloud_topic", "read_bag_messages", "BagCloud", "read_bag_clouds", "shift_stamp",
            "BagWriter", "ros_type_name"]
@@ -24,7 +26,6 @@ __all__ = ["CLOUD_TYPE", "IMAGE_TYPE", "CAMERA_INFO_TYPE", "DEFAULT_CLOUD_TOPIC"
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
-DEFAULT_CLOUD_TOPIC = "/camera/depth_registered/points"
 #: Storage plugins of :class:`BagWriter`.
 STORAGES = ("mcap", "sqlite3")
 _STORAGE_SUFFIXES = (".mcap", ".db3")

@@ -6,16 +6,13 @@ import re
 import time
 
 from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import PointCloud2
 
 from ..perception.config import GraspDetectorConfig
 from .common import ClothgraspNode
 from .params import detector_config, detector_field_names
 
-__all__ = ["DetectorNode", "MAX_RATE_DESCRIPTION"]
-
-MAX_RATE_DESCRIPTION = ("Process at most this many frames per second, chosen by their stamps (the first frame of "
-                        "each 1/rate s slot), so keypart_node and wrinkle_node with the same value pick the same "
-                        "frames; 0: every frame the node can take")
+__all__ = ["DetectorNode"]
 
 
 class DetectorNode(ClothgraspNode):
@@ -55,6 +52,11 @@ class DetectorNode(ClothgraspNode):
         """Hook: detector parameters changed (``self.config`` is already the new one)."""
 
     # ------------------------------------------------------------------ callbacks
+    def subscribe_cloud(self):
+        """Subscribe ``cloud_topic``; each cloud goes to ``self.process`` through :meth:`guarded`."""
+        return self.subscribe(PointCloud2, self.params["cloud_topic"],
+                              lambda msg: self.guarded("PointCloud2", self.process, msg))
+
     def frame_due(self, header) -> bool:
         """Whether a frame is to be processed under the ``max_rate_hz`` parameter (if the node has one).
 

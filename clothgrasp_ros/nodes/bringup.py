@@ -24,20 +24,22 @@ import sys
 from typing import List, Optional
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
 from sensor_msgs.msg import PointCloud2
 
-from .common import NodeError, init_rclpy
+import msg_adapters
+
+from . import names as N
 from .grasp_node import GraspNode
 from .keypart_node import KeypartNode
-from .params import command_line_overrides
+from .lifecycle import run_nodes
+from .params import NODE_PARAMS, detector_field_names
 from .replay_node import ReplayNode
+from .ros_args import command_line_overrides
 from .wrinkle_node import WrinkleNode
 
 __all__ = ["NODE_CLASSES", "PREPARE_STAGES", "replay_path", "share_input", "make_graph", "main"]
 
-#: The nodes of the graph, in the order they are made.
+#: The nodes of the graph, in the order they are made (that of :data:`~.names.NODE_NAMES`).
 NODE_CLASSES = (ReplayNode, KeypartNode, WrinkleNode, GraspNode)
 
 
@@ -66,17 +68,15 @@ def share_input(keypart: KeypartNode, wrinkle: WrinkleNode):
     :class:`Prepared` goes to wrinkle_node).  Returns the subscription (held
     by keypart_node).
     """
-    from .keypart_node import header_key
-    from .params import detector_field_names
-
-    names = detector_field_names(PREPARE_STAGES)
+    fields = detector_field_names(PREPARE_STAGES)
 
     def on_cloud(msg):
         ok = keypart.guarded("PointCloud2", keypart.process, msg)
+        last = keypart.last_prep
         prep = None
-        if ok and keypart.last_prep is not None and keypart.last_prep[0] == header_key(msg.header) and all(
-                getattr(keypart.config, n) == getattr(wrinkle.config, n) for n in names):
-            prep = keypart.last_prep[1]
+        if ok and last is not None and last[0] == msg_adapters.header_key(msg.header) and all(
+                getattr(keypart.config, n) == getattr(wrinkle.config, n) for n in fields):
+            prep = last[1]
         wrinkle.guarded("PointCloud2", lambda m: wrinkle.process(m, prep=prep), msg)
 
     return keypart.subscribe(PointCloud2, keypart.params["cloud_topic"], on_cloud)
@@ -127,8 +127,7 @@ def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Opti
                 share_input(keypart, wrinkle)
             else:
                 for n in (keypart, wrinkle):
-                    n._sub = n.subscribe(PointCloud2, n.params["cloud_topic"],
-                                         (lambda node: lambda m: node.guarded("PointCloud2", node.process, m))(n))
+                    n._sub = n.subscribe_cloud()
     except Exception:
         for n in nodes:
             n.destroy_node()
@@ -138,33 +137,13 @@ def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Opti
 
 def main(args=None) -> None:
     """Entry point of the ``clothgrasp_bringup`` executable (exit 1 on a start-up error)."""
-    args = sys.argv if args is None else args
-    name = "clothgrasp_bringup"
-    if not init_rclpy(args, name, {cls.NODE_NAME: cls.PARAMS for cls in NODE_CLASSES}):
-        sys.exit(1)
-    nodes = []
-    rc = 0
-    try:
-        nodes = make_graph(overrides={cls.NODE_NAME: command_line_overrides(args, cls.NODE_NAME)
-                                      for cls in NODE_CLASSES})
-        executor = SingleThreadedExecutor()
-        for n in nodes:
-            executor.add_node(n)
+
+    def make(argv):
+        nodes = make_graph(overrides={name: command_line_overrides(argv, name) for name in NODE_PARAMS})
         nodes[0].get_logger().info("clothgrasp graph up: " + ", ".join(n.get_name() for n in nodes))
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except NodeError as exc:
-        rclpy.logging.get_logger(name).error(str(exc))
-        rc = 1
-    except Exception:
-        if rclpy.ok():  # not a shutdown request tearing a callback down: a real error
-            raise
-    finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(rc)
+        return nodes
+
+    sys.exit(run_nodes(make, N.BRINGUP, NODE_PARAMS, args))
 
 
 if __name__ == "__main__":

@@ -9,15 +9,14 @@
   and on every later ``set_parameters`` (a refused value keeps the old one and
   the reason goes back to the caller).
 * :class:`ClothgraspNode`: a ``Node`` with the above, per-key throttled
-  warnings for bad messages, frame counters and a ``/diagnostics`` publisher.
-* :func:`run_node`: the ``main()`` body of every executable.
+  warnings for bad messages, frame counters and a ``/diagnostics`` publisher
+  (REP 107).
+
+The ``main()`` of the executables is in :mod:`.lifecycle`.
 """
 from __future__ import annotations
 
 import math
-import signal
-import sys
-import threading
 import time
 from collections import deque
 from contextlib import contextmanager
@@ -27,20 +26,19 @@ from typing import Any, Callable, Optional
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from . import names
 from .qos import DIAGNOSTICS_QOS, PUBLISHER_QOS, MatchedSubscription
 
 __all__ = [
     "PUBLISHER_QOS", "DIAGNOSTICS_QOS", "ParamSpec", "declare_parameters",
-    "make_parameter_validator", "check_value", "FrameStats", "ClothgraspNode", "NodeError", "run_node",
-    "init_rclpy",
+    "make_parameter_validator", "check_value", "FrameStats", "ClothgraspNode", "NodeError",
 ]
 
 
 class NodeError(RuntimeError):
-    """A fatal, expected error (bad configuration, no input): :func:`run_node` logs it and exits 1."""
+    """A fatal, expected error (bad configuration, no input): :func:`.lifecycle.run_nodes` logs it and exits 1."""
 
 
 @dataclass(frozen=True)
@@ -97,7 +95,8 @@ class ParamSpec:
         if self.range is not None:
             lo, hi, *step = self.range
             if self.type == ParameterType.PARAMETER_INTEGER:
-                desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=int(step[0]) if step else 1)]
+                desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                                   step=int(step[0]) if step else 1)]
             elif self.type == ParameterType.PARAMETER_DOUBLE:
                 desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
                                                                 step=float(step[0]) if step else 0.0)]
@@ -272,7 +271,7 @@ class ClothgraspNode(Node):
         self._warned = {}
         self._diag_pub = None
         if diagnostics_period_s > 0:
-            self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+            self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
             self.create_timer(diagnostics_period_s, self.publish_diagnostics)
 
     def _after_set(self, params):
@@ -339,78 +338,3 @@ class ClothgraspNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [self.diagnostic_status()]
         self._diag_pub.publish(msg)
-
-
-def _fatal(name: str, message: str) -> None:
-    """One line on stderr, formatted like an rclpy log line (used before rclpy.init)."""
-    print(f"[ERROR] [{name}]: {message}", file=sys.stderr, flush=True)
-
-
-def init_rclpy(args, name: str, specs_by_node=None) -> bool:
-    """Check the command line's parameters (see ``params.check_ros_args``), then ``rclpy.init``.
-
-    Returns False (after printing one line naming the file / parameter)
-    when the parameters are refused or rclpy cannot parse the arguments.
-    """
-    from .params import check_ros_args, known_node_specs
-
-    try:
-        if specs_by_node:
-            check_ros_args(args, specs_by_node, known_node_specs())
-    except NodeError as exc:
-        _fatal(name, str(exc))
-        return False
-    # Ctrl-C / SIGINT: rclpy's own handler (installed by rclpy.init, chaining to
-    # the Python one) shuts the context down and wakes the executor, which then
-    # raises ExternalShutdownException.  Python's default handler would in
-    # addition raise KeyboardInterrupt wherever the main thread happens to be
-    # (inside a message conversion, say), turning a clean stop into a
-    # traceback and exit status 1; a no-op Python handler leaves only the clean path.
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda signum, frame: None)
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # rclpy's RCLError: unparsable --ros-args, a params file rcl refuses
-        _fatal(name, f"cannot start: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
-        return False
-    return True
-
-
-def run_node(node_cls, args=None, **node_kwargs) -> int:
-    """Check the parameters, init rclpy, spin one ``node_cls(**node_kwargs)`` until shut down, clean up.
-
-    Returns
-    -------
-    int
-        0 on Ctrl-C or external shutdown, 1 when the node raised
-        :class:`NodeError` or the command line's parameters were refused
-        (one line naming the file and the parameter, no traceback).
-    """
-    args = sys.argv if args is None else args
-    name = getattr(node_cls, "NODE_NAME", node_cls.__name__)
-    if not init_rclpy(args, name, {name: node_cls.PARAMS}):
-        return 1
-    from .params import command_line_overrides
-
-    node = None
-    try:
-        overrides = command_line_overrides(args, name) + list(node_kwargs.pop("parameter_overrides", []))
-        node = node_cls(parameter_overrides=overrides, **node_kwargs)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except NodeError as exc:
-        logger = node.get_logger() if node is not None else rclpy.logging.get_logger(name)
-        logger.error(str(exc))
-        return 1
-    except Exception:
-        if not rclpy.ok():  # torn down mid-callback by a shutdown request: a clean stop
-            return 0
-        raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()

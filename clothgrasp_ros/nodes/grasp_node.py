@@ -56,18 +56,14 @@ import msg_adapters
 
 from ..perception import labels as L
 from ..perception.pipeline import GraspResult, select_grasps
+from . import names as N
 from ._base import DetectorNode
-from .common import PUBLISHER_QOS, ParamSpec, run_node
-from .params import NODE_STAGES, detector_specs
+from .common import PUBLISHER_QOS
+from .lifecycle import run_node
+from .params import GRASP_PARAMS
 from .wrinkle_node import CANDIDATE_FIELDS
 
 __all__ = ["GraspNode", "decode_mask", "decode_candidates", "grasp_markers", "main"]
-
-MASK_TOPIC = "clothgrasp/keypart/mask"
-CANDIDATES_TOPIC = "clothgrasp/wrinkles/candidates"
-CONTOUR_TOPIC = "clothgrasp/keypart/contour"
-POSES_TOPIC = "clothgrasp/grasp_points"
-MARKERS_TOPIC = "clothgrasp/markers"
 
 LABEL_RGBA = {L.NECK_SHIRT: (1.0, 0.25, 0.25, 1.0), L.NECK_TSHIRT: (0.25, 1.0, 0.25, 1.0),
               L.WAIST: (0.25, 0.6, 1.0, 1.0)}
@@ -152,10 +148,6 @@ def grasp_markers(header, label: Optional[str], grasp: GraspResult, contour=None
     return msg_adapters.make_marker_array(markers, header=header, delete_all=True)
 
 
-def _key(header):
-    return (int(header.stamp.sec), int(header.stamp.nanosec), header.frame_id)
-
-
 @dataclass
 class _Frame:
     t_first: float
@@ -177,13 +169,8 @@ class GraspNode(DetectorNode):
         Passed to ``rclpy.node.Node`` (``context=``, ``parameter_overrides=``...).
     """
 
-    NODE_NAME = "grasp_node"
-    PARAMS = detector_specs(NODE_STAGES["grasp_node"]) + (
-        ParamSpec("cache_size", 10, "Most frames waiting for their other half (mask or candidates); "
-                  "the oldest is dropped when full", range=(1, 1000)),
-        ParamSpec("pair_timeout_s", 2.0, "A frame unpaired this long after its first half arrived is dropped "
-                  "and counted (s)", range=(0.01, 600.0)),
-    )
+    NODE_NAME = N.GRASP_NODE
+    PARAMS = GRASP_PARAMS
 
     def __init__(self, clock=None, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
@@ -194,12 +181,12 @@ class GraspNode(DetectorNode):
         self.counts = {"masks_in": 0, "candidates_in": 0, "contours_in": 0, "pairs": 0, "pairs_expired": 0,
                        "pairs_evicted": 0, "late_inputs": 0}
         self.last = None  # (key, label, GraspResult, header) of the last published frame
-        self._pub_poses = self.create_publisher(PoseArray, POSES_TOPIC, PUBLISHER_QOS)
-        self._pub_markers = self.create_publisher(MarkerArray, MARKERS_TOPIC, PUBLISHER_QOS)
-        self.subscribe(Image, MASK_TOPIC, lambda m: self.guarded("mask Image", self.on_mask, m))
-        self.subscribe(PointCloud2, CANDIDATES_TOPIC,
+        self._pub_poses = self.create_publisher(PoseArray, N.POSES_TOPIC, PUBLISHER_QOS)
+        self._pub_markers = self.create_publisher(MarkerArray, N.MARKERS_TOPIC, PUBLISHER_QOS)
+        self.subscribe(Image, N.MASK_TOPIC, lambda m: self.guarded("mask Image", self.on_mask, m))
+        self.subscribe(PointCloud2, N.CANDIDATES_TOPIC,
                        lambda m: self.guarded("candidates PointCloud2", self.on_candidates, m))
-        self.subscribe(PolygonStamped, CONTOUR_TOPIC,
+        self.subscribe(PolygonStamped, N.CONTOUR_TOPIC,
                        lambda m: self.guarded("contour PolygonStamped", self.on_contour, m))
         self._timer = self.create_timer(0.1, self.expire)
 
@@ -232,7 +219,7 @@ class GraspNode(DetectorNode):
         its first half arrives), not the contour.
         """
         self.expire()
-        key = _key(header)
+        key = msg_adapters.header_key(header)
         if key in self._finished_set:
             return None
         frame = self._cache.get(key)
@@ -261,7 +248,7 @@ class GraspNode(DetectorNode):
         if frame is None:
             return self._late(msg.header, "mask")
         frame.mask, frame.extra["mask"] = msg, mask
-        self._try_pair(_key(msg.header))
+        self._try_pair(msg_adapters.header_key(msg.header))
 
     def on_candidates(self, msg: PointCloud2) -> None:
         self.counts["candidates_in"] += 1
@@ -270,14 +257,14 @@ class GraspNode(DetectorNode):
         if frame is None:
             return self._late(msg.header, "candidates")
         frame.candidates = msg
-        self._try_pair(_key(msg.header))
+        self._try_pair(msg_adapters.header_key(msg.header))
 
     def on_contour(self, msg: PolygonStamped) -> None:
         self.counts["contours_in"] += 1
         pts = np.array([[p.x, p.y, p.z] for p in msg.polygon.points], np.float64).reshape(-1, 3)
         if not np.isfinite(pts).all():
             raise ValueError("contour holds NaN or inf")
-        key = _key(msg.header)
+        key = msg_adapters.header_key(msg.header)
         if self.last is not None and self.last[0] == key:
             # the frame was published before its contour came: draw it again, with the contour
             _, label, grasp, header = self.last

@@ -44,25 +44,17 @@ import msg_adapters
 
 from ..perception import labels as L
 from ..perception.pipeline import MIN_SIDE, GraspDetector, KeypartResult, bundled_model_path
-from ._base import MAX_RATE_DESCRIPTION, DetectorNode
-from .common import PUBLISHER_QOS, NodeError, ParamSpec, run_node
-from .params import NODE_STAGES, detector_specs
+from . import names as N
+from ._base import DetectorNode
+from .common import PUBLISHER_QOS, NodeError
+from .lifecycle import run_node
+from .params import KEYPART_PARAMS
 
-__all__ = ["KeypartNode", "header_key", "load_model", "contour_points_3d", "candidates_overlay", "main"]
-
-MASK_TOPIC = "clothgrasp/keypart/mask"
-CONTOUR_TOPIC = "clothgrasp/keypart/contour"
-ENTROPY_TOPIC = "clothgrasp/debug/entropy"
-OVERLAY_TOPIC = "clothgrasp/debug/candidates"
+__all__ = ["KeypartNode", "load_model", "contour_points_3d", "candidates_overlay", "main"]
 
 #: Overlay colours (RGB) of the candidates' k-NN labels.
 LABEL_COLOURS = {L.NECK_SHIRT: (255, 64, 64), L.NECK_TSHIRT: (64, 255, 64), L.WAIST: (64, 160, 255),
                  L.NONE: (160, 160, 160)}
-
-
-def header_key(header) -> tuple:
-    """(sec, nanosec, frame_id) of a header: what identifies a frame across topics."""
-    return (int(header.stamp.sec), int(header.stamp.nanosec), header.frame_id)
 
 
 def load_model(path: str):
@@ -158,14 +150,8 @@ class KeypartNode(DetectorNode):
         A bad parameter value or model file.
     """
 
-    NODE_NAME = "keypart_node"
-    PARAMS = detector_specs(NODE_STAGES["keypart_node"]) + (
-        ParamSpec("cloud_topic", "/camera/depth_registered/points",
-                  "Input organized PointCloud2 (x y z [rgb]); or remap it with -r", read_only=True),
-        ParamSpec("max_rate_hz", 0.0, MAX_RATE_DESCRIPTION, range=(0.0, 1000.0)),
-        ParamSpec("debug", False, "Also publish clothgrasp/debug/entropy (32FC1) and clothgrasp/debug/candidates "
-                  "(rgb8 overlay)"),
-    )
+    NODE_NAME = N.KEYPART_NODE
+    PARAMS = KEYPART_PARAMS
 
     def __init__(self, subscribe: bool = True, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
@@ -174,15 +160,12 @@ class KeypartNode(DetectorNode):
         self.detector = GraspDetector(self.config, model=self._model)
         self.add_on_set_parameters_callback(self._check_model)
         self.last_result = None
-        self._pub_contour = self.create_publisher(PolygonStamped, CONTOUR_TOPIC, PUBLISHER_QOS)
-        self._pub_mask = self.create_publisher(Image, MASK_TOPIC, PUBLISHER_QOS)
-        self._pub_entropy = self.create_publisher(Image, ENTROPY_TOPIC, PUBLISHER_QOS)
-        self._pub_overlay = self.create_publisher(Image, OVERLAY_TOPIC, PUBLISHER_QOS)
+        self._pub_contour = self.create_publisher(PolygonStamped, N.CONTOUR_TOPIC, PUBLISHER_QOS)
+        self._pub_mask = self.create_publisher(Image, N.MASK_TOPIC, PUBLISHER_QOS)
+        self._pub_entropy = self.create_publisher(Image, N.ENTROPY_TOPIC, PUBLISHER_QOS)
+        self._pub_overlay = self.create_publisher(Image, N.OVERLAY_TOPIC, PUBLISHER_QOS)
         self.last_prep = None  # (header key, Prepared) of the last frame, for a composed wrinkle_node
-        self._sub = None
-        if subscribe:
-            self._sub = self.subscribe(PointCloud2, self.params["cloud_topic"],
-                                       lambda m: self.guarded("PointCloud2", self.process, m))
+        self._sub = self.subscribe_cloud() if subscribe else None
         self.get_logger().info(f"key-part model {self.params['model_path'] or bundled_model_path()}"
                                + (f"; listening on {self._sub.topic_name}" if self._sub else ""))
 
@@ -219,7 +202,7 @@ class KeypartNode(DetectorNode):
         cloud = msg_adapters.from_pointcloud2(msg)
         result, prep = self.detect(cloud)
         self.last_result = result
-        self.last_prep = (header_key(msg.header), prep) if prep is not None else None
+        self.last_prep = (msg_adapters.header_key(msg.header), prep) if prep is not None else None
         header = msg.header
         contour = contour_points_3d(result.contour_rc, cloud.xyz) if result.label else np.zeros((0, 3))
         self._pub_contour.publish(msg_adapters.make_polygon_stamped(header, contour))

@@ -1,59 +1,32 @@
-"""Parameters of the clothgrasp nodes: specs made from the detector config, start-up checks.
+"""The nodes' parameters: detector specs made from the detector config, and each node's ParamSpec table.
 
-* :func:`detector_specs` turns the fields of
-  :class:`~clothgrasp_ros.perception.config.GraspDetectorConfig` into
-  :class:`~clothgrasp_ros.nodes.common.ParamSpec` rows (same names, defaults,
-  descriptions and ranges), so ``config/clothgrasp.yaml``, the nodes and the
-  offline ``clothgrasp`` command share one source of truth.  Each node
-  declares the fields of the stages it runs (:data:`NODE_STAGES`).
-* :func:`check_ros_args` reads the ``--params-file`` files and ``-p``
-  overrides of a command line before rclpy does, and refuses (with the file
-  and the parameter named) an unknown key in a clothgrasp node's section or
-  in the ``/**`` section, and a value of the wrong type or out of range.
-  rclpy itself silently ignores overrides of parameters a node never
-  declares, so a typo would otherwise pass unnoticed.
+:func:`detector_specs` turns the fields of
+:class:`~clothgrasp_ros.perception.config.GraspDetectorConfig` into
+:class:`~clothgrasp_ros.nodes.common.ParamSpec` rows (same names, defaults,
+descriptions and ranges), so ``config/clothgrasp.yaml``, the nodes and the
+offline ``clothgrasp`` command share one source of truth.  Each node declares
+the fields of the stages it runs (:data:`NODE_STAGES`) and its own parameters;
+:data:`NODE_PARAMS` holds every node's table, for the nodes and for the
+start-up checks of :mod:`.ros_args`, without importing a node class.
 """
 from __future__ import annotations
 
 import dataclasses
-import os
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Tuple
 
 from ..perception.config import GraspDetectorConfig, config_from_dict
-from .common import NodeError, ParamSpec, check_value
+from . import names as N
+from .common import ParamSpec
 
-__all__ = ["NODE_STAGES", "detector_field_names", "detector_specs", "detector_config", "parse_ros_args",
-           "check_ros_args", "check_params_file", "ALWAYS_ALLOWED", "known_node_specs",
-           "command_line_overrides"]
+__all__ = ["NODE_STAGES", "detector_field_names", "detector_specs", "detector_config", "MAX_RATE_DESCRIPTION",
+           "REPLAY_PARAMS", "KEYPART_PARAMS", "WRINKLE_PARAMS", "GRASP_PARAMS", "NODE_PARAMS", "known_node_specs"]
 
 #: Detector stages (the ``stage`` metadata of GraspDetectorConfig's fields) each node runs.
 NODE_STAGES = {
-    "keypart_node": ("segmentation", "normals", "entropy", "candidates", "contour", "descriptor", "classifier"),
-    "wrinkle_node": ("segmentation", "normals", "vesselness", "wrinkles", "roughness"),
-    "grasp_node": ("grasp",),
+    N.KEYPART_NODE: ("segmentation", "normals", "entropy", "candidates", "contour", "descriptor", "classifier"),
+    N.WRINKLE_NODE: ("segmentation", "normals", "vesselness", "wrinkles", "roughness"),
+    N.GRASP_NODE: ("grasp",),
 }
-
-#: Parameters every rclpy node has (allowed in any section).
-ALWAYS_ALLOWED = frozenset({"use_sim_time", "start_type_description_service"})
-
-#: Prefix of ROS 2's standard QoS override parameters (``qos_overrides.<topic>.subscription.<policy>``),
-#: checked by rclpy and :class:`~.qos.MatchedSubscription`, not here.
-QOS_OVERRIDES_PREFIX = "qos_overrides."
-
-
-def _always_allowed(key: str) -> bool:
-    key = str(key)  # the nested YAML form is one key "qos_overrides" holding a mapping
-    return key in ALWAYS_ALLOWED or key == QOS_OVERRIDES_PREFIX[:-1] or key.startswith(QOS_OVERRIDES_PREFIX)
-
-
-def known_node_specs() -> Dict[str, Tuple[ParamSpec, ...]]:
-    """name -> PARAMS of every clothgrasp node (what ``/**`` and ``-p`` keys may name)."""
-    from .grasp_node import GraspNode
-    from .keypart_node import KeypartNode
-    from .replay_node import ReplayNode
-    from .wrinkle_node import WrinkleNode
-
-    return {cls.NODE_NAME: cls.PARAMS for cls in (ReplayNode, KeypartNode, WrinkleNode, GraspNode)}
 
 
 def detector_field_names(stages: Optional[Iterable[str]] = None) -> List[str]:
@@ -111,185 +84,67 @@ def detector_config(values: Dict, base: Optional[GraspDetectorConfig] = None) ->
     return config_from_dict(d, source="parameters")
 
 
-# ------------------------------------------------------------------ command line
-def parse_ros_args(args: Sequence[str]) -> dict:
-    """The parts of a command line's ``--ros-args`` sections the nodes check.
-
-    Returns
-    -------
-    dict
-        ``params_files`` (list of paths), ``params`` (list of
-        ``(node or None, name, value string)`` from ``-p``), ``node_name``
-        (from ``-r __node:=NAME``, or None).
-    """
-    out = {"params_files": [], "params": [], "node_name": None}
-    args = list(args or [])
-    in_ros = False
-    i = 0
-    while i < len(args):
-        a = args[i]
-        if a == "--ros-args":
-            in_ros = True
-        elif a == "--":
-            in_ros = False
-        elif in_ros and a == "--params-file" and i + 1 < len(args):
-            out["params_files"].append(args[i + 1])
-            i += 1
-        elif in_ros and a in ("-p", "--param") and i + 1 < len(args):
-            item = args[i + 1]
-            i += 1
-            if ":=" in item:
-                name, value = item.split(":=", 1)
-                node = None
-                if ":" in name:
-                    node, name = name.rsplit(":", 1)
-                out["params"].append((node, name, value))
-        elif in_ros and a in ("-r", "--remap") and i + 1 < len(args):
-            item = args[i + 1]
-            i += 1
-            if ":=" in item:
-                lhs, rhs = item.split(":=", 1)
-                if lhs.rsplit(":", 1)[-1] == "__node":
-                    out["node_name"] = rhs
-        i += 1
-    return out
+# ------------------------------------------------------------------ each node's table
+MAX_RATE_DESCRIPTION = ("Process at most this many frames per second, chosen by their stamps (the first frame of "
+                        "each 1/rate s slot), so keypart_node and wrinkle_node with the same value pick the same "
+                        "frames; 0: every frame the node can take")
 
 
-def _section_node(section: str) -> Optional[str]:
-    """The node name a params-file section is for ('/**' -> '**', '/ns/x' -> 'x', 'x' -> 'x')."""
-    s = section.strip("/")
-    if s == "**":
-        return "**"
-    return s.rsplit("/", 1)[-1] if s else None
+def _rate_ok(value):
+    return None if value > 0 else "must be > 0"
 
 
-def check_params_file(path, specs_by_node: Dict[str, Sequence[ParamSpec]], known_nodes: Dict[str, Sequence[ParamSpec]]
-                      ) -> None:
-    """Refuse unknown or bad parameters of our nodes in one ``--params-file``.
-
-    Parameters
-    ----------
-    path : str
-    specs_by_node : dict name -> specs
-        The nodes this process runs (their sections are checked strictly).
-    known_nodes : dict name -> specs
-        Every clothgrasp node; keys of the ``/**`` section must be one of
-        theirs (or :data:`ALWAYS_ALLOWED`), and are checked against every
-        spec of that name.  Sections of other nodes are left alone.
-
-    Raises
-    ------
-    NodeError
-        ``"<file>: <section>: unknown parameter 'x' ..."`` or
-        ``"<file>: <section>: parameter 'x' = .. is out of range ..."``.
-    """
-    from ..io.params import read_params_file
-
-    try:
-        sections = read_params_file(path)
-    except ValueError as exc:
-        raise NodeError(str(exc)) from None
-    every = {}
-    for name, specs in known_nodes.items():
-        for s in specs:
-            every.setdefault(s.name, []).append(s)
-    for section, values in sections.items():
-        node = _section_node(section)
-        if node == "**":
-            for key, value in values.items():
-                if _always_allowed(key):
-                    continue
-                if key not in every:
-                    raise NodeError(f"{path}: section {section!r}: unknown parameter {key!r} "
-                                    "(not a parameter of any clothgrasp node)")
-                for spec in every[key]:
-                    reason = check_value(spec, _as_param_value(spec, value))
-                    if reason:
-                        raise NodeError(f"{path}: section {section!r}: {reason}")
-        elif node in specs_by_node:
-            table = {s.name: s for s in specs_by_node[node]}
-            for key, value in values.items():
-                if _always_allowed(key):
-                    continue
-                if key not in table:
-                    raise NodeError(f"{path}: section {section!r}: unknown parameter {key!r} of {node} "
-                                    f"(known: {', '.join(sorted(table))})")
-                reason = check_value(table[key], _as_param_value(table[key], value))
-                if reason:
-                    raise NodeError(f"{path}: section {section!r}: {reason}")
+def _cloud_input(fields: str) -> Tuple[ParamSpec, ParamSpec]:
+    """``cloud_topic`` and ``max_rate_hz`` of a node that reads the camera's cloud (``fields``: its fields)."""
+    return (ParamSpec("cloud_topic", N.CLOUD_TOPIC, f"Input organized PointCloud2 ({fields}); or remap it with -r",
+                      read_only=True),
+            ParamSpec("max_rate_hz", 0.0, MAX_RATE_DESCRIPTION, range=(0.0, 1000.0)))
 
 
-def _as_param_value(spec: ParamSpec, value):
-    """A YAML value as rclpy would hand it to the node (tuples as lists)."""
-    return list(value) if isinstance(value, tuple) else value
+REPLAY_PARAMS = (
+    ParamSpec("path", "", "PCD file, folder of *.pcd files or glob pattern to replay (file-name order), "
+              "or a rosbag2 bag (folder with metadata.yaml, .mcap or .db3 file)", read_only=True),
+    ParamSpec("rate_hz", 5.0, "PCD frames published per second", range=(0.01, 100.0), check=_rate_ok),
+    ParamSpec("bag_rate", 1.0, "Bag playback speed: 1.0 the recorded timing, 2.0 twice as fast",
+              range=(0.01, 100.0), check=_rate_ok),
+    ParamSpec("bag_cloud_topic", "", "The bag's PointCloud2 topic to play; empty: cloud_topic when the bag "
+              "has it, else its only PointCloud2 topic", read_only=True),
+    ParamSpec("loop", True, "Start again at the first file after the last one"),
+    ParamSpec("frame_id", "camera_rgb_optical_frame", "frame_id of every header published from PCD files "
+              "(a bag keeps its recorded headers)",
+              check=lambda v: None if v.strip() else "must not be empty"),
+    ParamSpec("cloud_topic", N.CLOUD_TOPIC, "Organized PointCloud2 (x y z rgb)", read_only=True),
+    ParamSpec("rgb_topic", N.RGB_TOPIC, "RGB Image (rgb8)", read_only=True),
+    ParamSpec("depth_topic", N.DEPTH_TOPIC, "Depth Image (32FC1, metres, NaN invalid)", read_only=True),
+    ParamSpec("camera_info_topic", N.CAMERA_INFO_TOPIC, "CameraInfo of the frames", read_only=True),
+    ParamSpec("publish_images", True, "Also publish the RGB and depth images and the CameraInfo"),
+    ParamSpec("cache_frames", 64, "Decoded frames kept in memory (about 7 MB each at 640x480); 0 = none",
+              range=(0, 100000)),
+)
+
+KEYPART_PARAMS = detector_specs(NODE_STAGES[N.KEYPART_NODE]) + _cloud_input("x y z [rgb]") + (
+    ParamSpec("debug", False, f"Also publish {N.ENTROPY_TOPIC} (32FC1) and {N.OVERLAY_TOPIC} (rgb8 overlay)"),
+)
+
+WRINKLE_PARAMS = detector_specs(NODE_STAGES[N.WRINKLE_NODE]) + _cloud_input("x y z") + (
+    ParamSpec("roughness_variant", "entropy", f"Roughness index published on {N.ROUGHNESS_TOPIC}: entropy "
+              "(of the vesselness histogram, nats) or mean (vesselness)", choices=("entropy", "mean")),
+)
+
+GRASP_PARAMS = detector_specs(NODE_STAGES[N.GRASP_NODE]) + (
+    ParamSpec("cache_size", 10, "Most frames waiting for their other half (mask or candidates); "
+              "the oldest is dropped when full", range=(1, 1000)),
+    ParamSpec("pair_timeout_s", 2.0, "A frame unpaired this long after its first half arrived is dropped "
+              "and counted (s)", range=(0.01, 600.0)),
+)
+
+#: Node name -> its ParamSpec table, in :data:`~.names.NODE_NAMES` order.
+NODE_PARAMS: Dict[str, Tuple[ParamSpec, ...]] = {
+    N.REPLAY_NODE: REPLAY_PARAMS, N.KEYPART_NODE: KEYPART_PARAMS,
+    N.WRINKLE_NODE: WRINKLE_PARAMS, N.GRASP_NODE: GRASP_PARAMS,
+}
 
 
-def check_ros_args(args: Sequence[str], specs_by_node: Dict[str, Sequence[ParamSpec]],
-                   known_nodes: Optional[Dict[str, Sequence[ParamSpec]]] = None) -> None:
-    """Check a command line's params files and ``-p`` overrides before ``rclpy.init``.
-
-    A missing params file, an unknown key in one of our sections or in
-    ``/**``, or an out-of-range value raises :class:`NodeError` naming the
-    file (or ``-p``) and the parameter.  ``-p name:=value`` must name a
-    parameter of some clothgrasp node.
-    """
-    known_nodes = known_nodes or specs_by_node
-    ros = parse_ros_args(args)
-    if ros["node_name"] and len(specs_by_node) == 1:
-        (only,) = specs_by_node.values()
-        specs_by_node = {ros["node_name"]: only}
-    for path in ros["params_files"]:
-        if not os.path.isfile(path):
-            raise NodeError(f"{path}: no such parameter file (--params-file)")
-        check_params_file(path, specs_by_node, known_nodes)
-    every = {}
-    for specs in known_nodes.values():
-        for s in specs:
-            every.setdefault(s.name, []).append(s)
-    for node, name, text in ros["params"]:
-        if _always_allowed(name):
-            continue
-        if node is not None and node not in specs_by_node:
-            continue  # meant for another node of the process
-        table = every if node is None else {s.name: [s] for s in specs_by_node[node]}
-        if name not in table:
-            raise NodeError(f"-p {name}:={text}: unknown parameter {name!r}"
-                            + (f" of {node}" if node else " (not a parameter of any clothgrasp node)"))
-        value = _yaml_value(text)
-        for spec in table[name]:
-            reason = check_value(spec, _as_param_value(spec, value))
-            if reason:
-                raise NodeError(f"-p {name}:={text}: {reason}")
-
-
-def _yaml_value(text: str):
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def command_line_overrides(args: Sequence[str], node_name: str) -> list:
-    """The ``-p name:=value`` (and ``-p node:name:=value``) items of a command line for one node.
-
-    Passed to the node as ``parameter_overrides`` they beat every
-    ``--params-file`` entry, as a user expects.  rcl alone merges ``-p``
-    into the ``/**`` section, so a file whose ``/**`` section comes before
-    the node's own section would win over the command line.  Values are
-    parsed as YAML, like rcl does (``5`` an integer, ``5.0`` a double).
-    """
-    from rclpy.parameter import Parameter
-
-    out = {}
-    for node, name, text in parse_ros_args(args)["params"]:
-        if node is None or node.strip("/").rsplit("/", 1)[-1] == node_name:
-            value = _yaml_value(text)
-            if isinstance(value, list) and not value:
-                continue  # rclpy cannot type an empty list; leave it to rcl
-            try:
-                out[name] = Parameter(name, value=value)
-            except (TypeError, ValueError):
-                continue  # an unsupported value: rcl reports it
-    return list(out.values())
+def known_node_specs() -> Dict[str, Tuple[ParamSpec, ...]]:
+    """name -> ParamSpecs of every clothgrasp node (what ``/**`` and ``-p`` keys may name)."""
+    return dict(NODE_PARAMS)

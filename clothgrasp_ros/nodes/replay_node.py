@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import glob
 import os
+import sys
 import time
 from collections import OrderedDict
 
@@ -47,7 +48,10 @@ import msg_adapters
 
 from ..io import bag as rosbag
 from ..io.pcd import read_pcd, read_pcd_header
-from .common import PUBLISHER_QOS, ClothgraspNode, NodeError, ParamSpec, run_node
+from . import names as N
+from .common import PUBLISHER_QOS, ClothgraspNode, NodeError
+from .lifecycle import run_node
+from .params import REPLAY_PARAMS
 
 __all__ = ["ReplayNode", "resolve_paths", "main"]
 
@@ -76,10 +80,6 @@ def resolve_paths(path: str) -> list:
     return files
 
 
-def _rate_ok(value):
-    return None if value > 0 else "must be > 0"
-
-
 class ReplayNode(ClothgraspNode):
     """Publishes PCD files as a camera would (see the module docstring).
 
@@ -95,29 +95,8 @@ class ReplayNode(ClothgraspNode):
         ``path`` matches no file, or no matched file has a valid PCD header.
     """
 
-    NODE_NAME = "replay_node"
-    PARAMS = (
-        ParamSpec("path", "", "PCD file, folder of *.pcd files or glob pattern to replay (file-name order), "
-                  "or a rosbag2 bag (folder with metadata.yaml, .mcap or .db3 file)", read_only=True),
-        ParamSpec("rate_hz", 5.0, "PCD frames published per second", range=(0.01, 100.0), check=_rate_ok),
-        ParamSpec("bag_rate", 1.0, "Bag playback speed: 1.0 the recorded timing, 2.0 twice as fast",
-                  range=(0.01, 100.0), check=_rate_ok),
-        ParamSpec("bag_cloud_topic", "", "The bag's PointCloud2 topic to play; empty: cloud_topic when the bag "
-                  "has it, else its only PointCloud2 topic", read_only=True),
-        ParamSpec("loop", True, "Start again at the first file after the last one"),
-        ParamSpec("frame_id", "camera_rgb_optical_frame", "frame_id of every header published from PCD files "
-                  "(a bag keeps its recorded headers)",
-                  check=lambda v: None if v.strip() else "must not be empty"),
-        ParamSpec("cloud_topic", "/camera/depth_registered/points", "Organized PointCloud2 (x y z rgb)",
-                  read_only=True),
-        ParamSpec("rgb_topic", "/camera/rgb/image_raw", "RGB Image (rgb8)", read_only=True),
-        ParamSpec("depth_topic", "/camera/depth_registered/image_raw", "Depth Image (32FC1, metres, NaN invalid)",
-                  read_only=True),
-        ParamSpec("camera_info_topic", "/camera/rgb/camera_info", "CameraInfo of the frames", read_only=True),
-        ParamSpec("publish_images", True, "Also publish the RGB and depth images and the CameraInfo"),
-        ParamSpec("cache_frames", 64, "Decoded frames kept in memory (about 7 MB each at 640x480); 0 = none",
-                  range=(0, 100000)),
-    )
+    NODE_NAME = N.REPLAY_NODE
+    PARAMS = REPLAY_PARAMS
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
@@ -242,7 +221,6 @@ class ReplayNode(ClothgraspNode):
         self.last_stamp = stamp
         self.frames_published += 1
         self.stats.published()
-
 
     # ------------------------------------------------------------------ bags
     def _bag_tick(self):
@@ -378,8 +356,6 @@ class _BagPlayer:
 
 def main(args=None):
     """Entry point of the ``replay_node`` executable."""
-    import sys
-
     sys.exit(run_node(ReplayNode, args=args))
 
 

@@ -35,15 +35,13 @@ from std_msgs.msg import Float32
 import msg_adapters
 
 from ..perception.pipeline import MIN_SIDE, WrinkleResult
-from ._base import MAX_RATE_DESCRIPTION, DetectorNode
-from .common import PUBLISHER_QOS, ParamSpec, run_node
-from .params import NODE_STAGES, detector_specs
+from . import names as N
+from ._base import DetectorNode
+from .common import PUBLISHER_QOS
+from .lifecycle import run_node
+from .params import WRINKLE_PARAMS
 
 __all__ = ["WrinkleNode", "CANDIDATE_FIELDS", "candidates_message", "main"]
-
-CANDIDATES_TOPIC = "clothgrasp/wrinkles/candidates"
-VESSELNESS_TOPIC = "clothgrasp/wrinkles/vesselness"
-ROUGHNESS_TOPIC = "clothgrasp/roughness"
 
 #: Fields of ``clothgrasp/wrinkles/candidates``, in order (all FLOAT32).
 CANDIDATE_FIELDS = ("u", "v", "x", "y", "z", "nx", "ny", "nz", "score")
@@ -74,14 +72,8 @@ class WrinkleNode(DetectorNode):
         Passed to ``rclpy.node.Node`` (``context=``, ``parameter_overrides=``...).
     """
 
-    NODE_NAME = "wrinkle_node"
-    PARAMS = detector_specs(NODE_STAGES["wrinkle_node"]) + (
-        ParamSpec("cloud_topic", "/camera/depth_registered/points",
-                  "Input organized PointCloud2 (x y z); or remap it with -r", read_only=True),
-        ParamSpec("max_rate_hz", 0.0, MAX_RATE_DESCRIPTION, range=(0.0, 1000.0)),
-        ParamSpec("roughness_variant", "entropy", "Roughness index published on clothgrasp/roughness: entropy "
-                  "(of the vesselness histogram, nats) or mean (vesselness)", choices=("entropy", "mean")),
-    )
+    NODE_NAME = N.WRINKLE_NODE
+    PARAMS = WRINKLE_PARAMS
 
     def __init__(self, subscribe: bool = True, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
@@ -90,13 +82,11 @@ class WrinkleNode(DetectorNode):
         self._detector_cls = GraspDetector
         self.detector = GraspDetector(self.config)
         self.last_result = None
-        self._pub_cand = self.create_publisher(PointCloud2, CANDIDATES_TOPIC, PUBLISHER_QOS)
-        self._pub_ves = self.create_publisher(Image, VESSELNESS_TOPIC, PUBLISHER_QOS)
-        self._pub_rough = self.create_publisher(Float32, ROUGHNESS_TOPIC, PUBLISHER_QOS)
-        self._sub = None
-        if subscribe:
-            self._sub = self.subscribe(PointCloud2, self.params["cloud_topic"],
-                                       lambda m: self.guarded("PointCloud2", self.process, m))
+        self._pub_cand = self.create_publisher(PointCloud2, N.CANDIDATES_TOPIC, PUBLISHER_QOS)
+        self._pub_ves = self.create_publisher(Image, N.VESSELNESS_TOPIC, PUBLISHER_QOS)
+        self._pub_rough = self.create_publisher(Float32, N.ROUGHNESS_TOPIC, PUBLISHER_QOS)
+        self._sub = self.subscribe_cloud() if subscribe else None
+        if self._sub is not None:
             self.get_logger().info(f"listening on {self._sub.topic_name}")
 
     def on_config_changed(self, changed):

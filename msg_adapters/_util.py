@@ -40,6 +40,34 @@ def to_byte_array(buf) -> array.array:
     return out
 
 
+def row_buffer(msg, kind: str, step_field: str, unit: str, unit_bytes: int) -> np.ndarray:
+    """The ``data`` of a message made of ``height`` rows of ``step_field`` bytes, checked against its geometry.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.Image or PointCloud2
+    kind : str
+        The message type in the error messages.
+    step_field : str
+        The field holding the bytes of one row (``step``, ``row_step``).
+    unit, unit_bytes : str, int
+        What a row's ``width`` counts and its size (a pixel, a point).
+
+    Raises
+    ------
+    ValueError
+        A row shorter than ``width`` units, or ``data`` not ``height`` rows long.
+    """
+    h, w, step = int(msg.height), int(msg.width), int(getattr(msg, step_field))
+    if step < w * unit_bytes:
+        raise ValueError(f"{kind}.{step_field} {step} < width * {unit} = {w} * {unit_bytes} = {w * unit_bytes}")
+    buf = as_buffer(msg.data)
+    if buf.size != h * step:
+        raise ValueError(f"{kind}.data has {buf.size} bytes, expected height * {step_field} = {h} * {step} = "
+                         f"{h * step}")
+    return buf
+
+
 def as_buffer(data) -> np.ndarray:
     """A message's ``uint8[]`` field (array.array, bytes, list) -> 1-D uint8 ndarray, no copy when possible."""
     if isinstance(data, (array.array, bytes, bytearray, memoryview)):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from sensor_msgs.msg import Image
 
-from ._util import as_buffer, copy_header, to_byte_array
+from ._util import copy_header, row_buffer, to_byte_array
 
 __all__ = ["image_to_array", "array_to_image", "depth_image_to_metres", "IMAGE_ENCODINGS"]
 
@@ -39,14 +39,8 @@ def _geometry(msg):
         raise ValueError(f"Image.encoding {msg.encoding!r} is not supported "
                          f"(supported: {', '.join(IMAGE_ENCODINGS)})")
     base, channels = IMAGE_ENCODINGS[msg.encoding]
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    bpp = np.dtype(base).itemsize * channels
-    if step < w * bpp:
-        raise ValueError(f"Image.step {step} < width * bytes per pixel = {w} * {bpp} = {w * bpp}")
-    buf = as_buffer(msg.data)
-    if buf.size != h * step:
-        raise ValueError(f"Image.data has {buf.size} bytes, expected height * step = {h} * {step} = {h * step}")
-    return base, channels, h, w, step, buf
+    buf = row_buffer(msg, "Image", "step", "bytes per pixel", np.dtype(base).itemsize * channels)
+    return base, channels, int(msg.height), int(msg.width), int(msg.step), buf
 
 
 def image_to_array(msg, as_rgb: bool = False) -> np.ndarray:

@@ -18,7 +18,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 
 from clothgrasp_ros.types import OrganizedCloud
 
-from ._util import as_buffer, copy_header, to_byte_array
+from ._util import copy_header, row_buffer, to_byte_array
 
 __all__ = ["from_pointcloud2", "to_pointcloud2", "make_pointcloud2", "read_fields", "field_names"]
 
@@ -41,11 +41,7 @@ def _layout(msg):
         raise ValueError(f"PointCloud2 is empty: height={h}, width={w}")
     if ps == 0:
         raise ValueError("PointCloud2.point_step must be > 0")
-    if rs < w * ps:
-        raise ValueError(f"PointCloud2.row_step {rs} < width * point_step = {w} * {ps} = {w * ps}")
-    buf = as_buffer(msg.data)
-    if buf.size != h * rs:
-        raise ValueError(f"PointCloud2.data has {buf.size} bytes, expected height * row_step = {h} * {rs} = {h * rs}")
+    buf = row_buffer(msg, "PointCloud2", "row_step", "point_step", ps)
     order = ">" if msg.is_bigendian else "<"
     fields = {}
     for f in msg.fields:

@@ -1,7 +1,11 @@
-"""Helpers of the tests that start rclpy: a private Context per test and a spin with a deadline."""
+"""Helpers of the tests that start rclpy: a private Context per test, a spin with a deadline, a child's environment."""
+import os
+import pathlib
 import time
 
 import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -13,6 +17,17 @@ def ctx():
     rclpy.init(context=context)
     yield context
     rclpy.try_shutdown(context=context)
+
+
+def child_env() -> dict:
+    """The environment of a node process started by a test: loopback only, this checkout first on PYTHONPATH.
+
+    Its ROS_DOMAIN_ID is this test process's own (set in conftest).
+    """
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
 
 
 def spin_until(executor, condition, timeout=30.0, step=0.02):

@@ -3,7 +3,6 @@ import os
 import pathlib
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -20,17 +19,12 @@ from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+from ros_helpers import child_env as _env  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 YAML = str(ROOT / "config" / "clothgrasp.yaml")
-
-
-def _env():
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env  # ROS_DOMAIN_ID: this test process's own (conftest)
 
 
 def _poses_probe(context, frame_id):
@@ -40,15 +34,6 @@ def _poses_probe(context, frame_id):
                              lambda m: got.append(m) if m.header.frame_id == frame_id else None,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     return node, got
-
-
-def _spin_until(ex, cond, timeout):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-        if cond():
-            return True
-    return False
 
 
 def _expected_positions(pcd, model_path):
@@ -71,7 +56,7 @@ def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
     try:
         for name in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node"):
             graph.start(name)
-        ok = _spin_until(ex, lambda: got or graph.failed(), 90)
+        ok = spin_until(ex, lambda: got or graph.failed(), 90, step=0.05)
         assert graph.failed() is None, graph.failed()
         assert ok, "no PoseArray: " + "; ".join(graph.log_tail(n) for n in graph.procs)
         for pid in (p.pid for p in graph.procs.values()):
@@ -101,7 +86,7 @@ def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
                              "-p", f"model_path:={model_path}"],
                             env=_env(), cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        ok = _spin_until(ex, lambda: got or proc.poll() is not None, 90)
+        ok = spin_until(ex, lambda: got or proc.poll() is not None, 90, step=0.05)
         assert proc.poll() is None, proc.stdout.read().decode()
         assert ok
         pos = np.array([[p.position.x, p.position.y, p.position.z] for p in got[0].poses])

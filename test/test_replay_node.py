@@ -24,6 +24,7 @@ from clothgrasp_ros.nodes.common import NodeError  # noqa: E402
 from clothgrasp_ros.nodes.qos import subscriber_qos  # noqa: E402
 from clothgrasp_ros.nodes.replay_node import ReplayNode, resolve_paths  # noqa: E402
 from ros_helpers import ctx  # noqa: E402,F401  (fixture)
+from ros_helpers import child_env as _env  # noqa: E402
 from ros_helpers import spin_until as _spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -201,13 +202,6 @@ def test_resolve_paths(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(NodeError, match="no \\*.pcd"):
         resolve_paths(str(tmp_path / "empty"))
-
-
-def _env():
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env  # ROS_DOMAIN_ID: this test process's own (conftest)
 
 
 def test_separate_process_over_dds(ctx, realdata, tmp_path):

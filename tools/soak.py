@@ -31,10 +31,9 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from clothgrasp_ros.benchmark.graph import counter_resets, format_report, run_graph_benchmark, rss_growth  # noqa: E402
+from clothgrasp_ros.benchmark.graph import (counter_resets, diag_counters, format_report,  # noqa: E402
+                                            run_graph_benchmark, rss_growth)
 from clothgrasp_ros.benchmark.processes import PACKAGE_ROOT  # noqa: E402
-
-NODES = ("replay_node", "keypart_node", "wrinkle_node", "grasp_node")
 
 
 def summarize(report: dict, max_growth_percent: float = 5.0) -> dict:
@@ -64,8 +63,7 @@ def summarize(report: dict, max_growth_percent: float = 5.0) -> dict:
         nodes[name] = {
             "alive": report["alive_at_end"].get(proc), "exit_status": report["exit_status"].get(proc),
             "counter_resets": counter_resets(samples, name), "rss": rss_growth(samples, proc),
-            "frames": {k: int(diag[k]) for k in ("frames_in", "frames_out", "frames_dropped", "frames_skipped")
-                       if k in diag},
+            "frames": diag_counters(diag),
         }
     growths = [n["rss"]["growth_percent"] for n in nodes.values() if n["rss"]]
     checks = {

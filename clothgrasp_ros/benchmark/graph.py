@@ -34,7 +34,7 @@ import numpy as np
 from ..nodes import names as N
 from .processes import PACKAGE_ROOT, GraphProcesses, private_domain_id, proc_cpu_seconds, proc_rss_mib
 
-__all__ = ["default_frames", "run_graph_benchmark", "format_report", "rss_growth", "counter_resets"]
+__all__ = ["default_frames", "run_graph_benchmark", "format_report", "rss_growth", "counter_resets", "diag_counters"]
 
 
 def default_frames(tmp: str) -> str:
@@ -91,7 +91,7 @@ class _Probe:
 _COUNTERS = ("frames_in", "frames_out", "frames_dropped", "frames_skipped")
 
 
-def _diag_counters(diag: dict) -> dict:
+def diag_counters(diag: dict) -> dict:
     """The integer frame counters of one node's /diagnostics values (strings) -> {name: int}."""
     out = {}
     for k in _COUNTERS:
@@ -311,7 +311,7 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
                         "t_s": round(time.monotonic() - w0, 3), "load_average": list(os.getloadavg()),
                         "rss_mib": {n: proc_rss_mib(pid) for n, pid in pids.items()},
                         "cpu_s": {n: proc_cpu_seconds(pid) for n, pid in pids.items()},
-                        "diagnostics": {n: _diag_counters(d) for n, d in probe.diag.items()},
+                        "diagnostics": {n: diag_counters(d) for n, d in probe.diag.items()},
                         "frames_sent": len(sent_w), "frames_processed": sum(1 for st in sent_w if st in probe.poses),
                         "latency_ms_median": float(np.median(lat_i)) if lat_i else None})
 

@@ -1,9 +1,11 @@
 """Arguments and helpers shared by the ``clothgrasp`` verbs."""
 from __future__ import annotations
 
+import json
 import os
+import sys
 
-import numpy as np
+from ..nodes.names import CLOUD_TOPIC
 
 
 def add_config_arguments(p, model: bool = True):
@@ -51,11 +53,34 @@ def detector_from_args(args):
     return detector
 
 
-def add_topic_argument(p):
-    """``--topic``: the PointCloud2 topic read from bag inputs."""
+def add_input_arguments(p, nargs: str, help: str):
+    """The ``files`` (PCD files and rosbag2 bags), :func:`add_config_arguments` and ``--topic`` (of bag inputs)."""
+    p.add_argument("files", nargs=nargs, metavar="FILE.pcd|BAG", help=help)
+    add_config_arguments(p)
     p.add_argument("--topic", metavar="TOPIC",
-                   help="PointCloud2 topic of bag inputs (default: /camera/depth_registered/points when the bag "
+                   help=f"PointCloud2 topic of bag inputs (default: {CLOUD_TOPIC} when the bag "
                         "has it, else the bag's only PointCloud2 topic)")
+
+
+def check_at_least(args, **minimums) -> None:
+    """Refuse an option below its minimum: ``check_at_least(args, jobs=1)``.
+
+    Raises
+    ------
+    ValueError
+        ``"--jobs must be >= 1, got 0"`` for the first option (in the order given) that is too small.
+    """
+    for name, low in minimums.items():
+        value = getattr(args, name)
+        if value < low:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
+
+
+def write_json(path: str, data, indent: int = 2) -> None:
+    """Write ``data`` as JSON to ``path`` and say so on stderr."""
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=indent)
+    print(f"wrote {path}", file=sys.stderr)
 
 
 def input_frames(path, topic=None, use_dataset_mask=False):

@@ -20,7 +20,6 @@ and dropped, per-node CPU.
 from __future__ import annotations
 
 import glob
-import json
 import os
 import platform
 import resource
@@ -29,7 +28,7 @@ import time
 
 import numpy as np
 
-from ._common import add_config_arguments, add_topic_argument, detector_from_args, input_frames
+from ._common import add_input_arguments, check_at_least, detector_from_args, input_frames, write_json
 
 HELP = "per-stage timings of the pipeline"
 
@@ -38,11 +37,8 @@ DEFAULT_SYNTHETIC = 6
 
 
 def register(p):
-    p.add_argument("files", nargs="*", metavar="FILE.pcd|BAG",
-                   help="frames to time, e.g. ../shared/realdata/*.pcd, or rosbag2 bags (every cloud of the bag) "
-                        "(default: synthetic frames made in a temporary folder)")
-    add_config_arguments(p)
-    add_topic_argument(p)
+    add_input_arguments(p, "*", "frames to time, e.g. ../shared/realdata/*.pcd, or rosbag2 bags (every cloud of "
+                        "the bag) (default: synthetic frames made in a temporary folder)")
     p.add_argument("--frames", type=int, default=60,
                    help="timed frames, cycling over the files (default 60; 500 to check memory growth)")
     p.add_argument("--warmup", type=int, default=3, help="untimed frames after the first one (default 3)")
@@ -200,8 +196,7 @@ def _run_graph(args) -> int:
         raise ValueError(f"{args.model}: model file not found")
     if not 0 <= args.max_rate <= 1000:
         raise ValueError(f"--max-rate must be in [0, 1000] Hz, got {args.max_rate}")
-    if args.threads < 0:
-        raise ValueError(f"--threads must be >= 0, got {args.threads}")
+    check_at_least(args, threads=0)
     if args.dds_profile not in ("auto", "none", "shm") and not os.path.isfile(args.dds_profile):
         raise ValueError(f"{args.dds_profile}: no such Fast DDS profile (--dds-profile)")
     report = run_graph_benchmark(frames, rate_hz=args.rate, duration_s=args.duration, warmup_s=args.warmup_s,
@@ -213,9 +208,7 @@ def _run_graph(args) -> int:
                                  bringup=args.bringup)
     print(format_report(report))
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(report, f, indent=2)
-        print(f"wrote {args.json}", file=sys.stderr)
+        write_json(args.json, report)
     return 0
 
 
@@ -230,12 +223,7 @@ def run(args) -> int:
             return _run_graph(args)
         except RuntimeError as exc:
             raise ValueError(f"bench --graph: {exc}") from None
-    if args.frames < 1:
-        raise ValueError(f"--frames must be >= 1, got {args.frames}")
-    if args.warmup < 0:
-        raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
-    if args.naive_frames < 1:
-        raise ValueError(f"--naive-frames must be >= 1, got {args.naive_frames}")
+    check_at_least(args, frames=1, warmup=0, naive_frames=1)
     load_start = _load()
     t0 = time.perf_counter()
     detector = detector_from_args(args)  # loads the model
@@ -316,7 +304,5 @@ def run(args) -> int:
             print(f"  {'pipeline':<12}{naive['total_ms']:>11.1f}  fast {naive['fast_total_ms']:8.2f}"
                   f"  x{naive['speedup']:.1f}")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(report, f, indent=2)
-        print(f"wrote {args.json}", file=sys.stderr)
+        write_json(args.json, report)
     return 0

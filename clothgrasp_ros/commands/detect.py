@@ -13,17 +13,14 @@ import json
 import os
 import sys
 
-from ._common import add_config_arguments, add_topic_argument, detector_from_args, input_frames
+from ._common import add_input_arguments, detector_from_args, input_frames
 
 HELP = "find the key part and the two grasp points in PCD files or rosbag2 bags"
 
 
 def register(p):
-    p.add_argument("files", nargs="+", metavar="FILE.pcd|BAG",
-                   help="organized PCD files (e.g. a camera frame) or rosbag2 bags (a folder with metadata.yaml, "
-                        "a .mcap or .db3 file)")
-    add_config_arguments(p)
-    add_topic_argument(p)
+    add_input_arguments(p, "+", "organized PCD files (e.g. a camera frame) or rosbag2 bags (a folder with "
+                        "metadata.yaml, a .mcap or .db3 file)")
     p.add_argument("--json", action="store_true", help="print one JSON object per file, one per line")
     p.add_argument("--figure", metavar="OUT.png",
                    help="draw the paper's Figure 4 panels (one file: OUT.png; several: OUT_<name>.png)")

@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 import sys
 
+from ._common import check_at_least
+
 __all__ = ["register", "run"]
 
 
@@ -48,12 +50,7 @@ def run(args) -> int:
     if not args.out and not (args.preview and args.dataset):
         raise ValueError("give --out DIR to generate, or --preview PNG --dataset DIR to preview")
     if args.out:
-        if args.count < 1:
-            raise ValueError(f"--count must be >= 1, got {args.count}")
-        if args.jobs < 1:
-            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-        if args.seed < 0:
-            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        check_at_least(args, count=1, jobs=1, seed=0)
         classes = [c.strip() for c in args.classes.split(",") if c.strip()]
         cfg = SynthConfig(wrinkle=args.wrinkle, folds=_folds(args.folds))
         if os.path.exists(args.out) and not os.path.isdir(args.out):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 import sys
 
-from ._common import add_config_arguments, config_from_args
+from ._common import add_config_arguments, check_at_least, config_from_args
 
 HELP = "fit the key-part model from a labelled dataset"
 
@@ -32,8 +32,7 @@ def run(args) -> int:
     from ..perception import labels as L
     from ..perception.training import train_model
 
-    if args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    check_at_least(args, jobs=1)
     config = config_from_args(args)
     samples = [os.path.join(args.dataset, name + ".pcd") for name in list_samples(args.dataset)]
     if not samples:

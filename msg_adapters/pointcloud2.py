@@ -109,8 +109,7 @@ def from_pointcloud2(msg) -> OrganizedCloud:
     h, w = int(msg.height), int(msg.width)
     (ox, tx, _), (oy, ty, _), (oz, tz, _) = fields["x"], fields["y"], fields["z"]
     if tx == ty == tz == "f4" and oy == ox + 4 and oz == ox + 8:
-        # The usual layout: copy the 12 bytes of x y z per point as one void
-        # element (measured 4x faster than a strided (H, W, 3) float copy).
+        # The usual layout: the 12 bytes of x y z of a point copied as one void element, not three floats.
         xyz = _strided(buf, msg, ox, "V12").copy().view(order + "f4").reshape(h, w, 3)
         if order == ">":
             xyz = xyz.astype(np.float32)
@@ -129,7 +128,7 @@ def from_pointcloud2(msg) -> OrganizedCloud:
         # Packed 0x??RRGGBB: in memory b g r a (little-endian) or a r g b (big-endian).
         quad = _strided(buf, msg, o, "V4").copy().view(np.uint8).reshape(h, w, 4)
         if order == "<":
-            rgb = cv2.cvtColor(quad, cv2.COLOR_BGRA2RGB)  # measured 15x faster than numpy slicing
+            rgb = cv2.cvtColor(quad, cv2.COLOR_BGRA2RGB)  # one pass over the pixels, not a strided numpy copy
         else:
             rgb = np.ascontiguousarray(quad[:, :, 1:])
     return OrganizedCloud(xyz=xyz, rgb=rgb)
@@ -159,10 +158,10 @@ def to_pointcloud2(cloud: OrganizedCloud, header) -> PointCloud2:
     has_rgb = cloud.rgb is not None
     step = 16 if has_rgb else 12
     rec = np.empty(n, dtype=[("xyz", "V12"), ("rgb", "<u4")] if has_rgb else [("xyz", "V12")])
-    # One 12-byte void copy per point (measured 4x faster than rec[:, :3] = xyz).
+    # One 12-byte void copy per point, not three strided float copies.
     rec["xyz"] = cloud.xyz.astype("<f4", copy=False).reshape(n, 3).view("V12").reshape(n)
     if has_rgb:
-        # rgb -> b g r a bytes = little-endian 0x00RRGGBB (cv2: measured 5x faster than shifts)
+        # rgb -> b g r a bytes = little-endian 0x00RRGGBB (PCL's packed rgb), in one cv2 pass
         bgra = cv2.cvtColor(cloud.rgb, cv2.COLOR_RGB2BGRA).reshape(n, 4)
         bgra[:, 3] = 0
         rec["rgb"] = bgra.view("<u4").reshape(n)

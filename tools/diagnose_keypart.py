@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Per-stage diagnostics of key-part recognition and grasp selection (issue 5).
+"""Per-stage diagnostics of key-part recognition and grasp selection (the paper's Tables 1-3 stage by stage).
 
 On a labelled dataset (use a development seed, not the benchmark's), reports:
 

@@ -1,7 +1,7 @@
 """The naive composition of the method's stages with plain library calls.
 
-Only for ``clothgrasp bench --naive``: the speed baseline of issue 7, the way
-one would first write the pipeline.  Each stage gets the same inputs and
+Only for ``clothgrasp bench --naive``: the speed baseline, the way one would
+first write the pipeline.  Each stage gets the same inputs and
 parameters as the detector's and computes the same quantity, with the plain
 library call instead of the fast path:
 
@@ -9,11 +9,11 @@ library call instead of the fast path:
   camera, scattered back to the organized image;
 * ``entropy``: the orientation entropy of those normals computed directly,
   window by window with ``np.bincount``, at every garment pixel (same radius
-  and bins; the detector's stride is one of issue 7's speed-ups);
+  and bins; the detector's stride is one of its speed-ups);
 * ``contour``: ``skimage.segmentation.active_contour`` for each candidate on
   the whole frame's energy image (the same energy as the detector's: edge
   strength of the smoothed height; same initial circle, same snake
-  parameters; the detector's crops are one of issue 7's speed-ups);
+  parameters; the detector's crops are one of its speed-ups);
 * ``vesselness``: ``skimage.filters.frangi`` on the same float32 depth image
   with the same sigmas, alpha, beta and gamma, masked to the garment.
 

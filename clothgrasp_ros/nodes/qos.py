@@ -7,17 +7,15 @@
   publishers, as ``rosbag2`` and ``ros2 topic echo`` choose it: RELIABLE when
   every publisher is reliable, BEST_EFFORT when one is best effort.
 
-Why not always BEST_EFFORT, which matches every publisher: a best-effort
-reader drops a whole sample when one of its UDP fragments is lost, and a
-640 x 480 cloud is 4.9 MB, about 80 fragments.  Over loopback with Fast DDS
-defaults, a best-effort subscriber received 25 of 97 clouds sent at 5 Hz by a
-reliable publisher in another process, a reliable one 97 of 97.  A reliable
-reader gets lost fragments sent again; with KEEP_LAST 1 the writer never
-blocks on it, so a slow node still loses no time to old frames.
+Not always BEST_EFFORT (REP 2003's subscriber profile, which matches every
+publisher): a best-effort reader loses a whole cloud when one of its many UDP
+fragments is lost, a reliable one gets it sent again; see
+https://docs.ros.org/en/jazzy/Concepts/Intermediate/About-Quality-of-Service-Settings.html.
 
 The choice is made again whenever the topic's publishers change (the ROS
-graph is looked at twice a second), and can be fixed with ROS 2's standard override parameter
-(declared read-only, set at start-up)::
+graph is looked at twice a second), and can be fixed with ROS 2's standard
+override parameter (declared read-only, set at start-up; see
+https://docs.ros.org/en/jazzy/How-To-Guides/Overriding-QoS-Policies-For-Recording-And-Playback.html)::
 
     qos_overrides./camera/depth_registered/points.subscription.reliability: reliable | best_effort | auto
 
@@ -29,7 +27,7 @@ with the remedy.
 """
 from __future__ import annotations
 
-from typing import Callable, Optional
+from typing import Callable
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -50,7 +48,8 @@ RELIABILITY_CHOICES = ("auto", "reliable", "best_effort")
 #: What the lost-messages warning tells the user to do.
 LOST_MESSAGES_REMEDY = ("a best-effort subscription loses a whole cloud when one UDP fragment is lost: make the "
                         "camera driver publish RELIABLE, or use the shared-memory Fast DDS profile "
-                        "(config/fastdds_large_messages.xml, exported in every process as FASTDDS_DEFAULT_PROFILES_FILE)")
+                        "(config/fastdds_large_messages.xml, exported in every process as "
+                        "FASTDDS_DEFAULT_PROFILES_FILE)")
 
 
 def subscriber_qos(reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE, depth: int = 1) -> QoSProfile:

@@ -17,6 +17,16 @@ def copy_header(header) -> Header:
     return Header(stamp=Time(sec=header.stamp.sec, nanosec=header.stamp.nanosec), frame_id=header.frame_id)
 
 
+def header_key(header) -> tuple:
+    """``(sec, nanosec, frame_id)`` of a ``std_msgs/Header``: what identifies one frame across topics."""
+    return (int(header.stamp.sec), int(header.stamp.nanosec), header.frame_id)
+
+
+def stamp_ns(header) -> int:
+    """A header's stamp in integer nanoseconds (``builtin_interfaces/Time`` sec * 10^9 + nanosec)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
 def to_byte_array(buf) -> array.array:
     """Bytes-like -> ``array.array('B')``, the type rosidl stores ``uint8[]`` in.
 
@@ -28,6 +38,34 @@ def to_byte_array(buf) -> array.array:
     out = array.array("B")
     out.frombytes(memoryview(buf).cast("B"))
     return out
+
+
+def row_buffer(msg, kind: str, step_field: str, unit: str, unit_bytes: int) -> np.ndarray:
+    """The ``data`` of a message made of ``height`` rows of ``step_field`` bytes, checked against its geometry.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.Image or PointCloud2
+    kind : str
+        The message type in the error messages.
+    step_field : str
+        The field holding the bytes of one row (``step``, ``row_step``).
+    unit, unit_bytes : str, int
+        What a row's ``width`` counts and its size (a pixel, a point).
+
+    Raises
+    ------
+    ValueError
+        A row shorter than ``width`` units, or ``data`` not ``height`` rows long.
+    """
+    h, w, step = int(msg.height), int(msg.width), int(getattr(msg, step_field))
+    if step < w * unit_bytes:
+        raise ValueError(f"{kind}.{step_field} {step} < width * {unit} = {w} * {unit_bytes} = {w * unit_bytes}")
+    buf = as_buffer(msg.data)
+    if buf.size != h * step:
+        raise ValueError(f"{kind}.data has {buf.size} bytes, expected height * {step_field} = {h} * {step} = "
+                         f"{h * step}")
+    return buf
 
 
 def as_buffer(data) -> np.ndarray:

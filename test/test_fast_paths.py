@@ -1,4 +1,4 @@
-"""The speed-ups of issue 7 give the answers of the paths they replace.
+"""The fast paths give the answers of the paths they replace.
 
 Each fast path is compared with the previous implementation (or the library
 call it replaces) on seeded random data, including exact ties.
@@ -8,7 +8,8 @@ import pytest
 from scipy.spatial import cKDTree
 from sklearn.neighbors import NearestNeighbors
 
-from clothgrasp_ros.perception.classifier import KeypartClassifier, _kneighbors_euclidean
+from clothgrasp_ros.perception._knn import kneighbors_euclidean, sklearn_threads
+from clothgrasp_ros.perception.classifier import KeypartClassifier
 from clothgrasp_ros.perception.contour import evolve_snakes, keypart_regions, snake_matrix
 from clothgrasp_ros.perception.patch_normals import estimate_patch_normals
 
@@ -41,7 +42,7 @@ def _cases():
 def test_brute_force_knn_equals_sklearn_bit_for_bit(case):
     X, Y, k = _cases()[case]
     d0, i0 = _sk(X, Y, k)
-    d1, i1 = _kneighbors_euclidean(X, Y, k)
+    d1, i1 = kneighbors_euclidean(X, Y, k)
     np.testing.assert_array_equal(i1, i0)
     np.testing.assert_array_equal(d1, d0)
 
@@ -62,14 +63,14 @@ def test_fast_path_rule_is_sklearns_auto_rule():
 
 
 def test_thread_rule_equals_sklearns(monkeypatch):
-    import sys
-
+    # scikit-learn's private helper is the reference: the rule rebuilt from it must give its count.
     from sklearn.utils._openmp_helpers import _openmp_effective_n_threads
 
-    from clothgrasp_ros.perception import classifier
-
-    monkeypatch.delitem(sys.modules, "sklearn")  # the rule used when scikit-learn is not loaded
-    assert classifier._sklearn_threads() == _openmp_effective_n_threads()
+    assert sklearn_threads() == _openmp_effective_n_threads()
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert sklearn_threads() == 3
+    monkeypatch.setenv("OMP_NUM_THREADS", "1,2")
+    assert sklearn_threads() == 1
 
 
 def test_classifier_fast_path_equals_sklearn_path_with_ties():

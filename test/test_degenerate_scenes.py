@@ -253,7 +253,7 @@ def test_inf_points_are_never_garment():
 
 
 def test_sanitize_cloud_and_mask_shape(detector):
-    from clothgrasp_ros.perception.pipeline import MAX_RANGE_M, sanitize_cloud
+    from clothgrasp_ros.perception.cloud_check import MAX_RANGE_M, sanitize_cloud
 
     cloud = scene_huge_values()
     clean = sanitize_cloud(cloud)

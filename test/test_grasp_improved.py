@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.perception import labels as L
-from clothgrasp_ros.perception.grasp import (NECK_OFFSETS, WAIST_INSET, contour_extremes, neck_targets,
-                                             opening_frame,
-                                             waist_targets)
-from clothgrasp_ros.perception.pipeline import _points_from_candidates, select_grasps
+from clothgrasp_ros.perception.grasp import select_grasps
+from clothgrasp_ros.perception.grasp_improved import (NECK_OFFSETS, WAIST_INSET, neck_targets, opening_frame,
+                                                      points_from_candidates, waist_targets)
+from clothgrasp_ros.perception.keypart_geometry import contour_extremes
 
 
 def _neck_mask(shape=(200, 200), centre=(100, 100), outer=(30, 40), hole=(15, 20)):
@@ -58,7 +58,7 @@ def test_points_from_candidates_on_a_plane_are_exact():
     rc = rng.integers(0, 100, size=(30, 2)).astype(float)
     xyz = np.c_[rc[:, 1] * 0.002, rc[:, 0] * 0.002, 1.0 + 0.001 * rc[:, 1]]
     nrm = np.tile([0.0, 0.0, -1.0], (30, 1))
-    p, n = _points_from_candidates(np.array([[50, 40], [10, 90]]), rc, xyz, nrm)
+    p, n = points_from_candidates(np.array([[50, 40], [10, 90]]), rc, xyz, nrm)
     np.testing.assert_allclose(p, [[0.08, 0.1, 1.04], [0.18, 0.02, 1.09]], atol=1e-5)
     np.testing.assert_allclose(n, [[0, 0, -1], [0, 0, -1]], atol=1e-6)
 

@@ -36,8 +36,9 @@ from clothgrasp_ros.nodes.keypart_node import KeypartNode, contour_points_3d, lo
 from clothgrasp_ros.nodes.wrinkle_node import CANDIDATE_FIELDS, WrinkleNode, candidates_message  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
-from clothgrasp_ros.perception.grasp import grasp_orientations  # noqa: E402
-from clothgrasp_ros.perception.pipeline import GraspDetector, GraspResult, select_grasps  # noqa: E402
+from clothgrasp_ros.perception.grasp import grasp_orientations, select_grasps  # noqa: E402
+from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
+from clothgrasp_ros.perception.results import GraspResult  # noqa: E402
 
 from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
 from ros_helpers import ctx, spin_until  # noqa: E402,F401  (ctx: fixture)
@@ -387,7 +388,7 @@ def _neck_scene():
 
 
 def _cand_msg(rc, scores, xyz, normals, sec):
-    from clothgrasp_ros.perception.pipeline import WrinkleResult
+    from clothgrasp_ros.perception.results import WrinkleResult
 
     res = WrinkleResult(vesselness=None, rc=rc, scores=scores, xyz=xyz, normals=normals, roughness={})
     return candidates_message(_header(sec), res)

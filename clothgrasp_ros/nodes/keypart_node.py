@@ -43,7 +43,10 @@ from sensor_msgs.msg import Image, PointCloud2
 import msg_adapters
 
 from ..perception import labels as L
-from ..perception.pipeline import MIN_SIDE, GraspDetector, KeypartResult, bundled_model_path
+from ..perception.cloud_check import unusable_reason
+from ..perception.model import bundled_model_path
+from ..perception.pipeline import GraspDetector
+from ..perception.results import KeypartResult, empty_keypart
 from ._base import MAX_RATE_DESCRIPTION, DetectorNode
 from .common import PUBLISHER_QOS, NodeError, ParamSpec, run_node
 from .params import NODE_STAGES, detector_specs
@@ -204,10 +207,8 @@ class KeypartNode(DetectorNode):
     # ------------------------------------------------------------------ frames
     def detect(self, cloud):
         """(KeypartResult, Prepared or None) of one cloud; an unusable cloud gives no detection."""
-        if not cloud.is_organized or min(cloud.shape) < MIN_SIDE or not cloud.valid.any():
-            return KeypartResult(label=None, mask=np.zeros(cloud.shape, bool), contour_rc=np.zeros((0, 2)),
-                                 candidates_rc=np.zeros((0, 2), int), candidate_labels=[],
-                                 score=float("inf")), None
+        if unusable_reason(cloud) is not None:
+            return empty_keypart(cloud.shape), None
         prep = self.detector.prepare(cloud)
         return self.detector.detect_keypart(prep), prep
 

@@ -34,7 +34,8 @@ from std_msgs.msg import Float32
 
 import msg_adapters
 
-from ..perception.pipeline import MIN_SIDE, WrinkleResult
+from ..perception.cloud_check import unusable_reason
+from ..perception.results import WrinkleResult, empty_wrinkles
 from ._base import MAX_RATE_DESCRIPTION, DetectorNode
 from .common import PUBLISHER_QOS, ParamSpec, run_node
 from .params import NODE_STAGES, detector_specs
@@ -57,12 +58,6 @@ def candidates_message(header, result: WrinkleResult):
     cols = {"u": rc[:, 1], "v": rc[:, 0], "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
             "nx": nrm[:, 0], "ny": nrm[:, 1], "nz": nrm[:, 2], "score": np.asarray(result.scores).reshape(-1)}
     return msg_adapters.make_pointcloud2(header, {k: np.asarray(cols[k], np.float32) for k in CANDIDATE_FIELDS})
-
-
-def _empty(shape) -> WrinkleResult:
-    return WrinkleResult(vesselness=np.zeros(shape, np.float32), rc=np.zeros((0, 2), int),
-                         scores=np.zeros(0, np.float32), xyz=np.zeros((0, 3), np.float32),
-                         normals=np.zeros((0, 3), np.float32), roughness={"entropy": 0.0, "mean": 0.0})
 
 
 class WrinkleNode(DetectorNode):
@@ -108,8 +103,8 @@ class WrinkleNode(DetectorNode):
         ``prep``: the cloud's :class:`Prepared` when another stage already
         made it with the same segmentation and normals parameters.
         """
-        if not cloud.is_organized or min(cloud.shape) < MIN_SIDE or not cloud.valid.any():
-            return _empty(cloud.shape)
+        if unusable_reason(cloud) is not None:
+            return empty_wrinkles(cloud.shape)
         if prep is None:
             prep = self.detector.prepare(cloud)
         return self.detector.analyse_wrinkles(prep)

@@ -1,50 +1,44 @@
-"""Grasp-point selection (stage 11): the paper's Algorithms 2 and 3.
+"""Grasp-point selection (stage 11): the paper's Algorithms 2 and 3, and :func:`select_grasps`.
 
 Martínez & Ruiz-del-Solar (arXiv 1706.06694), Sec. 3.3.  The inputs are only
 what ``grasp_node`` receives: the key-part MASK (its label from the mask code)
-and the wrinkle candidates (pixels, scores).  Everything geometric (contour,
-centre, extremes) is derived from the mask here, so the offline detector and
-the node graph give the same answer.
+and the wrinkle candidates (pixels, scores); the geometry (contour, centre,
+extremes) comes from the mask (:mod:`.keypart_geometry`), so the offline
+detector and the node graph give the same answer.
 
-- Algorithm 2 (shirt, t-shirt): the candidates inside the dilated ring around
-  the neck region; over all pairs of them, the pair whose connecting segment
-  passes closest to the centre of the neck contour.  The paper's pseudo-code
-  initialises ``min_dist`` and never updates it, so as printed it would keep
-  the last pair under the initial bound; we implement the intent, a true
-  minimum over all pairs.
-- Algorithm 3 (pants): the two extreme points of the waist contour; the pair
-  of distinct candidates with the smallest summed distance to them (a true
-  minimum, same remark).
+- Algorithm 2 (shirt, t-shirt): among the candidates in the ring around the
+  neck region, the pair whose segment passes closest to the neck's centre.
+- Algorithm 3 (pants): the pair of distinct candidates with the smallest
+  summed distance to the two extreme points of the waist contour.
 
-- Improved rules (``grasp_method: improved``, the pipeline's default,
-  measured in the README's "Accuracy"): :func:`neck_targets` places the two
-  neck points in the frame of the neck opening (the hole of the key-part
-  mask), :func:`waist_targets` at the waist region's ends moved inward; both
-  from the mask (and, for the neck's up direction, the candidates' centroid)
-  only.
-
-All pixel coordinates here are (row, col) = ``rc``.
+The printed pseudo-code of both initialises ``min_dist`` and never updates
+it; we implement the intent, a true minimum over all pairs.  The
+``improved`` method (:mod:`.grasp_improved`) places the points from the key
+part's geometry instead.  All pixel coordinates are (row, col) = ``rc``.
 """
 from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-__all__ = ["neck_geometry", "contour_extremes", "select_grasp_neck", "select_grasp_waist",
-           "grasp_points_3d", "grasp_orientations", "opening_frame", "neck_targets", "waist_targets",
+from . import labels as L
+from .grasp_improved import (NECK_MIN_ELONGATION, NECK_OFFSETS, WAIST_INSET, neck_targets, opening_frame,
+                             points_from_candidates, waist_targets)
+from .keypart_geometry import as_bool_mask, contour_extremes, neck_geometry
+from .results import GraspResult, empty_grasp
+
+__all__ = ["select_grasps", "select_grasp_neck", "select_grasp_waist", "grasp_points_3d", "grasp_orientations",
+           "GRASP_METHODS",
+           # re-exported from .keypart_geometry and .grasp_improved, where they are defined
+           "neck_geometry", "contour_extremes", "opening_frame", "neck_targets", "waist_targets",
            "NECK_OFFSETS", "NECK_MIN_ELONGATION", "WAIST_INSET"]
+
+#: Values of ``grasp_method`` (:func:`select_grasps`).
+GRASP_METHODS = ("improved", "paper")
 
 
 # --------------------------------------------------------------------- checks
-def _mask(keypart_mask, name="keypart_mask"):
-    m = np.asarray(keypart_mask)
-    if m.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D (H, W) array, got shape {m.shape}")
-    if m.dtype != bool and not np.issubdtype(m.dtype, np.integer):
-        raise TypeError(f"{name} must be bool or an integer label-coded image, got dtype {m.dtype}")
-    return m != 0
-
-
 def _candidates(candidates_rc, scores):
     c = np.asarray(candidates_rc)
     if c.size == 0:
@@ -61,87 +55,6 @@ def _candidates(candidates_rc, scores):
         if s.shape != (len(c),):
             raise ValueError(f"scores must have one value per candidate ({len(c)}), got {s.shape}")
     return c, s
-
-
-def _outer_contour(m):
-    """Largest outer contour of a bool mask, (M, 2) int (row, col), or None."""
-    cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not cs:
-        return None
-    # Largest by enclosed area; ties (e.g. single pixels) by the number of points.
-    best = max(cs, key=lambda c: (cv2.contourArea(c), len(c)))
-    return best.reshape(-1, 2)[:, ::-1].astype(np.int64)  # OpenCV (x, y) -> (row, col)
-
-
-# ------------------------------------------------------------------ geometry
-def neck_geometry(keypart_mask):
-    """Outer contour of the key part and its centre.
-
-    Parameters
-    ----------
-    keypart_mask : (H, W) bool or integer (non-zero = key part)
-
-    Returns
-    -------
-    contour_rc : (M, 2) int64
-        The outer boundary (``cv2.findContours``, ``RETR_EXTERNAL``, every
-        boundary pixel) of the largest connected part, in (row, col), in
-        OpenCV's order; M = 0 for an empty mask.
-    centre_rc : (2,) float64
-        The area centroid of the polygon the outer contour encloses (its
-        moments m10/m00, m01/m00): for a collar band around the neck opening
-        this is the opening's centre even though the band itself has a hole
-        there, and for a partly visible (C-shaped) band it stays inside the
-        opening.  A degenerate contour (zero area: a line or a pixel) gives
-        the mean of its points; an empty mask gives (NaN, NaN).
-    """
-    m = _mask(keypart_mask)
-    contour = _outer_contour(m)
-    if contour is None:
-        return np.empty((0, 2), np.int64), np.full(2, np.nan)
-    mom = cv2.moments(contour[:, ::-1].astype(np.float32).reshape(-1, 1, 2))
-    if abs(mom["m00"]) > 1e-9:
-        centre = np.array([mom["m01"] / mom["m00"], mom["m10"] / mom["m00"]])
-    else:
-        centre = contour.mean(axis=0).astype(np.float64)
-    return contour, centre
-
-
-def contour_extremes(keypart_mask, end_tol=1.5):
-    """The two extreme points of the key part's outer contour (the waistband ends).
-
-    The principal (major) axis of the mask's pixels (PCA of their (row, col));
-    the outer contour points are projected on it, and each extreme is the mean
-    of the contour points within ``end_tol`` pixels of the smallest / largest
-    projection, i.e. the middle of each end of the band rather than one of its
-    corners.  Ordered by column, then row (the left end first).
-
-    Parameters
-    ----------
-    keypart_mask : (H, W) bool or integer
-    end_tol : float >= 0, pixels
-
-    Returns
-    -------
-    (2, 2) float64 (row, col), or None for an empty mask.
-    """
-    m = _mask(keypart_mask)
-    if float(end_tol) < 0:
-        raise ValueError(f"end_tol must be >= 0, got {end_tol!r}")
-    contour = _outer_contour(m)
-    if contour is None:
-        return None
-    pts = np.argwhere(m).astype(np.float64)
-    mean = pts.mean(axis=0)
-    cov = np.cov((pts - mean).T) if len(pts) > 1 else np.eye(2)
-    w, v = np.linalg.eigh(cov)
-    axis = v[:, np.argmax(w)]
-    proj = (contour - mean) @ axis
-    lo = contour[proj <= proj.min() + end_tol].mean(axis=0)
-    hi = contour[proj >= proj.max() - end_tol].mean(axis=0)
-    ends = np.array([lo, hi])
-    order = np.lexsort((ends[:, 0], ends[:, 1]))
-    return ends[order]
 
 
 def _best(key_primary, score_sum, ii, jj):
@@ -181,11 +94,11 @@ def select_grasp_neck(candidates_rc, keypart_mask, ring_px=15, scores=None, min_
     -------
     (i, j) : tuple of int, i < j, indices into ``candidates_rc``; or None when
         the mask is empty or fewer than two ring candidates form a valid
-        pair.  The caller's fallback (the pipeline's): the two outer-contour
-        points of :func:`contour_extremes`, on either side of the neck.
+        pair.  :func:`select_grasps` then falls back to Algorithm 3's rule
+        (the candidates nearest to the ends of :func:`contour_extremes`).
     """
     c, s = _candidates(candidates_rc, scores)
-    m = _mask(keypart_mask)
+    m = as_bool_mask(keypart_mask)
     if isinstance(ring_px, bool) or not isinstance(ring_px, (int, np.integer)) or ring_px < 1:
         raise ValueError(f"ring_px must be an integer >= 1, got {ring_px!r}")
     contour, centre = neck_geometry(m)
@@ -346,8 +259,6 @@ def grasp_orientations(normals):
     (N, 4) float64 quaternions (x, y, z, w), as geometry_msgs/Pose; NaN rows
     for NaN or zero normals.
     """
-    from scipy.spatial.transform import Rotation
-
     n = np.asarray(normals, dtype=np.float64)
     if n.ndim == 1 and n.shape == (3,):
         n = n[None]
@@ -367,110 +278,68 @@ def grasp_orientations(normals):
     return out
 
 
-# ------------------------------------------------- improved geometric rules
-#: Grasp points of a neck relative to its opening, in units of the opening's
-#: half width ``a`` (lateral, along the opening's major axis) and along its
-#: minor axis toward the garment's top (away from the wrinkle candidates'
-#: centroid, a proxy of the garment's body): fitted (median) on the
-#: development set (seeds 100 and 101, 157 necks, annotated key-part masks;
-#: inter-quartile range of the lateral factor +-0.04, i.e. about 1 px; the up
-#: sign from the candidates was right for 98-100 %).
-NECK_OFFSETS = {"neck_shirt": (1.40, 0.55), "neck_tshirt": (1.115, 0.41)}
-#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening
-#: (elongation ~1.25) always gives its axes; a t-shirt's rounder one (~1.13)
-#: only when elongated enough, else its up axis comes from the candidates'
-#: centroid.  Development set (seeds 100 + 101, 60/40), best-point IoU shirt /
-#: t-shirt: axes for both 0.804 / 0.728; threshold 1.15 for both 0.776 /
-#: 0.747; centroid for t-shirts 0.804 / 0.712; this setting 0.804 / 0.747.
-NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
-#: Inset of the waist grasp points from the ends of the waist region, as a
-#: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).
-WAIST_INSET = 0.035
+# ------------------------------------------------------------ grasp_node's rule
+def select_grasps(label_mask: np.ndarray, rc: np.ndarray, scores: np.ndarray, xyz: np.ndarray,
+                  normals: np.ndarray, ring_px: int = 20, method: str = "improved") -> GraspResult:
+    """Grasp selection of grasp_node: Algorithm 2 (necks) or 3 (waist).
 
-
-def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
-    """The neck opening inside a key-part mask: centre, half width, axes.
-
-    The opening is the largest interior hole of the mask (the neck region is
-    the collar band around the opening, the opening itself being off the
-    garment).  Its lateral axis ``l`` is the major axis of the hole's pixels
-    (a neck opening is wider than high) and its half width ``a`` is
-    ``2 sqrt(var along l)`` (the semi-axis for a filled ellipse).  The up
-    axis ``u`` is the minor axis, oriented away from the centroid of
-    ``candidates_rc`` (wrinkle candidates cover the garment, so their
-    centroid lies toward the body, below the neck); with no candidates its
-    sign is arbitrary (the +row direction).  When the opening is round
-    (``sqrt(lambda_max / lambda_min) < min_elongation``) and candidates are
-    given, ``u`` is the direction from their centroid to the opening's centre
-    instead.  Development set (annotated masks, angle to the line through
-    the two true points, median / 80th percentile): shirts (elongation ~1.25)
-    2.9 / 6.8 deg with the axes against 11.6 / 27.2 from the centroid;
-    t-shirts (~1.13) 8.1 / 29.5 against 4.9 / 13.6; with the threshold 1.15,
-    2.9 / 7.6 and 4.9 / 14.3.
+    Parameters
+    ----------
+    label_mask : (H, W) uint8
+        Label-coded key-part mask (0 none, 1 neck_shirt, 2 neck_tshirt, 3 waist).
+    rc, scores, xyz, normals : (N, 2) int, (N,) float, (N, 3) float, (N, 3) float
+        The wrinkle candidates: pixel (row, col), vesselness, point (m), normal.
+    ring_px : int
+        Ring width of Algorithm 2, pixels.
+    method : {"improved", "paper"}
+        ``"paper"``: Algorithms 2 and 3 on the wrinkle candidates (true
+        minima).  ``"improved"`` (default): the points of
+        :func:`.grasp_improved.neck_targets` (the neck opening's frame) or
+        :func:`.grasp_improved.waist_targets` (the waist region's ends,
+        inset), their 3D point and normal interpolated from the nearest
+        candidates; where the geometry is missing (no opening inside a neck
+        mask) the paper's rule.
 
     Returns
     -------
-    (centre_rc (2,), a float px, l (2,), u (2,)) float64, or None without a hole of >= 20 pixels.
+    GraspResult
+        Two points, or none (no key part, fewer than two candidates, no
+        valid pair); ``indices`` is empty for points that are not candidates.
+
+    Raises
+    ------
+    ValueError
+        ``method`` is not one of :data:`GRASP_METHODS`.
     """
-    from .openings import mask_holes
-
-    m = _mask(keypart_mask)
-    lab, areas, cen = mask_holes(m, 20)
-    if len(areas) == 0:
-        return None
-    k = int(np.argmax(areas))
-    pts = np.argwhere(lab == k + 1).astype(np.float64)
-    centre = pts.mean(axis=0)
-    cov = np.cov((pts - centre).T)
-    w, v = np.linalg.eigh(cov)
-    l_ax = v[:, 1]
-    u_ax = v[:, 0]
-    body = None
-    if candidates_rc is not None and len(candidates_rc):
-        body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
-    elong = float(np.sqrt(w[1] / w[0])) if w[0] > 0 else np.inf
-    if body is not None and elong < min_elongation and np.linalg.norm(centre - body) > 0:
-        # A round opening's axes are noise: "up" is then the direction from
-        # the candidates' centroid to the opening.
-        u_ax = (centre - body) / np.linalg.norm(centre - body)
-        l_ax = np.array([-u_ax[1], u_ax[0]])
-    elif body is not None:
-        if float((centre - body) @ u_ax) < 0:
-            u_ax = -u_ax
-    elif u_ax[0] < 0:
-        u_ax = -u_ax
-    a = 2.0 * float(np.sqrt(max(float(l_ax @ cov @ l_ax), 0.0)))
-    return centre, a, l_ax, u_ax
-
-
-def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None):
-    """Improved Algorithm 2: the two neck grasp points from the opening's geometry.
-
-    ``T = centre +- k_l a l + k_u a u`` (see :func:`opening_frame`,
-    :data:`NECK_OFFSETS` and :data:`NECK_MIN_ELONGATION`).
-
-    Returns
-    -------
-    (2, 2) float64 (row, col), ordered by column; or None (no opening).
-    """
-    frame = opening_frame(keypart_mask, candidates_rc, NECK_MIN_ELONGATION.get(label, 0.0))
-    if frame is None:
-        return None
-    centre, a, l_ax, u_ax = frame
-    kl, ku = (offsets or NECK_OFFSETS).get(label, NECK_OFFSETS["neck_shirt"])
-    pts = np.array([centre - kl * a * l_ax + ku * a * u_ax, centre + kl * a * l_ax + ku * a * u_ax])
-    return pts[np.lexsort((pts[:, 0], pts[:, 1]))]
-
-
-def waist_targets(keypart_mask, inset=WAIST_INSET, end_tol=1.5):
-    """Improved Algorithm 3: the waist region's two ends moved ``inset`` of its length inward.
-
-    Returns
-    -------
-    (2, 2) float64 (row, col), ordered as :func:`contour_extremes`; or None.
-    """
-    ends = contour_extremes(keypart_mask, end_tol)
-    if ends is None:
-        return None
-    d = ends[1] - ends[0]
-    return np.array([ends[0] + inset * d, ends[1] - inset * d])
+    if method not in GRASP_METHODS:
+        raise ValueError(f"method must be 'improved' or 'paper', got {method!r}")
+    empty = empty_grasp()
+    label_mask = np.asarray(label_mask)
+    codes = np.unique(label_mask[label_mask > 0])
+    if codes.size == 0 or len(rc) < 2:
+        return empty
+    label = L.CODE_LABELS.get(int(codes[0]))
+    mask = label_mask == codes[0]
+    rc = np.asarray(rc).reshape(-1, 2)
+    if method == "improved":
+        targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
+        if targets is not None:
+            H, W = mask.shape
+            t_rc = np.rint(targets).astype(int)
+            t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
+            t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
+            p, n = points_from_candidates(t_rc, rc, xyz, normals)
+            return GraspResult(rc=t_rc, xyz=p, normals=n, indices=())
+    if label == L.WAIST:
+        pair = select_grasp_waist(rc, mask, scores=scores)
+    else:
+        pair = select_grasp_neck(rc, mask, ring_px=ring_px, scores=scores)
+        if pair is None:
+            # Fewer than two usable candidates in the ring: take the candidates
+            # nearest to the two ends of the neck region (Algorithm 3's rule).
+            pair = select_grasp_waist(rc, mask, scores=scores)
+    if pair is None:
+        return empty
+    idx = np.asarray(pair, int)
+    return GraspResult(rc=rc[idx], xyz=np.asarray(xyz, np.float32)[idx],
+                       normals=np.asarray(normals, np.float32)[idx], indices=tuple(int(i) for i in idx))

@@ -314,7 +314,8 @@ def keypart_regions(depth, garment_mask, candidates_rc, crop_radius=60, method="
         gx = np.gradient(E, axis=2)
         x, y, _ = evolve_snakes(gx, gy, x, y, alpha, beta, gamma, max_px_move, max_iter, convergence)
     else:
-        from skimage.segmentation import active_contour
+        from skimage.segmentation import active_contour  # the reference method only: a heavy import
+
         for k in range(K):
             snake = active_contour(E[k].astype(np.float64), np.stack([y[:, k], x[:, k]], axis=1),
                                    alpha=alpha, beta=beta, gamma=gamma, w_line=1.0, w_edge=0.0,

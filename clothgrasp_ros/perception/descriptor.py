@@ -7,7 +7,13 @@ from __future__ import annotations
 
 from typing import Optional
 
+import cv2
 import numpy as np
+
+from .openings import opening_map
+from .patch_normals import estimate_patch_normals
+from .vfh import VFH_SIZE, compute_vfh
+from .voxel import voxel_grid_filter
 
 __all__ = ["region_descriptor", "region_shape_features", "frame_shape_maps", "SHAPE_WEIGHTS", "MIN_POINTS",
            "garment_features", "opening_features", "region_opening_id", "ContextFeatures", "CONTEXT_WEIGHTS",
@@ -58,10 +64,6 @@ def region_descriptor(xyz: np.ndarray, region: np.ndarray, leaf_size: float = 0.
         filtering, or spreads over so many metres that the voxel grid's
         int32 leaf indices would overflow (PCL's VoxelGrid refuses it too).
     """
-    from .patch_normals import estimate_patch_normals
-    from .vfh import compute_vfh
-    from .voxel import voxel_grid_filter
-
     region = np.asarray(region, bool)
     if region.shape != xyz.shape[:2]:
         raise ValueError(f"region must have shape {xyz.shape[:2]}, got {region.shape}")
@@ -107,10 +109,6 @@ def frame_shape_maps(garment: np.ndarray, close_px: int = 2, gap_px: int = 7, mi
         Distance (pixels) of each pixel to the outside of the garment with its
         holes filled (0 outside).
     """
-    import cv2
-
-    from .openings import opening_map
-
     g = np.asarray(garment, bool)
     if openings is None:
         openings = opening_map(g, crack_px=close_px, gap_px=gap_px, min_area=min_hole_area)
@@ -152,8 +150,6 @@ def region_shape_features(depth: np.ndarray, region: np.ndarray, contour_rc: np.
     -------
     (5,) float64, the weighted features; zeros for an empty region.
     """
-    import cv2
-
     region = np.asarray(region, bool)
     out = np.zeros(5)
     rows = np.flatnonzero(region.any(axis=1))
@@ -193,8 +189,6 @@ def region_shape_features(depth: np.ndarray, region: np.ndarray, contour_rc: np.
 
 def descriptor_size(descriptor: str) -> int:
     """Length of the descriptor of a config's ``descriptor`` setting (308, 313 or 329)."""
-    from .vfh import VFH_SIZE
-
     sizes = {"vfh": VFH_SIZE, "vfh+shape": VFH_SIZE + len(SHAPE_WEIGHTS),
              "vfh+shape+context": VFH_SIZE + len(SHAPE_WEIGHTS) + len(CONTEXT_WEIGHTS)}
     if descriptor not in sizes:
@@ -225,8 +219,6 @@ def garment_features(garment: np.ndarray, depth: np.ndarray, fx: float = 525.0) 
     -------
     (4,) float64, zeros for an empty mask.
     """
-    import cv2
-
     g = np.asarray(garment, bool)
     out = np.zeros(4)
     n = int(np.count_nonzero(g))
@@ -280,8 +272,6 @@ def opening_features(opening: np.ndarray, garment: np.ndarray, depth: np.ndarray
     -------
     (12,) float64, zeros for an empty opening.
     """
-    import cv2
-
     opening = np.asarray(opening, bool)
     out = np.zeros(2 + len(PROFILE_BINS_MM))
     rows = np.flatnonzero(opening.any(axis=1))
@@ -327,8 +317,6 @@ def opening_features(opening: np.ndarray, garment: np.ndarray, depth: np.ndarray
 def region_opening_id(contour_rc: np.ndarray, opening_labels: np.ndarray) -> int:
     """The opening (label of :func:`~.openings.opening_map`) with the most pixels inside the
     filled contour; 0 when none is inside."""
-    import cv2
-
     lab = np.asarray(opening_labels)
     c = np.rint(np.asarray(contour_rc, np.float64).reshape(-1, 2)).astype(np.int64)
     if len(c) < 3:

@@ -32,10 +32,15 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor
 from typing import Iterable, List, Optional, Tuple
 
+import cv2
 import numpy as np
+from tqdm import tqdm
 
+from ..io.dataset import load_sample
 from . import labels as L
+from .classifier import KeypartClassifier
 from .config import GraspDetectorConfig
+from .pipeline import GraspDetector
 
 __all__ = ["polygon_mask", "sample_examples", "train_model", "POSITIVE_IOU"]
 
@@ -49,8 +54,6 @@ MAX_NEGATIVES = 1
 
 def polygon_mask(polygon_uv, shape) -> np.ndarray:
     """(H, W) bool filled polygon given in pixel (u, v)."""
-    import cv2
-
     mask = np.zeros(shape, np.uint8)
     pts = np.round(np.asarray(polygon_uv, np.float64)).astype(np.int32).reshape(-1, 1, 2)
     if len(pts) >= 3:
@@ -133,15 +136,11 @@ _WORKER = {}
 
 
 def _worker_init(config_dict, options):
-    from .pipeline import GraspDetector
-
     _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
 
 
 def _worker_run(pcd_path):
-    from ..io.dataset import load_sample
-
     return sample_examples(_WORKER["detector"], load_sample(pcd_path), **_WORKER["options"])
 
 
@@ -167,9 +166,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
     -------
     (KeypartClassifier, X (N, 308) float64, y list of str)
     """
-    from .classifier import KeypartClassifier
-    from .pipeline import GraspDetector
-
     config = config or GraspDetectorConfig()
     options = {"max_negatives": max_negatives, "jitter_px": int(jitter_px)}
     samples = list(samples)
@@ -177,8 +173,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
     y: List[str] = []
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(samples), desc="train", unit="sample")
     if jobs > 1:
         paths = [s if isinstance(s, str) else s.pcd_path for s in samples]
@@ -191,8 +185,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
                 if bar:
                     bar.update()
     else:
-        from ..io.dataset import load_sample
-
         detector = GraspDetector(config)
         for s in samples:
             d, lab = sample_examples(detector, load_sample(s) if isinstance(s, str) else s, **options)

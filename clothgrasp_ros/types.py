@@ -1,4 +1,4 @@
-"""Core data types shared by every layer (contract, see DESIGN.md).
+"""Core data types shared by every layer (contract, see ``docs/design.md``).
 
 Conventions
 -----------

@@ -129,7 +129,7 @@ def test_fill_nan():
 def test_real_frames_parity(realdata):
     """What the pipeline feeds: fill_nan(depth), float32 metres; 3 real frames.
 
-    Against skimage on the same float32 image: the DESIGN.md criterion (skimage's
+    Against skimage on the same float32 image: the docs/design.md criterion (skimage's
     own float32 rounding reaches 0.026 against its float64 result on these frames).
     Against skimage on the float64 image (the exact values): measured max 2.0e-3,
     99.9th percentile < 1e-6.  On float64 input: measured max 3.3e-10.

@@ -1,6 +1,6 @@
 """``clothgrasp evaluate --dataset DIR``: the paper's Tables 1-3 on a labelled dataset.
 
-Protocol (Martínez & Ruiz-del-Solar, arXiv 1706.06694; issue 5):
+Protocol (Martínez & Ruiz-del-Solar, arXiv 1706.06694, Tables 1-3):
 
 * without ``--model``: a stratified split of the dataset by garment class,
   ``--train-split`` (default 0.6) for training the key-part k-NN, the rest

@@ -5,8 +5,8 @@ Intersection over Union of a 51 x 51 pixel box centred at the detected point
 with the same box centred at the ground-truth point (Tables 2 and 3), and the
 key-part recognition by a confusion matrix in percent (Table 1).
 
-Conventions chosen here (the paper does not spell them out; see ``DESIGN``
-notes below and the docstrings):
+Conventions chosen here (the paper does not spell them out; see the
+docstrings):
 
 * A box is the *pixel set* ``[u - h, u - h + size - 1] x [v - h, v - h + size - 1]``
   with ``h = size // 2`` (for the odd default 51: ``[u - 25, u + 25]``), so

@@ -14,7 +14,7 @@ number has been guessed. Whoever has the PDF at hand fills them in (same
 layout, percentages 0-100, IoUs 0-1) and sets ``PAPER_VALUES_FOUND = True``;
 the tables and the JSON pick them up unchanged.
 
-Layout (the one of the project's ``clothgrasp evaluate`` JSON, DESIGN.md):
+Layout (the one of the project's ``clothgrasp evaluate`` JSON, ``docs/design.md``):
 
 * ``PAPER_TABLE1[true][predicted]``: key-part recognition confusion matrix in
   percent of the true row; rows NS, NTS, W (neck shirt, neck t-shirt, waist),

@@ -5,7 +5,7 @@ of the labelled images and test on the other 40 % (Table 1); Tables 2 and 3
 score the grasp points of the test images whose key part was recognised.
 
 The detector is any callable ``detect_fn(sample) -> dict`` returning the
-fields of ``clothgrasp detect --json`` (DESIGN.md): ``label`` (str or None),
+fields of ``clothgrasp detect --json`` (``docs/design.md``): ``label`` (str or None),
 ``contour_uv`` and ``grasp_points`` (``[{"uv": [u, v], "xyz": .., "normal":
 ..}, ..]``); an object with ``to_json_dict()`` (the pipeline's
 ``Detection``) is accepted too. With ``jobs > 1`` the callable is pickled
@@ -208,7 +208,7 @@ def score_sample(meta: dict, detection, size: int = metrics.BOX_SIZE, threshold:
 # --------------------------------------------------------------------------- aggregate
 def summarize(records: Iterable[dict], size: int = metrics.BOX_SIZE, threshold: float = metrics.IOU_THRESHOLD,
               keep_records: bool = True) -> dict:
-    """The evaluate JSON of DESIGN.md from per-sample records.
+    """The evaluate JSON of ``docs/design.md`` from per-sample records.
 
     Parameters
     ----------

@@ -28,32 +28,10 @@ precomputed and sampled bilinearly, and all candidates of a frame move
 together as one (n_points, K) array (a snake that has converged stops), so a
 frame with K candidates costs one Python loop, not K.  ``method="skimage"``
 calls ``skimage.segmentation.active_contour`` on the same crop and energy
-image (``w_line=1, w_edge=0``, so both see the same ``E``): the reference.
-
-Choice by measurement (this 2-core machine, shared with other jobs;
-synthetic collar of ``test/test_contour.py``: band radii 12-24 px, 15 mm
-high, 1 mm depth noise, 10 candidates within 8 px of the collar's centre,
-crop_radius 60, 40 points, sigma 2, best of 3; IoU against the collar disk):
-
-========================  ===============  ===============  ===========
-setting                   snake ms/cand.   skimage ms/cand  IoU s / sk
-========================  ===============  ===============  ===========
-ds 1, converged, K = 1    2.4              4.1              0.94 / 0.95
-ds 1, converged, K = 10   0.6              4.2              0.95 / 0.95
-ds 1, 200 iter., K = 10   1.4              11.4             0.94 / 0.95
-ds 2, converged, K = 10   0.5              1.9              0.90 / 0.89
-ds 2, 200 iter., K = 10   1.3              6.7              0.90 / 0.90
-========================  ===============  ===============  ===========
-
-On real frames (``shared/realdata``, 10 random garment pixels, defaults):
-14-16 ms for the 10 candidates with the snake, 50-420 ms with skimage.
-With 3 mm noise and ``sigma`` 1, skimage stopped at its initial circle (IoU
-0.3; its quadratic-spline gradient of a noisy ``E`` trips its convergence
-test) while the snake kept 0.94; with ``sigma`` 2 both reach 0.95.  So the
-default is the vectorised snake on the crop at full resolution
-(``downsample=1``: downsampling lost 0.05 IoU for little time; it pays only
-for much larger crops) with ``sigma=2``.  For comparison, one
-``active_contour`` on a whole frame (issue 7) takes 0.33 s.
+image (``w_line=1, w_edge=0``, so both see the same ``E``): the reference.  On the
+synthetic collar of ``test/test_contour.py`` both reach the same IoU (0.95 at
+``sigma`` 2, full resolution, the defaults); with more noise skimage can stop
+at its initial circle while the snake does not.
 """
 from __future__ import annotations
 
@@ -116,11 +94,8 @@ def evolve_snakes(gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.
     K, h, w = gx.shape
     n = x.shape[0]
     inv = snake_matrix(int(n), float(alpha), float(beta), float(gamma))
-    # One numba loop over the iterations (measured on a frame's 8 candidates:
-    # 12 ms for the numpy loop of ~25 small-array calls per iteration, ~1 ms
-    # here).  Same arithmetic; the matrix product is summed in order instead
-    # of by BLAS, so points differ from the numpy loop by ~1e-12 px
-    # (test/test_fast_paths.py keeps the numpy loop as the reference).
+    # One numba loop over the iterations, the update equations above; the matrix product is summed in
+    # order instead of by BLAS, so points differ from the numpy loop (test/test_fast_paths.py) by ~1e-12 px.
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     it = _evolve(np.ascontiguousarray(gx).reshape(-1), np.ascontiguousarray(gy).reshape(-1), K, h, w,
@@ -247,11 +222,8 @@ def _energy(crop, sigma):
         height = cv2.GaussianBlur(height, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its
-    # result depended on the buffers' alignment (measured: 2 answers over 300
-    # calls on the same crop), and a snake by the image border then moved by a
-    # pixel from one process to the next.  numpy's float32 multiply, add and
-    # sqrt are correctly rounded whatever the alignment.
+    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its result depends on the
+    # buffers' alignment; numpy's float32 multiply, add and sqrt are correctly rounded whatever it is.
     e = np.sqrt(gx * gx + gy * gy)
     top = float(e.max())
     return e / top if top > 0 else e

@@ -67,8 +67,8 @@ def region_descriptor(xyz: np.ndarray, region: np.ndarray, leaf_size: float = 0.
     region = np.asarray(region, bool)
     if region.shape != xyz.shape[:2]:
         raise ValueError(f"region must have shape {xyz.shape[:2]}, got {region.shape}")
-    # Crop to the region's bounding box first: the same points in the same
-    # (row-major) order, without a full-frame boolean gather (0.7 ms -> 0.05 ms).
+    # Crop to the region's bounding box first: the same points in the same (row-major) order,
+    # without a full-frame boolean gather.
     rows = np.flatnonzero(region.any(axis=1))
     if rows.size == 0:
         return None
@@ -155,8 +155,8 @@ def region_shape_features(depth: np.ndarray, region: np.ndarray, contour_rc: np.
     rows = np.flatnonzero(region.any(axis=1))
     if rows.size == 0:
         return out
-    # Everything below on the bounding box of the region and the contour
-    # (the same pixels as on the whole frame; 0.8 -> 0.1 ms per region).
+    # Everything below on the bounding box of the region and the contour (the same pixels as on the
+    # whole frame).
     H, W = region.shape
     cols = np.flatnonzero(region.any(axis=0))
     c = np.asarray(contour_rc, np.float64).reshape(-1, 2)

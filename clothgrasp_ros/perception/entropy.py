@@ -6,7 +6,7 @@ entropy of the joint histogram in a local window is high where the surface
 orientation changes a lot (the neck of a shirt, the waist of pants), and the
 local maxima of that entropy image are the candidate points of the key part.
 
-Contract (DESIGN.md), implemented exactly:
+Contract (``docs/design.md``), implemented exactly:
 
 * inclination ``theta = arccos(n_z)`` in [0, pi], bin
   ``floor(theta / pi * bins)`` clipped to ``bins - 1``;
@@ -17,17 +17,12 @@ Contract (DESIGN.md), implemented exactly:
   normals are ignored; entropy ``-sum p log p`` in nats over the window's
   valid normals; NaN where the window holds none.
 
-Speed: a sliding-window histogram in numba.  Along each output row the window
-moves one column at a time: the column that enters is added, the one that
-leaves removed, and ``S = sum_b c_b log c_b`` is kept up to date with a table
-of ``c log c``, so that ``H = log n - S / n``: ``O(2 r + 1)`` updates per pixel
-independently of the 4096 bins.  The bins themselves are computed in a numba
-float64 loop (numpy's float64 arccos/arctan2: 34 ms; this ~6 ms).  Rows are
-split between 2 threads (numba ``nogil``).  Measured on a real 640 x 480 frame
-(robe01_1_fold, radius 5, 64 x 64 bins, 2-core machine, median of 20): full
-frame 11-21 ms, garment only (31 % of the frame) 5.5 ms, garment with stride 2
-4.1 ms; ``skimage.filters.rank.entropy`` of the same bin image 2.2 s (and the
-values agree to 2.4e-7).
+A sliding-window histogram in numba: along each output row the column that
+enters the window is added and the one that leaves removed, and
+``S = sum_b c_b log c_b`` is kept up to date with a table of ``c log c``, so
+that ``H = log n - S / n``: ``O(2 r + 1)`` updates per pixel whatever the
+number of bins.  The values agree with ``skimage.filters.rank.entropy`` of the
+same bin image to 2.4e-7.
 """
 from __future__ import annotations
 
@@ -70,9 +65,7 @@ def orientation_bins(normals, bins=64, need=None):
         n = n.astype(np.float64)
     n = np.ascontiguousarray(n)
     if h * w >= 4096 and h >= 2:
-        # numba scalar libm acos/atan2 (float64, as Python's math module):
-        # measured 34 ms for numpy float64 arccos/arctan2 on 640 x 480 against
-        # ~9 ms in this loop, split over 2 threads.
+        # numba scalar libm acos/atan2 in float64 (as Python's math module), rows split over 2 threads.
         mid = h // 2
         futs = [_pool().submit(_bins_rows, n, bins, need, 0, mid, out),
                 _pool().submit(_bins_rows, n, bins, need, mid, h, out)]
@@ -175,7 +168,7 @@ def _pool():
 
 
 def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
-    """Local entropy of the normals' (inclination, azimuth) histogram (contract of DESIGN.md).
+    """Local entropy of the normals' (inclination, azimuth) histogram (contract of ``docs/design.md``).
 
     Parameters
     ----------
@@ -289,10 +282,9 @@ def entropy_candidates(entropy, mask, min_distance=5, max_candidates=20, thresho
         return np.zeros((0, 2), np.int64)
     floor_ = min(thr, float(e[ok].min())) - 1.0
     if e.dtype == np.float32:
-        # float32 entropy (orientation_entropy's output) stays float32: every
-        # value is exact, so the maxima, their order and ties are those of the
-        # float64 image, and cv2.dilate is 6x faster (51 x 51 window on
-        # 640 x 480: 5.5 ms -> 0.9 ms).  The floor is rounded down, never up.
+        # float32 entropy (orientation_entropy's output) stays float32 for cv2.dilate: every value is
+        # exact, so the maxima, their order and ties are those of the float64 image.  The floor is
+        # rounded down, never up.
         f32 = np.float32(floor_)
         if float(f32) > floor_:
             f32 = np.nextafter(f32, np.float32(-np.inf))

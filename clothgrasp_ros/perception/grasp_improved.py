@@ -19,20 +19,11 @@ from .openings import mask_holes
 __all__ = ["opening_frame", "neck_targets", "waist_targets", "points_from_candidates",
            "NECK_OFFSETS", "NECK_MIN_ELONGATION", "WAIST_INSET"]
 
-#: Grasp points of a neck relative to its opening, in units of the opening's
-#: half width ``a`` (lateral, along the opening's major axis) and along its
-#: minor axis toward the garment's top (away from the wrinkle candidates'
-#: centroid, a proxy of the garment's body): fitted (median) on the
-#: development set (seeds 100 and 101, 157 necks, annotated key-part masks;
-#: inter-quartile range of the lateral factor +-0.04, i.e. about 1 px; the up
-#: sign from the candidates was right for 98-100 %).
+#: Neck grasp points relative to the opening, in units of its half width ``a``: (lateral, along the
+#: major axis; up, along the minor axis away from the candidates), the medians on the development set.
 NECK_OFFSETS = {"neck_shirt": (1.40, 0.55), "neck_tshirt": (1.115, 0.41)}
-#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening
-#: (elongation ~1.25) always gives its axes; a t-shirt's rounder one (~1.13)
-#: only when elongated enough, else its up axis comes from the candidates'
-#: centroid.  Development set (seeds 100 + 101, 60/40), best-point IoU shirt /
-#: t-shirt: axes for both 0.804 / 0.728; threshold 1.15 for both 0.776 /
-#: 0.747; centroid for t-shirts 0.804 / 0.712; this setting 0.804 / 0.747.
+#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening (elongation ~1.25) always
+#: gives its axes, a t-shirt's rounder one (~1.13) only above 1.15 (best on the development set).
 NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
 #: Inset of the waist grasp points from the ends of the waist region, as a
 #: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).
@@ -53,11 +44,7 @@ def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
     sign is arbitrary (the +row direction).  When the opening is round
     (``sqrt(lambda_max / lambda_min) < min_elongation``) and candidates are
     given, ``u`` is the direction from their centroid to the opening's centre
-    instead.  Development set (annotated masks, angle to the line through
-    the two true points, median / 80th percentile): shirts (elongation ~1.25)
-    2.9 / 6.8 deg with the axes against 11.6 / 27.2 from the centroid;
-    t-shirts (~1.13) 8.1 / 29.5 against 4.9 / 13.6; with the threshold 1.15,
-    2.9 / 7.6 and 4.9 / 14.3.
+    instead (a round opening's axes are noise).
 
     Returns
     -------

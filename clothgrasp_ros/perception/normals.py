@@ -34,8 +34,7 @@ __all__ = ["estimate_normals"]
 
 @njit(cache=True, nogil=True)
 def _prepare(xyz, pz, vf):
-    """pz = xyz with invalid points zeroed, vf = 1.0 where valid (numpy's
-    ``isfinite(p).all(axis=2)`` + ``where`` measured 5.8 ms, this ~0.6 ms)."""
+    """pz = xyz with invalid points zeroed, vf = 1.0 where valid, in one pass."""
     h, w, _ = xyz.shape
     for i in range(h):
         for j in range(w):
@@ -56,9 +55,7 @@ def _prepare(xyz, pz, vf):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _cross_normals(num, cnt, xyz, step, min_count, max_dz, out, row0, row1):
-    """Steps 2-4 above, fused, for rows [row0, row1); ``num / cnt`` is the box mean
-    (numpy needs ~25 full-image temporaries: measured ~14 ms against ~2.3 ms
-    here on 640 x 480)."""
+    """Steps 2-4 above, fused, for rows [row0, row1); ``num / cnt`` is the box mean."""
     h, w = cnt.shape
     nan = np.float32(np.nan)
     for i in range(row0, row1):

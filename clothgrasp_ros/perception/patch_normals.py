@@ -24,14 +24,10 @@ covariance and ``numpy.linalg.eigh`` run in float64, so normals agree to about
 1e-5 (more where the two smallest eigenvalues nearly coincide, where the
 normal is ill-defined anyway).
 
-Speed (issue 7): with ``radius``, one numba kernel finds the neighbourhoods
-on a grid (the pairs ``cKDTree.query_ball_point`` finds, with its distance
-test, each list in its sorted order) and sums them in exactly numpy's
-``add.reduceat`` order (first element + numpy's pairwise sum of the rest), so
-the normals are bit for bit those of the previous code (query_ball_point +
-reduceat; ``test/test_fast_paths.py``).  Measured on a 1313-point synthetic
-region (radius 15 mm, 43k neighbour pairs, best of 30): 4.9 ms -> 0.7 ms
-before the 3 x 3 eigen-decompositions (1.2 ms, LAPACK, unchanged).
+With ``radius``, one numba kernel finds the neighbourhoods on a grid (the
+pairs ``cKDTree.query_ball_point`` finds, each list in its sorted order) and
+sums them in numpy's ``add.reduceat`` order, so the normals are bit for bit
+those of ``query_ball_point`` + ``reduceat`` (``test/test_fast_paths.py``).
 """
 from __future__ import annotations
 

@@ -2,8 +2,7 @@
 
 Both kinds of candidates of the method are such maxima: the key-part
 candidates (entropy maxima, stage 4) and the wrinkle candidates (vesselness
-maxima, stage 9).  scipy's maximum filter, which ``peak_local_max`` uses,
-measured 3.5 ms for an 11 x 11 window on 640 x 480; ``cv2.dilate`` 0.3 ms.
+maxima, stage 9).  ``cv2.dilate`` replaces scipy's maximum filter.
 The peaks and their order are those of scikit-image 0.26 (tested against it).
 """
 from __future__ import annotations

@@ -254,10 +254,8 @@ class GraspDetector:
         labels_out: List[str] = []
         # The classified candidates of every batch, in order: their (contour, region) and k-NN votes.
         regions, labs, dsums, votes = [], [], [], []
-        # With candidate_priority "openings", a recognised candidate at an
-        # opening of the garment mask goes before every entropy maximum: the
-        # openings are examined first and, when one is recognised, the entropy
-        # maxima cannot win and are not examined (the same answer).
+        # With candidate_priority "openings" a recognised opening of the garment mask beats every entropy
+        # maximum, so the openings are examined first and the maxima only when none is recognised.
         openings_first = self.config.candidate_priority == "openings"
         n_open = prep.n_opening_candidates if openings_first else 0
         batches = [(0, n_open), (n_open, len(cands))] if 0 < n_open < len(cands) else [(0, len(cands))]

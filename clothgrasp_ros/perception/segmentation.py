@@ -7,9 +7,8 @@ the rest of the cloud above it.
 * :func:`fit_table_plane`: a seeded numpy RANSAC on a subsample of the valid
   points (vectorised: all hypotheses scored at once), refined by a
   least-squares fit (PCA) on the inliers of the whole cloud.  Deterministic
-  for a given seed.  Measured on real 640 x 480 frames (2-core machine):
-  ~5 ms against ~60-100 ms for Open3D ``segment_plane(0.01, 3, 1000)`` on the
-  full valid cloud, same plane within 1 mm / 0.2 deg (see the test module).
+  for a given seed; the plane of Open3D's ``segment_plane(0.01, 3, 1000)``
+  within 1 mm / 0.2 deg on real frames (``test/test_segmentation.py``).
 * :func:`segment_garment`: valid points higher than ``min_height`` above the
   table (towards the camera), opened to remove speckle, connected components
   of at least ``min_area`` pixels (and at least ``min_fraction`` of the
@@ -43,9 +42,8 @@ def _xyz_of(cloud_or_xyz):
 
 @njit(cache=True, nogil=True)
 def _score(pts, n, d, distance):
-    """Inlier count of every plane hypothesis on the subsample (numpy's
-    ``(abs(pts @ n.T + d) < distance).sum(0)`` measured 5.8 ms for 4000 x 200:
-    a k = 3 matmul is BLAS's worst case; this loop ~0.6 ms)."""
+    """Inlier count of every plane hypothesis on the subsample: ``(abs(pts @ n.T + d) < distance).sum(0)``
+    without the (points, hypotheses) temporary."""
     k = n.shape[0]
     counts = np.zeros(k, np.int64)
     for h in range(k):
@@ -62,9 +60,8 @@ def _score(pts, n, d, distance):
 
 
 def _valid(p):
-    """(H, W) bool: finite x, y and z.  ``isfinite(p).all(axis=2)`` measured 8 ms on
-    640 x 480; the sum of the three coordinates is non-finite exactly when one is
-    (metres never overflow): 1 ms."""
+    """(H, W) bool: finite x, y and z.  The sum of the three coordinates is non-finite exactly
+    when one is (metres never overflow), one pass instead of ``isfinite(p).all(axis=2)``."""
     with np.errstate(invalid="ignore", over="ignore"):
         return np.isfinite(p[..., 0] + p[..., 1] + p[..., 2])
 
@@ -172,9 +169,8 @@ def fit_table_plane(cloud_or_xyz, distance=0.01, iterations=200, sample_points=4
     counts = _score(sub, n, d, float(distance))
     best = int(np.argmax(counts))
     plane = np.concatenate([n[best], [d[best]]])
-    # least-squares refinement (PCA of the inliers) on a denser grid subsample
-    # of ~refine_points points: refining on all 300k points measured ~40 ms for
-    # no change of the plane beyond 0.1 mm
+    # least-squares refinement (PCA of the inliers) on a denser grid subsample of ~refine_points points:
+    # all the points move the plane by less than 0.1 mm
     s2 = max(1, int(np.sqrt(nvalid / float(refine_points))))
     pts = p[::s2, ::s2][valid[::s2, ::s2]].astype(np.float64)
     for _ in range(2):
@@ -245,7 +241,7 @@ def segment_garment(cloud, min_height=0.008, plane=None, distance=0.01, max_heig
     empty = np.zeros((hgt, wid), bool)
     if plane is None:
         try:
-            # the inlier mask is not needed here: one full-frame pass less (~1 ms)
+            # the inlier mask is not needed here: one full-frame pass less
             plane, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
         except ValueError:
             return empty
@@ -269,8 +265,7 @@ def segment_garment(cloud, min_height=0.008, plane=None, distance=0.01, max_heig
     mask = lab > 0 if keep.all() else lut[lab]
     # holes: background components (4-connected) inside the mask's bounding box
     # that do not touch the box's border (the box is surrounded by background,
-    # so touching its border means touching the outside); the box alone is
-    # labelled (measured 5.5 -> 3 ms for a garment over 30 % of the frame)
+    # so touching its border means touching the outside); the box alone is labelled
     st = stats[1:][keep]
     r0 = int(st[:, cv2.CC_STAT_TOP].min())
     c0 = int(st[:, cv2.CC_STAT_LEFT].min())

@@ -14,15 +14,9 @@ the way detection makes them:
 * negatives (class ``none``): regions of candidates that do not touch the
   annotated key part (and the candidates of samples whose key part is hidden
   under a fold), at most ``max_negatives`` per sample, in candidate order
-  (holes first, then the highest entropy).  Measured on the development set
-  (seed 100, ``tools/diagnose_keypart.py``): with every negative kept
-  (~10 per sample against ~1.5 positives) the k = 10 vote says ``none`` for
-  most key parts; with 3 the neck-shirt accuracy went 0.50 -> 0.64 (VFH) and
-  0.71 -> 0.86 (vfh+shape).  With ``descriptor_vfh_weight`` 1.0, 1 negative
-  per sample against 2 (trained on seed 1, evaluated on the development sets
-  seeds 101 and 100, 158 + 87 samples): recognition neck shirt / t-shirt /
-  waist 0.82 / 0.68 / 0.94 against 0.82 / 0.70 / 0.86, no detection 1-2 %
-  against 5-9 % (0 negatives: 0.70 / 0.54 / 0.72 on seed 101).
+  (holes first, then the highest entropy): with every negative kept (~10 per
+  sample against ~1.5 positives) the k = 10 vote says ``none`` for most key
+  parts; 1 per sample did best on the development sets (seeds 100 and 101).
 
 Candidates in between (touching the key part but overlapping it less) are
 ambiguous and left out.

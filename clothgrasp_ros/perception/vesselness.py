@@ -5,7 +5,7 @@ wrinkles of the garment are the ridges of the depth image, enhanced with the
 multiscale vesselness filter of Frangi et al. (1998).
 
 :func:`frangi` returns the same values as ``skimage.filters.frangi`` 0.26
-(contract of DESIGN.md) but is built on OpenCV separable filters.  What
+(contract of ``docs/design.md``) but is built on OpenCV separable filters.  What
 scikit-image 0.26 does, reproduced step by step here:
 
 * the image is cast to float32 (float16/float32 input) or float64 (anything
@@ -31,16 +31,12 @@ scipy's ``mode='reflect'`` (``d c b a | a b c d``) is OpenCV's
 reversed kernel, i.e. convolves; the kernels below are passed already reversed
 to ``cv2.sepFilter2D`` (a correlation).
 
-Speed (2-core machine, real 640 x 480 frame robe01_1_fold, NaN-filled float32
-depth, sigmas (2, 3, 4, 5, 6), median of 20): 19-21 ms against 315-326 ms for
-``skimage.filters.frangi`` (x15-17); float64 input 92-101 ms against 355-406 ms.
-How: every 1-D pass is ``cv2.filter2D`` with a 1 x L kernel (faster than
-``sepFilter2D``); the float32 path drops taps under 1e-7 of the kernel's peak
-(scipy keeps 8 standard deviations) and subtracts the median depth first
-(derivatives ignore constants; float32 keeps its precision for the small
-depth variations); the per-pixel eigenvalue stage is one branch-free numba
-loop plus numpy's SIMD ``exp`` (skimage's numpy chain: ~6 ms per scale; this
-0.7 ms); the scales run in a 2-thread pool (cv2 and numba release the GIL).
+How: every 1-D pass is ``cv2.filter2D`` with a 1 x L kernel; the float32
+path drops taps under 1e-7 of the kernel's peak (scipy keeps 8 standard
+deviations) and subtracts the median depth first (derivatives ignore
+constants; float32 keeps its precision for the small depth variations); the
+per-pixel eigenvalue stage is one branch-free numba loop plus numpy's SIMD
+``exp``; the scales run in a 2-thread pool (cv2 and numba release the GIL).
 Parity on real frames: float32 against skimage's float64 result, max 2.0e-3
 and 99.9th percentile < 1e-6 (skimage's own float32 result is off by up to
 0.026); float64 against skimage float64: max 3.3e-10.
@@ -91,9 +87,7 @@ def gaussian_kernel1d(sigma: float, order: int, radius: int) -> np.ndarray:
 def _pass(image, kernel, axis):
     """1-D correlation along ``axis`` with scipy's 'reflect' border (OpenCV BORDER_REFLECT).
 
-    ``cv2.filter2D`` with a 1 x L (or L x 1) kernel: measured 0.78 + 0.94 ms for
-    L = 69 on 640 x 480 float32 against 2.5 ms for ``cv2.sepFilter2D`` with the
-    same two kernels.
+    ``cv2.filter2D`` with a 1 x L (or L x 1) kernel.
     """
     h, w = image.shape
     r = len(kernel) // 2
@@ -179,8 +173,7 @@ def _exponents(hrr, hrc, hcc, den_b, den_g, arg_b, arg_g):
     ``arg_b = -rb**2 / (2 beta**2)`` with ``rb = |l1| / max(l2, 1e-10)`` and
     ``arg_g = -s**2 / (2 gamma**2)``, eigenvalues sorted by absolute value
     (stable: on a tie the larger one is l1).  Branch-free so that LLVM
-    vectorises it; the exponentials are left to numpy's SIMD ``exp`` (numba's
-    scalar exp measured 0.76 ms per 640 x 480 against 0.13 ms for numpy).
+    vectorises it; the exponentials are left to numpy's SIMD ``exp``.
     """
     h, w = hrr.shape
     two = hrr.dtype.type(2.0)
@@ -243,10 +236,8 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
 
     Notes
     -----
-    Measured on a real 640 x 480 frame (float32 depth, sigmas 2..6, this
-    2-core machine): see ``test/test_vesselness.py`` module docstring.
     On float64 input the values equal scikit-image's to ~1e-15; on float32
-    both compute in float32 and differ by rounding (DESIGN.md criterion).
+    both compute in float32 and differ by rounding (criterion of ``docs/design.md``).
     """
     image = np.asarray(image)
     if image.ndim != 2:
@@ -275,9 +266,8 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         img = img - np.float32(np.median(img[::8, ::8]))
     out = np.zeros_like(img)
     g = None if gamma is None else dtype(gamma)
-    # cv2.filter2D is single-threaded and releases the GIL, so do numba
-    # (nogil) and numpy's exp: the scales run in a 2-thread pool (measured
-    # 1.8x on the 2-core machine).
+    # cv2.filter2D is single-threaded and releases the GIL, so do numba (nogil) and numpy's exp:
+    # the scales run in a 2-thread pool.
     parallel = len(sigmas) > 1 and img.size >= 4096
     if parallel:
         hessians = list(_pool().map(_hessian, [img] * len(sigmas), sigmas))

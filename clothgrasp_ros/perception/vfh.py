@@ -61,7 +61,7 @@ PCL's defaults and quirks reproduced here (PCL 1.13.0 sources
    expression itself is evaluated in double as in C++ (``f + M_PI``).
 
 Total mass of the default histogram: ``3 * 100 * n_valid / (N - 1) + 100``,
-i.e. about 400 (the issue's "400-unit histogram").
+i.e. about 400.
 """
 from __future__ import annotations
 

@@ -10,12 +10,8 @@ or the mean of the vesselness over the garment area.
 ``skimage.feature.peak_local_max(v, min_distance, threshold_rel=...,
 num_peaks=max_candidates, exclude_border=...)`` on ``v`` = the vesselness
 inside the garment and 0 outside, but uses ``cv2.dilate`` as the maximum filter
-and a greedy spacing step on the few non-maximum-suppressed peaks.  Measured on
-this machine (640 x 480 float32, min_distance 5, best of 5): the 11 x 11
-maximum filter 0.2 ms (cv2.dilate) against 3.7 ms (scipy
-``maximum_filter``); the whole call 1.8 ms against 4.8 ms for
-``peak_local_max``; ``roughness`` 1.1 ms.  The test suite checks equality
-with ``peak_local_max`` on random images.
+and a greedy spacing step on the few non-maximum-suppressed peaks
+(``test/test_wrinkles.py`` checks equality with ``peak_local_max`` on random images).
 """
 from __future__ import annotations
 

@@ -14,6 +14,7 @@ once into each worker process, so build heavy state lazily inside it (see
 """
 from __future__ import annotations
 
+import gc
 import numbers
 import os
 import pickle
@@ -284,6 +285,7 @@ def _default_loader(path):
 
 
 def _init_worker(detect_fn, loader):
+    gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
     _WORKER["detect_fn"] = detect_fn
     _WORKER["loader"] = loader
 

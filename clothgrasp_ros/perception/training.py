@@ -23,6 +23,7 @@ ambiguous and left out.
 """
 from __future__ import annotations
 
+import gc
 from concurrent.futures import ProcessPoolExecutor
 from typing import Iterable, List, Optional, Tuple
 
@@ -130,6 +131,7 @@ _WORKER = {}
 
 
 def _worker_init(config_dict, options):
+    gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
     _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
 

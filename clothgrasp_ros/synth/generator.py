@@ -9,7 +9,9 @@ number of worker processes.
 """
 from __future__ import annotations
 
+import gc
 import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -301,11 +303,11 @@ def generate_dataset(out, count: int, seed: int, classes=GARMENT_CLASSES, config
                 if bar:
                     bar.update(1)
         else:
-            from concurrent.futures import ProcessPoolExecutor
-
             # ProcessPoolExecutor ends its workers with a sentinel, not SIGTERM,
             # which a process with rclpy's signal handlers installed would catch.
-            with ProcessPoolExecutor(int(jobs)) as pool:
+            # gc.freeze: a forked worker leaves the parent's objects to the parent (collecting
+            # an rclpy handle the parent left as garbage crashes the child).
+            with ProcessPoolExecutor(int(jobs), initializer=gc.freeze) as pool:
                 for name in pool.map(_job, tasks, chunksize=1):
                     names.append(name)
                     if bar:

@@ -16,9 +16,6 @@ ROOT = Path(__file__).resolve().parents[1]
 TOP_PACKAGES = ("clothgrasp_ros", "msg_adapters")
 MAX_LINES = 500
 
-#: Packages whose modules are being split on another branch: their line-count check is expected to fail
-#: until that branch is merged (then remove the entry).
-LINES_PENDING = {"clothgrasp_ros.perception": "perception split pending merge"}
 
 
 def _module_name(path: Path) -> str:
@@ -129,11 +126,6 @@ def packages() -> list:
     return sorted({_package_of(m) for m in project_modules()})
 
 
-def _pending(names, pending):
-    return [pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=pending[n])) if n in pending else n
-            for n in names]
-
-
 def test_import_graph_is_read():
     graph = import_graph()
     # a few edges that must be seen: relative, function-level, from-package-import-module
@@ -172,7 +164,7 @@ def _group(rel: Path) -> str:
     return _package_of(_module_name(ROOT / rel)) if rel.parts[0] in TOP_PACKAGES else rel.parts[0]
 
 
-@pytest.mark.parametrize("group", _pending(sorted({_group(r) for r in _source_files()}), LINES_PENDING))
+@pytest.mark.parametrize("group", sorted({_group(r) for r in _source_files()}))
 def test_no_module_over_500_lines(group):
     long = {str(r): n for r in _source_files() if _group(r) == group
             for n in [len((ROOT / r).read_text().splitlines())] if n > MAX_LINES}

@@ -14,7 +14,7 @@ still unpaired ``pair_timeout_s`` after its first half arrived is dropped and
 counted (``pairs_expired`` on /diagnostics); when the cache is full the
 oldest frame is dropped (``pairs_evicted``); a half arriving for a frame
 that was already dropped or published is counted (``late_inputs``) and
-ignored.  A pair runs :func:`~clothgrasp_ros.perception.pipeline.select_grasps`
+ignored.  A pair runs :func:`~clothgrasp_ros.perception.grasp.select_grasps`
 (the paper's Algorithm 2 for necks, 3 for the waist; the offline
 ``clothgrasp detect`` calls the same function on the same data) and publishes,
 with the mask's header (RELIABLE):
@@ -55,7 +55,8 @@ from visualization_msgs.msg import MarkerArray
 import msg_adapters
 
 from ..perception import labels as L
-from ..perception.pipeline import GraspResult, select_grasps
+from ..perception.grasp import select_grasps
+from ..perception.results import GraspResult
 from . import names as N
 from ._base import DetectorNode
 from .common import PUBLISHER_QOS

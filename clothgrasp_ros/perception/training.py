@@ -14,28 +14,28 @@ the way detection makes them:
 * negatives (class ``none``): regions of candidates that do not touch the
   annotated key part (and the candidates of samples whose key part is hidden
   under a fold), at most ``max_negatives`` per sample, in candidate order
-  (holes first, then the highest entropy).  Measured on the development set
-  (seed 100, ``tools/diagnose_keypart.py``): with every negative kept
-  (~10 per sample against ~1.5 positives) the k = 10 vote says ``none`` for
-  most key parts; with 3 the neck-shirt accuracy went 0.50 -> 0.64 (VFH) and
-  0.71 -> 0.86 (vfh+shape).  With ``descriptor_vfh_weight`` 1.0, 1 negative
-  per sample against 2 (trained on seed 1, evaluated on the development sets
-  seeds 101 and 100, 158 + 87 samples): recognition neck shirt / t-shirt /
-  waist 0.82 / 0.68 / 0.94 against 0.82 / 0.70 / 0.86, no detection 1-2 %
-  against 5-9 % (0 negatives: 0.70 / 0.54 / 0.72 on seed 101).
+  (holes first, then the highest entropy): with every negative kept (~10 per
+  sample against ~1.5 positives) the k = 10 vote says ``none`` for most key
+  parts; 1 per sample did best on the development sets (seeds 100 and 101).
 
 Candidates in between (touching the key part but overlapping it less) are
 ambiguous and left out.
 """
 from __future__ import annotations
 
+import gc
 from concurrent.futures import ProcessPoolExecutor
 from typing import Iterable, List, Optional, Tuple
 
+import cv2
 import numpy as np
+from tqdm import tqdm
 
+from ..io.dataset import load_sample
 from . import labels as L
+from .classifier import KeypartClassifier
 from .config import GraspDetectorConfig
+from .pipeline import GraspDetector
 
 __all__ = ["polygon_mask", "sample_examples", "train_model", "POSITIVE_IOU"]
 
@@ -49,8 +49,6 @@ MAX_NEGATIVES = 1
 
 def polygon_mask(polygon_uv, shape) -> np.ndarray:
     """(H, W) bool filled polygon given in pixel (u, v)."""
-    import cv2
-
     mask = np.zeros(shape, np.uint8)
     pts = np.round(np.asarray(polygon_uv, np.float64)).astype(np.int32).reshape(-1, 1, 2)
     if len(pts) >= 3:
@@ -133,15 +131,12 @@ _WORKER = {}
 
 
 def _worker_init(config_dict, options):
-    from .pipeline import GraspDetector
-
+    gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
     _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
 
 
 def _worker_run(pcd_path):
-    from ..io.dataset import load_sample
-
     return sample_examples(_WORKER["detector"], load_sample(pcd_path), **_WORKER["options"])
 
 
@@ -167,9 +162,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
     -------
     (KeypartClassifier, X (N, 308) float64, y list of str)
     """
-    from .classifier import KeypartClassifier
-    from .pipeline import GraspDetector
-
     config = config or GraspDetectorConfig()
     options = {"max_negatives": max_negatives, "jitter_px": int(jitter_px)}
     samples = list(samples)
@@ -177,8 +169,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
     y: List[str] = []
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(samples), desc="train", unit="sample")
     if jobs > 1:
         paths = [s if isinstance(s, str) else s.pcd_path for s in samples]
@@ -191,8 +181,6 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
                 if bar:
                     bar.update()
     else:
-        from ..io.dataset import load_sample
-
         detector = GraspDetector(config)
         for s in samples:
             d, lab = sample_examples(detector, load_sample(s) if isinstance(s, str) else s, **options)

@@ -6,14 +6,18 @@ from apt builds the same tree with ``colcon build``; the ``data_files`` below
 install the ament index marker, ``package.xml`` and ``config/`` where ROS
 tools look for them.
 """
+
 import os
 import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
-# The node graph's names (executables and their modules), read by file path: the package is not installed yet.
-names = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), "clothgrasp_ros", "nodes", "names.py"))
+# The node graph's names (executables and their modules), read by file path: the package is not
+# installed yet.
+names = runpy.run_path(
+    os.path.join(os.path.dirname(os.path.abspath(__file__)), "clothgrasp_ros", "nodes", "names.py")
+)
 package_name = names["PACKAGE"]
 
 # colcon (ROS from apt, AMENT_PREFIX_PATH set, no virtual environment) wants the

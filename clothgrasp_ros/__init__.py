@@ -2,6 +2,7 @@
 
 ``from clothgrasp_ros import OrganizedCloud, read_pcd, write_pcd`` (contract).
 """
+
 from .io.pcd import read_pcd, write_pcd
 from .types import CameraIntrinsics, OrganizedCloud
 

@@ -5,6 +5,7 @@ Each verb lives in ``clothgrasp_ros.commands.<verb>`` with ``register(sub)``
 Bad input ends in one line on stderr naming the file and the reason and exit
 status 2, never a traceback (``docs/design.md``, "Command line").
 """
+
 from __future__ import annotations
 
 import argparse

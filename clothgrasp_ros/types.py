@@ -8,6 +8,7 @@ Conventions
   says which it takes.
 * Points are metres in the camera optical frame: x right, y down, z forward.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -36,13 +37,19 @@ class CameraIntrinsics:
         for name in ("fx", "fy"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"CameraIntrinsics.{name} must be a positive finite number, got {value!r}")
+                raise ValueError(
+                    f"CameraIntrinsics.{name} must be a positive finite number, got {value!r}"
+                )
         for name in ("cx", "cy"):
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"CameraIntrinsics.{name} must be finite, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"CameraIntrinsics.{name} must be finite, got {getattr(self, name)!r}"
+                )
         for name in ("width", "height"):
             if int(getattr(self, name)) <= 0:
-                raise ValueError(f"CameraIntrinsics.{name} must be positive, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"CameraIntrinsics.{name} must be positive, got {getattr(self, name)!r}"
+                )
 
     @property
     def K(self) -> np.ndarray:
@@ -109,7 +116,9 @@ class OrganizedCloud:
         if self.rgb is not None:
             rgb = np.asarray(self.rgb)
             if rgb.shape != xyz.shape:
-                raise ValueError(f"OrganizedCloud.rgb must have shape {xyz.shape} like xyz, got {rgb.shape}")
+                raise ValueError(
+                    f"OrganizedCloud.rgb must have shape {xyz.shape} like xyz, got {rgb.shape}"
+                )
             if rgb.dtype != np.uint8:
                 raise TypeError(f"OrganizedCloud.rgb must be uint8, got {rgb.dtype}")
             object.__setattr__(self, "rgb", np.ascontiguousarray(rgb))
@@ -182,8 +191,12 @@ def estimate_intrinsics(cloud: OrganizedCloud) -> CameraIntrinsics:
     """Fit pinhole intrinsics to an organized cloud (see ``OrganizedCloud.camera``)."""
     h, w = cloud.shape
     default = CameraIntrinsics(
-        fx=525.0 * w / 640.0, fy=525.0 * h / 480.0 if h > 1 else 525.0,
-        cx=(w - 1) / 2.0, cy=(h - 1) / 2.0, width=w, height=max(h, 1),
+        fx=525.0 * w / 640.0,
+        fy=525.0 * h / 480.0 if h > 1 else 525.0,
+        cx=(w - 1) / 2.0,
+        cy=(h - 1) / 2.0,
+        width=w,
+        height=max(h, 1),
     )
     if not cloud.is_organized:
         return default
@@ -198,8 +211,12 @@ def estimate_intrinsics(cloud: OrganizedCloud) -> CameraIntrinsics:
     a = p[:, 0] / p[:, 2]
     b = p[:, 1] / p[:, 2]
     try:
-        (fx, cx), *_ = np.linalg.lstsq(np.stack([a, np.ones_like(a)], 1), cols.astype(np.float64), rcond=None)
-        (fy, cy), *_ = np.linalg.lstsq(np.stack([b, np.ones_like(b)], 1), rows.astype(np.float64), rcond=None)
+        (fx, cx), *_ = np.linalg.lstsq(
+            np.stack([a, np.ones_like(a)], 1), cols.astype(np.float64), rcond=None
+        )
+        (fy, cy), *_ = np.linalg.lstsq(
+            np.stack([b, np.ones_like(b)], 1), rows.astype(np.float64), rcond=None
+        )
     except np.linalg.LinAlgError:
         return default
     if not (np.isfinite([fx, fy, cx, cy]).all() and fx > 1 and fy > 1):
@@ -207,4 +224,6 @@ def estimate_intrinsics(cloud: OrganizedCloud) -> CameraIntrinsics:
     residual = np.abs(fx * a + cx - cols).max()
     if residual > 2.0:  # not a pinhole projection (e.g. a registered, resampled cloud)
         return default
-    return CameraIntrinsics(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=w, height=h)
+    return CameraIntrinsics(
+        fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=w, height=h
+    )

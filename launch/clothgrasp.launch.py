@@ -1,6 +1,7 @@
 """Launch the clothgrasp node graph (for ROS 2 Jazzy installed from apt).
 
-    ros2 launch clothgrasp_ros clothgrasp.launch.py cloud_topic:=/head_camera/depth_registered/points
+    ros2 launch clothgrasp_ros clothgrasp.launch.py
+    cloud_topic:=/head_camera/depth_registered/points
     ros2 launch clothgrasp_ros clothgrasp.launch.py replay_path:=/data/frames rate_hz:=5.0
 
 Starts keypart_node, wrinkle_node and grasp_node as separate processes with
@@ -16,7 +17,7 @@ everything in one process instead, use ``ros2 run clothgrasp_ros clothgrasp_brin
 The pip install has no ``launch``; there, start the executables directly or
 use ``clothgrasp_bringup`` (see the README).
 """
-from launch import LaunchDescription
+
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import LaunchConfigurationNotEquals
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -25,9 +26,11 @@ from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
 from clothgrasp_ros.nodes import names as N
+from launch import LaunchDescription
 
 PACKAGE = N.PACKAGE
-# The topic every node subscribes to (or replay_node publishes) by default, the nodes' `cloud_topic`.
+# The topic every node subscribes to (or replay_node publishes) by default, the nodes'
+# `cloud_topic`.
 DEFAULT_CLOUD_TOPIC = N.CLOUD_TOPIC
 
 
@@ -38,43 +41,72 @@ def generate_launch_description():
     replay_path = LaunchConfiguration("replay_path")
     profile = LaunchConfiguration("fastdds_profile")
     remap = [(DEFAULT_CLOUD_TOPIC, cloud_topic)]
-    common = {"package": PACKAGE, "namespace": LaunchConfiguration("namespace"), "output": "screen"}
+    common = {
+        "package": PACKAGE,
+        "namespace": LaunchConfiguration("namespace"),
+        "output": "screen",
+    }
 
     arguments = [
         DeclareLaunchArgument(
-            "params_file", default_value=PathJoinSubstitution([share, "config", "clothgrasp.yaml"]),
-            description="ROS 2 parameter file of the nodes"),
+            "params_file",
+            default_value=PathJoinSubstitution([share, "config", "clothgrasp.yaml"]),
+            description="ROS 2 parameter file of the nodes",
+        ),
         DeclareLaunchArgument(
-            "cloud_topic", default_value=DEFAULT_CLOUD_TOPIC,
-            description="organized PointCloud2 of the camera (optical frame)"),
+            "cloud_topic",
+            default_value=DEFAULT_CLOUD_TOPIC,
+            description="organized PointCloud2 of the camera (optical frame)",
+        ),
         DeclareLaunchArgument("namespace", default_value="", description="namespace of the nodes"),
         DeclareLaunchArgument(
-            "debug", default_value="false",
-            description="keypart_node publishes its entropy image and candidates overlay"),
+            "debug",
+            default_value="false",
+            description="keypart_node publishes its entropy image and candidates overlay",
+        ),
         DeclareLaunchArgument(
-            "replay_path", default_value="",
-            description="PCD file, folder, glob or rosbag2 bag for replay_node (empty: no replay_node)"),
-        DeclareLaunchArgument("rate_hz", default_value="5.0", description="replay_node rate in Hz"),
+            "replay_path",
+            default_value="",
+            description="PCD file, folder, glob or rosbag2 bag for replay_node (empty: no replay_node)",
+        ),
         DeclareLaunchArgument(
-            "fastdds_profile", default_value="",
+            "rate_hz", default_value="5.0", description="replay_node rate in Hz"
+        ),
+        DeclareLaunchArgument(
+            "fastdds_profile",
+            default_value="",
             description="Fast DDS XML profile of the nodes (empty, the default: Fast DDS defaults; a performance "
-                        "option: the package's config/fastdds_large_messages.xml puts clouds in shared memory)"),
+            "option: the package's config/fastdds_large_messages.xml puts clouds in shared memory)",
+        ),
     ]
     environment = [
-        SetEnvironmentVariable(name, profile, condition=LaunchConfigurationNotEquals("fastdds_profile", ""))
+        SetEnvironmentVariable(
+            name, profile, condition=LaunchConfigurationNotEquals("fastdds_profile", "")
+        )
         for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
     ]
 
     def node(name, *parameters, **kwargs):
         """One of the package's nodes, run by its executable of the same name, with the params file first."""
-        return Node(executable=name, name=name, parameters=[params_file, *parameters], **common, **kwargs)
+        return Node(
+            executable=name, name=name, parameters=[params_file, *parameters], **common, **kwargs
+        )
 
     nodes = [
-        node(N.REPLAY_NODE, {"path": replay_path,
-                             "rate_hz": ParameterValue(LaunchConfiguration("rate_hz"), value_type=float)},
-             remappings=remap, condition=LaunchConfigurationNotEquals("replay_path", "")),
-        node(N.KEYPART_NODE, {"debug": ParameterValue(LaunchConfiguration("debug"), value_type=bool)},
-             remappings=remap),
+        node(
+            N.REPLAY_NODE,
+            {
+                "path": replay_path,
+                "rate_hz": ParameterValue(LaunchConfiguration("rate_hz"), value_type=float),
+            },
+            remappings=remap,
+            condition=LaunchConfigurationNotEquals("replay_path", ""),
+        ),
+        node(
+            N.KEYPART_NODE,
+            {"debug": ParameterValue(LaunchConfiguration("debug"), value_type=bool)},
+            remappings=remap,
+        ),
         node(N.WRINKLE_NODE, remappings=remap),
         node(N.GRASP_NODE),
     ]

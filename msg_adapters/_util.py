@@ -1,4 +1,5 @@
 """Small shared helpers of the adapters (no algorithm)."""
+
 from __future__ import annotations
 
 import array
@@ -14,7 +15,9 @@ def copy_header(header) -> Header:
         return Header()
     if not isinstance(header, Header):
         raise TypeError(f"header must be a std_msgs.msg.Header, got {type(header).__name__}")
-    return Header(stamp=Time(sec=header.stamp.sec, nanosec=header.stamp.nanosec), frame_id=header.frame_id)
+    return Header(
+        stamp=Time(sec=header.stamp.sec, nanosec=header.stamp.nanosec), frame_id=header.frame_id
+    )
 
 
 def header_key(header) -> tuple:
@@ -60,11 +63,15 @@ def row_buffer(msg, kind: str, step_field: str, unit: str, unit_bytes: int) -> n
     """
     h, w, step = int(msg.height), int(msg.width), int(getattr(msg, step_field))
     if step < w * unit_bytes:
-        raise ValueError(f"{kind}.{step_field} {step} < width * {unit} = {w} * {unit_bytes} = {w * unit_bytes}")
+        raise ValueError(
+            f"{kind}.{step_field} {step} < width * {unit} = {w} * {unit_bytes} = {w * unit_bytes}"
+        )
     buf = as_buffer(msg.data)
     if buf.size != h * step:
-        raise ValueError(f"{kind}.data has {buf.size} bytes, expected height * {step_field} = {h} * {step} = "
-                         f"{h * step}")
+        raise ValueError(
+            f"{kind}.data has {buf.size} bytes, expected height * {step_field} = {h} * {step} = "
+            f"{h * step}"
+        )
     return buf
 
 

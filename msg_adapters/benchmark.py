@@ -3,6 +3,7 @@
 ``python tools/bench_adapters.py`` or ``from msg_adapters.benchmark import
 bench_pointcloud2``; the lead's ``clothgrasp bench`` can call the function.
 """
+
 from __future__ import annotations
 
 import time
@@ -55,7 +56,8 @@ def bench_pointcloud2(cloud=None, repeat=50, warmup=3) -> dict:
         to_t.append((t1 - t0) * 1e3)
         from_t.append((t2 - t1) * 1e3)
     return {
-        "shape": cloud.shape, "repeat": repeat,
+        "shape": cloud.shape,
+        "repeat": repeat,
         "to_msg_ms": {"median": float(np.median(to_t)), "min": float(np.min(to_t))},
         "from_msg_ms": {"median": float(np.median(from_t)), "min": float(np.min(from_t))},
     }

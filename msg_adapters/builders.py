@@ -3,11 +3,21 @@
 Every builder copies the header it is given and never keeps references to
 the caller's arrays.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from geometry_msgs.msg import Point, Point32, Polygon, PolygonStamped, Pose, PoseArray, Quaternion, Vector3
+from geometry_msgs.msg import (
+    Point,
+    Point32,
+    Polygon,
+    PolygonStamped,
+    Pose,
+    PoseArray,
+    Quaternion,
+    Vector3,
+)
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -17,8 +27,15 @@ from clothgrasp_ros.types import CameraIntrinsics
 from ._util import copy_header
 
 __all__ = [
-    "make_pose_array", "grasp_orientations", "make_polygon_stamped", "make_marker_array",
-    "sphere_marker", "arrow_marker", "line_strip_marker", "text_marker", "make_camera_info",
+    "make_pose_array",
+    "grasp_orientations",
+    "make_polygon_stamped",
+    "make_marker_array",
+    "sphere_marker",
+    "arrow_marker",
+    "line_strip_marker",
+    "text_marker",
+    "make_camera_info",
 ]
 
 
@@ -90,9 +107,13 @@ def make_pose_array(header, positions, normals) -> PoseArray:
         raise ValueError(f"normals has {len(q)} rows but positions has {len(p)}")
     msg = PoseArray()
     msg.header = copy_header(header)
-    msg.poses = [Pose(position=Point(x=float(a[0]), y=float(a[1]), z=float(a[2])),
-                      orientation=Quaternion(x=float(b[0]), y=float(b[1]), z=float(b[2]), w=float(b[3])))
-                 for a, b in zip(p, q)]
+    msg.poses = [
+        Pose(
+            position=Point(x=float(a[0]), y=float(a[1]), z=float(a[2])),
+            orientation=Quaternion(x=float(b[0]), y=float(b[1]), z=float(b[2]), w=float(b[3])),
+        )
+        for a, b in zip(p, q)
+    ]
     return msg
 
 
@@ -135,7 +156,9 @@ def _marker(header, ns, marker_id, kind, color, lifetime_s):
     return m
 
 
-def sphere_marker(header, ns, marker_id, position, diameter=0.02, color=(1, 0, 0, 1), lifetime_s=0.0) -> Marker:
+def sphere_marker(
+    header, ns, marker_id, position, diameter=0.02, color=(1, 0, 0, 1), lifetime_s=0.0
+) -> Marker:
     """A sphere of ``diameter`` metres at ``position`` (3,)."""
     m = _marker(header, ns, marker_id, Marker.SPHERE, color, lifetime_s)
     p = _points("position", position)[0]
@@ -144,19 +167,24 @@ def sphere_marker(header, ns, marker_id, position, diameter=0.02, color=(1, 0, 0
     return m
 
 
-def arrow_marker(header, ns, marker_id, start, end, shaft_diameter=0.005, color=(0, 1, 0, 1),
-                 lifetime_s=0.0) -> Marker:
+def arrow_marker(
+    header, ns, marker_id, start, end, shaft_diameter=0.005, color=(0, 1, 0, 1), lifetime_s=0.0
+) -> Marker:
     """An arrow from ``start`` to ``end`` (both (3,), metres)."""
     m = _marker(header, ns, marker_id, Marker.ARROW, color, lifetime_s)
     a, b = _points("start", start)[0], _points("end", end)[0]
-    m.points = [Point(x=float(a[0]), y=float(a[1]), z=float(a[2])), Point(x=float(b[0]), y=float(b[1]), z=float(b[2]))]
+    m.points = [
+        Point(x=float(a[0]), y=float(a[1]), z=float(a[2])),
+        Point(x=float(b[0]), y=float(b[1]), z=float(b[2])),
+    ]
     d = float(shaft_diameter)
     m.scale = Vector3(x=d, y=2 * d, z=3 * d)  # shaft diameter, head diameter, head length
     return m
 
 
-def line_strip_marker(header, ns, marker_id, points, width=0.004, color=(0, 0, 1, 1), closed=False,
-                      lifetime_s=0.0) -> Marker:
+def line_strip_marker(
+    header, ns, marker_id, points, width=0.004, color=(0, 0, 1, 1), closed=False, lifetime_s=0.0
+) -> Marker:
     """A line strip through ``points`` (N, 3); ``closed`` repeats the first point at the end."""
     m = _marker(header, ns, marker_id, Marker.LINE_STRIP, color, lifetime_s)
     p = np.zeros((0, 3)) if np.size(points) == 0 else _points("points", points)
@@ -167,7 +195,9 @@ def line_strip_marker(header, ns, marker_id, points, width=0.004, color=(0, 0, 1
     return m
 
 
-def text_marker(header, ns, marker_id, position, text, height=0.03, color=(1, 1, 1, 1), lifetime_s=0.0) -> Marker:
+def text_marker(
+    header, ns, marker_id, position, text, height=0.03, color=(1, 1, 1, 1), lifetime_s=0.0
+) -> Marker:
     """View-facing ``text`` of ``height`` metres at ``position`` (3,)."""
     m = _marker(header, ns, marker_id, Marker.TEXT_VIEW_FACING, color, lifetime_s)
     p = _points("position", position)[0]
@@ -193,11 +223,15 @@ def make_marker_array(markers, header=None, delete_all=True) -> MarkerArray:
     markers = list(markers)
     for i, m in enumerate(markers):
         if not isinstance(m, Marker):
-            raise TypeError(f"markers[{i}] must be a visualization_msgs.msg.Marker, got {type(m).__name__}")
+            raise TypeError(
+                f"markers[{i}] must be a visualization_msgs.msg.Marker, got {type(m).__name__}"
+            )
     out = MarkerArray()
     if delete_all:
         d = Marker()
-        d.header = copy_header(header if header is not None else (markers[0].header if markers else None))
+        d.header = copy_header(
+            header if header is not None else (markers[0].header if markers else None)
+        )
         d.action = Marker.DELETEALL
         out.markers.append(d)
     out.markers.extend(markers)

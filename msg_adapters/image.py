@@ -12,6 +12,7 @@ Depth follows REP 118: ``16UC1`` / ``mono16`` hold millimetres with 0 =
 no reading, ``32FC1`` holds metres with NaN = no reading;
 :func:`depth_image_to_metres` turns either into float32 metres with NaN.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,10 +24,15 @@ __all__ = ["image_to_array", "array_to_image", "depth_image_to_metres", "IMAGE_E
 
 #: encoding -> (numpy base type, channels)
 IMAGE_ENCODINGS = {
-    "mono8": ("u1", 1), "8UC1": ("u1", 1),
-    "rgb8": ("u1", 3), "bgr8": ("u1", 3), "8UC3": ("u1", 3),
-    "rgba8": ("u1", 4), "bgra8": ("u1", 4),
-    "mono16": ("u2", 1), "16UC1": ("u2", 1),
+    "mono8": ("u1", 1),
+    "8UC1": ("u1", 1),
+    "rgb8": ("u1", 3),
+    "bgr8": ("u1", 3),
+    "8UC3": ("u1", 3),
+    "rgba8": ("u1", 4),
+    "bgra8": ("u1", 4),
+    "mono16": ("u2", 1),
+    "16UC1": ("u2", 1),
     "32FC1": ("f4", 1),
 }
 _REVERSED = {"bgr8", "bgra8"}
@@ -36,8 +42,10 @@ def _geometry(msg):
     if not isinstance(msg, Image):
         raise TypeError(f"msg must be a sensor_msgs.msg.Image, got {type(msg).__name__}")
     if msg.encoding not in IMAGE_ENCODINGS:
-        raise ValueError(f"Image.encoding {msg.encoding!r} is not supported "
-                         f"(supported: {', '.join(IMAGE_ENCODINGS)})")
+        raise ValueError(
+            f"Image.encoding {msg.encoding!r} is not supported "
+            f"(supported: {', '.join(IMAGE_ENCODINGS)})"
+        )
     base, channels = IMAGE_ENCODINGS[msg.encoding]
     buf = row_buffer(msg, "Image", "step", "bytes per pixel", np.dtype(base).itemsize * channels)
     return base, channels, int(msg.height), int(msg.width), int(msg.step), buf
@@ -69,7 +77,11 @@ def image_to_array(msg, as_rgb: bool = False) -> np.ndarray:
     if h == 0 or w == 0:
         return np.zeros((h, w) if channels == 1 else (h, w, channels), dtype=np.dtype(base))
     shape = (h, w) if channels == 1 else (h, w, channels)
-    strides = (step, dt.itemsize * channels) if channels == 1 else (step, dt.itemsize * channels, dt.itemsize)
+    strides = (
+        (step, dt.itemsize * channels)
+        if channels == 1
+        else (step, dt.itemsize * channels, dt.itemsize)
+    )
     view = np.ndarray(shape, dt, buffer=buf, strides=strides)
     if as_rgb and msg.encoding in _REVERSED:
         view = view[:, :, [2, 1, 0]] if channels == 3 else view[:, :, [2, 1, 0, 3]]
@@ -97,11 +109,15 @@ def array_to_image(array, encoding: str, header=None) -> Image:
         Unpadded (``step = width * bytes per pixel``), little-endian.
     """
     if encoding not in IMAGE_ENCODINGS:
-        raise ValueError(f"encoding {encoding!r} is not supported (supported: {', '.join(IMAGE_ENCODINGS)})")
+        raise ValueError(
+            f"encoding {encoding!r} is not supported (supported: {', '.join(IMAGE_ENCODINGS)})"
+        )
     base, channels = IMAGE_ENCODINGS[encoding]
     a = np.asarray(array)
     want = "(H, W)" if channels == 1 else f"(H, W, {channels})"
-    if (channels == 1 and a.ndim != 2) or (channels > 1 and (a.ndim != 3 or a.shape[2] != channels)):
+    if (channels == 1 and a.ndim != 2) or (
+        channels > 1 and (a.ndim != 3 or a.shape[2] != channels)
+    ):
         raise ValueError(f"array for encoding {encoding} must have shape {want}, got {a.shape}")
     if base == "f4":
         if a.dtype.kind != "f":
@@ -135,7 +151,9 @@ def depth_image_to_metres(image) -> np.ndarray:
     """
     if isinstance(image, Image):
         if image.encoding not in ("16UC1", "mono16", "32FC1"):
-            raise ValueError(f"Image.encoding {image.encoding!r} is not a depth encoding (16UC1, mono16, 32FC1)")
+            raise ValueError(
+                f"Image.encoding {image.encoding!r} is not a depth encoding (16UC1, mono16, 32FC1)"
+            )
         a = image_to_array(image)
     else:
         a = np.asarray(image)

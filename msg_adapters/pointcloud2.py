@@ -10,6 +10,7 @@ fields ``x y z`` FLOAT32 at offsets 0, 4, 8 and ``rgb`` FLOAT32 at offset 12
 holding the packed bits ``0x00RRGGBB``; little-endian; ``is_dense`` False when
 a point is NaN.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -24,10 +25,14 @@ __all__ = ["from_pointcloud2", "to_pointcloud2", "make_pointcloud2", "read_field
 
 #: PointField datatype -> numpy type character + size.
 _DATATYPES = {
-    PointField.INT8: "i1", PointField.UINT8: "u1",
-    PointField.INT16: "i2", PointField.UINT16: "u2",
-    PointField.INT32: "i4", PointField.UINT32: "u4",
-    PointField.FLOAT32: "f4", PointField.FLOAT64: "f8",
+    PointField.INT8: "i1",
+    PointField.UINT8: "u1",
+    PointField.INT16: "i2",
+    PointField.UINT16: "u2",
+    PointField.INT32: "i4",
+    PointField.UINT32: "u4",
+    PointField.FLOAT32: "f4",
+    PointField.FLOAT64: "f8",
 }
 _NUMPY_TO_DATATYPE = {np.dtype(v).str[1:]: k for k, v in _DATATYPES.items()}
 
@@ -50,8 +55,10 @@ def _layout(msg):
         count = max(int(f.count), 1)
         size = np.dtype(_DATATYPES[f.datatype]).itemsize
         if int(f.offset) + size * count > ps:
-            raise ValueError(f"PointCloud2 field {f.name!r} (offset {f.offset}, {count} x {size} bytes) "
-                             f"does not fit in point_step {ps}")
+            raise ValueError(
+                f"PointCloud2 field {f.name!r} (offset {f.offset}, {count} x {size} bytes) "
+                f"does not fit in point_step {ps}"
+            )
         if f.name in fields:
             raise ValueError(f"PointCloud2 field {f.name!r} appears twice")
         fields[f.name] = (int(f.offset), _DATATYPES[f.datatype], count)
@@ -63,9 +70,16 @@ def _strided(buf, msg, offset, dtype, channels=None):
     h, w = int(msg.height), int(msg.width)
     dt = np.dtype(dtype)
     if channels is None:
-        return np.ndarray((h, w), dt, buffer=buf, offset=offset, strides=(int(msg.row_step), int(msg.point_step)))
-    return np.ndarray((h, w, channels), dt, buffer=buf, offset=offset,
-                      strides=(int(msg.row_step), int(msg.point_step), dt.itemsize))
+        return np.ndarray(
+            (h, w), dt, buffer=buf, offset=offset, strides=(int(msg.row_step), int(msg.point_step))
+        )
+    return np.ndarray(
+        (h, w, channels),
+        dt,
+        buffer=buf,
+        offset=offset,
+        strides=(int(msg.row_step), int(msg.point_step), dt.itemsize),
+    )
 
 
 def field_names(msg) -> list:
@@ -103,13 +117,16 @@ def from_pointcloud2(msg) -> OrganizedCloud:
     fields, buf, order = _layout(msg)
     for name in ("x", "y", "z"):
         if name not in fields:
-            raise ValueError(f"PointCloud2 has no field {name!r} (fields: {' '.join(fields) or 'none'})")
+            raise ValueError(
+                f"PointCloud2 has no field {name!r} (fields: {' '.join(fields) or 'none'})"
+            )
         if fields[name][2] != 1:
             raise ValueError(f"PointCloud2 field {name!r} has count {fields[name][2]}, expected 1")
     h, w = int(msg.height), int(msg.width)
     (ox, tx, _), (oy, ty, _), (oz, tz, _) = fields["x"], fields["y"], fields["z"]
     if tx == ty == tz == "f4" and oy == ox + 4 and oz == ox + 8:
-        # The usual layout: the 12 bytes of x y z of a point copied as one void element, not three floats.
+        # The usual layout: the 12 bytes of x y z of a point copied as one void element, not three
+        # floats.
         xyz = _strided(buf, msg, ox, "V12").copy().view(order + "f4").reshape(h, w, 3)
         if order == ">":
             xyz = xyz.astype(np.float32)
@@ -124,11 +141,15 @@ def from_pointcloud2(msg) -> OrganizedCloud:
     if name is not None:
         o, t, c = fields[name]
         if t not in ("f4", "u4", "i4") or c != 1:
-            raise ValueError(f"PointCloud2 field {name!r} must be one FLOAT32 or UINT32, got {t} x {c}")
+            raise ValueError(
+                f"PointCloud2 field {name!r} must be one FLOAT32 or UINT32, got {t} x {c}"
+            )
         # Packed 0x??RRGGBB: in memory b g r a (little-endian) or a r g b (big-endian).
         quad = _strided(buf, msg, o, "V4").copy().view(np.uint8).reshape(h, w, 4)
         if order == "<":
-            rgb = cv2.cvtColor(quad, cv2.COLOR_BGRA2RGB)  # one pass over the pixels, not a strided numpy copy
+            rgb = cv2.cvtColor(
+                quad, cv2.COLOR_BGRA2RGB
+            )  # one pass over the pixels, not a strided numpy copy
         else:
             rgb = np.ascontiguousarray(quad[:, :, 1:])
     return OrganizedCloud(xyz=xyz, rgb=rgb)
@@ -169,7 +190,10 @@ def to_pointcloud2(cloud: OrganizedCloud, header) -> PointCloud2:
     msg.header = copy_header(header)
     msg.height, msg.width = h, w
     names = ("x", "y", "z", "rgb") if has_rgb else ("x", "y", "z")
-    msg.fields = [PointField(name=nm, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, nm in enumerate(names)]
+    msg.fields = [
+        PointField(name=nm, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+        for i, nm in enumerate(names)
+    ]
     msg.is_bigendian = False
     msg.point_step = step
     msg.row_step = step * w
@@ -213,13 +237,17 @@ def make_pointcloud2(header, fields: dict, is_dense=None) -> PointCloud2:
             a = a.astype(np.uint8)
         key = a.dtype.str[1:] if a.dtype.kind in "fiu" else None
         if key not in _NUMPY_TO_DATATYPE:
-            raise ValueError(f"fields[{name!r}]: unsupported dtype {a.dtype} (use float32/64 or int/uint 8-32)")
+            raise ValueError(
+                f"fields[{name!r}]: unsupported dtype {a.dtype} (use float32/64 or int/uint 8-32)"
+            )
         if a.ndim not in (1, 2):
             raise ValueError(f"fields[{name!r}] must be (N,) or (H, W), got shape {a.shape}")
         if shape is None:
             shape = a.shape
         elif a.shape != shape:
-            raise ValueError(f"fields[{name!r}] has shape {a.shape}, expected {shape} like the first field")
+            raise ValueError(
+                f"fields[{name!r}] has shape {a.shape}, expected {shape} like the first field"
+            )
         arrays[name] = a
     h, w = (1, shape[0]) if len(shape) == 1 else shape
     dtype = np.dtype([(name, "<" + a.dtype.str[1:]) for name, a in arrays.items()])
@@ -232,9 +260,15 @@ def make_pointcloud2(header, fields: dict, is_dense=None) -> PointCloud2:
     msg = PointCloud2()
     msg.header = copy_header(header)
     msg.height, msg.width = h, w
-    msg.fields = [PointField(name=name, offset=dtype.fields[name][1],
-                             datatype=_NUMPY_TO_DATATYPE[a.dtype.str[1:]], count=1)
-                  for name, a in arrays.items()]
+    msg.fields = [
+        PointField(
+            name=name,
+            offset=dtype.fields[name][1],
+            datatype=_NUMPY_TO_DATATYPE[a.dtype.str[1:]],
+            count=1,
+        )
+        for name, a in arrays.items()
+    ]
     msg.is_bigendian = False
     msg.point_step = dtype.itemsize
     msg.row_step = dtype.itemsize * w
@@ -277,17 +311,23 @@ def read_fields(msg, names, dtype=None) -> dict:
         out = {}
         for name in names:
             if name not in known:
-                raise ValueError(f"PointCloud2 has no field {name!r} (fields: {' '.join(known) or 'none'})")
+                raise ValueError(
+                    f"PointCloud2 has no field {name!r} (fields: {' '.join(known) or 'none'})"
+                )
             t = _DATATYPES.get(known[name].datatype)
             if t is None:
-                raise ValueError(f"PointCloud2 field {name!r} has unsupported datatype {known[name].datatype}")
+                raise ValueError(
+                    f"PointCloud2 field {name!r} has unsupported datatype {known[name].datatype}"
+                )
             out[name] = np.zeros((int(msg.height), int(msg.width)), dtype=dtype or t)
         return out
     fields, buf, order = _layout(msg)
     out = {}
     for name in names:
         if name not in fields:
-            raise ValueError(f"PointCloud2 has no field {name!r} (fields: {' '.join(fields) or 'none'})")
+            raise ValueError(
+                f"PointCloud2 has no field {name!r} (fields: {' '.join(fields) or 'none'})"
+            )
         o, t, c = fields[name]
         view = _strided(buf, msg, o, order + t, None if c == 1 else c)
         with np.errstate(over="ignore", invalid="ignore"):  # e.g. FLOAT64 1e300 -> float32 inf

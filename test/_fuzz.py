@@ -4,6 +4,7 @@ Every generator returns a list of ``(family, name, data bytes)``.  The base
 files are small (32 x 24 points) so the whole suite stays fast: synthetic
 clouds made here and crops of the real frames (``realdata`` fixture).
 """
+
 from __future__ import annotations
 
 import os
@@ -63,9 +64,13 @@ def crop_real(paths, count=3):
     for path in list(paths)[:: max(1, len(paths) // count)][:count]:
         cloud = read_pcd(path)
         r0, c0 = cloud.height // 2 - H // 2, cloud.width // 2 - W // 2
-        rgb = None if cloud.rgb is None else cloud.rgb[r0:r0 + H, c0:c0 + W]
-        out.append((f"real_{os.path.basename(path)[:-4]}",
-                    OrganizedCloud(xyz=cloud.xyz[r0:r0 + H, c0:c0 + W].copy(), rgb=rgb)))
+        rgb = None if cloud.rgb is None else cloud.rgb[r0 : r0 + H, c0 : c0 + W]
+        out.append(
+            (
+                f"real_{os.path.basename(path)[:-4]}",
+                OrganizedCloud(xyz=cloud.xyz[r0 : r0 + H, c0 : c0 + W].copy(), rgb=rgb),
+            )
+        )
     return out
 
 
@@ -80,8 +85,10 @@ def pcd_bytes(cloud, encoding) -> bytes:
 def rgba_u_binary(cloud) -> bytes:
     """``x y z rgba`` / ``F F F U`` binary, the layout of the real ``*_registered.pcd``."""
     h, w = cloud.shape
-    header = (f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z rgba\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\n"
-              f"WIDTH {w}\nHEIGHT {h}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {w * h}\nDATA binary\n").encode()
+    header = (
+        f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z rgba\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\n"
+        f"WIDTH {w}\nHEIGHT {h}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {w * h}\nDATA binary\n"
+    ).encode()
     rec = np.zeros(h * w, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgba", "<u4")])
     for i, c in enumerate("xyz"):
         rec[c] = cloud.xyz.reshape(-1, 3)[:, i]
@@ -102,7 +109,9 @@ def split_header(data: bytes):
 
 def _replace_line(data: bytes, key: bytes, new_values: bytes) -> bytes:
     lines, off = split_header(data)
-    out = [(key + b" " + new_values + b"\n") if ln.split(b" ", 1)[0] == key else ln for ln in lines]
+    out = [
+        (key + b" " + new_values + b"\n") if ln.split(b" ", 1)[0] == key else ln for ln in lines
+    ]
     return b"".join(out) + data[off:]
 
 
@@ -118,11 +127,26 @@ def truncations(tag, data):
     cuts = {0, 1}
     pos = 0
     for ln in lines:
-        cuts.update({pos + 1, pos + len(ln) // 2, pos + len(ln) - 1})  # inside each line, before its newline
+        cuts.update(
+            {pos + 1, pos + len(ln) // 2, pos + len(ln) - 1}
+        )  # inside each line, before its newline
         pos += len(ln)
     n = len(data) - off
-    cuts.update({off, off + 1, off + 4, off + 7, off + 8, off + 9, off + n // 4, off + n // 2,
-                 off + 3 * n // 4, len(data) - 2, len(data) - 1})
+    cuts.update(
+        {
+            off,
+            off + 1,
+            off + 4,
+            off + 7,
+            off + 8,
+            off + 9,
+            off + n // 4,
+            off + n // 2,
+            off + 3 * n // 4,
+            len(data) - 2,
+            len(data) - 1,
+        }
+    )
     return [("truncated", f"{tag}_cut{c}", data[:c]) for c in sorted(cuts) if 0 <= c < len(data)]
 
 
@@ -135,24 +159,41 @@ def header_flips(tag, data):
         if not parts or parts[0].startswith(b"#"):
             continue
         key, vals = parts[0], parts[1:]
-        subs = [b"", b"0", b"-1", b"abc", b"1.5", b"nan", b"\xff\xfe"] + [h.encode() for h in HUGE[:2]]
+        subs = [b"", b"0", b"-1", b"abc", b"1.5", b"nan", b"\xff\xfe"] + [
+            h.encode() for h in HUGE[:2]
+        ]
         subs.append(b" ".join(vals + vals))  # doubled
         subs.append(b" ".join(vals[:-1]))  # one missing
         for i, s in enumerate(subs):
             out.append(("header_flip", f"{tag}_{key.decode()}_{i}", _replace_line(data, key, s)))
         out.append(("header_flip", f"{tag}_{key.decode()}_dropped", _drop_line(data, key)))
         # lower case key, duplicated line
-        out.append(("header_flip", f"{tag}_{key.decode()}_lower",
-                    _replace_line(data, key, b" ".join(vals)).replace(key + b" ", key.lower() + b" ", 1)))
+        out.append(
+            (
+                "header_flip",
+                f"{tag}_{key.decode()}_lower",
+                _replace_line(data, key, b" ".join(vals)).replace(
+                    key + b" ", key.lower() + b" ", 1
+                ),
+            )
+        )
         lines2, off = split_header(data)
-        dup = [x for ln2 in lines2 for x in ((ln2, ln2) if ln2.split(b" ", 1)[0] == key else (ln2,))]
+        dup = [
+            x for ln2 in lines2 for x in ((ln2, ln2) if ln2.split(b" ", 1)[0] == key else (ln2,))
+        ]
         out.append(("header_flip", f"{tag}_{key.decode()}_dup", b"".join(dup) + data[off:]))
     out.append(("header_flip", f"{tag}_version_0.6", _replace_line(data, b"VERSION", b"0.6")))
     out.append(("header_flip", f"{tag}_data_unknown", _replace_line(data, b"DATA", b"binary_lz4")))
-    out.append(("header_flip", f"{tag}_unknown_line",
-                data.replace(b"\nWIDTH", b"\nCOLOR red\nWIDTH", 1)))
-    out.append(("header_flip", f"{tag}_crlf", data[:split_header(data)[1]].replace(b"\n", b"\r\n")
-                + data[split_header(data)[1]:]))
+    out.append(
+        ("header_flip", f"{tag}_unknown_line", data.replace(b"\nWIDTH", b"\nCOLOR red\nWIDTH", 1))
+    )
+    out.append(
+        (
+            "header_flip",
+            f"{tag}_crlf",
+            data[: split_header(data)[1]].replace(b"\n", b"\r\n") + data[split_header(data)[1] :],
+        )
+    )
     return out
 
 
@@ -162,34 +203,95 @@ def field_mutations(tag, data):
     lines, _ = split_header(data)
     nf = len(next(ln for ln in lines if ln.startswith(b"FIELDS")).split()) - 1
     variants = {
-        b"SIZE": [b"8 " * nf, b"2 " * nf, b"1 " * nf, b"3 " * nf, b"16 " * nf, b"4 " * (nf - 1) + b"8",
-                  b"0 " * nf, b"4294967296 " * nf],
-        b"TYPE": [b"U " * nf, b"I " * nf, b"X " * nf, b"f " * nf, b"F " * (nf - 1) + b"D", b"FF " * nf],
-        b"COUNT": [b"2 " * nf, b"0 " * nf, b"1 " * (nf - 1) + b"3", b"3 " + b"1 " * (nf - 1),
-                   b"1000000000 " * nf, b"1 " * (nf - 1) + b"4294967296"],
-        b"FIELDS": [b"x y z" + b" w" * (nf - 3), b"a b c" + b" d" * (nf - 3), b"x x z" + b" rgb" * (nf - 3),
-                    b"_ _ _" + b" _" * (nf - 3), b"z y x" + b" rgb" * (nf - 3), b"x y z" + b" rgba" * (nf - 3),
-                    b"normal_x y z" + b" rgb" * (nf - 3)],
+        b"SIZE": [
+            b"8 " * nf,
+            b"2 " * nf,
+            b"1 " * nf,
+            b"3 " * nf,
+            b"16 " * nf,
+            b"4 " * (nf - 1) + b"8",
+            b"0 " * nf,
+            b"4294967296 " * nf,
+        ],
+        b"TYPE": [
+            b"U " * nf,
+            b"I " * nf,
+            b"X " * nf,
+            b"f " * nf,
+            b"F " * (nf - 1) + b"D",
+            b"FF " * nf,
+        ],
+        b"COUNT": [
+            b"2 " * nf,
+            b"0 " * nf,
+            b"1 " * (nf - 1) + b"3",
+            b"3 " + b"1 " * (nf - 1),
+            b"1000000000 " * nf,
+            b"1 " * (nf - 1) + b"4294967296",
+        ],
+        b"FIELDS": [
+            b"x y z" + b" w" * (nf - 3),
+            b"a b c" + b" d" * (nf - 3),
+            b"x x z" + b" rgb" * (nf - 3),
+            b"_ _ _" + b" _" * (nf - 3),
+            b"z y x" + b" rgb" * (nf - 3),
+            b"x y z" + b" rgba" * (nf - 3),
+            b"normal_x y z" + b" rgb" * (nf - 3),
+        ],
     }
     for key, subs in variants.items():
         for i, s in enumerate(subs):
-            out.append(("fields", f"{tag}_fld_{key.decode()}_{i}", _replace_line(data, key, s.strip())))
+            out.append(
+                ("fields", f"{tag}_fld_{key.decode()}_{i}", _replace_line(data, key, s.strip()))
+            )
     return out
 
 
 def size_mismatches(tag, data):
     """WIDTH * HEIGHT != POINTS, and huge claimed sizes."""
     out = []
-    for i, (w, h, p) in enumerate([(W, H, W * H + 1), (W, H, W * H - 1), (W + 1, H, W * H), (W, H - 1, W * H),
-                                   (W * H, 1, W * H), (1, W * H, W * H), (W * 2, H, W * H * 2), (W, H, 0),
-                                   (0, H, 0), (W, 0, 0), (W // 2, H, W * H // 2)]):
-        d = _replace_line(_replace_line(_replace_line(data, b"WIDTH", str(w).encode()), b"HEIGHT", str(h).encode()),
-                          b"POINTS", str(p).encode())
+    for i, (w, h, p) in enumerate(
+        [
+            (W, H, W * H + 1),
+            (W, H, W * H - 1),
+            (W + 1, H, W * H),
+            (W, H - 1, W * H),
+            (W * H, 1, W * H),
+            (1, W * H, W * H),
+            (W * 2, H, W * H * 2),
+            (W, H, 0),
+            (0, H, 0),
+            (W, 0, 0),
+            (W // 2, H, W * H // 2),
+        ]
+    ):
+        d = _replace_line(
+            _replace_line(
+                _replace_line(data, b"WIDTH", str(w).encode()), b"HEIGHT", str(h).encode()
+            ),
+            b"POINTS",
+            str(p).encode(),
+        )
         out.append(("size_mismatch", f"{tag}_whp{i}", d))
-    for i, (w, h) in enumerate([(100000, 100000), (10 ** 8, 1), (10 ** 8 - 1, 1), (1, 10 ** 8), (65536, 65536),
-                                (4294967295, 4294967295), (50_000_000, 2), (10000, 9999)]):
-        d = _replace_line(_replace_line(_replace_line(data, b"WIDTH", str(w).encode()), b"HEIGHT", str(h).encode()),
-                          b"POINTS", str(w * h).encode())
+    for i, (w, h) in enumerate(
+        [
+            (100000, 100000),
+            (10**8, 1),
+            (10**8 - 1, 1),
+            (1, 10**8),
+            (65536, 65536),
+            (4294967295, 4294967295),
+            (50_000_000, 2),
+            (10000, 9999),
+        ]
+    ):
+        d = _replace_line(
+            _replace_line(
+                _replace_line(data, b"WIDTH", str(w).encode()), b"HEIGHT", str(h).encode()
+            ),
+            b"POINTS",
+            str(w * h).encode(),
+        )
         out.append(("huge", f"{tag}_huge{i}", d))
         out.append(("huge", f"{tag}_huge{i}_nopoints", _drop_line(d, b"POINTS")))
     return out
@@ -198,13 +300,27 @@ def size_mismatches(tag, data):
 def compressed_lengths(tag, data):
     """binary_compressed: corrupt the compressed / uncompressed size words and the stream."""
     _, off = split_header(data)
-    csize, usize = struct.unpack("<II", data[off:off + 8])
-    body = data[off + 8:]
+    csize, usize = struct.unpack("<II", data[off : off + 8])
+    body = data[off + 8 :]
     out = []
-    pairs = [(0, usize), (1, usize), (csize - 1, usize), (csize + 1, usize), (2 ** 32 - 1, usize),
-             (csize, 0), (csize, 1), (csize, usize - 1), (csize, usize + 1), (csize, 2 ** 32 - 1),
-             (csize, usize * 2), (usize, csize), (0, 0), (2 ** 31, 2 ** 31), (csize, usize * 100),
-             (8, usize)]
+    pairs = [
+        (0, usize),
+        (1, usize),
+        (csize - 1, usize),
+        (csize + 1, usize),
+        (2**32 - 1, usize),
+        (csize, 0),
+        (csize, 1),
+        (csize, usize - 1),
+        (csize, usize + 1),
+        (csize, 2**32 - 1),
+        (csize, usize * 2),
+        (usize, csize),
+        (0, 0),
+        (2**31, 2**31),
+        (csize, usize * 100),
+        (8, usize),
+    ]
     for i, (c, u) in enumerate(pairs):
         out.append(("compressed", f"{tag}_sizes{i}", data[:off] + struct.pack("<II", c, u) + body))
     rng = np.random.default_rng(len(data))
@@ -212,11 +328,16 @@ def compressed_lengths(tag, data):
         b = bytearray(body)
         for j in rng.integers(0, len(b), 1 + i):
             b[j] = int(rng.integers(0, 256))
-        out.append(("compressed", f"{tag}_stream{i}", data[:off + 8] + bytes(b)))
-    out.append(("compressed", f"{tag}_stream_zeros", data[:off + 8] + bytes(len(body))))
-    out.append(("compressed", f"{tag}_stream_ff", data[:off + 8] + b"\xff" * len(body)))
-    out.append(("compressed", f"{tag}_stream_backref",  # back references before the start
-                data[:off] + struct.pack("<II", 6, usize) + b"\xe0\xff\xff\xe0\xff\xff"))
+        out.append(("compressed", f"{tag}_stream{i}", data[: off + 8] + bytes(b)))
+    out.append(("compressed", f"{tag}_stream_zeros", data[: off + 8] + bytes(len(body))))
+    out.append(("compressed", f"{tag}_stream_ff", data[: off + 8] + b"\xff" * len(body)))
+    out.append(
+        (
+            "compressed",
+            f"{tag}_stream_backref",  # back references before the start
+            data[:off] + struct.pack("<II", 6, usize) + b"\xe0\xff\xff\xe0\xff\xff",
+        )
+    )
     return out
 
 
@@ -235,26 +356,62 @@ def byte_flips(tag, data, rng, n=12):
 
 def garbage_cases(rng, valid_header: bytes):
     """Empty, random, text-like files and garbage after a valid header."""
-    out = [("garbage", "empty", b""), ("garbage", "newline", b"\n"), ("garbage", "nul", b"\x00" * 100),
-           ("garbage", "comment_only", b"# .PCD v0.7\n" * 5), ("garbage", "png", b"\x89PNG\r\n\x1a\n" + bytes(200)),
-           ("garbage", "ply", b"ply\nformat ascii 1.0\nelement vertex 1\nend_header\n0 0 0\n"),
-           ("garbage", "json", b'{"file": "x.pcd"}\n'),
-           ("garbage", "long_line", b"VERSION " + b"7" * (2 << 20)),
-           ("garbage", "no_newline_header", b"VERSION 0.7 FIELDS x y z"),
-           ("garbage", "data_only", b"DATA binary\n" + bytes(64))]
+    out = [
+        ("garbage", "empty", b""),
+        ("garbage", "newline", b"\n"),
+        ("garbage", "nul", b"\x00" * 100),
+        ("garbage", "comment_only", b"# .PCD v0.7\n" * 5),
+        ("garbage", "png", b"\x89PNG\r\n\x1a\n" + bytes(200)),
+        ("garbage", "ply", b"ply\nformat ascii 1.0\nelement vertex 1\nend_header\n0 0 0\n"),
+        ("garbage", "json", b'{"file": "x.pcd"}\n'),
+        ("garbage", "long_line", b"VERSION " + b"7" * (2 << 20)),
+        ("garbage", "no_newline_header", b"VERSION 0.7 FIELDS x y z"),
+        ("garbage", "data_only", b"DATA binary\n" + bytes(64)),
+    ]
     for i in range(24):
-        out.append(("garbage", f"random{i}", rng.integers(0, 256, int(rng.integers(1, 3000)), dtype=np.uint8).tobytes()))
+        out.append(
+            (
+                "garbage",
+                f"random{i}",
+                rng.integers(0, 256, int(rng.integers(1, 3000)), dtype=np.uint8).tobytes(),
+            )
+        )
     for enc in ENCODINGS:
         hdr = re.sub(rb"DATA \w+", b"DATA " + enc.encode(), valid_header)
         for i in range(6):
-            out.append(("garbage", f"after_header_{enc}{i}",
-                        hdr + rng.integers(0, 256, int(rng.integers(0, 6000)), dtype=np.uint8).tobytes()))
-        out.append(("garbage", f"after_header_{enc}_text", hdr + b"1 2 3 4\n" * (H * W // 2) + b"x y z w\n"))
+            out.append(
+                (
+                    "garbage",
+                    f"after_header_{enc}{i}",
+                    hdr
+                    + rng.integers(0, 256, int(rng.integers(0, 6000)), dtype=np.uint8).tobytes(),
+                )
+            )
+        out.append(
+            (
+                "garbage",
+                f"after_header_{enc}_text",
+                hdr + b"1 2 3 4\n" * (H * W // 2) + b"x y z w\n",
+            )
+        )
         out.append(("garbage", f"after_header_{enc}_nothing", hdr))
     ascii_hdr = re.sub(rb"DATA \w+", b"DATA ascii", valid_header)
-    for i, line in enumerate([b"nan nan nan 0\n", b"inf -inf 1e999 0\n", b"1e-999 0x10 1_0 0\n", b"1 2 3\n",
-                              b"1 2 3 4 5\n", b"1 2 3 -4\n", b"1 2 3 4294967296\n", b"1 2 3 99999999999999999999\n",
-                              b"\xff\xfe\xfd 1 2 3\n", b"1,2,3,4\n", b"   1   2\t3  4  \n", b"\x001 2 3 4\n"]):
+    for i, line in enumerate(
+        [
+            b"nan nan nan 0\n",
+            b"inf -inf 1e999 0\n",
+            b"1e-999 0x10 1_0 0\n",
+            b"1 2 3\n",
+            b"1 2 3 4 5\n",
+            b"1 2 3 -4\n",
+            b"1 2 3 4294967296\n",
+            b"1 2 3 99999999999999999999\n",
+            b"\xff\xfe\xfd 1 2 3\n",
+            b"1,2,3,4\n",
+            b"   1   2\t3  4  \n",
+            b"\x001 2 3 4\n",
+        ]
+    ):
         out.append(("garbage", f"ascii_values{i}", ascii_hdr + line * (H * W)))
     return out
 
@@ -281,7 +438,10 @@ def all_cases(bases, seed=0):
 
 def synthetic_cases(seed=0):
     rng = np.random.default_rng(seed)
-    bases = [("syn_rgb", synthetic_cloud(rng)), ("syn_xyz", synthetic_cloud(rng, with_rgb=False, nan_fraction=0.5))]
+    bases = [
+        ("syn_rgb", synthetic_cloud(rng)),
+        ("syn_xyz", synthetic_cloud(rng, with_rgb=False, nan_fraction=0.5)),
+    ]
     cases = all_cases(bases, seed)
     for name, cloud in special_clouds():
         for enc in ENCODINGS:
@@ -291,7 +451,7 @@ def synthetic_cases(seed=0):
     cases += truncations("rgba_u_binary", rgba)
     cases += field_mutations("rgba_u_binary", rgba)
     data = pcd_bytes(bases[0][1], "binary")
-    cases += garbage_cases(rng, data[:split_header(data)[1]])
+    cases += garbage_cases(rng, data[: split_header(data)[1]])
     return cases
 
 
@@ -302,7 +462,8 @@ class Hang(Exception):
 class alarm_guard:
     """``with alarm_guard(2.0):`` raises :class:`Hang` in the block after 2 s (a hang guard, not a timer).
 
-    The previous SIGALRM handler and timer (pytest-timeout's) are restored afterwards, less the time spent.
+    The previous SIGALRM handler and timer (pytest-timeout's) are restored afterwards, less the
+    time spent.
     """
 
     def __init__(self, seconds):
@@ -328,5 +489,7 @@ class alarm_guard:
         signal.signal(signal.SIGALRM, self._old_handler)
         delay, interval = self._old_timer
         if delay > 0:
-            signal.setitimer(signal.ITIMER_REAL, max(delay - (time.monotonic() - self._t0), 1e-3), interval)
+            signal.setitimer(
+                signal.ITIMER_REAL, max(delay - (time.monotonic() - self._t0), 1e-3), interval
+            )
         return False

@@ -1,4 +1,5 @@
 """Bags for the tests, written with rosbags' own Writer (not the project's BagWriter)."""
+
 import os
 
 from clothgrasp_ros.io.pcd import read_pcd
@@ -7,19 +8,27 @@ T0_NS = 1_700_000_000 * 1_000_000_000  # receive time of the first message
 CLOUD = "/camera/depth_registered/points"
 
 
-def write_bag(path, pcds, storage="mcap", period_ns=200_000_000, frame_id="bag_frame", cloud_topic=CLOUD,
-              images=True):
+def write_bag(
+    path,
+    pcds,
+    storage="mcap",
+    period_ns=200_000_000,
+    frame_id="bag_frame",
+    cloud_topic=CLOUD,
+    images=True,
+):
     """A rosbag2 bag of the PCD files: cloud (+ rgb, depth, camera_info) per frame, ``period_ns`` apart.
 
     Header stamps are ``T0_NS + i * period_ns`` shifted by 1 ms from the
     receive times, so a test can tell the two apart.  Returns the stamps
     (sec, nanosec) of the frames.
     """
-    import msg_adapters
     from rclpy.serialization import serialize_message
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
     from std_msgs.msg import Header
+
+    import msg_adapters
 
     store = get_typestore(Stores.ROS2_JAZZY)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
@@ -39,14 +48,31 @@ def write_bag(path, pcds, storage="mcap", period_ns=200_000_000, frame_id="bag_f
             h = Header(frame_id=frame_id)
             h.stamp.sec, h.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
             stamps.append((h.stamp.sec, h.stamp.nanosec))
-            put(cloud_topic, "sensor_msgs/msg/PointCloud2", msg_adapters.to_pointcloud2(cloud, h), t)
+            put(
+                cloud_topic,
+                "sensor_msgs/msg/PointCloud2",
+                msg_adapters.to_pointcloud2(cloud, h),
+                t,
+            )
             if images:
-                put("/camera/rgb/image_raw", "sensor_msgs/msg/Image",
-                    msg_adapters.array_to_image(cloud.rgb, "rgb8", h), t + 1000)
-                put("/camera/depth_registered/image_raw", "sensor_msgs/msg/Image",
-                    msg_adapters.array_to_image(cloud.depth, "32FC1", h), t + 2000)
-                put("/camera/rgb/camera_info", "sensor_msgs/msg/CameraInfo",
-                    msg_adapters.make_camera_info(h, cloud.camera()), t + 3000)
+                put(
+                    "/camera/rgb/image_raw",
+                    "sensor_msgs/msg/Image",
+                    msg_adapters.array_to_image(cloud.rgb, "rgb8", h),
+                    t + 1000,
+                )
+                put(
+                    "/camera/depth_registered/image_raw",
+                    "sensor_msgs/msg/Image",
+                    msg_adapters.array_to_image(cloud.depth, "32FC1", h),
+                    t + 2000,
+                )
+                put(
+                    "/camera/rgb/camera_info",
+                    "sensor_msgs/msg/CameraInfo",
+                    msg_adapters.make_camera_info(h, cloud.camera()),
+                    t + 3000,
+                )
     return stamps
 
 

@@ -9,6 +9,7 @@ clouds at RATE_HZ on ``/camera/depth_registered/points``, each with a new stamp,
 prints ``sent N`` at the end and exits 0.  No DDS profile is read unless the
 environment names one.
 """
+
 import sys
 import time
 
@@ -25,10 +26,14 @@ def main(argv):
 
     rclpy.init()
     node = rclpy.create_node("stand_in_driver")
-    pub = node.create_publisher(PointCloud2, "/camera/depth_registered/points",
-                                qos_profile_sensor_data if qos == "sensor_data" else 10)
+    pub = node.create_publisher(
+        PointCloud2,
+        "/camera/depth_registered/points",
+        qos_profile_sensor_data if qos == "sensor_data" else 10,
+    )
     msg = msg_adapters.to_pointcloud2(read_pcd(pcd), Header(frame_id=frame_id))
-    # wait for the three nodes' subscriptions (at most 30 s), as a driver started first would be heard
+    # wait for the three nodes' subscriptions (at most 30 s), as a driver started first would be
+    # heard
     deadline = time.monotonic() + 30
     while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)

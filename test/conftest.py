@@ -4,6 +4,7 @@ Every test that starts DDS uses ``ros_env`` / a private rclpy Context with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ROS_DOMAIN_ID of its own,
 so traffic stays on loopback and parallel runs do not see each other.
 """
+
 import os
 import pathlib
 
@@ -27,6 +28,8 @@ def realdata_files():
 def realdata():
     files = realdata_files()
     if not files:
-        pytest.skip(f"real frames not found at {REALDATA} (they live in the project's shared/ folder, "
-                    "not in a user's clone)")
+        pytest.skip(
+            f"real frames not found at {REALDATA} (they live in the project's shared/ folder, "
+            "not in a user's clone)"
+        )
     return files

@@ -1,4 +1,5 @@
 """Fixtures shared by test_nodes.py and test_graph_processes.py (imported there by name)."""
+
 import numpy as np
 import pytest
 

@@ -1,4 +1,5 @@
 """Helpers of the tests that start rclpy: a private Context per test, a spin with a deadline, a child's environment."""
+
 import os
 import pathlib
 import time

@@ -1,4 +1,5 @@
 """A tiny end-to-end evaluation on a few synthetic samples: synth -> train split -> detect -> Tables 1-3."""
+
 import json
 
 import pytest
@@ -12,8 +13,20 @@ def test_evaluate_end_to_end_on_synthetic_samples(tmp_path):
     data = tmp_path / "data"
     generate_dataset(str(data), count=9, seed=7)
     out = tmp_path / "r.json"
-    rc = main(["evaluate", "--dataset", str(data), "--train-split", "0.67", "--seed", "0", "--json", str(out),
-               "--quiet"])
+    rc = main(
+        [
+            "evaluate",
+            "--dataset",
+            str(data),
+            "--train-split",
+            "0.67",
+            "--seed",
+            "0",
+            "--json",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     res = json.loads(out.read_text())
     counts = res["counts"]

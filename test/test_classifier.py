@@ -83,7 +83,12 @@ def test_save_load_round_trip(tmp_path):
     with np.load(path, allow_pickle=False) as z:
         assert sorted(z.files) == ["descriptors", "label_index", "label_names", "params"]
         params = json.loads(str(z["params"]))
-    assert params == {"format_version": FORMAT_VERSION, "k": 7, "metric": "manhattan", "meta": meta}
+    assert params == {
+        "format_version": FORMAT_VERSION,
+        "k": 7,
+        "metric": "manhattan",
+        "meta": meta,
+    }
     back = KeypartClassifier.load(path)
     assert back.k == 7 and back.metric == "manhattan" and back.meta == meta
     assert back.labels == clf.labels
@@ -100,10 +105,16 @@ def _write(path, **arrays):
 
 
 def _good_arrays():
-    return dict(descriptors=np.zeros((3, 2)), label_index=np.array([0, 1, 0], np.int64),
-                label_names=np.array(["none", "waist"]),
-                params=np.array(json.dumps({"format_version": FORMAT_VERSION, "k": 10,
-                                            "metric": "euclidean", "meta": {}})))
+    return dict(
+        descriptors=np.zeros((3, 2)),
+        label_index=np.array([0, 1, 0], np.int64),
+        label_names=np.array(["none", "waist"]),
+        params=np.array(
+            json.dumps(
+                {"format_version": FORMAT_VERSION, "k": 10, "metric": "euclidean", "meta": {}}
+            )
+        ),
+    )
 
 
 def test_good_hand_written_file_loads(tmp_path):
@@ -112,15 +123,24 @@ def test_good_hand_written_file_loads(tmp_path):
     assert KeypartClassifier.load(p).predict([[0.0, 0.0]]) == ["none"]
 
 
-@pytest.mark.parametrize("change,reason", [
-    (dict(params=np.array(json.dumps({"format_version": "clothgrasp-model/0", "k": 10}))), "format version"),
-    (dict(params=np.array("{not json")), "JSON"),
-    (dict(descriptors=np.zeros((3, 2), np.float32)), "descriptors"),
-    (dict(descriptors=np.zeros((4, 2))), "label_index"),
-    (dict(label_index=np.array([0, 5, 0], np.int64)), "out of range"),
-    (dict(label_names=np.array([1, 2])), "label_names"),
-    (dict(params=np.array(json.dumps({"format_version": FORMAT_VERSION, "k": 0}))), "bad params"),
-])
+@pytest.mark.parametrize(
+    "change,reason",
+    [
+        (
+            dict(params=np.array(json.dumps({"format_version": "clothgrasp-model/0", "k": 10}))),
+            "format version",
+        ),
+        (dict(params=np.array("{not json")), "JSON"),
+        (dict(descriptors=np.zeros((3, 2), np.float32)), "descriptors"),
+        (dict(descriptors=np.zeros((4, 2))), "label_index"),
+        (dict(label_index=np.array([0, 5, 0], np.int64)), "out of range"),
+        (dict(label_names=np.array([1, 2])), "label_names"),
+        (
+            dict(params=np.array(json.dumps({"format_version": FORMAT_VERSION, "k": 0}))),
+            "bad params",
+        ),
+    ],
+)
 def test_bad_contents_are_value_errors(tmp_path, change, reason):
     a = _good_arrays()
     a.update(change)
@@ -203,11 +223,20 @@ def test_classifier_input_checks():
 def test_leave_one_out_drops_each_descriptor_itself():
     # Two tight clusters and one outlier of class "waist" inside the "none" cluster:
     # with itself left out, the outlier is out-voted; everything else keeps its label.
-    X = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1], [0.05, 0.05],
-                  [5.0, 5.0], [5.1, 5.0], [5.0, 5.1]])
+    X = np.array(
+        [[0.0, 0.0], [0.1, 0.0], [0.0, 0.1], [0.05, 0.05], [5.0, 5.0], [5.1, 5.0], [5.0, 5.1]]
+    )
     y = ["none", "none", "none", "waist", "neck_shirt", "neck_shirt", "neck_shirt"]
     clf = KeypartClassifier(k=3).fit(X, y)
-    assert clf.leave_one_out() == ["none", "none", "none", "none", "neck_shirt", "neck_shirt", "neck_shirt"]
+    assert clf.leave_one_out() == [
+        "none",
+        "none",
+        "none",
+        "none",
+        "neck_shirt",
+        "neck_shirt",
+        "neck_shirt",
+    ]
     # k=1: predict() on the training set finds each point itself, leave-one-out its neighbour
     clf1 = KeypartClassifier(k=1).fit(X, y)
     assert clf1.predict(X[3:4]) == ["waist"]

@@ -1,8 +1,12 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.contour import (evolve_snakes, keypart_region, keypart_regions,
-                                               snake_matrix)
+from clothgrasp_ros.perception.contour import (
+    evolve_snakes,
+    keypart_region,
+    keypart_regions,
+    snake_matrix,
+)
 
 CENTRE = (100, 120)
 R_IN, R_OUT = 12, 24
@@ -45,7 +49,9 @@ def test_region_covers_collar(method, offset):
     assert iou(region, disk) >= 0.80
     assert (region & band).sum() / band.sum() >= 0.85
     # Closed contour inside the crop: consecutive points (and last-first) close together.
-    assert np.all(np.abs(contour[:, 0] - cand[0]) <= 60) and np.all(np.abs(contour[:, 1] - cand[1]) <= 60)
+    assert np.all(np.abs(contour[:, 0] - cand[0]) <= 60) and np.all(
+        np.abs(contour[:, 1] - cand[1]) <= 60
+    )
     steps = np.linalg.norm(np.diff(np.vstack([contour, contour[:1]]), axis=0), axis=1)
     assert steps.max() < 10
     assert not (region & ~g).any()
@@ -102,7 +108,13 @@ def test_snake_matrix_is_skimage_matrix():
     # Pentadiagonal periodic A: row i has beta, -alpha - 4 beta, 2 alpha + 6 beta, ...
     A = np.linalg.inv(inv) - gamma * np.eye(n)
     row = np.zeros(n)
-    row[[0, 1, 2, -1, -2]] = [2 * alpha + 6 * beta, -alpha - 4 * beta, beta, -alpha - 4 * beta, beta]
+    row[[0, 1, 2, -1, -2]] = [
+        2 * alpha + 6 * beta,
+        -alpha - 4 * beta,
+        beta,
+        -alpha - 4 * beta,
+        beta,
+    ]
     for i in range(n):
         np.testing.assert_allclose(A[i], np.roll(row, i), atol=1e-9)
     assert snake_matrix(n, alpha, beta, gamma) is inv  # cached
@@ -120,6 +132,7 @@ def test_evolve_without_force_shrinks_circle_uniformly():
     assert np.all(r < 20) and np.ptp(r) < 0.1  # shrinks (tanh per axis: nearly round)
     # Exactly skimage's active_contour on a constant image (zero external force).
     from skimage.segmentation import active_contour
+
     init = np.stack([30 + 20 * np.sin(t), 30 + 20 * np.cos(t)], axis=1)
     ref = active_contour(np.zeros((61, 61)), init, max_num_iter=20, convergence=0.0)
     np.testing.assert_allclose(np.stack([y[:, 0], x[:, 0]], axis=1), ref, atol=1e-9)
@@ -129,18 +142,30 @@ def test_evolve_equals_skimage_on_linear_energy():
     # E = 0.003 col - 0.002 row: every interpolation gives the exact gradient, so
     # the update equations alone decide, and they must be skimage's.
     from skimage.segmentation import active_contour
+
     rr, cc = np.mgrid[:61, :61].astype(np.float64)
     E = 0.003 * cc - 0.002 * rr
     n = 24
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     init = np.stack([30 + 15 * np.sin(t), 30 + 15 * np.cos(t)], axis=1)
-    ref = active_contour(E, init, alpha=0.02, beta=0.2, gamma=0.05, w_line=1.0, w_edge=0.0,
-                         max_num_iter=30, convergence=0.0)
+    ref = active_contour(
+        E,
+        init,
+        alpha=0.02,
+        beta=0.2,
+        gamma=0.05,
+        w_line=1.0,
+        w_edge=0.0,
+        max_num_iter=30,
+        convergence=0.0,
+    )
     x = init[:, 1:2].copy()
     y = init[:, 0:1].copy()
     gx = np.gradient(E, axis=1)[None]
     gy = np.gradient(E, axis=0)[None]
-    x, y, _ = evolve_snakes(gx, gy, x, y, alpha=0.02, beta=0.2, gamma=0.05, max_iter=30, convergence=0.0)
+    x, y, _ = evolve_snakes(
+        gx, gy, x, y, alpha=0.02, beta=0.2, gamma=0.05, max_iter=30, convergence=0.0
+    )
     np.testing.assert_allclose(np.stack([y[:, 0], x[:, 0]], axis=1), ref, atol=1e-9)
 
 
@@ -165,6 +190,7 @@ def test_contour_input_checks():
 @pytest.mark.realdata
 def test_real_frame_regions_are_sane(realdata):
     from clothgrasp_ros.io.pcd import read_pcd
+
     cloud = read_pcd(realdata[0])
     d = cloud.depth
     valid = np.isfinite(d)
@@ -188,14 +214,17 @@ def test_energy_does_not_depend_on_buffer_alignment():
 
     rng = np.random.default_rng(11)
     r, c = np.mgrid[0:91, 0:91]
-    crop = (0.9 - 0.012 * np.exp(-((r - 40.0) ** 2 + (c - 30.0) ** 2) / 300.0)
-            + 0.0004 * rng.standard_normal((91, 91))).astype(np.float32)
+    crop = (
+        0.9
+        - 0.012 * np.exp(-((r - 40.0) ** 2 + (c - 30.0) ** 2) / 300.0)
+        + 0.0004 * rng.standard_normal((91, 91))
+    ).astype(np.float32)
     crop[:, 70:] = np.nan  # beyond the image border (padded with NaN)
     answers = set()
     for offset in range(0, 64, 4):
         buf = np.empty(crop.nbytes + 128, np.uint8)
         start = (-buf.ctypes.data) % 64 + offset
-        placed = buf[start:start + crop.nbytes].view(np.float32).reshape(crop.shape)
+        placed = buf[start : start + crop.nbytes].view(np.float32).reshape(crop.shape)
         placed[...] = crop
         for pad in range(0, 64, 4):
             spacer = np.empty(pad + 1, np.uint8)  # shifts what the next allocations get

@@ -1,4 +1,5 @@
 """Dataset folders: loading, schema validation, clear errors naming the file."""
+
 import copy
 import json
 import shutil
@@ -6,14 +7,23 @@ import shutil
 import numpy as np
 import pytest
 
-from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample, save_sample, validate_meta
+from clothgrasp_ros.io.dataset import (
+    iter_dataset,
+    list_samples,
+    load_sample,
+    save_sample,
+    validate_meta,
+)
 from clothgrasp_ros.types import OrganizedCloud
 
 META = {
-    "format": "clothgrasp-sample/1", "class": "tshirt",
+    "format": "clothgrasp-sample/1",
+    "class": "tshirt",
     "keypart": {"label": "neck_tshirt", "polygon_uv": [[1, 1], [3, 1], [3, 3]], "visible": True},
-    "grasp_points": [{"uv": [1.0, 2.0], "xyz": [0.0, 0.0, 1.0], "visible": True},
-                     {"uv": [2.0, 2.0], "xyz": [0.01, 0.0, 1.0], "visible": False}],
+    "grasp_points": [
+        {"uv": [1.0, 2.0], "xyz": [0.0, 0.0, 1.0], "visible": True},
+        {"uv": [2.0, 2.0], "xyz": [0.01, 0.0, 1.0], "visible": False},
+    ],
     "camera": {"fx": 525.0, "fy": 525.0, "cx": 2.0, "cy": 1.5, "width": 5, "height": 4},
     "generator": {"seed": 1},
 }
@@ -66,6 +76,7 @@ def test_malformed_json_names_file(folder):
 def test_bad_mask_size(folder):
     shutil.copy(folder / "b_mask.png", folder / "keep.png")
     import cv2
+
     cv2.imwrite(str(folder / "b_mask.png"), np.zeros((3, 3), np.uint8))
     with pytest.raises(ValueError, match=r"b_mask\.png: mask is 3x3"):
         load_sample(folder / "b.pcd")
@@ -79,20 +90,26 @@ def test_cloud_camera_size_mismatch(folder):
         load_sample(folder / "a.pcd")
 
 
-@pytest.mark.parametrize("edit, word", [
-    (lambda m: m.update({"format": "other/2"}), "format"),
-    (lambda m: m.update({"class": "sock"}), "'class'"),
-    (lambda m: m["keypart"].update({"label": "waist"}), "keypart.label"),
-    (lambda m: m["keypart"].update({"polygon_uv": [[1, 2]]}), "polygon_uv"),
-    (lambda m: m["keypart"].update({"visible": 1}), "keypart.visible"),
-    (lambda m: m.update({"grasp_points": m["grasp_points"][:1]}), "grasp_points"),
-    (lambda m: m["grasp_points"][1].update({"xyz": [0, 0]}), r"grasp_points\[1\]\.xyz"),
-    (lambda m: m["grasp_points"][0].update({"uv": [0, float("nan")]}), r"grasp_points\[0\]\.uv"),
-    (lambda m: m["grasp_points"][0].pop("visible"), r"grasp_points\[0\]\.visible"),
-    (lambda m: m["camera"].pop("fx"), "camera.fx"),
-    (lambda m: m["camera"].update({"fy": -1}), "positive"),
-    (lambda m: m.pop("keypart"), "keypart"),
-])
+@pytest.mark.parametrize(
+    "edit, word",
+    [
+        (lambda m: m.update({"format": "other/2"}), "format"),
+        (lambda m: m.update({"class": "sock"}), "'class'"),
+        (lambda m: m["keypart"].update({"label": "waist"}), "keypart.label"),
+        (lambda m: m["keypart"].update({"polygon_uv": [[1, 2]]}), "polygon_uv"),
+        (lambda m: m["keypart"].update({"visible": 1}), "keypart.visible"),
+        (lambda m: m.update({"grasp_points": m["grasp_points"][:1]}), "grasp_points"),
+        (lambda m: m["grasp_points"][1].update({"xyz": [0, 0]}), r"grasp_points\[1\]\.xyz"),
+        (
+            lambda m: m["grasp_points"][0].update({"uv": [0, float("nan")]}),
+            r"grasp_points\[0\]\.uv",
+        ),
+        (lambda m: m["grasp_points"][0].pop("visible"), r"grasp_points\[0\]\.visible"),
+        (lambda m: m["camera"].pop("fx"), "camera.fx"),
+        (lambda m: m["camera"].update({"fy": -1}), "positive"),
+        (lambda m: m.pop("keypart"), "keypart"),
+    ],
+)
 def test_validate_meta_errors(edit, word):
     meta = copy.deepcopy(META)
     edit(meta)

@@ -9,6 +9,7 @@ Inf).  Each goes through ``GraspDetector().detect`` and its JSON must be
 strict JSON (no NaN); a few go through ``clothgrasp detect`` as PCD files.
 The README's "Robustness" table lists what each scene gives.
 """
+
 from __future__ import annotations
 
 import json
@@ -52,7 +53,9 @@ def _cloud(depth, noise_seed=0):
     rng = np.random.default_rng(noise_seed)
     depth = depth + rng.normal(0, 0.0005, depth.shape).astype(np.float32)  # a little sensor noise
     u, v = np.meshgrid(np.arange(CAM.width), np.arange(CAM.height))
-    return OrganizedCloud(xyz=CAM.backproject(u, v, depth), rgb=np.full((CAM.height, CAM.width, 3), 128, np.uint8))
+    return OrganizedCloud(
+        xyz=CAM.backproject(u, v, depth), rgb=np.full((CAM.height, CAM.width, 3), 128, np.uint8)
+    )
 
 
 def _render(cls, seed, **kw):
@@ -109,7 +112,9 @@ def scene_constant_depth():
 
 
 def scene_all_equal():
-    return OrganizedCloud(xyz=np.broadcast_to(np.float32([0.1, -0.05, 1.0]), (CAM.height, CAM.width, 3)).copy())
+    return OrganizedCloud(
+        xyz=np.broadcast_to(np.float32([0.1, -0.05, 1.0]), (CAM.height, CAM.width, 3)).copy()
+    )
 
 
 def scene_zeros():
@@ -155,17 +160,39 @@ def scene_millimetres():
 
 
 SCENES = {
-    "empty_table": scene_empty_table, "all_nan": scene_all_nan, "border": scene_border,
-    "two_garments": scene_two_garments, "far_2m": scene_far, "tilted_30deg": scene_tilted,
-    "unorganized": scene_unorganized, "tiny_10x10": scene_tiny, "constant_depth": scene_constant_depth,
-    "all_equal_points": scene_all_equal, "zeros": scene_zeros, "inf_values": scene_inf, "all_inf": scene_all_inf,
-    "few_points": scene_few_points, "behind_camera": scene_behind_camera, "huge_values": scene_huge_values,
+    "empty_table": scene_empty_table,
+    "all_nan": scene_all_nan,
+    "border": scene_border,
+    "two_garments": scene_two_garments,
+    "far_2m": scene_far,
+    "tilted_30deg": scene_tilted,
+    "unorganized": scene_unorganized,
+    "tiny_10x10": scene_tiny,
+    "constant_depth": scene_constant_depth,
+    "all_equal_points": scene_all_equal,
+    "zeros": scene_zeros,
+    "inf_values": scene_inf,
+    "all_inf": scene_all_inf,
+    "few_points": scene_few_points,
+    "behind_camera": scene_behind_camera,
+    "huge_values": scene_huge_values,
     "millimetres": scene_millimetres,
 }
-#: Scenes where the answer must be "no detection" (nothing there to detect), with the reason's key words.
-NOTHING = {"empty_table": "garment", "all_nan": "valid", "unorganized": "organized", "tiny_10x10": "small",
-           "constant_depth": "garment", "all_equal_points": "garment", "zeros": "", "all_inf": "valid",
-           "few_points": "", "behind_camera": "", "millimetres": "millimetres"}
+#: Scenes where the answer must be "no detection" (nothing there to detect), with the reason's key
+#: words.
+NOTHING = {
+    "empty_table": "garment",
+    "all_nan": "valid",
+    "unorganized": "organized",
+    "tiny_10x10": "small",
+    "constant_depth": "garment",
+    "all_equal_points": "garment",
+    "zeros": "",
+    "all_inf": "valid",
+    "few_points": "",
+    "behind_camera": "",
+    "millimetres": "millimetres",
+}
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +233,9 @@ def test_scenes_are_what_they_claim():
     table = scene_empty_table()
     assert table.valid.all()
     border = scene_border()
-    assert np.nanmin(border.depth[:, -5:]) < np.nanmax(border.depth) - 0.01  # cloth at the right edge
+    assert (
+        np.nanmin(border.depth[:, -5:]) < np.nanmax(border.depth) - 0.01
+    )  # cloth at the right edge
     far = scene_far()
     assert 1.9 < np.nanmedian(far.depth) < 2.1
     tilted = scene_tilted()
@@ -222,7 +251,9 @@ def test_scenes_are_what_they_claim():
     assert n >= 2
 
 
-@pytest.mark.parametrize("name", ["all_nan", "two_garments", "tiny_10x10", "unorganized", "inf_values"])
+@pytest.mark.parametrize(
+    "name", ["all_nan", "two_garments", "tiny_10x10", "unorganized", "inf_values"]
+)
 def test_degenerate_scene_through_cli(tmp_path, capsys, name):
     from clothgrasp_ros import cli
 
@@ -242,8 +273,18 @@ def test_inf_points_are_never_garment():
     """height_above_plane is NaN at points with an inf coordinate, so segment_garment never keeps them."""
     from clothgrasp_ros.perception.segmentation import height_above_plane, segment_garment
 
-    xyz = np.array([[[0.0, 0.0, 1.0], [0.0, 0.0, -np.inf], [np.inf, 0.0, 1.0], [0.0, np.nan, 1.0],
-                     [np.inf, -np.inf, np.inf]]], np.float32)
+    xyz = np.array(
+        [
+            [
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -np.inf],
+                [np.inf, 0.0, 1.0],
+                [0.0, np.nan, 1.0],
+                [np.inf, -np.inf, np.inf],
+            ]
+        ],
+        np.float32,
+    )
     h = height_above_plane(xyz, [0.0, 0.0, -1.0, 1.0])  # the plane z = 1, normal toward the camera
     assert h[0, 0] == 0.0 and np.isnan(h[0, 1:]).all()
     table = scene_empty_table().xyz.copy()

@@ -1,5 +1,6 @@
 """``clothgrasp detect`` end to end (issue 4): a synthetic scene whose ground truth
 it must find, and every real frame of ../shared/realdata without error."""
+
 import json
 
 import pytest
@@ -47,7 +48,9 @@ def test_detect_finds_the_ground_truth_of_synthetic_scenes(scenes, capsys, tmp_p
         # each ground-truth point has a detected point whose 51 x 51 box overlaps it by IoU > 0.5
         assert all(max(box_iou(t, f) for f in found) > 0.5 for t in truth), (i, truth, found)
         for p in d["grasp_points"]:
-            assert 0.5 < p["xyz"][2] < 1.5 and p["normal"][2] < 0  # on the table, facing the camera
+            assert (
+                0.5 < p["xyz"][2] < 1.5 and p["normal"][2] < 0
+            )  # on the table, facing the camera
         assert set(d["roughness"]) == {"entropy", "mean"} and d["timings_ms"]["total"] > 0
     figures = sorted(p.name for p in tmp_path.iterdir())
     assert figures == sorted(f"fig_{scenes[i].name}.png" for i in FOUND)
@@ -77,8 +80,12 @@ def test_detect_gives_the_same_answer_in_every_process(realdata):
     files = [str(p) for p in realdata[:10]]
     outputs = []
     for _ in range(2):
-        run = subprocess.run([sys.executable, "-m", "clothgrasp_ros.cli", "detect", *files, "--json"],
-                             capture_output=True, text=True, timeout=240)
+        run = subprocess.run(
+            [sys.executable, "-m", "clothgrasp_ros.cli", "detect", *files, "--json"],
+            capture_output=True,
+            text=True,
+            timeout=240,
+        )
         assert run.returncode == 0, run.stderr
         lines = [json.loads(line) for line in run.stdout.splitlines()]
         for d in lines:

@@ -5,13 +5,18 @@ radius 5, bins 64, 2-core machine, median of 20): full frame 13.8 ms, garment
 mask only (31 % of the frame) 5.3 ms, garment + stride 2 4.0 ms, radius 7 on
 the garment 6.0 ms; skimage ``rank.entropy`` of the same bins 1.9-2.2 s.
 """
+
 import math
 
 import numpy as np
 import pytest
 
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.entropy import entropy_candidates, orientation_bins, orientation_entropy
+from clothgrasp_ros.perception.entropy import (
+    entropy_candidates,
+    orientation_bins,
+    orientation_entropy,
+)
 
 
 def reference_entropy(normals, radius, bins):
@@ -23,15 +28,15 @@ def reference_entropy(normals, radius, bins):
             nx, ny, nz = (float(v) for v in normals[i, j])
             if not (math.isfinite(nx) and math.isfinite(ny) and math.isfinite(nz)):
                 continue
-            theta = math.acos(max(-1.0, min(1.0, nz)))               # [0, pi]
-            phi = math.atan2(ny, nx)                                  # (-pi, pi]
+            theta = math.acos(max(-1.0, min(1.0, nz)))  # [0, pi]
+            phi = math.atan2(ny, nx)  # (-pi, pi]
             ti = min(int(math.floor(theta / math.pi * bins)), bins - 1)
             pj = min(int(math.floor((phi + math.pi) / (2 * math.pi) * bins)), bins - 1)
             ids[i, j] = ti * bins + pj
     out = np.full((h, w), np.nan)
     for i in range(h):
         for j in range(w):
-            win = ids[max(i - radius, 0):i + radius + 1, max(j - radius, 0):j + radius + 1]
+            win = ids[max(i - radius, 0) : i + radius + 1, max(j - radius, 0) : j + radius + 1]
             vals = win[win >= 0]
             if vals.size == 0:
                 continue
@@ -44,7 +49,7 @@ def reference_entropy(normals, radius, bins):
 
 
 def random_normals(rng, h, w, nan_fraction=0.2, clustered=False):
-    if clustered:   # few distinct orientations: repeated bins, low entropies, zeros
+    if clustered:  # few distinct orientations: repeated bins, low entropies, zeros
         base = rng.normal(size=(4, 3))
         n = base[rng.integers(0, 4, size=(h, w))] + 0.05 * rng.normal(size=(h, w, 3))
     else:
@@ -72,7 +77,9 @@ def test_matches_reference(radius, bins, clustered):
 def test_large_image_threads_match_reference():
     rng = np.random.default_rng(7)
     n = random_normals(rng, 70, 90, nan_fraction=0.4, clustered=True)
-    np.testing.assert_allclose(orientation_entropy(n, 2, bins=8), reference_entropy(n, 2, 8), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        orientation_entropy(n, 2, bins=8), reference_entropy(n, 2, 8), rtol=1e-6, atol=1e-6
+    )
 
 
 def test_mask_and_stride_equal_full_where_computed():
@@ -98,11 +105,11 @@ def test_mask_and_stride_equal_full_where_computed():
 
 def test_exact_values():
     n = np.zeros((3, 3, 3), np.float32)
-    n[..., 2] = -1.0                                  # all toward the camera: one bin
+    n[..., 2] = -1.0  # all toward the camera: one bin
     np.testing.assert_array_equal(orientation_entropy(n, 1), np.zeros((3, 3), np.float32))
-    n[0, 0] = (1.0, 0.0, 0.0)                         # a second orientation at the corner
+    n[0, 0] = (1.0, 0.0, 0.0)  # a second orientation at the corner
     e = orientation_entropy(n, 1)
-    p = 1 / 4                                         # corner window: 4 normals, 1 differs
+    p = 1 / 4  # corner window: 4 normals, 1 differs
     assert e[0, 0] == pytest.approx(-(p * math.log(p) + (1 - p) * math.log(1 - p)), abs=1e-6)
     assert e[2, 2] == 0.0
     n[:] = np.nan
@@ -110,9 +117,12 @@ def test_exact_values():
 
 
 def test_bins_contract():
-    # inclination 0 -> bin 0, pi -> clipped to bins-1; azimuth -pi.. -> 0, pi -> clipped to bins - 1
-    n = np.array([[[0, 0, 1], [0, 0, -1], [-1, 0, 0], [-1, -0.0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0]]],
-                 np.float32)
+    # inclination 0 -> bin 0, pi -> clipped to bins-1; azimuth -pi.. -> 0, pi -> clipped to bins -
+    # 1
+    n = np.array(
+        [[[0, 0, 1], [0, 0, -1], [-1, 0, 0], [-1, -0.0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0]]],
+        np.float32,
+    )
     ids = orientation_bins(n, bins=4)
     theta_bin, phi_bin = ids // 4, ids % 4
     assert theta_bin.tolist() == [[0, 3, 2, 2, 2, 2, 2]]
@@ -145,19 +155,28 @@ def test_candidates():
     e = np.zeros((30, 40), np.float32)
     e[5, 5] = 3.0
     e[20, 30] = 2.0
-    e[22, 33] = 1.0     # within min_distance of (20, 30)
-    e[25, 5] = 2.5      # outside the mask
+    e[22, 33] = 1.0  # within min_distance of (20, 30)
+    e[25, 5] = 2.5  # outside the mask
     e[0, 39] = np.nan
     mask = np.ones((30, 40), bool)
     mask[25, 5] = False
     rc = entropy_candidates(e, mask, min_distance=5, max_candidates=10)
     assert rc.tolist() == [[5, 5], [20, 30]]
-    assert entropy_candidates(e, mask, min_distance=2, max_candidates=10).tolist() == [[5, 5], [20, 30], [22, 33]]
+    assert entropy_candidates(e, mask, min_distance=2, max_candidates=10).tolist() == [
+        [5, 5],
+        [20, 30],
+        [22, 33],
+    ]
     assert entropy_candidates(e, mask, min_distance=5, max_candidates=1).tolist() == [[5, 5]]
-    assert entropy_candidates(e, mask, min_distance=5, max_candidates=10, threshold_abs=2.5).tolist() == [[5, 5]]
+    assert entropy_candidates(
+        e, mask, min_distance=5, max_candidates=10, threshold_abs=2.5
+    ).tolist() == [[5, 5]]
     assert entropy_candidates(e, np.zeros_like(mask), 5, 10).shape == (0, 2)
     assert entropy_candidates(np.full((5, 5), np.nan), np.ones((5, 5), bool), 1, 5).shape == (0, 2)
-    assert entropy_candidates(np.zeros((5, 5)), np.ones((5, 5), bool), 1, 5).shape == (0, 2)  # flat
+    assert entropy_candidates(np.zeros((5, 5)), np.ones((5, 5), bool), 1, 5).shape == (
+        0,
+        2,
+    )  # flat
     with pytest.raises(ValueError, match="mask"):
         entropy_candidates(e, mask[:3], 5, 10)
     with pytest.raises(ValueError, match="min_distance"):
@@ -170,12 +189,16 @@ def _rank_entropy_nats(normals, radius, bins):
     import warnings
 
     from skimage.filters.rank import entropy as rank_entropy
+
     ids = orientation_bins(normals, bins)
     valid = ids >= 0
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # "bad rank filter performance" for 4096 bins
-        e = rank_entropy(np.where(valid, ids, 0).astype(np.uint16),
-                         np.ones((2 * radius + 1, 2 * radius + 1), np.uint8), mask=valid.astype(np.uint8))
+        warnings.simplefilter("ignore")  # "bad rank filter performance" for 4096 bins
+        e = rank_entropy(
+            np.where(valid, ids, 0).astype(np.uint16),
+            np.ones((2 * radius + 1, 2 * radius + 1), np.uint8),
+            mask=valid.astype(np.uint8),
+        )
     return e * math.log(2.0), valid
 
 
@@ -194,6 +217,7 @@ def test_real_frame_matches_skimage_rank_entropy(realdata):
     Full frame measured: ours 17-25 ms, skimage rank entropy 2.2 s, max diff 2.4e-7.
     """
     from clothgrasp_ros.perception.normals import estimate_normals
+
     n = estimate_normals(read_pcd(realdata[2]).xyz)[200:360, 200:400]
     ref, valid = _rank_entropy_nats(n, 5, 64)
     ours = orientation_entropy(n, 5)
@@ -204,9 +228,10 @@ def test_real_frame_matches_skimage_rank_entropy(realdata):
 @pytest.mark.parametrize("min_distance", [1, 2, 5])
 def test_candidates_equal_skimage_peak_local_max(min_distance):
     from skimage.feature import peak_local_max
+
     rng = np.random.default_rng(min_distance)
     for trial in range(5):
-        e = np.round(rng.random((40, 50)) * 6) / 2      # plateaus and ties
+        e = np.round(rng.random((40, 50)) * 6) / 2  # plateaus and ties
         e[rng.random(e.shape) < 0.1] = np.nan
         mask = np.ones(e.shape, bool)
         if trial % 2:
@@ -214,8 +239,13 @@ def test_candidates_equal_skimage_peak_local_max(min_distance):
         ok = mask & np.isfinite(e)
         img = np.where(ok, e, np.nanmin(e) - 1.0)
         for cap in (3, 50):
-            ref = peak_local_max(img, min_distance=min_distance, threshold_abs=0.0, exclude_border=False,
-                                 num_peaks=cap)
+            ref = peak_local_max(
+                img,
+                min_distance=min_distance,
+                threshold_abs=0.0,
+                exclude_border=False,
+                num_peaks=cap,
+            )
             ref = ref[ok[ref[:, 0], ref[:, 1]]]
             ours = entropy_candidates(e, mask, min_distance=min_distance, max_candidates=cap)
             assert ours.tolist() == ref.tolist()

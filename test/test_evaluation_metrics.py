@@ -1,4 +1,5 @@
 """Metrics of the paper's Tables 1-3: box IoU, optimal matching, recall, confusion."""
+
 import itertools
 
 import numpy as np
@@ -46,7 +47,9 @@ def test_diagonal_offset():
 def test_float_points_round_half_up():
     assert M.box_iou((10.4, 10.0), (10.0, 10.0)) == 1.0
     # 10.5 rounds to 11: one pixel offset
-    assert M.box_iou((10.5, 10.0), (10.0, 10.0)) == pytest.approx(50 * 51 / (2 * 51 * 51 - 50 * 51))
+    assert M.box_iou((10.5, 10.0), (10.0, 10.0)) == pytest.approx(
+        50 * 51 / (2 * 51 * 51 - 50 * 51)
+    )
     assert np.array_equal(M.round_uv([[-0.5, 2.5], [1.49, -1.51]]), [[0, 3], [1, -2]])
 
 
@@ -174,9 +177,19 @@ def test_scores_reject_no_truth_and_bad_threshold():
 # ---------------------------------------------------------------- confusion
 def test_confusion_percentages():
     true = ["neck_shirt"] * 4 + ["neck_tshirt"] * 2 + ["waist"] * 5
-    pred = ["neck_shirt", "neck_shirt", "neck_tshirt", None,
-            "neck_tshirt", "none",
-            "waist", "waist", "waist", "waist", "neck_shirt"]
+    pred = [
+        "neck_shirt",
+        "neck_shirt",
+        "neck_tshirt",
+        None,
+        "neck_tshirt",
+        "none",
+        "waist",
+        "waist",
+        "waist",
+        "waist",
+        "neck_shirt",
+    ]
     counts, pct = M.confusion_matrix(true, pred)
     assert counts == {
         "NS": {"NS": 2, "NTS": 1, "W": 0, "ND": 1},
@@ -222,4 +235,6 @@ def test_aggregate_pools_points_and_averages_best():
 
 def test_aggregate_rejects_unknown_class():
     with pytest.raises(ValueError, match="class"):
-        M.aggregate_grasp_scores([{"class": "sock", "point_ious": [1.0], "best_iou": 1.0, "one": True}])
+        M.aggregate_grasp_scores(
+            [{"class": "sock", "point_ious": [1.0], "best_iou": 1.0, "one": True}]
+        )

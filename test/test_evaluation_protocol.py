@@ -1,4 +1,5 @@
 """The evaluation protocol: stratified split, evaluate() with a fake detector."""
+
 import collections
 import pickle
 import types
@@ -13,9 +14,22 @@ def make_meta(garment, label, gt_uv, visible=(True, True), keypart_visible=True)
     return {
         "format": "clothgrasp-sample/1",
         "class": garment,
-        "keypart": {"label": label, "polygon_uv": [[0, 0], [10, 0], [10, 10]], "visible": keypart_visible},
-        "grasp_points": [{"uv": list(uv), "xyz": [0.0, 0.0, 1.0], "visible": v} for uv, v in zip(gt_uv, visible)],
-        "camera": {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480},
+        "keypart": {
+            "label": label,
+            "polygon_uv": [[0, 0], [10, 0], [10, 10]],
+            "visible": keypart_visible,
+        },
+        "grasp_points": [
+            {"uv": list(uv), "xyz": [0.0, 0.0, 1.0], "visible": v} for uv, v in zip(gt_uv, visible)
+        ],
+        "camera": {
+            "fx": 525.0,
+            "fy": 525.0,
+            "cx": 319.5,
+            "cy": 239.5,
+            "width": 640,
+            "height": 480,
+        },
     }
 
 
@@ -45,8 +59,11 @@ class FakeDetection:
 
 
 def det(label, uvs, contour=()):
-    return {"label": label, "contour_uv": [list(c) for c in contour],
-            "grasp_points": [{"uv": list(uv), "xyz": [0, 0, 1], "normal": [0, 0, -1]} for uv in uvs]}
+    return {
+        "label": label,
+        "contour_uv": [list(c) for c in contour],
+        "grasp_points": [{"uv": list(uv), "xyz": [0, 0, 1], "normal": [0, 0, -1]} for uv in uvs],
+    }
 
 
 FIXTURE_SAMPLES = {}
@@ -60,22 +77,39 @@ def toy_samples():
     """Six samples with hand-computable answers."""
     return [
         # shirt, both points found exactly
-        FakeSample("s1", make_meta("shirt", "neck_shirt", [(100, 100), (200, 100)]),
-                   det("neck_shirt", [(200, 100), (100, 100)])),
+        FakeSample(
+            "s1",
+            make_meta("shirt", "neck_shirt", [(100, 100), (200, 100)]),
+            det("neck_shirt", [(200, 100), (100, 100)]),
+        ),
         # shirt, one point offset by 25 px in u, the other missing
-        FakeSample("s2", make_meta("shirt", "neck_shirt", [(100, 100), (300, 100)]),
-                   det("neck_shirt", [(125, 100)])),
+        FakeSample(
+            "s2",
+            make_meta("shirt", "neck_shirt", [(100, 100), (300, 100)]),
+            det("neck_shirt", [(125, 100)]),
+        ),
         # t-shirt recognised as shirt: Table 1 only
-        FakeSample("t1", make_meta("tshirt", "neck_tshirt", [(100, 100), (200, 100)]),
-                   det("neck_shirt", [(100, 100), (200, 100)])),
+        FakeSample(
+            "t1",
+            make_meta("tshirt", "neck_tshirt", [(100, 100), (200, 100)]),
+            det("neck_shirt", [(100, 100), (200, 100)]),
+        ),
         # t-shirt, no detection
-        FakeSample("t2", make_meta("tshirt", "neck_tshirt", [(100, 100), (200, 100)]), det(None, [])),
+        FakeSample(
+            "t2", make_meta("tshirt", "neck_tshirt", [(100, 100), (200, 100)]), det(None, [])
+        ),
         # pants, one GT point hidden: matched against the visible one only
-        FakeSample("p1", make_meta("pants", "waist", [(50, 50), (400, 50)], visible=(False, True)),
-                   det("waist", [(52, 50), (400, 50)])),
+        FakeSample(
+            "p1",
+            make_meta("pants", "waist", [(50, 50), (400, 50)], visible=(False, True)),
+            det("waist", [(52, 50), (400, 50)]),
+        ),
         # pants with the key part hidden: left out of Table 1 and Tables 2-3
-        FakeSample("p2", make_meta("pants", "waist", [(50, 50), (400, 50)], keypart_visible=False),
-                   det(None, [])),
+        FakeSample(
+            "p2",
+            make_meta("pants", "waist", [(50, 50), (400, 50)], keypart_visible=False),
+            det(None, []),
+        ),
     ]
 
 
@@ -88,8 +122,16 @@ def test_split_is_stratified_60_40():
     classes = [n.split("_")[0] for n in names]
     train, test = P.stratified_split(names, classes, 0.6, seed=3)
     assert set(train).isdisjoint(test) and set(train) | set(test) == set(names)
-    assert collections.Counter(n.split("_")[0] for n in train) == {"shirt": 60, "tshirt": 60, "pants": 60}
-    assert collections.Counter(n.split("_")[0] for n in test) == {"shirt": 40, "tshirt": 40, "pants": 40}
+    assert collections.Counter(n.split("_")[0] for n in train) == {
+        "shirt": 60,
+        "tshirt": 60,
+        "pants": 60,
+    }
+    assert collections.Counter(n.split("_")[0] for n in test) == {
+        "shirt": 40,
+        "tshirt": 40,
+        "pants": 40,
+    }
 
 
 def test_split_is_deterministic_and_order_free():
@@ -141,7 +183,9 @@ def test_sample_truth_rejects_bad_meta():
     with pytest.raises(ValueError, match="class"):
         P.sample_truth({"class": "sock", "keypart": {"label": "waist"}})
     with pytest.raises(ValueError, match="uv"):
-        P.sample_truth({"class": "pants", "keypart": {"label": "waist"}, "grasp_points": [{"uv": [1]}]})
+        P.sample_truth(
+            {"class": "pants", "keypart": {"label": "waist"}, "grasp_points": [{"uv": [1]}]}
+        )
 
 
 # ---------------------------------------------------------------- evaluate
@@ -243,7 +287,10 @@ def test_evaluate_rejects_bad_arguments():
     with pytest.raises(TypeError, match="picklable"):
         P.evaluate(toy_samples(), lambda s: s.answer, jobs=2)
     with pytest.raises(ValueError, match="label"):
-        P.evaluate([FakeSample("x", make_meta("shirt", "neck_shirt", [(0, 0)]), det("collar", []))], FakeDetector())
+        P.evaluate(
+            [FakeSample("x", make_meta("shirt", "neck_shirt", [(0, 0)]), det("collar", []))],
+            FakeDetector(),
+        )
 
 
 def test_worst_records_order():
@@ -254,7 +301,13 @@ def test_worst_records_order():
     assert worst[0]["name"] == "t2"  # no detection: IoU 0
     assert [r["name"] for r in worst[1:]] == ["s2", "p1"]  # s2: 0.17; then IoU 1.0 ties by name
     # p2 (key part hidden) is not a failure of the method: not ranked
-    assert {r["name"] for r in P.worst_records(out["records"], 100)} == {"s1", "s2", "t1", "t2", "p1"}
+    assert {r["name"] for r in P.worst_records(out["records"], 100)} == {
+        "s1",
+        "s2",
+        "t1",
+        "t2",
+        "p1",
+    }
 
 
 def test_pipeline_detect_fn_pickles_without_detector():
@@ -262,7 +315,11 @@ def test_pipeline_detect_fn_pickles_without_detector():
     fn._detector = object()
     clone = pickle.loads(pickle.dumps(fn))
     assert clone._detector is None
-    assert clone.model_path == "/some/model.npz" and clone.config == {"a": 1} and clone.use_dataset_mask
+    assert (
+        clone.model_path == "/some/model.npz"
+        and clone.config == {"a": 1}
+        and clone.use_dataset_mask
+    )
 
 
 def test_pipeline_detect_fn_passes_mask(monkeypatch):

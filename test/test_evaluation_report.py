@@ -1,4 +1,5 @@
 """Tables (Markdown / text), figures and the ``clothgrasp evaluate`` command."""
+
 import json
 import os
 import sys
@@ -6,10 +7,9 @@ import types
 
 import numpy as np
 import pytest
+from test_evaluation_protocol import FakeDetector, toy_samples
 
 from clothgrasp_ros.evaluation import figures, paper, protocol, tables
-
-from test_evaluation_protocol import FakeDetector, toy_samples
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -111,8 +111,12 @@ def test_worst_failures_figure_uses_five_lowest(tmp_path):
     def arrays(rec):
         seen.append(rec["name"])
         h, w = 120, 480
-        return {"rgb": np.zeros((h, w, 3), np.uint8), "depth": np.ones((h, w), np.float32),
-                "vesselness": np.zeros((h, w)), "candidates_uv": [[10, 10]]}
+        return {
+            "rgb": np.zeros((h, w, 3), np.uint8),
+            "depth": np.ones((h, w), np.float32),
+            "vesselness": np.zeros((h, w)),
+            "candidates_uv": [[10, 10]],
+        }
 
     path = figures.worst_failures_figure(out["records"], arrays, tmp_path / "worst.png")
     with open(path, "rb") as fh:
@@ -124,10 +128,14 @@ def test_worst_failures_figure_uses_five_lowest(tmp_path):
 
 def test_detection_figure_with_pipeline_like_detection(tmp_path):
     h, w = 60, 80
-    cloud = types.SimpleNamespace(rgb=np.full((h, w, 3), 128, np.uint8), depth=np.full((h, w), 0.8, np.float32))
+    cloud = types.SimpleNamespace(
+        rgb=np.full((h, w, 3), 128, np.uint8), depth=np.full((h, w), 0.8, np.float32)
+    )
     det = types.SimpleNamespace(
         label="waist",
-        wrinkles=types.SimpleNamespace(vesselness=np.random.default_rng(0).random((h, w)), rc=np.array([[5, 6]])),
+        wrinkles=types.SimpleNamespace(
+            vesselness=np.random.default_rng(0).random((h, w)), rc=np.array([[5, 6]])
+        ),
         contour_uv=np.array([[10.0, 10.0], [30.0, 10.0], [30.0, 30.0]]),
         grasp_uv=np.array([[12, 12], [28, 12]]),
     )
@@ -152,10 +160,16 @@ def _fake_modules(record):
     def load_sample(path):
         with open(os.path.splitext(path)[0] + ".json") as fh:
             meta = json.load(fh)
-        cloud = types.SimpleNamespace(rgb=np.zeros((48, 64, 3), np.uint8), depth=np.ones((48, 64), np.float32),
-                                      meta=meta)
-        return types.SimpleNamespace(name=os.path.splitext(os.path.basename(path))[0], cloud=cloud, meta=meta,
-                                     mask=None, pcd_path=path)
+        cloud = types.SimpleNamespace(
+            rgb=np.zeros((48, 64, 3), np.uint8), depth=np.ones((48, 64), np.float32), meta=meta
+        )
+        return types.SimpleNamespace(
+            name=os.path.splitext(os.path.basename(path))[0],
+            cloud=cloud,
+            meta=meta,
+            mask=None,
+            pcd_path=path,
+        )
 
     dataset.load_sample = load_sample
 
@@ -175,8 +189,13 @@ def _fake_modules(record):
 
         def detect(self, cloud, garment_mask=None):
             meta = cloud.meta
-            pts = [{"uv": gp["uv"], "xyz": gp["xyz"], "normal": [0, 0, -1]} for gp in meta["grasp_points"]]
-            return Detection({"label": meta["keypart"]["label"], "contour_uv": [], "grasp_points": pts})
+            pts = [
+                {"uv": gp["uv"], "xyz": gp["xyz"], "normal": [0, 0, -1]}
+                for gp in meta["grasp_points"]
+            ]
+            return Detection(
+                {"label": meta["keypart"]["label"], "contour_uv": [], "grasp_points": pts}
+            )
 
     pipeline.GraspDetector = GraspDetector
 
@@ -189,8 +208,11 @@ def _fake_modules(record):
         return _FakeModel(), None, None
 
     training.train_model = train_model
-    return {"clothgrasp_ros.io.dataset": dataset, "clothgrasp_ros.perception.pipeline": pipeline,
-            "clothgrasp_ros.perception.training": training}
+    return {
+        "clothgrasp_ros.io.dataset": dataset,
+        "clothgrasp_ros.perception.pipeline": pipeline,
+        "clothgrasp_ros.perception.training": training,
+    }
 
 
 def _write_dataset(folder, per_class=5):
@@ -200,7 +222,9 @@ def _write_dataset(folder, per_class=5):
         for i in range(per_class):
             name = f"{garment}_{i:02d}"
             (folder / f"{name}.pcd").write_bytes(b"")
-            (folder / f"{name}.json").write_text(json.dumps(make_meta(garment, label, [(10 + i, 20), (40, 20)])))
+            (folder / f"{name}.json").write_text(
+                json.dumps(make_meta(garment, label, [(10 + i, 20), (40, 20)]))
+            )
 
 
 def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
@@ -213,8 +237,22 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     data.mkdir()
     _write_dataset(data)
     out_json, out_md, figs = tmp_path / "r.json", tmp_path / "r.md", tmp_path / "figs"
-    rc = main(["evaluate", "--dataset", str(data), "--seed", "1", "--json", str(out_json), "--markdown",
-               str(out_md), "--figures", str(figs), "--quiet"])
+    rc = main(
+        [
+            "evaluate",
+            "--dataset",
+            str(data),
+            "--seed",
+            "1",
+            "--json",
+            str(out_json),
+            "--markdown",
+            str(out_md),
+            "--figures",
+            str(figs),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     res = json.loads(out_json.read_text())
     assert res["table1"]["NS"]["NS"] == 100.0 and res["table1"]["W"]["W"] == 100.0
@@ -224,7 +262,9 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     assert record["train"] == res["protocol"]["train_names"] and record["train_cloud_ok"]
     test_names = {r["name"] for r in res["records"]}
     assert test_names.isdisjoint(record["train"])
-    assert record["model"].endswith("model.npz") and not os.path.exists(record["model"])  # temp model cleaned
+    assert record["model"].endswith("model.npz") and not os.path.exists(
+        record["model"]
+    )  # temp model cleaned
     assert "| NS (neck shirt) | 100.0 / " in out_md.read_text()
     assert (figs / "confusion.png").read_bytes()[:8] == PNG_MAGIC
     assert (figs / "worst_failures.png").read_bytes()[:8] == PNG_MAGIC
@@ -243,7 +283,21 @@ def test_evaluate_command_with_model_tests_everything(tmp_path, monkeypatch):
     model = tmp_path / "m.npz"
     model.write_text("fake")
     out_json = tmp_path / "r.json"
-    assert main(["evaluate", "--dataset", str(data), "--model", str(model), "--json", str(out_json), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--dataset",
+                str(data),
+                "--model",
+                str(model),
+                "--json",
+                str(out_json),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     res = json.loads(out_json.read_text())
     assert res["counts"]["samples"] == 6 and "train" not in record
     assert record["model"] == str(model)
@@ -255,7 +309,9 @@ def test_evaluate_command_bad_input_is_one_line(tmp_path, capsys):
     assert main(["evaluate", "--dataset", str(tmp_path / "missing"), "--train-split", "1.5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--train-split" in err[0]
-    assert main(["evaluate", "--dataset", str(tmp_path), "--model", str(tmp_path / "nope.npz")]) == 2
+    assert (
+        main(["evaluate", "--dataset", str(tmp_path), "--model", str(tmp_path / "nope.npz")]) == 2
+    )
     assert "nope.npz" in capsys.readouterr().err
 
 

@@ -1,5 +1,6 @@
 """``fallback_min_votes``: when every candidate's k-NN majority is ``none``, the candidate with the
 most votes for one key part is taken if it has at least that many."""
+
 import numpy as np
 import pytest
 
@@ -35,22 +36,30 @@ def _model(described, j, n_waist, n_tshirt=0):
         labels += ["none"] * (10 - len(labels))
         X.extend([d] * 10)
         y.extend(labels)
-    return KeypartClassifier(k=10, meta={"config": GraspDetectorConfig().to_dict()}).fit(np.array(X), y)
+    return KeypartClassifier(k=10, meta={"config": GraspDetectorConfig().to_dict()}).fit(
+        np.array(X), y
+    )
 
 
 def _detect(cloud, model, min_votes):
     # the region as the contour gave it (no waistband extension or neck ring)
-    config = GraspDetectorConfig(fallback_min_votes=min_votes, waist_band_extend=False, neck_ring_px=0)
+    config = GraspDetectorConfig(
+        fallback_min_votes=min_votes, waist_band_extend=False, neck_ring_px=0
+    )
     det = GraspDetector(config, model=model, parallel=False)
     return det.detect_keypart(det.prepare(cloud))
 
 
 def test_fallback_takes_the_most_voted_key_part(frame):
     cloud, described = frame
-    j = max(i for i, (_, _, d) in enumerate(described) if d is not None)  # the last examined candidate
+    j = max(
+        i for i, (_, _, d) in enumerate(described) if d is not None
+    )  # the last examined candidate
     model = _model(described, j, n_waist=3)
     res = _detect(cloud, model, 3)
-    assert all(lab == "none" for lab in res.candidate_labels)  # no candidate's majority is a key part
+    assert all(
+        lab == "none" for lab in res.candidate_labels
+    )  # no candidate's majority is a key part
     assert res.label == "waist"
     region = described[j][1]
     assert np.array_equal(res.mask, region)  # its region

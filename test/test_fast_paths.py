@@ -3,6 +3,7 @@
 Each fast path is compared with the previous implementation (or the library
 call it replaces) on seeded random data, including exact ties.
 """
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -28,13 +29,21 @@ def _cases():
         k = int(rng.integers(1, min(n, 40)))  # k > 15 exercises the introsort branch
         out.append((rng.random((q, d)), rng.random((n, d)), k))
         # small integers: many exactly equal distances (ties at the k-th neighbour)
-        out.append((rng.integers(0, 3, (q, d)).astype(float), rng.integers(0, 3, (n, d)).astype(float), k))
+        out.append(
+            (rng.integers(0, 3, (q, d)).astype(float), rng.integers(0, 3, (n, d)).astype(float), k)
+        )
         # duplicated training rows
         base = rng.integers(0, 2, (n // 3 + 1, d)).astype(float)
         dup = np.repeat(base, 3, axis=0)[:n]
         out.append((dup[:q].copy(), dup, k))
     # more queries than training rows: scikit-learn's parallel_on_X strategy
-    out.append((rng.integers(0, 3, (700, 20)).astype(float), rng.integers(0, 3, (300, 20)).astype(float), 12))
+    out.append(
+        (
+            rng.integers(0, 3, (700, 20)).astype(float),
+            rng.integers(0, 3, (300, 20)).astype(float),
+            12,
+        )
+    )
     return out
 
 
@@ -55,7 +64,15 @@ def _reference_predict(clf, X):
 
 
 def test_fast_path_rule_is_sklearns_auto_rule():
-    for n, d, k in [(10, 2, 3), (10, 2, 5), (40, 15, 10), (40, 16, 10), (400, 308, 10), (20, 3, 10), (21, 3, 10)]:
+    for n, d, k in [
+        (10, 2, 3),
+        (10, 2, 5),
+        (40, 15, 10),
+        (40, 16, 10),
+        (400, 308, 10),
+        (20, 3, 10),
+        (21, 3, 10),
+    ]:
         X = np.random.default_rng(0).random((n, d))
         clf = KeypartClassifier(k=k).fit(X, ["none"] * n)
         nn = NearestNeighbors(n_neighbors=min(k, n)).fit(X)
@@ -102,8 +119,13 @@ def test_low_dimensional_models_keep_sklearn_tree():
 
 
 # --------------------------------------------------------------- patch normals
-def _patch_normals_reference(points, radius: float | None = None, k: int | None = None,
-                           viewpoint=(0.0, 0.0, 0.0), return_curvature: bool = False):
+def _patch_normals_reference(
+    points,
+    radius: float | None = None,
+    k: int | None = None,
+    viewpoint=(0.0, 0.0, 0.0),
+    return_curvature: bool = False,
+):
     """The previous implementation (main before issue 7), verbatim."""
     p = np.asarray(points)
     if p.dtype.kind not in "fiu":
@@ -115,7 +137,9 @@ def _patch_normals_reference(points, radius: float | None = None, k: int | None 
     if not np.all(np.isfinite(p)):
         raise ValueError("points contains NaN or infinite values; drop them first")
     if (radius is None) == (k is None):
-        raise ValueError("give exactly one of radius and k (PCL: 'Both radius and K defined' / neither)")
+        raise ValueError(
+            "give exactly one of radius and k (PCL: 'Both radius and K defined' / neither)"
+        )
     vp = np.asarray(viewpoint, dtype=np.float64)
     if vp.shape != (3,) or not np.all(np.isfinite(vp)):
         raise ValueError(f"viewpoint must be 3 finite numbers, got {viewpoint!r}")
@@ -155,7 +179,7 @@ def _patch_normals_reference(points, radius: float | None = None, k: int | None 
     cov = s2 / cnt[:, :, None] - mean[:, :, None] * mean[:, None, :]
     cov = cov[good]
     w, v = np.linalg.eigh(cov)
-    nn = v[:, :, 0]                                      # smallest eigenvalue's eigenvector
+    nn = v[:, :, 0]  # smallest eigenvalue's eigenvector
     sw = w.sum(axis=1)
     c = np.where(sw != 0, w[:, 0] / np.where(sw != 0, sw, 1.0), 0.0)
     # flipNormalTowardsViewpoint: flip when (vp - p) . n < 0.
@@ -196,8 +220,9 @@ def test_patch_normals_on_a_real_region(realdata):
     cloud = read_pcd(realdata[0])
     xyz = cloud.xyz[200:300, 250:350].reshape(-1, 3)
     p = voxel_grid_filter(xyz[np.isfinite(xyz).all(axis=1)], 0.005)
-    np.testing.assert_array_equal(estimate_patch_normals(p, radius=0.015),
-                                  _patch_normals_reference(p, radius=0.015))
+    np.testing.assert_array_equal(
+        estimate_patch_normals(p, radius=0.015), _patch_normals_reference(p, radius=0.015)
+    )
 
 
 def test_radius_neighbour_counts_equal_query_ball_point():
@@ -213,8 +238,9 @@ def test_radius_neighbour_counts_equal_query_ball_point():
 
 
 # ---------------------------------------------------------------------- snakes
-def _evolve_snakes_reference(gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.0,
-                  max_iter=200, convergence=0.1):
+def _evolve_snakes_reference(
+    gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.0, max_iter=200, convergence=0.1
+):
     """The previous numpy loop (main before issue 7), verbatim."""
     K, h, w = gx.shape
     n = x.shape[0]
@@ -242,8 +268,8 @@ def _evolve_snakes_reference(gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max
         w01 = fx_ * (1 - fy_)
         w10 = (1 - fx_) * fy_
         w11 = fx_ * fy_
-        fx = (fgx[i00] * w00 + fgx[i00 + 1] * w01 + fgx[i00 + w] * w10 + fgx[i00 + w + 1] * w11)
-        fy = (fgy[i00] * w00 + fgy[i00 + 1] * w01 + fgy[i00 + w] * w10 + fgy[i00 + w + 1] * w11)
+        fx = fgx[i00] * w00 + fgx[i00 + 1] * w01 + fgx[i00 + w] * w10 + fgx[i00 + w + 1] * w11
+        fy = fgy[i00] * w00 + fgy[i00 + 1] * w01 + fgy[i00 + w] * w10 + fgy[i00 + w + 1] * w11
         xn = inv @ (gamma * x + fx)
         yn = inv @ (gamma * y + fy)
         x += np.where(active, max_px_move * np.tanh(xn - x), 0.0)
@@ -266,7 +292,9 @@ def test_numba_snake_equals_numpy_loop(seed):
     K, h, w, n = 6, 91, 91, 40
     import cv2
 
-    E = np.stack([cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 3) for _ in range(K)])
+    E = np.stack(
+        [cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 3) for _ in range(K)]
+    )
     gy = np.gradient(E, axis=1)
     gx = np.gradient(E, axis=2)
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -274,7 +302,9 @@ def test_numba_snake_equals_numpy_loop(seed):
     y0 = np.repeat((45 + 40 * np.sin(t))[:, None], K, axis=1)
     for conv in (0.1, 0.0):
         xa, ya, ia = evolve_snakes(gx, gy, x0.copy(), y0.copy(), 0.01, 0.1, 0.01, 1.0, 200, conv)
-        xb, yb, ib = _evolve_snakes_reference(gx, gy, x0.copy(), y0.copy(), 0.01, 0.1, 0.01, 1.0, 200, conv)
+        xb, yb, ib = _evolve_snakes_reference(
+            gx, gy, x0.copy(), y0.copy(), 0.01, 0.1, 0.01, 1.0, 200, conv
+        )
         assert ia == ib
         np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-9)
         np.testing.assert_allclose(ya, yb, rtol=0, atol=1e-9)
@@ -313,15 +343,24 @@ def test_float32_candidates_equal_float64_path(threshold):
 
     rng = np.random.default_rng(5)
     for trial in range(6):
-        e = (np.round(rng.random((60, 80)) * 8) / 3).astype(np.float32)   # plateaus, ties, 1/3 steps
+        e = (np.round(rng.random((60, 80)) * 8) / 3).astype(
+            np.float32
+        )  # plateaus, ties, 1/3 steps
         e[rng.random(e.shape) < 0.1] = np.nan
         if trial % 2:
-            e[::2, :] = np.nan                                          # the strided grid of the pipeline
+            e[::2, :] = np.nan  # the strided grid of the pipeline
         mask = rng.random(e.shape) < 0.9
         for md in (1, 3, 7):
-            a = entropy_candidates(e, mask, min_distance=md, max_candidates=20, threshold_abs=threshold)
-            b = entropy_candidates(e.astype(np.float64), mask, min_distance=md, max_candidates=20,
-                                   threshold_abs=threshold)
+            a = entropy_candidates(
+                e, mask, min_distance=md, max_candidates=20, threshold_abs=threshold
+            )
+            b = entropy_candidates(
+                e.astype(np.float64),
+                mask,
+                min_distance=md,
+                max_candidates=20,
+                threshold_abs=threshold,
+            )
             assert a.tolist() == b.tolist()
 
 
@@ -329,11 +368,12 @@ def test_float32_candidates_compare_the_threshold_in_float64():
     from clothgrasp_ros.perception.entropy import entropy_candidates
 
     e = np.zeros((20, 20), np.float32)
-    e[5, 5] = np.float32(0.1)        # 0.10000000149 > 0.1, but not > float32(0.1)
+    e[5, 5] = np.float32(0.1)  # 0.10000000149 > 0.1, but not > float32(0.1)
     mask = np.ones(e.shape, bool)
     assert entropy_candidates(e, mask, 3, 5, threshold_abs=0.1).tolist() == [[5, 5]]
-    assert entropy_candidates(e.astype(np.float64), mask, 3, 5, threshold_abs=0.1).tolist() == [[5, 5]]
-
+    assert entropy_candidates(e.astype(np.float64), mask, 3, 5, threshold_abs=0.1).tolist() == [
+        [5, 5]
+    ]
 
 
 # ------------------------------------------------------------------ normals
@@ -352,5 +392,7 @@ def test_normals_split_over_threads_equal_one_pass(realdata):
     num = cv2.boxFilter(pz, -1, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT)
     cnt = cv2.boxFilter(vf, -1, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT)
     ref = np.empty_like(p)
-    N._cross_normals(num, cnt, p, 2, np.float32(max(1.0, 0.5 * 25) - 0.5), np.float32(0.01 * 2), ref, 0, h)
+    N._cross_normals(
+        num, cnt, p, 2, np.float32(max(1.0, 0.5 * 25) - 0.5), np.float32(0.01 * 2), ref, 0, h
+    )
     np.testing.assert_array_equal(got, ref)

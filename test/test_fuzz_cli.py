@@ -6,6 +6,7 @@ against hangs) and once through a real ``clothgrasp`` process; then the
 start-up errors: missing file, a directory, a non-PCD, a corrupt or
 wrong-version model, a YAML with an unknown or out-of-range parameter.
 """
+
 from __future__ import annotations
 
 import collections
@@ -14,10 +15,10 @@ import os
 import subprocess
 import sys
 
+import _fuzz
 import numpy as np
 import pytest
 
-import _fuzz
 from clothgrasp_ros import cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -100,8 +101,14 @@ def test_detect_process_many_files(sample_files, tmp_path):
     """A real process on 12 files: one stderr line per bad file, one JSON line per good one, exit 2."""
     files = sample_files[:12]
     env = dict(os.environ, PYTHONPATH=ROOT, OPENBLAS_NUM_THREADS="1")
-    p = subprocess.run([sys.executable, "-m", "clothgrasp_ros.cli", "detect", "--json", *files], capture_output=True,
-                       text=True, timeout=300, env=env, cwd=str(tmp_path))
+    p = subprocess.run(
+        [sys.executable, "-m", "clothgrasp_ros.cli", "detect", "--json", *files],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=str(tmp_path),
+    )
     assert "Traceback" not in p.stderr
     errors = p.stderr.strip().splitlines()
     results = [json.loads(x) for x in p.stdout.strip().splitlines()]
@@ -167,8 +174,12 @@ def test_detect_bad_models(tmp_path, good_pcd, capsys):
     def missing(z):
         del z["label_names"]
 
-    for name, change, needle in (("version.npz", version, "format version"), ("shapes.npz", shapes, "model"),
-                                 ("nan.npz", nan, "model"), ("missing.npz", missing, "label_names")):
+    for name, change, needle in (
+        ("version.npz", version, "format version"),
+        ("shapes.npz", shapes, "model"),
+        ("nan.npz", nan, "model"),
+        ("missing.npz", missing, "label_names"),
+    ):
         path = _model_variant(tmp_path, name, change)
         _one_error(capsys, ["detect", "--model", path, good_pcd], path, needle)
     corrupt = tmp_path / "corrupt.npz"
@@ -181,17 +192,32 @@ def test_detect_bad_models(tmp_path, good_pcd, capsys):
     _one_error(capsys, ["detect", "--model", str(tmp_path), good_pcd], str(tmp_path))
 
 
-@pytest.mark.parametrize("body, needles", [
-    ("clothgrasp_detector:\n  ros__parameters:\n    entropy_radis_px: 3\n", ["entropy_radis_px"]),
-    ("clothgrasp_detector:\n  ros__parameters:\n    entropy_bins: -5\n", ["entropy_bins", "-5"]),
-    ("/**:\n  ros__parameters:\n    frangi_alpha: .nan\n", ["frangi_alpha"]),
-    ("clothgrasp_detector:\n  ros__parameters:\n    max_candidates: many\n", ["max_candidates"]),
-    ("clothgrasp_detector:\n  ros__parameters:\n    frangi_sigmas: []\n", ["frangi_sigmas"]),
-    ("clothgrasp_detector:\n  ros__parameters:\n    frangi_sigmas: [1.0, x]\n", ["frangi_sigmas"]),
-    ("clothgrasp_detector: [1, 2\n", ["YAML"]),
-    ("- 1\n- 2\n", []),
-    ("clothgrasp_detector:\n  parameters: {}\n", ["ros__parameters"]),
-])
+@pytest.mark.parametrize(
+    "body, needles",
+    [
+        (
+            "clothgrasp_detector:\n  ros__parameters:\n    entropy_radis_px: 3\n",
+            ["entropy_radis_px"],
+        ),
+        (
+            "clothgrasp_detector:\n  ros__parameters:\n    entropy_bins: -5\n",
+            ["entropy_bins", "-5"],
+        ),
+        ("/**:\n  ros__parameters:\n    frangi_alpha: .nan\n", ["frangi_alpha"]),
+        (
+            "clothgrasp_detector:\n  ros__parameters:\n    max_candidates: many\n",
+            ["max_candidates"],
+        ),
+        ("clothgrasp_detector:\n  ros__parameters:\n    frangi_sigmas: []\n", ["frangi_sigmas"]),
+        (
+            "clothgrasp_detector:\n  ros__parameters:\n    frangi_sigmas: [1.0, x]\n",
+            ["frangi_sigmas"],
+        ),
+        ("clothgrasp_detector: [1, 2\n", ["YAML"]),
+        ("- 1\n- 2\n", []),
+        ("clothgrasp_detector:\n  parameters: {}\n", ["ros__parameters"]),
+    ],
+)
 def test_detect_bad_config(tmp_path, good_pcd, capsys, body, needles):
     cfg = tmp_path / "params.yaml"
     cfg.write_text(body)
@@ -201,7 +227,11 @@ def test_detect_bad_config(tmp_path, good_pcd, capsys, body, needles):
 def test_detect_bad_override(good_pcd, capsys):
     _one_error(capsys, ["detect", "-p", "entropy_bins:=1", good_pcd], "entropy_bins")
     _one_error(capsys, ["detect", "-p", "no_such_param:=1", good_pcd], "no_such_param")
-    _one_error(capsys, ["detect", "--config", "/nonexistent/params.yaml", good_pcd], "/nonexistent/params.yaml")
+    _one_error(
+        capsys,
+        ["detect", "--config", "/nonexistent/params.yaml", good_pcd],
+        "/nonexistent/params.yaml",
+    )
 
 
 def test_detect_on_every_fuzz_file(tmp_path, capsys):
@@ -220,7 +250,8 @@ def test_detect_on_every_fuzz_file(tmp_path, capsys):
     results = [json.loads(x)["file"] for x in out.splitlines()]
     errors = err.splitlines()
     assert len(results) + len(errors) == len(files)
-    # every error line names its file (the longest name that matches: some names are prefixes of others)
+    # every error line names its file (the longest name that matches: some names are prefixes of
+    # others)
     named = [max((f for f in files if f in line), key=len, default=None) for line in errors]
     assert None not in named
     assert sorted(results + named) == sorted(files)

@@ -10,6 +10,7 @@ field that is wrong; no other exception, and no allocation beyond a small
 bound (``tracemalloc``; a hostile header never makes the adapter allocate the
 size it claims).
 """
+
 from __future__ import annotations
 
 import array
@@ -29,18 +30,35 @@ import msg_adapters as ma  # noqa: E402
 from clothgrasp_ros.types import OrganizedCloud  # noqa: E402
 
 H, W = 24, 32
-U32 = 2 ** 32 - 1
+U32 = 2**32 - 1
 #: Largest allocation of one call (bytes): the valid results are ~ 10-40 kB.
 PEAK_LIMIT = 4 << 20
-DATATYPES = (PointField.INT8, PointField.UINT8, PointField.INT16, PointField.UINT16, PointField.INT32,
-             PointField.UINT32, PointField.FLOAT32, PointField.FLOAT64)
+DATATYPES = (
+    PointField.INT8,
+    PointField.UINT8,
+    PointField.INT16,
+    PointField.UINT16,
+    PointField.INT32,
+    PointField.UINT32,
+    PointField.FLOAT32,
+    PointField.FLOAT64,
+)
 
 
 def _copy_pc(msg, **changes) -> PointCloud2:
-    out = PointCloud2(header=Header(frame_id="cam"), height=msg.height, width=msg.width, is_bigendian=msg.is_bigendian,
-                      point_step=msg.point_step, row_step=msg.row_step, is_dense=msg.is_dense,
-                      fields=[PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-                              for f in msg.fields])
+    out = PointCloud2(
+        header=Header(frame_id="cam"),
+        height=msg.height,
+        width=msg.width,
+        is_bigendian=msg.is_bigendian,
+        point_step=msg.point_step,
+        row_step=msg.row_step,
+        is_dense=msg.is_dense,
+        fields=[
+            PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
+            for f in msg.fields
+        ],
+    )
     out.data = array.array("B", bytes(msg.data))
     for k, v in changes.items():
         if k == "data":
@@ -50,7 +68,10 @@ def _copy_pc(msg, **changes) -> PointCloud2:
 
 
 def _with_field(msg, field_name, **changes):
-    fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in msg.fields]
+    fields = [
+        PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
+        for f in msg.fields
+    ]
     for f in fields:
         if f.name == field_name:
             for k, v in changes.items():
@@ -65,19 +86,43 @@ def base_clouds(rng):
     specials = xyz.copy()
     specials[::2] = np.inf
     specials[1::3, :, 1] = -np.inf
-    return [OrganizedCloud(xyz=xyz, rgb=rgb), OrganizedCloud(xyz=xyz), OrganizedCloud(xyz=specials, rgb=rgb),
-            OrganizedCloud(xyz=np.full((H, W, 3), np.nan, np.float32), rgb=rgb)]
+    return [
+        OrganizedCloud(xyz=xyz, rgb=rgb),
+        OrganizedCloud(xyz=xyz),
+        OrganizedCloud(xyz=specials, rgb=rgb),
+        OrganizedCloud(xyz=np.full((H, W, 3), np.nan, np.float32), rgb=rgb),
+    ]
 
 
 def base_pointclouds(rng):
     """Valid messages: PCL layout (with/without rgb), float64 fields, padded rows, shuffled offsets, unorganized."""
     msgs = [ma.to_pointcloud2(c, Header(frame_id="cam")) for c in base_clouds(rng)]
     xyz = rng.standard_normal((H, W, 3))
-    msgs.append(ma.make_pointcloud2(Header(), {"x": xyz[..., 0], "y": xyz[..., 1], "z": xyz[..., 2],
-                                               "intensity": rng.random((H, W)).astype(np.float32)}))
-    msgs.append(ma.make_pointcloud2(Header(), {"z": xyz[..., 2].astype(np.float32), "rgb": np.zeros((H, W), np.uint32),
-                                               "x": xyz[..., 0].astype(np.int16), "y": xyz[..., 1].astype(np.uint8)}))
-    flat = ma.to_pointcloud2(OrganizedCloud(xyz=xyz.reshape(1, H * W, 3).astype(np.float32)), Header())
+    msgs.append(
+        ma.make_pointcloud2(
+            Header(),
+            {
+                "x": xyz[..., 0],
+                "y": xyz[..., 1],
+                "z": xyz[..., 2],
+                "intensity": rng.random((H, W)).astype(np.float32),
+            },
+        )
+    )
+    msgs.append(
+        ma.make_pointcloud2(
+            Header(),
+            {
+                "z": xyz[..., 2].astype(np.float32),
+                "rgb": np.zeros((H, W), np.uint32),
+                "x": xyz[..., 0].astype(np.int16),
+                "y": xyz[..., 1].astype(np.uint8),
+            },
+        )
+    )
+    flat = ma.to_pointcloud2(
+        OrganizedCloud(xyz=xyz.reshape(1, H * W, 3).astype(np.float32)), Header()
+    )
     msgs.append(flat)
     padded = msgs[0]
     data = np.frombuffer(bytes(padded.data), np.uint8).reshape(H, -1)
@@ -96,17 +141,42 @@ def pointcloud2_cases(rng):
         cases.append(("valid", t + "_bigendian", _copy_pc(msg, is_bigendian=True), ()))
         cases.append(("valid", t + "_dense_flag", _copy_pc(msg, is_dense=not msg.is_dense), ()))
         # data length
-        for i, d in enumerate([b"", bytes(msg.data)[:-1], bytes(msg.data)[: n // 2], bytes(msg.data) + b"\0",
-                               bytes(msg.data) * 2, bytes(ps)]):
+        for i, d in enumerate(
+            [
+                b"",
+                bytes(msg.data)[:-1],
+                bytes(msg.data)[: n // 2],
+                bytes(msg.data) + b"\0",
+                bytes(msg.data) * 2,
+                bytes(ps),
+            ]
+        ):
             cases.append(("data", f"{t}_data{i}", _copy_pc(msg, data=d), ("data",)))
         # geometry
-        geo = [dict(point_step=0), dict(point_step=1), dict(point_step=ps - 1), dict(point_step=ps + 1),
-               dict(point_step=U32), dict(row_step=0), dict(row_step=rs - 1), dict(row_step=rs + 1),
-               dict(row_step=U32), dict(height=0), dict(width=0), dict(height=0, width=0, data=b""),
-               dict(height=U32), dict(width=U32), dict(height=U32, width=U32), dict(height=msg.width, width=msg.height),
-               dict(height=msg.height * 2), dict(width=msg.width + 1), dict(height=1, width=1),
-               dict(height=U32, row_step=0, data=b""), dict(width=U32 // ps + 1, height=1),
-               dict(width=2 ** 28, height=2 ** 28, row_step=ps * 2 ** 28)]
+        geo = [
+            dict(point_step=0),
+            dict(point_step=1),
+            dict(point_step=ps - 1),
+            dict(point_step=ps + 1),
+            dict(point_step=U32),
+            dict(row_step=0),
+            dict(row_step=rs - 1),
+            dict(row_step=rs + 1),
+            dict(row_step=U32),
+            dict(height=0),
+            dict(width=0),
+            dict(height=0, width=0, data=b""),
+            dict(height=U32),
+            dict(width=U32),
+            dict(height=U32, width=U32),
+            dict(height=msg.width, width=msg.height),
+            dict(height=msg.height * 2),
+            dict(width=msg.width + 1),
+            dict(height=1, width=1),
+            dict(height=U32, row_step=0, data=b""),
+            dict(width=U32 // ps + 1, height=1),
+            dict(width=2**28, height=2**28, row_step=ps * 2**28),
+        ]
         for i, g in enumerate(geo):
             words = ("point_step", "row_step", "data", "height", "width", "empty", "field")
             cases.append(("geometry", f"{t}_geo{i}", _copy_pc(msg, **g), words))
@@ -116,19 +186,46 @@ def pointcloud2_cases(rng):
         for name in names:
             fw = (f"'{name}'", "data", "point_step")
             for dt in (0, 9, 255) + DATATYPES:
-                cases.append(("fields", f"{t}_{name}_dt{dt}", _with_field(msg, name, datatype=dt), fw))
-            for off in (1, 3, ps - 1, ps, ps + 4, 2 ** 31, U32):
-                cases.append(("fields", f"{t}_{name}_off{off}", _with_field(msg, name, offset=off), fw))
+                cases.append(
+                    ("fields", f"{t}_{name}_dt{dt}", _with_field(msg, name, datatype=dt), fw)
+                )
+            for off in (1, 3, ps - 1, ps, ps + 4, 2**31, U32):
+                cases.append(
+                    ("fields", f"{t}_{name}_off{off}", _with_field(msg, name, offset=off), fw)
+                )
             for cnt in (0, 2, 3, 1000, U32):
-                cases.append(("fields", f"{t}_{name}_count{cnt}", _with_field(msg, name, count=cnt), fw))
-            cases.append(("fields", f"{t}_{name}_renamed", _with_field(msg, name, name=name.upper()), fw + ("'x'", "'y'", "'z'")))
-            cases.append(("fields", f"{t}_{name}_empty_name", _with_field(msg, name, name=""), fw + ("'x'", "'y'", "'z'")))
+                cases.append(
+                    ("fields", f"{t}_{name}_count{cnt}", _with_field(msg, name, count=cnt), fw)
+                )
+            cases.append(
+                (
+                    "fields",
+                    f"{t}_{name}_renamed",
+                    _with_field(msg, name, name=name.upper()),
+                    fw + ("'x'", "'y'", "'z'"),
+                )
+            )
+            cases.append(
+                (
+                    "fields",
+                    f"{t}_{name}_empty_name",
+                    _with_field(msg, name, name=""),
+                    fw + ("'x'", "'y'", "'z'"),
+                )
+            )
             fields = list(_copy_pc(msg).fields)
             dup = fields + [PointField(name=name, offset=0, datatype=PointField.FLOAT32, count=1)]
             cases.append(("fields", f"{t}_{name}_dup", _copy_pc(msg, fields=dup), fw))
         # values: random bytes with the valid geometry (NaN, Inf, denormals, anything)
         for i in range(4):
-            cases.append(("values", f"{t}_rand{i}", _copy_pc(msg, data=rng.integers(0, 256, n, dtype=np.uint8).tobytes()), ()))
+            cases.append(
+                (
+                    "values",
+                    f"{t}_rand{i}",
+                    _copy_pc(msg, data=rng.integers(0, 256, n, dtype=np.uint8).tobytes()),
+                    (),
+                )
+            )
         cases.append(("values", f"{t}_ff", _copy_pc(msg, data=b"\xff" * n), ()))
     return cases
 
@@ -142,13 +239,24 @@ def image_cases(rng):
         ma.array_to_image(rng.integers(0, 256, (H, W), dtype=np.uint8), "mono8"),
         ma.array_to_image(rng.integers(0, 5000, (H, W), dtype=np.uint16), "16UC1"),
         ma.array_to_image(rng.integers(0, 5000, (H, W), dtype=np.uint16), "mono16"),
-        ma.array_to_image(np.where(rng.random((H, W)) < 0.3, np.nan, rng.random((H, W))).astype(np.float32), "32FC1"),
-        ma.array_to_image(np.array([[np.inf, -np.inf, np.nan, 0.0, -1.0, 3.4e38]] * H, np.float32), "32FC1"),
+        ma.array_to_image(
+            np.where(rng.random((H, W)) < 0.3, np.nan, rng.random((H, W))).astype(np.float32),
+            "32FC1",
+        ),
+        ma.array_to_image(
+            np.array([[np.inf, -np.inf, np.nan, 0.0, -1.0, 3.4e38]] * H, np.float32), "32FC1"
+        ),
     ]
 
     def img(base, **ch):
-        m = Image(header=Header(), height=base.height, width=base.width, encoding=base.encoding,
-                  is_bigendian=base.is_bigendian, step=base.step)
+        m = Image(
+            header=Header(),
+            height=base.height,
+            width=base.width,
+            encoding=base.encoding,
+            is_bigendian=base.is_bigendian,
+            step=base.step,
+        )
         m.data = array.array("B", bytes(base.data))
         for k, v in ch.items():
             setattr(m, k, array.array("B", bytes(v)) if k == "data" else v)
@@ -159,20 +267,53 @@ def image_cases(rng):
         n, step = len(base.data), base.step
         cases.append(("valid", t, img(base), ()))
         cases.append(("valid", t + "_bigendian", img(base, is_bigendian=1), ()))
-        padded = np.concatenate([np.frombuffer(bytes(base.data), np.uint8).reshape(base.height, -1),
-                                 np.zeros((base.height, 3), np.uint8)], 1).tobytes()
+        padded = np.concatenate(
+            [
+                np.frombuffer(bytes(base.data), np.uint8).reshape(base.height, -1),
+                np.zeros((base.height, 3), np.uint8),
+            ],
+            1,
+        ).tobytes()
         cases.append(("valid", t + "_odd_padding", img(base, step=step + 3, data=padded), ()))
-        for i, d in enumerate([b"", bytes(base.data)[:-1], bytes(base.data) + b"\0", bytes(base.data)[: n // 3]]):
+        for i, d in enumerate(
+            [b"", bytes(base.data)[:-1], bytes(base.data) + b"\0", bytes(base.data)[: n // 3]]
+        ):
             cases.append(("data", f"{t}_data{i}", img(base, data=d), ("data",)))
-        for i, g in enumerate([dict(step=0), dict(step=step - 1), dict(step=step + 1), dict(step=U32),
-                               dict(height=0), dict(width=0), dict(height=0, width=0, data=b""), dict(height=U32),
-                               dict(width=U32), dict(height=U32, width=U32, step=U32), dict(width=base.width + 1),
-                               dict(height=U32, step=0, data=b""), dict(height=0, width=U32, step=U32, data=b"")]):
-            cases.append(("geometry", f"{t}_geo{i}", img(base, **g), ("step", "data", "width", "height")))
-        for i, enc in enumerate(["", "RGB8", "rgb16", "32FC3", "bayer_rggb8", "yuv422", "\u00e9", "64FC1"]):
+        for i, g in enumerate(
+            [
+                dict(step=0),
+                dict(step=step - 1),
+                dict(step=step + 1),
+                dict(step=U32),
+                dict(height=0),
+                dict(width=0),
+                dict(height=0, width=0, data=b""),
+                dict(height=U32),
+                dict(width=U32),
+                dict(height=U32, width=U32, step=U32),
+                dict(width=base.width + 1),
+                dict(height=U32, step=0, data=b""),
+                dict(height=0, width=U32, step=U32, data=b""),
+            ]
+        ):
+            cases.append(
+                ("geometry", f"{t}_geo{i}", img(base, **g), ("step", "data", "width", "height"))
+            )
+        for i, enc in enumerate(
+            ["", "RGB8", "rgb16", "32FC3", "bayer_rggb8", "yuv422", "\u00e9", "64FC1"]
+        ):
             cases.append(("encoding", f"{t}_enc{i}", img(base, encoding=enc), ("encoding",)))
-        for enc in ma.IMAGE_ENCODINGS:  # another valid encoding on the same bytes: a result or a data/step error
-            cases.append(("encoding", f"{t}_as_{enc}", img(base, encoding=enc), ("step", "data", "encoding")))
+        for enc in (
+            ma.IMAGE_ENCODINGS
+        ):  # another valid encoding on the same bytes: a result or a data/step error
+            cases.append(
+                (
+                    "encoding",
+                    f"{t}_as_{enc}",
+                    img(base, encoding=enc),
+                    ("step", "data", "encoding"),
+                )
+            )
     return cases
 
 
@@ -186,7 +327,9 @@ def _check(res, family, name, func, arg, words):
     tracemalloc.start()
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("error", RuntimeWarning)  # a node's log must not fill with numpy warnings
+            warnings.simplefilter(
+                "error", RuntimeWarning
+            )  # a node's log must not fill with numpy warnings
             out = func(arg)
     except ValueError as exc:
         res.outcomes[family, "error"] += 1
@@ -197,7 +340,9 @@ def _check(res, family, name, func, arg, words):
     else:
         res.outcomes[family, "result"] += 1
         if family in ("data", "geometry") and words == ("data",):
-            res.failures.append(f"{name}: accepted a message whose data does not match its geometry")
+            res.failures.append(
+                f"{name}: accepted a message whose data does not match its geometry"
+            )
         bad = _bad_result(out)
         if bad:
             res.failures.append(f"{name}: {bad}")
@@ -210,9 +355,17 @@ def _check(res, family, name, func, arg, words):
 
 def _bad_result(out):
     if isinstance(out, OrganizedCloud):
-        return None if out.xyz.dtype == np.float32 and out.xyz.ndim == 3 else f"bad cloud {out.xyz.dtype}"
+        return (
+            None
+            if out.xyz.dtype == np.float32 and out.xyz.ndim == 3
+            else f"bad cloud {out.xyz.dtype}"
+        )
     if isinstance(out, dict):
-        return None if all(isinstance(v, np.ndarray) for v in out.values()) else "read_fields: not arrays"
+        return (
+            None
+            if all(isinstance(v, np.ndarray) for v in out.values())
+            else "read_fields: not arrays"
+        )
     if isinstance(out, np.ndarray):
         return None if out.flags.c_contiguous else "image not contiguous"
     return f"returned {type(out).__name__}"
@@ -226,9 +379,17 @@ def test_pointcloud2_fuzz():
     for family, name, msg, words in cases:
         _check(res, family, name, ma.from_pointcloud2, msg, words)
         present = [f.name for f in msg.fields][:3] or ["x"]
-        _check(res, family, name + ":read_fields", lambda m: ma.read_fields(m, present), msg, words)
-        _check(res, family, name + ":read_fields_f32", lambda m: ma.read_fields(m, present, dtype=np.float32), msg,
-               words)
+        _check(
+            res, family, name + ":read_fields", lambda m: ma.read_fields(m, present), msg, words
+        )
+        _check(
+            res,
+            family,
+            name + ":read_fields_f32",
+            lambda m: ma.read_fields(m, present, dtype=np.float32),
+            msg,
+            words,
+        )
     assert not res.failures, "\n".join(res.failures[:25])
     # every family saw both answers where both are possible
     assert res.outcomes["valid", "result"] > 0 and res.outcomes["geometry", "error"] > 0

@@ -9,6 +9,7 @@ missed it.
 
 Run: ``python -m pytest -q test/test_fuzz_pcd.py`` (families: ``-k truncated``...).
 """
+
 from __future__ import annotations
 
 import collections
@@ -19,14 +20,15 @@ import textwrap
 import tracemalloc
 import warnings
 
+import _fuzz
 import numpy as np
 import pytest
 
-import _fuzz
 from clothgrasp_ros.io.pcd import read_pcd
 from clothgrasp_ros.types import OrganizedCloud
 
-#: Largest allocation a case may make (bytes): the files are < 10 kB (one is 2 MiB of header garbage).
+#: Largest allocation a case may make (bytes): the files are < 10 kB (one is 2 MiB of header
+#: garbage).
 PEAK_LIMIT = 16 << 20
 #: Hang guard per case (seconds), the issue's bound.
 CASE_SECONDS = 2.0
@@ -39,7 +41,9 @@ def check_case(path) -> str | None:
     problem = None
     try:
         with _fuzz.alarm_guard(CASE_SECONDS), warnings.catch_warnings():
-            warnings.simplefilter("error", RuntimeWarning)  # no numpy warnings for bad input either
+            warnings.simplefilter(
+                "error", RuntimeWarning
+            )  # no numpy warnings for bad input either
             cloud = read_pcd(path)
     except ValueError as exc:
         if path not in str(exc):
@@ -98,14 +102,33 @@ def real_files(realdata, tmp_path_factory):
 def test_case_counts(synthetic_files):
     counts = collections.Counter(f for f, _ in synthetic_files)
     assert sum(counts.values()) >= 500
-    for family in ("truncated", "header_flip", "fields", "size_mismatch", "huge", "compressed", "byte_flip",
-                   "garbage", "specials", "valid"):
+    for family in (
+        "truncated",
+        "header_flip",
+        "fields",
+        "size_mismatch",
+        "huge",
+        "compressed",
+        "byte_flip",
+        "garbage",
+        "specials",
+        "valid",
+    ):
         assert counts[family] >= 7, family
     assert len({p for _, p in synthetic_files}) == len(synthetic_files)  # distinct names
 
 
-FAMILIES = ("truncated", "header_flip", "fields", "size_mismatch", "huge", "compressed", "byte_flip", "garbage",
-            "specials")
+FAMILIES = (
+    "truncated",
+    "header_flip",
+    "fields",
+    "size_mismatch",
+    "huge",
+    "compressed",
+    "byte_flip",
+    "garbage",
+    "specials",
+)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -145,7 +168,9 @@ def test_truncations_are_errors(synthetic_files):
 def test_huge_claims_under_address_space_limit(synthetic_files, tmp_path):
     """In a child whose address space is capped at +512 MiB, every huge claim is a ValueError (no MemoryError)."""
     listing = tmp_path / "huge.txt"
-    listing.write_text("\n".join(p for f, p in synthetic_files if f in ("huge", "compressed", "size_mismatch")))
+    listing.write_text(
+        "\n".join(p for f, p in synthetic_files if f in ("huge", "compressed", "size_mismatch"))
+    )
     code = textwrap.dedent(f"""
         import resource, sys
         from clothgrasp_ros.io.pcd import read_pcd
@@ -164,8 +189,14 @@ def test_huge_claims_under_address_space_limit(synthetic_files, tmp_path):
         print('DONE', bad)
     """)
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env,
-                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("DONE 0"), out.stdout[-2000:]
 

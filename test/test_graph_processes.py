@@ -1,4 +1,5 @@
 """The node graph as separate processes over loopback DDS, and the executables' start-up errors."""
+
 import os
 import pathlib
 import subprocess
@@ -10,17 +11,16 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
+from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import child_env as _env  # noqa: E402
+from ros_helpers import spin_until  # noqa: E402
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses, proc_cpu_seconds, proc_rss_mib  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
-from ros_helpers import child_env as _env  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -30,9 +30,12 @@ YAML = str(ROOT / "config" / "clothgrasp.yaml")
 def _poses_probe(context, frame_id):
     node = rclpy.create_node("graph_probe", context=context)
     got = []
-    node.create_subscription(PoseArray, "/clothgrasp/grasp_points",
-                             lambda m: got.append(m) if m.header.frame_id == frame_id else None,
-                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(
+        PoseArray,
+        "/clothgrasp/grasp_points",
+        lambda m: got.append(m) if m.header.frame_id == frame_id else None,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+    )
     return node, got
 
 
@@ -51,8 +54,15 @@ def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
     node, got = _poses_probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(node)
-    graph = GraphProcesses(pcd, 2.0, context.get_domain_id(), frame_id, str(tmp_path), params_file=YAML,
-                           model_path=model_path)
+    graph = GraphProcesses(
+        pcd,
+        2.0,
+        context.get_domain_id(),
+        frame_id,
+        str(tmp_path),
+        params_file=YAML,
+        model_path=model_path,
+    )
     try:
         for name in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node"):
             graph.start(name)
@@ -69,7 +79,9 @@ def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    assert status == {n: 0 for n in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node")}  # Ctrl-C: clean
+    assert status == {
+        n: 0 for n in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node")
+    }  # Ctrl-C: clean
 
 
 def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
@@ -81,10 +93,28 @@ def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
     node, got = _poses_probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(node)
-    proc = subprocess.Popen([sys.executable, "-m", "clothgrasp_ros.nodes.bringup", "--ros-args", "--params-file", YAML,
-                             "-p", f"path:={pcd}", "-p", "rate_hz:=2.0", "-p", f"frame_id:={frame_id}",
-                             "-p", f"model_path:={model_path}"],
-                            env=_env(), cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "clothgrasp_ros.nodes.bringup",
+            "--ros-args",
+            "--params-file",
+            YAML,
+            "-p",
+            f"path:={pcd}",
+            "-p",
+            "rate_hz:=2.0",
+            "-p",
+            f"frame_id:={frame_id}",
+            "-p",
+            f"model_path:={model_path}",
+        ],
+        env=_env(),
+        cwd=str(tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
         ok = spin_until(ex, lambda: got or proc.poll() is not None, 90, step=0.05)
         assert proc.poll() is None, proc.stdout.read().decode()
@@ -108,20 +138,48 @@ def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
 def test_startup_errors_one_line_no_traceback(tmp_path, model_path):
     """A bad params file or model: exit 1, one line naming the file and the parameter."""
     bad_yaml = tmp_path / "bad.yaml"
-    bad_yaml.write_text(open(YAML).read().replace("entropy_bins: 64", "entropy_bins: 640")
-                        .replace("debug: false", "debug: false\n    debgu: true"))
+    bad_yaml.write_text(
+        open(YAML)
+        .read()
+        .replace("entropy_bins: 64", "entropy_bins: 640")
+        .replace("debug: false", "debug: false\n    debgu: true")
+    )
     unknown = tmp_path / "unknown.yaml"
     unknown.write_text("keypart_node:\n  ros__parameters:\n    debgu: true\n")
     (tmp_path / "corrupt.npz").write_bytes(b"garbage")
     runs = {
-        "range": ["clothgrasp_ros.nodes.keypart_node", "--ros-args", "--params-file", str(bad_yaml)],
-        "unknown": ["clothgrasp_ros.nodes.keypart_node", "--ros-args", "--params-file", str(unknown)],
-        "model": ["clothgrasp_ros.nodes.keypart_node", "--ros-args", "-p", f"model_path:={tmp_path / 'corrupt.npz'}"],
+        "range": [
+            "clothgrasp_ros.nodes.keypart_node",
+            "--ros-args",
+            "--params-file",
+            str(bad_yaml),
+        ],
+        "unknown": [
+            "clothgrasp_ros.nodes.keypart_node",
+            "--ros-args",
+            "--params-file",
+            str(unknown),
+        ],
+        "model": [
+            "clothgrasp_ros.nodes.keypart_node",
+            "--ros-args",
+            "-p",
+            f"model_path:={tmp_path / 'corrupt.npz'}",
+        ],
         "bringup": ["clothgrasp_ros.nodes.bringup", "--ros-args", "--params-file", str(unknown)],
-        "wrinkle": ["clothgrasp_ros.nodes.wrinkle_node", "--ros-args", "-p", "roughness_variant:=max"],
+        "wrinkle": [
+            "clothgrasp_ros.nodes.wrinkle_node",
+            "--ros-args",
+            "-p",
+            "roughness_variant:=max",
+        ],
     }
-    procs = {k: subprocess.Popen([sys.executable, "-m"] + v, env=_env(), stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE) for k, v in runs.items()}
+    procs = {
+        k: subprocess.Popen(
+            [sys.executable, "-m"] + v, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        for k, v in runs.items()
+    }
     out = {}
     for k, p in procs.items():
         stdout, stderr = p.communicate(timeout=90)
@@ -129,7 +187,9 @@ def test_startup_errors_one_line_no_traceback(tmp_path, model_path):
     for k, (rc, text) in out.items():
         assert rc == 1 and "Traceback" not in text, (k, text)
         assert len([ln for ln in text.splitlines() if "[ERROR]" in ln]) == 1, (k, text)
-    assert "bad.yaml" in out["range"][1] and "'entropy_bins' = 640 is out of range" in out["range"][1]
+    assert (
+        "bad.yaml" in out["range"][1] and "'entropy_bins' = 640 is out of range" in out["range"][1]
+    )
     assert "unknown.yaml" in out["unknown"][1] and "unknown parameter 'debgu'" in out["unknown"][1]
     assert "unknown parameter 'debgu'" in out["bringup"][1]
     assert "corrupt.npz" in out["model"][1] and "not a valid clothgrasp model" in out["model"][1]
@@ -141,9 +201,16 @@ def test_graph_benchmark_short_run(synth_dir, model_path, tmp_path):
     from clothgrasp_ros.benchmark.graph import format_report, run_graph_benchmark
 
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
-    r = run_graph_benchmark(pcd, rate_hz=2.0, duration_s=3.0, warmup_s=3.0, params_file=YAML,
-                            model_path=model_path, domain_id=int(os.environ["ROS_DOMAIN_ID"]),
-                            log_dir=str(tmp_path))
+    r = run_graph_benchmark(
+        pcd,
+        rate_hz=2.0,
+        duration_s=3.0,
+        warmup_s=3.0,
+        params_file=YAML,
+        model_path=model_path,
+        domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+        log_dir=str(tmp_path),
+    )
     assert r["frames_sent"] >= 3 and 0 < r["frames_processed"] <= r["frames_sent"]
     assert r["frames_dropped"] == r["frames_sent"] - r["frames_processed"]
     assert r["detections"] == r["frames_processed"]  # the model finds the key part in this frame

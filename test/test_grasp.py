@@ -1,19 +1,24 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.grasp import grasp_orientations, grasp_points_3d, select_grasp_neck, select_grasp_waist
+from clothgrasp_ros.perception.grasp import (
+    grasp_orientations,
+    grasp_points_3d,
+    select_grasp_neck,
+    select_grasp_waist,
+)
 from clothgrasp_ros.perception.keypart_geometry import contour_extremes, neck_geometry
 
 
 def _ring(shape=(100, 100), centre=(50, 50), r_in=10, r_out=20):
-    rr, cc = np.mgrid[:shape[0], :shape[1]]
+    rr, cc = np.mgrid[: shape[0], : shape[1]]
     d = np.hypot(rr - centre[0], cc - centre[1])
     return (d >= r_in) & (d <= r_out)
 
 
 def _rect(shape, centre, length, width, angle_deg):
     """Bool mask of a rectangle of (length x width) rotated by angle (about the centre)."""
-    rr, cc = np.mgrid[:shape[0], :shape[1]].astype(float)
+    rr, cc = np.mgrid[: shape[0], : shape[1]].astype(float)
     a = np.deg2rad(angle_deg)
     u = (cc - centre[1]) * np.cos(a) + (rr - centre[0]) * np.sin(a)
     v = -(cc - centre[1]) * np.sin(a) + (rr - centre[0]) * np.cos(a)
@@ -44,15 +49,17 @@ def test_neck_centre_of_c_shaped_band_stays_in_opening():
 
 def test_select_neck_chooses_pair_straddling_centre():
     m = _ring()  # outer radius 20, ring of 6 px: candidates at radius 21..26
-    cands = np.array([
-        [50, 74],   # 0: right
-        [50, 26],   # 1: left   -> 0-1 passes through the centre exactly
-        [26, 52],   # 2: top, slightly off the vertical
-        [74, 55],   # 3: bottom, off: 2-3 passes ~1.5 px from the centre
-        [34, 67],   # 4: top-right (near 0 and 2)
-        [5, 5],     # 5: far outside the ring
-        [50, 50],   # 6: at the centre, inside the region (not in the ring)
-    ])
+    cands = np.array(
+        [
+            [50, 74],  # 0: right
+            [50, 26],  # 1: left   -> 0-1 passes through the centre exactly
+            [26, 52],  # 2: top, slightly off the vertical
+            [74, 55],  # 3: bottom, off: 2-3 passes ~1.5 px from the centre
+            [34, 67],  # 4: top-right (near 0 and 2)
+            [5, 5],  # 5: far outside the ring
+            [50, 50],  # 6: at the centre, inside the region (not in the ring)
+        ]
+    )
     pair = select_grasp_neck(cands, m, ring_px=6)
     assert pair == (0, 1)
     # Without 1, the best is 2-3.
@@ -64,9 +71,11 @@ def test_select_neck_true_minimum_not_last_pair():
     # The paper's printed loop never updates min_dist (it would keep the last
     # pair below the initial bound); the best pair here comes first.
     m = _ring()
+
     def polar(deg, r=23.0):
         a = np.deg2rad(deg)
         return [round(50 - r * np.sin(a)), round(50 + r * np.cos(a))]
+
     # 0-1 through the centre; 60-250 about 2 px off; 130-330 about 4 px off.
     cands = np.array([polar(0), polar(180), polar(60), polar(250), polar(130), polar(330)])
     pair = select_grasp_neck(cands, m, ring_px=6)
@@ -84,7 +93,10 @@ def test_select_neck_min_separation_and_fallbacks():
     m = _ring()
     # Two neighbours on the same side: distance 4 < equivalent radius 20 -> no pair.
     assert select_grasp_neck(np.array([[50, 72], [54, 72]]), m, ring_px=6) is None
-    assert select_grasp_neck(np.array([[50, 72], [54, 72]]), m, ring_px=6, min_separation=0) == (0, 1)
+    assert select_grasp_neck(np.array([[50, 72], [54, 72]]), m, ring_px=6, min_separation=0) == (
+        0,
+        1,
+    )
     # One ring candidate, none, empty mask.
     assert select_grasp_neck(np.array([[50, 72], [5, 5]]), m, ring_px=6) is None
     assert select_grasp_neck(np.empty((0, 2)), m) is None
@@ -98,8 +110,12 @@ def test_waist_extremes_rotated(angle):
     m = _rect((200, 200), (100, 100), 120, 16, angle)
     ends = contour_extremes(m)
     a = np.deg2rad(angle)
-    e = np.array([[100 + 60 * np.sin(a), 100 + 60 * np.cos(a)],
-                  [100 - 60 * np.sin(a), 100 - 60 * np.cos(a)]])
+    e = np.array(
+        [
+            [100 + 60 * np.sin(a), 100 + 60 * np.cos(a)],
+            [100 - 60 * np.sin(a), 100 - 60 * np.cos(a)],
+        ]
+    )
     e = e[np.lexsort((e[:, 0], e[:, 1]))]
     np.testing.assert_allclose(ends, e, atol=2.5)
     # Candidates: decoys near the middle, and one near each end (offset a few px).
@@ -165,6 +181,7 @@ def test_grasp_input_checks():
 
 def test_grasp_orientations_z_into_cloth():
     from scipy.spatial.transform import Rotation
+
     q = grasp_orientations(np.array([[0.0, 0.0, -1.0]]))  # cloth facing the camera
     np.testing.assert_allclose(q, [[0, 0, 0, 1]], atol=1e-12)
     rng = np.random.default_rng(0)
@@ -175,7 +192,9 @@ def test_grasp_orientations_z_into_cloth():
     R = Rotation.from_quat(q).as_matrix()
     unit = n / np.linalg.norm(n, axis=1, keepdims=True)
     np.testing.assert_allclose(R[:, :, 2], -unit, atol=1e-12)
-    np.testing.assert_allclose(np.einsum("nij,nik->njk", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        np.einsum("nij,nik->njk", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
     assert np.isnan(grasp_orientations(np.array([[np.nan, 0, 0], [0, 0, 0]]))).all()
     with pytest.raises(ValueError, match="normals"):
         grasp_orientations(np.zeros((2, 2)))

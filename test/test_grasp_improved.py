@@ -1,16 +1,23 @@
 """The improved grasp rules (neck opening frame, waist inset ends) and select_grasps' two methods."""
+
 import numpy as np
 import pytest
 
 from clothgrasp_ros.perception import labels as L
 from clothgrasp_ros.perception.grasp import select_grasps
-from clothgrasp_ros.perception.grasp_improved import (NECK_OFFSETS, WAIST_INSET, neck_targets, opening_frame,
-                                                      points_from_candidates, waist_targets)
+from clothgrasp_ros.perception.grasp_improved import (
+    NECK_OFFSETS,
+    WAIST_INSET,
+    neck_targets,
+    opening_frame,
+    points_from_candidates,
+    waist_targets,
+)
 from clothgrasp_ros.perception.keypart_geometry import contour_extremes
 
 
 def _neck_mask(shape=(200, 200), centre=(100, 100), outer=(30, 40), hole=(15, 20)):
-    rr, cc = np.ogrid[:shape[0], :shape[1]]
+    rr, cc = np.ogrid[: shape[0], : shape[1]]
     r0, c0 = centre
     out = ((rr - r0) / outer[0]) ** 2 + ((cc - c0) / outer[1]) ** 2 <= 1
     inn = ((rr - r0) / hole[0]) ** 2 + ((cc - c0) / hole[1]) ** 2 <= 1
@@ -37,7 +44,9 @@ def test_neck_targets_follow_the_offsets():
     for label in (L.NECK_SHIRT, L.NECK_TSHIRT):
         kl, ku = NECK_OFFSETS[label]
         t = neck_targets(m, label, body)
-        np.testing.assert_allclose(t, [[100 - ku * a, 100 - kl * a], [100 - ku * a, 100 + kl * a]], atol=1e-9)
+        np.testing.assert_allclose(
+            t, [[100 - ku * a, 100 - kl * a], [100 - ku * a, 100 + kl * a]], atol=1e-9
+        )
     t = neck_targets(m, L.NECK_SHIRT, body, offsets={L.NECK_SHIRT: (1.0, 0.0)})
     np.testing.assert_allclose(t, [[100, 100 - a], [100, 100 + a]], atol=1e-9)
 
@@ -46,7 +55,9 @@ def test_waist_targets_are_the_inset_ends():
     m = np.zeros((40, 240), bool)
     m[10:21, 20:221] = True  # ends at columns 20 and 220, middle row 15
     t = waist_targets(m)
-    e = contour_extremes(m)  # the middle of each end: columns 20 + 2/13 and 220 - 2/13 (end_tol 1.5)
+    e = contour_extremes(
+        m
+    )  # the middle of each end: columns 20 + 2/13 and 220 - 2/13 (end_tol 1.5)
     np.testing.assert_allclose(e, [[15, 20 + 2 / 13], [15, 220 - 2 / 13]], atol=1e-9)
     d = (e[1, 1] - e[0, 1]) * WAIST_INSET
     np.testing.assert_allclose(t, [[15, e[0, 1] + d], [15, e[1, 1] - d]], atol=1e-9)
@@ -105,6 +116,10 @@ def test_opening_frame_of_a_round_opening_takes_up_from_the_candidates():
     # an elongated opening keeps its own axes unless min_elongation exceeds its elongation (1.33)
     e = _neck_mask()
     below_right = np.array([[190.0, 190.0]])
-    np.testing.assert_allclose(opening_frame(e, below_right)[3], [-1, 0], atol=1e-9)  # minor axis, away from body
+    np.testing.assert_allclose(
+        opening_frame(e, below_right)[3], [-1, 0], atol=1e-9
+    )  # minor axis, away from body
     r = np.sqrt(0.5)
-    np.testing.assert_allclose(opening_frame(e, below_right, min_elongation=1.5)[3], [-r, -r], atol=1e-12)
+    np.testing.assert_allclose(
+        opening_frame(e, below_right, min_elongation=1.5)[3], [-r, -r], atol=1e-12
+    )

@@ -5,6 +5,7 @@ here against stand-ins that record what it builds (it imports the package's
 own ``clothgrasp_ros.nodes.names``, as it does when installed); the checks are
 that every executable, node name, parameter, remapped topic and installed file
 it names exists in this package."""
+
 import importlib.util
 import re
 import runpy
@@ -80,9 +81,17 @@ def _console_scripts(monkeypatch) -> dict:
 
 def test_setup_installs_every_executable_of_the_graph(monkeypatch):
     scripts = _console_scripts(monkeypatch)
-    assert scripts == {"clothgrasp": "clothgrasp_ros.cli:main",
-                       **{exe: f"{module}:main" for exe, module in N.EXECUTABLES.items()}}
-    assert set(N.EXECUTABLES) == {"replay_node", "keypart_node", "wrinkle_node", "grasp_node", "clothgrasp_bringup"}
+    assert scripts == {
+        "clothgrasp": "clothgrasp_ros.cli:main",
+        **{exe: f"{module}:main" for exe, module in N.EXECUTABLES.items()},
+    }
+    assert set(N.EXECUTABLES) == {
+        "replay_node",
+        "keypart_node",
+        "wrinkle_node",
+        "grasp_node",
+        "clothgrasp_bringup",
+    }
     for module in N.EXECUTABLES.values():  # each entry point's module exists and has main()
         path = ROOT / (module.replace(".", "/") + ".py")
         assert "\ndef main(" in path.read_text(), module
@@ -101,7 +110,12 @@ def test_nodes_are_this_packages_executables_with_its_params(description, monkey
     nodes = _of(entities, "Node")
     params = yaml.safe_load((ROOT / "config" / "clothgrasp.yaml").read_text())
     scripts = _console_scripts(monkeypatch)
-    assert [n.kwargs["executable"] for n in nodes] == ["replay_node", "keypart_node", "wrinkle_node", "grasp_node"]
+    assert [n.kwargs["executable"] for n in nodes] == [
+        "replay_node",
+        "keypart_node",
+        "wrinkle_node",
+        "grasp_node",
+    ]
     assert [n.kwargs["name"] for n in nodes] == list(N.NODE_NAMES)
     for n in nodes:
         kw = n.kwargs
@@ -122,27 +136,47 @@ def test_replay_node_only_with_a_path(description):
     (entities,) = description.args
     replay = _of(entities, "Node")[0]
     cond = replay.kwargs["condition"]
-    assert type(cond).__name__ == "LaunchConfigurationNotEquals" and cond.args == ("replay_path", "")
+    assert type(cond).__name__ == "LaunchConfigurationNotEquals" and cond.args == (
+        "replay_path",
+        "",
+    )
     assert all("condition" not in n.kwargs for n in _of(entities, "Node")[1:])
 
 
 def test_arguments_default_to_installed_files(description):
     (entities,) = description.args
     args = {a.args[0]: a.kwargs["default_value"] for a in _of(entities, "DeclareLaunchArgument")}
-    assert set(args) == {"params_file", "cloud_topic", "namespace", "debug", "replay_path", "rate_hz",
-                         "fastdds_profile"}
-    # the files the defaults point at exist in the source tree and setup.py installs them (share/<pkg>/config)
+    assert set(args) == {
+        "params_file",
+        "cloud_topic",
+        "namespace",
+        "debug",
+        "replay_path",
+        "rate_hz",
+        "fastdds_profile",
+    }
+    # the files the defaults point at exist in the source tree and setup.py installs them
+    # (share/<pkg>/config)
     rel = _substituted_path(args["params_file"])
     assert (ROOT / rel).is_file(), rel
-    assert args["fastdds_profile"] == ""  # no profile unless asked for: none is needed for correctness
-    assert (ROOT / "config" / "fastdds_large_messages.xml").is_file()  # the one the description names
+    assert (
+        args["fastdds_profile"] == ""
+    )  # no profile unless asked for: none is needed for correctness
+    assert (
+        ROOT / "config" / "fastdds_large_messages.xml"
+    ).is_file()  # the one the description names
     setup = (ROOT / "setup.py").read_text()
     assert '"/config", glob("config/*.yaml") + glob("config/*.xml")' in setup
     assert '"/launch", glob("launch/*.launch.py")' in setup
     # both Fast DDS variables, set only when a profile is given
     env = _of(entities, "SetEnvironmentVariable")
-    assert sorted(e.args[0] for e in env) == ["FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE"]
+    assert sorted(e.args[0] for e in env) == [
+        "FASTDDS_DEFAULT_PROFILES_FILE",
+        "FASTRTPS_DEFAULT_PROFILES_FILE",
+    ]
     assert all(e.kwargs["condition"].args == ("fastdds_profile", "") for e in env)
     # the environment comes before the nodes that read it
     kinds = [type(e).__name__ for e in entities]
-    assert max(i for i, k in enumerate(kinds) if k == "SetEnvironmentVariable") < kinds.index("Node")
+    assert max(i for i, k in enumerate(kinds) if k == "SetEnvironmentVariable") < kinds.index(
+        "Node"
+    )

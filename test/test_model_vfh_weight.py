@@ -1,11 +1,11 @@
 """A vfh+shape(+context) model trained with another descriptor_vfh_weight is refused by the detector."""
+
 import numpy as np
 import pytest
 
 from clothgrasp_ros.perception.classifier import KeypartClassifier
 from clothgrasp_ros.perception.config import GraspDetectorConfig
 from clothgrasp_ros.perception.pipeline import GraspDetector
-
 
 N_DEFAULT = 329  # vfh (308) + 5 shape + 16 context features, the default descriptor
 
@@ -34,7 +34,10 @@ def test_model_without_record_accepted():
 
 
 def test_bundled_model_matches_default_config():
-    assert GraspDetector().model.meta["config"]["descriptor_vfh_weight"] == GraspDetectorConfig().descriptor_vfh_weight
+    assert (
+        GraspDetector().model.meta["config"]["descriptor_vfh_weight"]
+        == GraspDetectorConfig().descriptor_vfh_weight
+    )
 
 
 def test_vfh_shape_model_weight_checked_too():
@@ -47,5 +50,7 @@ def test_vfh_shape_model_weight_checked_too():
 
 def test_model_of_another_descriptor_refused():
     made = GraspDetectorConfig(descriptor="vfh+shape").to_dict()
-    with pytest.raises(ValueError, match=r"313-value descriptors \(descriptor 'vfh\+shape'\).*makes 329"):
+    with pytest.raises(
+        ValueError, match=r"313-value descriptors \(descriptor 'vfh\+shape'\).*makes 329"
+    ):
         GraspDetector(GraspDetectorConfig(), model=_model(made, n=313))

@@ -1,4 +1,5 @@
 """msg_adapters: round trips, arbitrary layouts, big-endian, padding, bad messages."""
+
 import array
 import copy
 
@@ -17,29 +18,54 @@ from clothgrasp_ros import OrganizedCloud  # noqa: E402
 from clothgrasp_ros.types import CameraIntrinsics  # noqa: E402
 
 HEADER = Header(stamp=Time(sec=12, nanosec=345), frame_id="cam")
-DT = {"f4": PointField.FLOAT32, "f8": PointField.FLOAT64, "u4": PointField.UINT32, "i4": PointField.INT32,
-      "u1": PointField.UINT8, "i2": PointField.INT16, "u2": PointField.UINT16, "i1": PointField.INT8}
+DT = {
+    "f4": PointField.FLOAT32,
+    "f8": PointField.FLOAT64,
+    "u4": PointField.UINT32,
+    "i4": PointField.INT32,
+    "u1": PointField.UINT8,
+    "i2": PointField.INT16,
+    "u2": PointField.UINT16,
+    "i1": PointField.INT8,
+}
 
 
 def _cloud(rng, h, w, rgb=True):
     xyz = rng.standard_normal((h, w, 3)).astype(np.float32)
     xyz[rng.random((h, w)) < 0.25] = np.nan
-    return OrganizedCloud(xyz=xyz, rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8) if rgb else None)
+    return OrganizedCloud(
+        xyz=xyz, rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8) if rgb else None
+    )
 
 
 def _build(values, layout, h, w, point_step, row_pad=0, bigendian=False):
     """Independent PointCloud2 writer: values name -> (H, W) array, layout name -> (offset, 'f4'...)."""
     order = ">" if bigendian else "<"
-    dt = np.dtype({"names": list(layout), "formats": [order + t for _, t in layout.values()],
-                   "offsets": [o for o, _ in layout.values()], "itemsize": point_step})
+    dt = np.dtype(
+        {
+            "names": list(layout),
+            "formats": [order + t for _, t in layout.values()],
+            "offsets": [o for o, _ in layout.values()],
+            "itemsize": point_step,
+        }
+    )
     rows = np.zeros((h, w * point_step + row_pad), np.uint8)
     rec = np.zeros((h, w), dt)
     for name in layout:
         rec[name] = values[name]
-    rows[:, :w * point_step] = rec.view(np.uint8).reshape(h, w * point_step)
-    msg = PointCloud2(header=HEADER, height=h, width=w, is_bigendian=bigendian, point_step=point_step,
-                      row_step=w * point_step + row_pad, is_dense=False)
-    msg.fields = [PointField(name=n, offset=o, datatype=DT[t], count=1) for n, (o, t) in layout.items()]
+    rows[:, : w * point_step] = rec.view(np.uint8).reshape(h, w * point_step)
+    msg = PointCloud2(
+        header=HEADER,
+        height=h,
+        width=w,
+        is_bigendian=bigendian,
+        point_step=point_step,
+        row_step=w * point_step + row_pad,
+        is_dense=False,
+    )
+    msg.fields = [
+        PointField(name=n, offset=o, datatype=DT[t], count=1) for n, (o, t) in layout.items()
+    ]
     msg.data = array.array("B", rows.tobytes())
     return msg
 
@@ -56,12 +82,18 @@ def test_pointcloud2_roundtrip(h, w, with_rgb):
     cloud = _cloud(np.random.default_rng(h * w), h, w, with_rgb)
     msg = ma.to_pointcloud2(cloud, HEADER)
     assert (msg.height, msg.width) == (h, w)
-    assert [f.name for f in msg.fields] == (["x", "y", "z", "rgb"] if with_rgb else ["x", "y", "z"])
-    assert [f.offset for f in msg.fields] == [0, 4, 8, 12][:len(msg.fields)]
+    assert [f.name for f in msg.fields] == (
+        ["x", "y", "z", "rgb"] if with_rgb else ["x", "y", "z"]
+    )
+    assert [f.offset for f in msg.fields] == [0, 4, 8, 12][: len(msg.fields)]
     assert all(f.datatype == PointField.FLOAT32 for f in msg.fields)
     assert msg.point_step == (16 if with_rgb else 12) and msg.row_step == msg.point_step * w
     assert msg.is_dense is False and msg.is_bigendian is False
-    assert msg.header.frame_id == "cam" and msg.header.stamp.nanosec == 345 and msg.header is not HEADER
+    assert (
+        msg.header.frame_id == "cam"
+        and msg.header.stamp.nanosec == 345
+        and msg.header is not HEADER
+    )
     back = ma.from_pointcloud2(msg)
     assert back == cloud
     if with_rgb:  # PCL convention: rgb float holds 0x00RRGGBB
@@ -88,7 +120,14 @@ def test_from_pointcloud2_any_layout(seed):
     rgba = bool(seed % 2)
     colour = "rgba" if rgba else "rgb"
     names = ["x", "y", "z", colour, "intensity", "ring"]
-    types = {"x": "f4", "y": "f4", "z": "f4", colour: "u4" if rgba else "f4", "intensity": "f8", "ring": "u2"}
+    types = {
+        "x": "f4",
+        "y": "f4",
+        "z": "f4",
+        colour: "u4" if rgba else "f4",
+        "intensity": "f8",
+        "ring": "u2",
+    }
     if seed % 3 == 0:
         types["x"] = "f8"  # mixed types take the general path
     order = list(rng.permutation(names))
@@ -99,17 +138,27 @@ def test_from_pointcloud2_any_layout(seed):
         off += np.dtype(types[n]).itemsize
     point_step = off + int(rng.integers(0, 9))
     packed = _packed(cloud.rgb, alpha=255 if rgba else 0)
-    values = {"x": cloud.xyz[..., 0], "y": cloud.xyz[..., 1], "z": cloud.xyz[..., 2],
-              colour: packed if rgba else packed.view(np.float32),
-              "intensity": rng.random((h, w)), "ring": rng.integers(0, 60000, (h, w))}
+    values = {
+        "x": cloud.xyz[..., 0],
+        "y": cloud.xyz[..., 1],
+        "z": cloud.xyz[..., 2],
+        colour: packed if rgba else packed.view(np.float32),
+        "intensity": rng.random((h, w)),
+        "ring": rng.integers(0, 60000, (h, w)),
+    }
     for big in (False, True):
-        msg = _build(values, layout, h, w, point_step, row_pad=int(rng.integers(0, 13)), bigendian=big)
+        msg = _build(
+            values, layout, h, w, point_step, row_pad=int(rng.integers(0, 13)), bigendian=big
+        )
         before = bytes(msg.data)
         out = ma.from_pointcloud2(msg)
         assert out == cloud, (seed, big)
         assert bytes(msg.data) == before
         f = ma.read_fields(msg, ["intensity", "ring"])
-        assert np.array_equal(f["intensity"], values["intensity"]) and f["intensity"].dtype == np.float64
+        assert (
+            np.array_equal(f["intensity"], values["intensity"])
+            and f["intensity"].dtype == np.float64
+        )
         assert np.array_equal(f["ring"], values["ring"]) and f["ring"].dtype == np.uint16
         assert f["ring"].dtype.byteorder in "=|"
 
@@ -118,8 +167,12 @@ def test_bigendian_fast_path_bits():
     rng = np.random.default_rng(5)
     cloud = _cloud(rng, 3, 4)
     layout = {"x": (0, "f4"), "y": (4, "f4"), "z": (8, "f4"), "rgb": (16, "f4")}
-    values = {"x": cloud.xyz[..., 0], "y": cloud.xyz[..., 1], "z": cloud.xyz[..., 2],
-              "rgb": _packed(cloud.rgb).view(np.float32)}
+    values = {
+        "x": cloud.xyz[..., 0],
+        "y": cloud.xyz[..., 1],
+        "z": cloud.xyz[..., 2],
+        "rgb": _packed(cloud.rgb).view(np.float32),
+    }
     msg = _build(values, layout, 3, 4, 32, row_pad=4, bigendian=True)
     out = ma.from_pointcloud2(msg)
     ok = cloud.valid
@@ -173,7 +226,10 @@ def test_bad_pointcloud2():
 def test_make_pointcloud2_candidates_and_read_fields():
     rng = np.random.default_rng(7)
     n = 9
-    cols = {k: rng.standard_normal(n).astype(np.float32) for k in ("u", "v", "x", "y", "z", "nx", "ny", "nz", "score")}
+    cols = {
+        k: rng.standard_normal(n).astype(np.float32)
+        for k in ("u", "v", "x", "y", "z", "nx", "ny", "nz", "score")
+    }
     msg = ma.make_pointcloud2(HEADER, cols)
     assert (msg.height, msg.width, msg.point_step) == (1, n, 36)
     assert [f.name for f in msg.fields] == list(cols)
@@ -190,7 +246,11 @@ def test_make_pointcloud2_candidates_and_read_fields():
     msg = ma.make_pointcloud2(HEADER, {"a": a, "b": b, "c": b > 2})
     assert (msg.height, msg.width, msg.point_step) == (2, 3, 10) and msg.is_dense is False
     got = ma.read_fields(msg, ["a", "b", "c"], dtype=np.float32)
-    assert np.isnan(got["a"]).all() and np.array_equal(got["b"], b) and got["c"].tolist() == [[0, 0, 0], [1, 1, 1]]
+    assert (
+        np.isnan(got["a"]).all()
+        and np.array_equal(got["b"], b)
+        and got["c"].tolist() == [[0, 0, 0], [1, 1, 1]]
+    )
     empty = ma.make_pointcloud2(HEADER, {k: np.zeros(0, np.float32) for k in cols})
     assert (empty.height, empty.width) == (1, 0) and len(empty.data) == 0
     assert ma.read_fields(empty, ["score"])["score"].shape == (1, 0)
@@ -208,14 +268,23 @@ def test_realdata_through_pointcloud2(realdata):
     cloud = read_pcd(realdata[-1])
     back = ma.from_pointcloud2(ma.to_pointcloud2(cloud, HEADER))
     assert back == cloud
-    assert np.array_equal(back.xyz[cloud.valid].view(np.uint32), cloud.xyz[cloud.valid].view(np.uint32))
+    assert np.array_equal(
+        back.xyz[cloud.valid].view(np.uint32), cloud.xyz[cloud.valid].view(np.uint32)
+    )
 
 
 # ---------------------------------------------------------------- Image
-@pytest.mark.parametrize("encoding,dtype,shape", [
-    ("mono8", np.uint8, (3, 5)), ("rgb8", np.uint8, (3, 5, 3)), ("bgr8", np.uint8, (3, 5, 3)),
-    ("32FC1", np.float32, (3, 5)), ("16UC1", np.uint16, (3, 5)), ("rgba8", np.uint8, (2, 2, 4)),
-])
+@pytest.mark.parametrize(
+    "encoding,dtype,shape",
+    [
+        ("mono8", np.uint8, (3, 5)),
+        ("rgb8", np.uint8, (3, 5, 3)),
+        ("bgr8", np.uint8, (3, 5, 3)),
+        ("32FC1", np.float32, (3, 5)),
+        ("16UC1", np.uint16, (3, 5)),
+        ("rgba8", np.uint8, (2, 2, 4)),
+    ],
+)
 def test_image_roundtrip(encoding, dtype, shape):
     rng = np.random.default_rng(1)
     a = (rng.random(shape) * 1000).astype(dtype)
@@ -230,11 +299,23 @@ def test_image_roundtrip(encoding, dtype, shape):
 def _padded_image(a, encoding, pad, bigendian=False):
     a = np.asarray(a)
     h, w = a.shape[:2]
-    row = a.reshape(h, -1).astype(a.dtype.newbyteorder(">" if bigendian else "<")).view(np.uint8).reshape(h, -1)
+    row = (
+        a.reshape(h, -1)
+        .astype(a.dtype.newbyteorder(">" if bigendian else "<"))
+        .view(np.uint8)
+        .reshape(h, -1)
+    )
     buf = np.full((h, row.shape[1] + pad), 0xAB, np.uint8)
-    buf[:, :row.shape[1]] = row
-    return Image(header=HEADER, height=h, width=w, encoding=encoding, is_bigendian=bigendian,
-                 step=row.shape[1] + pad, data=array.array("B", buf.tobytes()))
+    buf[:, : row.shape[1]] = row
+    return Image(
+        header=HEADER,
+        height=h,
+        width=w,
+        encoding=encoding,
+        is_bigendian=bigendian,
+        step=row.shape[1] + pad,
+        data=array.array("B", buf.tobytes()),
+    )
 
 
 def test_image_padding_bigendian_and_channel_order():
@@ -250,14 +331,18 @@ def test_image_padding_bigendian_and_channel_order():
         m = _padded_image(depth, "16UC1", pad=2, bigendian=big)
         assert np.array_equal(ma.image_to_array(m), depth)
         f = rng.standard_normal((4, 3)).astype(np.float32)
-        assert np.array_equal(ma.image_to_array(_padded_image(f, "32FC1", pad=4, bigendian=big)), f)
+        assert np.array_equal(
+            ma.image_to_array(_padded_image(f, "32FC1", pad=4, bigendian=big)), f
+        )
 
 
 def test_depth_image_to_metres():
     mm = np.array([[0, 1000], [1234, 65535]], np.uint16)
     out = ma.depth_image_to_metres(ma.array_to_image(mm, "16UC1"))
     assert out.dtype == np.float32 and np.isnan(out[0, 0])
-    assert np.array_equal(out[~np.isnan(out)], np.array([1000, 1234, 65535], np.float32) * np.float32(0.001))
+    assert np.array_equal(
+        out[~np.isnan(out)], np.array([1000, 1234, 65535], np.float32) * np.float32(0.001)
+    )
     f = np.array([[np.nan, 0.0], [1.5, np.inf]], np.float32)
     out = ma.depth_image_to_metres(ma.array_to_image(f, "32FC1"))
     assert np.isnan(out).tolist() == [[True, True], [False, True]] and out[1, 0] == 1.5
@@ -293,6 +378,7 @@ def test_bad_images():
 # ---------------------------------------------------------------- builders
 def _rotation(q):
     from scipy.spatial.transform import Rotation
+
     return Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
 
 
@@ -322,7 +408,9 @@ def test_make_pose_array_z_into_cloth():
 def test_polygon_markers_camera_info():
     pts = np.array([[0, 0, 1], [0.1, 0, 1], [0.1, 0.1, 1.2]])
     poly = ma.make_polygon_stamped(HEADER, pts)
-    assert [(p.x, p.y, p.z) for p in poly.polygon.points] == [tuple(np.float32(v) for v in r) for r in pts]
+    assert [(p.x, p.y, p.z) for p in poly.polygon.points] == [
+        tuple(np.float32(v) for v in r) for r in pts
+    ]
     assert poly.header.frame_id == "cam"
     markers = [
         ma.sphere_marker(HEADER, "grasp", 0, pts[0], 0.03, (1, 0, 0)),
@@ -332,7 +420,12 @@ def test_polygon_markers_camera_info():
     ]
     arr = ma.make_marker_array(markers)
     assert [m.action for m in arr.markers] == [Marker.DELETEALL] + [Marker.ADD] * 4
-    assert [m.type for m in arr.markers[1:]] == [Marker.SPHERE, Marker.ARROW, Marker.LINE_STRIP, Marker.TEXT_VIEW_FACING]
+    assert [m.type for m in arr.markers[1:]] == [
+        Marker.SPHERE,
+        Marker.ARROW,
+        Marker.LINE_STRIP,
+        Marker.TEXT_VIEW_FACING,
+    ]
     assert len(arr.markers[3].points) == 4 and arr.markers[4].text == "neck_shirt"
     assert arr.markers[0].header.frame_id == "cam" and arr.markers[1].color.a == 1.0
     assert len(ma.make_marker_array([], header=HEADER).markers) == 1

@@ -1,4 +1,5 @@
 """nodes.common and nodes.lifecycle: parameter specs, throttled warnings, diagnostics, run_node."""
+
 import time
 
 import pytest
@@ -8,10 +9,10 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from ros_helpers import ctx  # noqa: E402,F401  (fixture)
 
 from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError, ParamSpec, check_value  # noqa: E402
 from clothgrasp_ros.nodes.lifecycle import run_node  # noqa: E402
-from ros_helpers import ctx  # noqa: E402,F401  (fixture)
 
 pytestmark = pytest.mark.ros
 
@@ -41,7 +42,9 @@ def test_check_value():
     radius, sigma, method, enabled = SPECS[:4]
     assert check_value(radius, 3) is None and check_value(radius, 50) is None
     assert "out of range" in check_value(radius, 51)
-    assert "must be a int" in check_value(radius, 2.0) and "must be a int" in check_value(radius, True)
+    assert "must be a int" in check_value(radius, 2.0) and "must be a int" in check_value(
+        radius, True
+    )
     assert "decimal point" in check_value(sigma, 2)
     assert "finite" in check_value(sigma, float("nan"))
     assert "not one of" in check_value(method, "grabcut")
@@ -52,18 +55,34 @@ def test_check_value():
 def test_declared_and_validated(ctx):
     node = Demo(context=ctx, parameter_overrides=[Parameter("sigma", value=2.5)])
     try:
-        assert node.params == {"radius": 3, "sigma": 2.5, "method": "snake", "enabled": True, "topic": "/in",
-                               "odd": 3}
+        assert node.params == {
+            "radius": 3,
+            "sigma": 2.5,
+            "method": "snake",
+            "enabled": True,
+            "topic": "/in",
+            "odd": 3,
+        }
         d = node.describe_parameter("radius")
         assert d.description == "window radius in pixels" and d.integer_range[0].to_value == 50
         assert node.describe_parameter("sigma").floating_point_range[0].from_value == 0.1
         assert "snake" in node.describe_parameter("method").additional_constraints
         assert node.describe_parameter("topic").read_only
-        for bad in (Parameter("radius", value=0), Parameter("radius", value="x"), Parameter("method", value="a"),
-                    Parameter("odd", value=4), Parameter("topic", value="/other"), Parameter("sigma", value=20.0)):
+        for bad in (
+            Parameter("radius", value=0),
+            Parameter("radius", value="x"),
+            Parameter("method", value="a"),
+            Parameter("odd", value=4),
+            Parameter("topic", value="/other"),
+            Parameter("sigma", value=20.0),
+        ):
             (r,) = node.set_parameters([bad])
             assert not r.successful and r.reason, bad.name
-        assert node.get_parameter("radius").value == 3 and node.params["odd"] == 3 and node.changes == []
+        assert (
+            node.get_parameter("radius").value == 3
+            and node.params["odd"] == 3
+            and node.changes == []
+        )
         (r,) = node.set_parameters([Parameter("radius", value=7)])
         assert r.successful and node.params["radius"] == 7 and node.changes == [{"radius": 7}]
     finally:
@@ -89,8 +108,12 @@ def test_diagnostics_published(ctx):
     node = Demo(context=ctx)
     probe = rclpy.create_node("diag_probe", context=ctx)
     got = []
-    probe.create_subscription(DiagnosticArray, "/diagnostics",
-                             lambda m: got.append(m) if m.status and m.status[0].name == "/demo" else None, 10)
+    probe.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda m: got.append(m) if m.status and m.status[0].name == "/demo" else None,
+        10,
+    )
     node.stats.received()
     node.stats.received()
     node.stats.published()
@@ -106,8 +129,16 @@ def test_diagnostics_published(ctx):
         assert got
         (status,) = got[-1].status
         values = {kv.key: kv.value for kv in status.values}
-        assert status.name == "/demo" and status.level == DiagnosticStatus.WARN and "empty cloud" in status.message
-        assert values["frames_in"] == "2" and values["frames_out"] == "1" and values["frames_dropped"] == "1"
+        assert (
+            status.name == "/demo"
+            and status.level == DiagnosticStatus.WARN
+            and "empty cloud" in status.message
+        )
+        assert (
+            values["frames_in"] == "2"
+            and values["frames_out"] == "1"
+            and values["frames_dropped"] == "1"
+        )
         assert values["processing_ms_last"] == "4.000"
     finally:
         ex.shutdown()

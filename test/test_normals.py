@@ -5,6 +5,7 @@ camera) on real 640 x 480 frames, defaults (smoothing 2, step 2): median
 angular difference 4.6 deg (polo01_1_fold) and 4.7 deg (s2_polo01_2_fold),
 90th percentile 10 deg; ours ~6-10 ms against Open3D 0.5-0.9 s (2-core machine).
 """
+
 import numpy as np
 import pytest
 
@@ -17,7 +18,7 @@ CAM = CameraIntrinsics(fx=525, fy=525, cx=31.5, cy=23.5, width=64, height=48)
 
 
 def _rays(cam):
-    v, u = np.mgrid[:cam.height, :cam.width].astype(np.float64)
+    v, u = np.mgrid[: cam.height, : cam.width].astype(np.float64)
     return np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], axis=-1)
 
 
@@ -31,10 +32,10 @@ def render_plane(normal, d, cam=CAM):
 def render_sphere(center, radius, cam=CAM):
     rays = _rays(cam)
     c = np.asarray(center, float)
-    a = (rays ** 2).sum(-1)
+    a = (rays**2).sum(-1)
     b = -2 * rays @ c
-    cc = c @ c - radius ** 2
-    disc = b ** 2 - 4 * a * cc
+    cc = c @ c - radius**2
+    disc = b**2 - 4 * a * cc
     with np.errstate(invalid="ignore"):
         t = (-b - np.sqrt(disc)) / (2 * a)
     p = rays * t[..., None]
@@ -46,13 +47,15 @@ def render_sphere(center, radius, cam=CAM):
 def test_plane_exact(normal):
     n = np.asarray(normal, float)
     n /= np.linalg.norm(n)
-    xyz = render_plane(n, 1.0 * abs(n[2]))   # passes near z = 1 m
-    xyz[10:14, 20:25] = np.nan                 # a hole: neighbours still fine where defined
+    xyz = render_plane(n, 1.0 * abs(n[2]))  # passes near z = 1 m
+    xyz[10:14, 20:25] = np.nan  # a hole: neighbours still fine where defined
     out = estimate_normals(xyz)
     ok = np.isfinite(out).all(axis=2)
     assert ok.mean() > 0.7
     # towards the camera: n . p < 0; the plane's own normal n has n . p = -d < 0
-    np.testing.assert_allclose(out[ok], np.broadcast_to(n, out[ok].shape).astype(np.float32), atol=2e-4)
+    np.testing.assert_allclose(
+        out[ok], np.broadcast_to(n, out[ok].shape).astype(np.float32), atol=2e-4
+    )
     assert out.dtype == np.float32
 
 
@@ -71,6 +74,7 @@ def test_sphere_radial():
     out = estimate_normals(xyz, smoothing=1, step=1)
     inside = np.isfinite(xyz).all(axis=2)
     import cv2
+
     core = cv2.erode(inside.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
     assert core.sum() > 100
     expect = (xyz[core] - c) / np.linalg.norm(xyz[core] - c, axis=1, keepdims=True)
@@ -82,7 +86,7 @@ def test_sphere_radial():
 def test_nan_handling():
     xyz = render_plane((0, 0, -1), 1.0)
     xyz[20, 30] = np.nan
-    xyz[5, 5, 0] = np.nan                      # one coordinate is enough to be invalid
+    xyz[5, 5, 0] = np.nan  # one coordinate is enough to be invalid
     out = estimate_normals(xyz, smoothing=1, step=2)
     assert np.isnan(out[20, 30]).all() and np.isnan(out[5, 5]).all()
     # the centre pixels whose difference points are invalid: (20, 28), (20, 32), (18, 30), (22, 30)
@@ -100,7 +104,7 @@ def test_nan_handling():
 
 def test_depth_discontinuity():
     xyz = render_plane((0, 0, -1), 1.0)
-    xyz[:, 32:] *= 1.2                         # a step of 20 cm at column 32
+    xyz[:, 32:] *= 1.2  # a step of 20 cm at column 32
     out = estimate_normals(xyz, smoothing=1, step=2, max_depth_step=0.01)
     assert np.isnan(out[10:40, 30:34]).all()
     assert np.isfinite(out[10:40, 10:28]).all() and np.isfinite(out[10:40, 38:60]).all()
@@ -126,6 +130,7 @@ def test_accepts_cloud_and_checks():
 @pytest.mark.realdata
 def test_real_frame_against_open3d(realdata):
     import open3d as o3d
+
     cloud = read_pcd(realdata[2])
     out = estimate_normals(cloud.xyz)
     v = cloud.valid
@@ -138,5 +143,5 @@ def test_real_frame_against_open3d(realdata):
     ok = np.isfinite(n).all(axis=1)
     assert ok.mean() > 0.95
     ang = np.degrees(np.arccos(np.clip((n[ok] * ref[ok]).sum(1), -1, 1)))
-    assert np.median(ang) < 6.0        # measured 4.6
+    assert np.median(ang) < 6.0  # measured 4.6
     assert ((n[ok] * pts[ok]).sum(1) < 0).all()

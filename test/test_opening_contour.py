@@ -1,6 +1,7 @@
 """``opening_contour_scale``: a candidate on a large garment-mask opening gets a contour large
 enough to reach the band around it (a t-shirt's neck seen close up is wider than the default
 45-px contour)."""
+
 import numpy as np
 
 from clothgrasp_ros.perception.config import GraspDetectorConfig
@@ -30,7 +31,7 @@ def _describe(scale):
     assert lab[120, 160] > 0  # the hole is an opening of the garment mask
     r_eq = np.sqrt(areas[lab[120, 160] - 1] / np.pi)
     assert 48 < r_eq < 52
-    (contour, region, _), = det.describe_candidates(prep, np.array([[120, 160]]))
+    ((contour, region, _),) = det.describe_candidates(prep, np.array([[120, 160]]))
     far = np.hypot(*(contour - [120, 160]).T).max()
     rr, cc = np.nonzero(region)
     return far, np.hypot(rr - 120, cc - 160)
@@ -52,5 +53,7 @@ def test_large_opening_gets_a_larger_contour():
 def test_entropy_candidates_keep_the_default_radius():
     det = GraspDetector(GraspDetectorConfig(opening_contour_scale=1.5), parallel=False)
     prep = det.prepare(_scene())
-    (contour, _, _), = det.describe_candidates(prep, np.array([[200, 60]]))  # on the garment, no opening
+    ((contour, _, _),) = det.describe_candidates(
+        prep, np.array([[200, 60]])
+    )  # on the garment, no opening
     assert np.hypot(*(contour - [200, 60]).T).max() <= 45 * np.sqrt(2) + 1

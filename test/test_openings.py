@@ -1,10 +1,16 @@
 """Openings of the garment mask (hole / gap candidates, waistband and neck-ring regions): exact cases."""
+
 import cv2
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.openings import (hole_candidates, mask_holes, neck_ring_region, opening_map,
-                                                waist_band_region)
+from clothgrasp_ros.perception.openings import (
+    hole_candidates,
+    mask_holes,
+    neck_ring_region,
+    opening_map,
+    waist_band_region,
+)
 
 
 def _frame_with_hole():
@@ -37,8 +43,9 @@ def test_mask_holes_rejects_bad_input():
 
 def test_hole_candidates_largest_first_and_crack_closing():
     m = _frame_with_hole()
-    np.testing.assert_array_equal(hole_candidates(m, min_area=10, max_holes=5, close_px=0),
-                                  [[24, 34], [12, 12]])  # centroids 24.5 -> rint 24 (even), 11.5 -> 12
+    np.testing.assert_array_equal(
+        hole_candidates(m, min_area=10, max_holes=5, close_px=0), [[24, 34], [12, 12]]
+    )  # centroids 24.5 -> rint 24 (even), 11.5 -> 12
     assert hole_candidates(m, min_area=10, max_holes=1, close_px=0).tolist() == [[24, 34]]
     # a one-pixel crack joins the big hole to the outside; closing restores it
     m[25, 5:30] = False
@@ -70,7 +77,9 @@ def test_waist_band_region_spans_the_garment_along_the_opening():
     cols = np.nonzero(band.any(axis=0))[0]
     assert cols.min() == 10 and cols.max() == 189
     rows = np.nonzero(band.any(axis=1))[0]
-    assert rows.min() == 21 and rows.max() == 35  # cv2.line, thickness 13, around row round(27.5) = 28
+    assert (
+        rows.min() == 21 and rows.max() == 35
+    )  # cv2.line, thickness 13, around row round(27.5) = 28
     assert not band[~g].any()
     assert waist_band_region(g, np.zeros_like(g), gap_px=0) is None
 
@@ -80,12 +89,14 @@ def test_neck_ring_region_encloses_the_opening():
     rr, cc = np.ogrid[:100, :100]
     d2 = (rr - 50) ** 2 + (cc - 50) ** 2
     g[10:90, 10:90] = True
-    opening = d2 <= 15 ** 2
+    opening = d2 <= 15**2
     g[opening] = False
-    g[50:52, 10:50] = False  # a crack of missing depth joins the opening to the left edge... almost
+    g[50:52, 10:50] = (
+        False  # a crack of missing depth joins the opening to the left edge... almost
+    )
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     contour = np.stack([50 + 25 * np.sin(t), 50 + 25 * np.cos(t)], axis=1)
-    region = (d2 <= 25 ** 2) & g
+    region = (d2 <= 25**2) & g
     out = neck_ring_region(g, region, contour, ring_px=5, gap_px=0, crack_px=2, min_area=100)
     assert out is not None
     lab, areas, _ = mask_holes(out, 100)
@@ -103,11 +114,13 @@ def test_precomputed_openings_give_the_same_answers():
     for _ in range(12):  # holes and slots of many sizes
         r, c = rng.integers(10, 100), rng.integers(10, 140)
         h, w = rng.integers(2, 25, size=2)
-        m[r:r + h, c:c + w] = False
+        m[r : r + h, c : c + w] = False
     pre = opening_map(m, crack_px=2, gap_px=3, min_area=30)
     for min_area in (30, 100, 300):
-        np.testing.assert_array_equal(hole_candidates(m, min_area, 5, close_px=2, gap_px=3),
-                                      hole_candidates(m, min_area, 5, close_px=2, gap_px=3, openings=pre))
+        np.testing.assert_array_equal(
+            hole_candidates(m, min_area, 5, close_px=2, gap_px=3),
+            hole_candidates(m, min_area, 5, close_px=2, gap_px=3, openings=pre),
+        )
     region = np.zeros_like(m)
     region[40:80, 40:120] = True
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
@@ -141,22 +154,29 @@ def test_waist_band_region_off_the_opening_follows_the_garments_waist_opening():
     # The same region on a round hole (elongation 1, not waist-like): the waist opening still.
     g2 = g.copy()
     g2[45:55, 95:105] = False
-    band2 = waist_band_region(g2, region & g2 | ((rr - 50) ** 2 + (cc - 100) ** 2 <= 49) & g2, gap_px=0,
-                              half_width_px=6)
+    band2 = waist_band_region(
+        g2, region & g2 | ((rr - 50) ** 2 + (cc - 100) ** 2 <= 49) & g2, gap_px=0, half_width_px=6
+    )
     np.testing.assert_array_equal(band2, band & g2)
     # A garment without a waist-like opening: a region on the round hole gives that hole's band
     # (the previous rule); one off every opening and away from the outline gives None.
     g3 = np.zeros((80, 200), bool)
     g3[20:60, 10:190] = True
     g3[45:55, 150:160] = False
-    assert waist_band_region(g3, ((rr - 50) ** 2 + (cc - 155) ** 2 <= 49) & g3, gap_px=0) is not None
+    assert (
+        waist_band_region(g3, ((rr - 50) ** 2 + (cc - 155) ** 2 <= 49) & g3, gap_px=0) is not None
+    )
     assert waist_band_region(g3, ((rr - 40) ** 2 + (cc - 100) ** 2 <= 25) & g3, gap_px=0) is None
     # ... and one next to the outline (row 20) the band along it, half_width_px inside.
-    band3 = waist_band_region(g3, ((rr - 30) ** 2 + (cc - 100) ** 2 <= 25) & g3, gap_px=0, half_width_px=6)
+    band3 = waist_band_region(
+        g3, ((rr - 30) ** 2 + (cc - 100) ** 2 <= 25) & g3, gap_px=0, half_width_px=6
+    )
     cols = np.nonzero(band3.any(axis=0))[0]
     rows = np.nonzero(band3.any(axis=1))[0]
     assert cols.min() == 10 and cols.max() == 189
-    assert rows.min() == 20 and rows.max() == 33  # cv2.line, thickness 13, around row 20 + 6 (rows 19-33)
+    assert (
+        rows.min() == 20 and rows.max() == 33
+    )  # cv2.line, thickness 13, around row 20 + 6 (rows 19-33)
     # An empty region: nothing to extend.
     assert waist_band_region(g, np.zeros_like(g), gap_px=0) is None
     # The thresholds: with min_elongation above the slot's (~23) it is not waist-like either.

@@ -1,4 +1,5 @@
 """PCD reader/writer: parity with independent readers, exact round trips, bad files."""
+
 import shutil
 import struct
 import subprocess
@@ -23,7 +24,7 @@ def _lzf_decompress_py(data: bytes, size: int) -> bytes:
         ctrl = data[i]
         i += 1
         if ctrl < 32:  # literal run of ctrl + 1 bytes
-            out += data[i:i + ctrl + 1]
+            out += data[i : i + ctrl + 1]
             i += ctrl + 1
         else:  # back reference
             length = ctrl >> 5
@@ -58,8 +59,8 @@ def _reference_read(path):
     fields = header["FIELDS"]
     n = int(header["POINTS"][0])
     assert header["DATA"][0] == "binary_compressed" and header["SIZE"] == ["4"] * 4
-    csize, usize = struct.unpack("<II", blob[pos:pos + 8])
-    raw = _lzf_decompress_py(blob[pos + 8:pos + 8 + csize], usize)
+    csize, usize = struct.unpack("<II", blob[pos : pos + 8])
+    raw = _lzf_decompress_py(blob[pos + 8 : pos + 8 + csize], usize)
     cols = {f: np.frombuffer(raw, "<u4", n, 4 * n * k) for k, f in enumerate(fields)}
     xyz = np.stack([cols[a].view("<f4") for a in "xyz"], -1)
     return xyz, cols[fields[3]], int(header["HEIGHT"][0]), int(header["WIDTH"][0])
@@ -76,7 +77,9 @@ def test_realdata_matches_open3d(realdata):
     for path in realdata:
         cloud = read_pcd(path)
         assert cloud.shape == (480, 640), path
-        ref = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+        ref = o3d.io.read_point_cloud(
+            str(path), remove_nan_points=False, remove_infinite_points=False
+        )
         pts = np.asarray(ref.points).astype(np.float32).reshape(480, 640, 3)
         assert np.array_equal(cloud.xyz, pts, equal_nan=True), path
         colours = np.round(np.asarray(ref.colors) * 255).astype(np.uint8).reshape(480, 640, 3)
@@ -144,8 +147,10 @@ def test_write_rejects_bad_arguments(tmp_path):
 # ---------------------------------------------------------------- hand-built files
 def _pcd(fields, sizes, types, counts, width, height, data, body, points=None, extra=""):
     points = width * height if points is None else points
-    head = (f"# comment\nVERSION 0.7\nFIELDS {fields}\nSIZE {sizes}\nTYPE {types}\nCOUNT {counts}\n"
-            f"WIDTH {width}\nHEIGHT {height}\n{extra}VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\nDATA {data}\n")
+    head = (
+        f"# comment\nVERSION 0.7\nFIELDS {fields}\nSIZE {sizes}\nTYPE {types}\nCOUNT {counts}\n"
+        f"WIDTH {width}\nHEIGHT {height}\n{extra}VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\nDATA {data}\n"
+    )
     return head.encode() + body
 
 
@@ -153,18 +158,35 @@ def test_field_order_extra_fields_count_and_padding(tmp_path):
     # rgba (uint32) first, an extra count-3 field, a padding field, x as float64
     n = 6
     rng = np.random.default_rng(1)
-    dt = np.dtype([("rgba", "<u4"), ("normal", "<f4", (3,)), ("z", "<f4"), ("_", "u1", (2,)),
-                   ("x", "<f8"), ("y", "<f4"), ("label", "<i2")])
+    dt = np.dtype(
+        [
+            ("rgba", "<u4"),
+            ("normal", "<f4", (3,)),
+            ("z", "<f4"),
+            ("_", "u1", (2,)),
+            ("x", "<f8"),
+            ("y", "<f4"),
+            ("label", "<i2"),
+        ]
+    )
     rec = np.zeros(n, dt)
     rec["x"] = rng.standard_normal(n)
     rec["y"] = rng.standard_normal(n)
     rec["z"] = rng.standard_normal(n)
     rec["z"][2] = np.nan
-    rec["rgba"] = rng.integers(0, 2 ** 32, n, dtype=np.uint32)
+    rec["rgba"] = rng.integers(0, 2**32, n, dtype=np.uint32)
     rec["label"] = -7
     body = rec.tobytes()
-    blob = _pcd("rgba normal z _ x y label", "4 4 4 1 8 4 2", "U F F U F F I", "1 3 1 2 1 1 1",
-                3, 2, "binary", body)
+    blob = _pcd(
+        "rgba normal z _ x y label",
+        "4 4 4 1 8 4 2",
+        "U F F U F F I",
+        "1 3 1 2 1 1 1",
+        3,
+        2,
+        "binary",
+        body,
+    )
     (tmp_path / "a.pcd").write_bytes(blob)
     cloud = read_pcd(tmp_path / "a.pcd")
     assert cloud.shape == (2, 3)
@@ -174,20 +196,43 @@ def test_field_order_extra_fields_count_and_padding(tmp_path):
 
     # the same points, binary_compressed (field-major) and ascii
     import lzf
+
     raw = b"".join(np.ascontiguousarray(rec[name]).tobytes() for name in dt.names)
     comp = lzf.compress(raw) or raw
     assert len(comp) < len(raw)
-    blob = _pcd("rgba normal z _ x y label", "4 4 4 1 8 4 2", "U F F U F F I", "1 3 1 2 1 1 1",
-                3, 2, "binary_compressed", struct.pack("<II", len(comp), len(raw)) + comp)
+    blob = _pcd(
+        "rgba normal z _ x y label",
+        "4 4 4 1 8 4 2",
+        "U F F U F F I",
+        "1 3 1 2 1 1 1",
+        3,
+        2,
+        "binary_compressed",
+        struct.pack("<II", len(comp), len(raw)) + comp,
+    )
     (tmp_path / "b.pcd").write_bytes(blob)
     assert read_pcd(tmp_path / "b.pcd") == cloud
     lines = []
     for r in rec:
-        vals = [str(int(r["rgba"]))] + [repr(float(v)) for v in r["normal"]] + [repr(float(r["z"]))]
-        vals += [str(int(v)) for v in r["_"]] + [repr(float(r["x"])), repr(float(r["y"])), str(int(r["label"]))]
+        vals = (
+            [str(int(r["rgba"]))] + [repr(float(v)) for v in r["normal"]] + [repr(float(r["z"]))]
+        )
+        vals += [str(int(v)) for v in r["_"]] + [
+            repr(float(r["x"])),
+            repr(float(r["y"])),
+            str(int(r["label"])),
+        ]
         lines.append("  ".join(vals))  # runs of spaces are legal
-    blob = _pcd("rgba normal z _ x y label", "4 4 4 1 8 4 2", "U F F U F F I", "1 3 1 2 1 1 1",
-                3, 2, "ascii", ("\n".join(lines) + "\n").encode())
+    blob = _pcd(
+        "rgba normal z _ x y label",
+        "4 4 4 1 8 4 2",
+        "U F F U F F I",
+        "1 3 1 2 1 1 1",
+        3,
+        2,
+        "ascii",
+        ("\n".join(lines) + "\n").encode(),
+    )
     (tmp_path / "c.pcd").write_bytes(blob)
     assert read_pcd(tmp_path / "c.pcd") == cloud
 
@@ -195,8 +240,16 @@ def test_field_order_extra_fields_count_and_padding(tmp_path):
 def test_ascii_rgb_as_pcl_writes_it(tmp_path):
     # PCL writes a FLOAT32 rgb field in ascii as the uint32 of its bits; pypcd4 misreads this.
     packed = 0xFF0A141E  # alpha 255, r 10, g 20, b 30: as a float32 this is NaN
-    blob = _pcd("x y z rgb", "4 4 4 4", "F F F F", "1 1 1 1", 2, 1, "ascii",
-                f"1 2 3 {packed}\nnan nan nan 4.2108e-39\n".encode())
+    blob = _pcd(
+        "x y z rgb",
+        "4 4 4 4",
+        "F F F F",
+        "1 1 1 1",
+        2,
+        1,
+        "ascii",
+        f"1 2 3 {packed}\nnan nan nan 4.2108e-39\n".encode(),
+    )
     (tmp_path / "a.pcd").write_bytes(blob)
     cloud = read_pcd(tmp_path / "a.pcd")
     assert cloud.rgb[0, 0].tolist() == [10, 20, 30]
@@ -204,13 +257,18 @@ def test_ascii_rgb_as_pcl_writes_it(tmp_path):
     assert cloud.rgb[0, 1].tolist() == [(bits >> 16) & 255, (bits >> 8) & 255, bits & 255]
     assert np.isnan(cloud.xyz[0, 1]).all() and cloud.xyz[0, 0].tolist() == [1, 2, 3]
     from pypcd4 import PointCloud
+
     pc = PointCloud.from_path(tmp_path / "a.pcd").pc_data
-    assert int(np.ascontiguousarray(pc["rgb"]).view(np.uint32)[0]) != packed  # why pypcd4 is not used
+    assert (
+        int(np.ascontiguousarray(pc["rgb"]).view(np.uint32)[0]) != packed
+    )  # why pypcd4 is not used
 
 
 def test_header_without_points_and_count(tmp_path):
     body = np.array([[1, 2, 3]], "<f4").tobytes()
-    (tmp_path / "a.pcd").write_bytes(b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA binary\n" + body)
+    (tmp_path / "a.pcd").write_bytes(
+        b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA binary\n" + body
+    )
     cloud = read_pcd(tmp_path / "a.pcd")
     assert cloud.xyz.tolist() == [[[1, 2, 3]]] and cloud.rgb is None
     assert read_pcd_header(tmp_path / "a.pcd").points == 1
@@ -239,12 +297,20 @@ def test_truncated_binary_compressed(tmp_path):
     write_pcd(tmp_path / "ok.pcd", cloud, "binary_compressed")
     blob = (tmp_path / "ok.pcd").read_bytes()
     _bad(tmp_path, blob[:-3], "truncated binary_compressed")
-    _bad(tmp_path, blob[:blob.index(b"DATA binary_compressed\n") + 27], "truncated binary_compressed")
+    _bad(
+        tmp_path,
+        blob[: blob.index(b"DATA binary_compressed\n") + 27],
+        "truncated binary_compressed",
+    )
 
 
 def test_corrupt_binary_compressed_sizes(tmp_path):
     head = _pcd(*GOOD, 4, 1, "binary_compressed", b"")
-    _bad(tmp_path, head + struct.pack("<II", 4, 47) + b"\x00abc", r"uncompressed size 47 != 4 points")
+    _bad(
+        tmp_path,
+        head + struct.pack("<II", 4, 47) + b"\x00abc",
+        r"uncompressed size 47 != 4 points",
+    )
     # a compressed stream that decodes short
     _bad(tmp_path, head + struct.pack("<II", 4, 48) + b"\x02abc", "corrupt binary_compressed")
 
@@ -258,7 +324,11 @@ def test_truncated_ascii(tmp_path):
 def test_header_field_mismatch(tmp_path):
     body = np.zeros((2, 3), "<f4").tobytes()
     _bad(tmp_path, _pcd("x y z", "4 4", "F F F", "1 1 1", 2, 1, "binary", body), "mismatch.*SIZE")
-    _bad(tmp_path, _pcd("x y z", "4 4 4", "F F F F", "1 1 1", 2, 1, "binary", body), "mismatch.*TYPE")
+    _bad(
+        tmp_path,
+        _pcd("x y z", "4 4 4", "F F F F", "1 1 1", 2, 1, "binary", body),
+        "mismatch.*TYPE",
+    )
     _bad(tmp_path, _pcd("x y z", "4 4 4", "F F F", "1 1", 2, 1, "binary", body), "mismatch.*COUNT")
     _bad(tmp_path, _pcd("x y z", "4 4 3", "F F F", "1 1 1", 2, 1, "binary", body), "SIZE 3")
     _bad(tmp_path, _pcd("x y z", "4 4 4", "F F Q", "1 1 1", 2, 1, "binary", body), "unknown TYPE")
@@ -282,7 +352,11 @@ def test_points_not_width_times_height(tmp_path):
 
 def test_unsupported_version_and_unknown_line(tmp_path):
     body = np.zeros((1, 3), "<f4").tobytes()
-    _bad(tmp_path, _pcd(*GOOD, 1, 1, "binary", body).replace(b"VERSION 0.7", b"VERSION 0.5"), "VERSION")
+    _bad(
+        tmp_path,
+        _pcd(*GOOD, 1, 1, "binary", body).replace(b"VERSION 0.7", b"VERSION 0.5"),
+        "VERSION",
+    )
     _bad(tmp_path, _pcd(*GOOD, 1, 1, "binary", body, extra="COLOUR red\n"), "unknown header line")
 
 
@@ -290,7 +364,11 @@ def test_unsupported_version_and_unknown_line(tmp_path):
 @pytest.mark.parametrize("width,height", [(100_000, 100_000), (2_000_000, 40)])
 def test_huge_claim_does_not_allocate(tmp_path, enc, width, height):
     head = _pcd("x y z rgb", "4 4 4 4", "F F F F", "1 1 1 1", width, height, enc, b"")
-    body = struct.pack("<II", 1000, min(width * height * 16, 2 ** 32 - 1)) + b"\0" * 1000 if enc == "binary_compressed" else b"\0" * 1000
+    body = (
+        struct.pack("<II", 1000, min(width * height * 16, 2**32 - 1)) + b"\0" * 1000
+        if enc == "binary_compressed"
+        else b"\0" * 1000
+    )
     path = tmp_path / "huge.pcd"
     path.write_bytes(head + body)
     tracemalloc.start()
@@ -301,7 +379,11 @@ def test_huge_claim_does_not_allocate(tmp_path, enc, width, height):
     finally:
         tracemalloc.stop()
     assert str(path) in str(info.value)
-    assert width * height > MAX_POINTS or "truncated" in str(info.value) or "cannot expand" in str(info.value)
+    assert (
+        width * height > MAX_POINTS
+        or "truncated" in str(info.value)
+        or "cannot expand" in str(info.value)
+    )
     assert peak < 1 << 20, peak  # far below the claimed 16 * W * H bytes
 
 
@@ -324,7 +406,9 @@ PCL_CONVERT = shutil.which("pcl_convert_pcd_ascii_binary")
 
 def _pcl_convert(src, dst, mode):
     """PCL 1.13 reads src and writes dst: mode 0 ascii, 1 binary, 2 binary_compressed."""
-    subprocess.run([PCL_CONVERT, str(src), str(dst), str(mode)], check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [PCL_CONVERT, str(src), str(dst), str(mode)], check=True, capture_output=True, timeout=120
+    )
 
 
 @pytest.mark.skipif(PCL_CONVERT is None, reason="PCL tools not installed")

@@ -1,4 +1,5 @@
 """GraspDetector's parallel wrinkle stage and warm-up (issue 7) keep the serial answers."""
+
 import numpy as np
 
 

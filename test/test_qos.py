@@ -1,4 +1,5 @@
 """nodes.qos: subscriptions take the reliability of their publishers, overrides fix it, losses are counted."""
+
 import time
 
 import pytest
@@ -9,14 +10,19 @@ from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSCompatibility, QoSProfile, ReliabilityPolicy, qos_check_compatible  # noqa: E402
+from ros_helpers import ctx, spin_until  # noqa: E402,F401  (fixture)
 from std_msgs.msg import String  # noqa: E402
 
 from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError  # noqa: E402
 from clothgrasp_ros.nodes.params import known_node_specs  # noqa: E402
+from clothgrasp_ros.nodes.qos import (  # noqa: E402
+    LOST_MESSAGES_REMEDY,
+    PUBLISHER_QOS,
+    matching_reliability,
+    reliability_parameter,
+    subscriber_qos,
+)
 from clothgrasp_ros.nodes.ros_args import check_ros_args  # noqa: E402
-from clothgrasp_ros.nodes.qos import (LOST_MESSAGES_REMEDY, PUBLISHER_QOS, matching_reliability,  # noqa: E402
-                                      reliability_parameter, subscriber_qos)
-from ros_helpers import ctx, spin_until  # noqa: E402,F401  (fixture)
 
 pytestmark = pytest.mark.ros
 
@@ -30,7 +36,9 @@ def _profile(rel):
 
 
 def test_matching_reliability_rule():
-    assert matching_reliability([], REL) == REL and matching_reliability([], BE) == BE  # no publisher: keep
+    assert (
+        matching_reliability([], REL) == REL and matching_reliability([], BE) == BE
+    )  # no publisher: keep
     assert matching_reliability([_profile(REL), _profile(REL)], BE) == REL
     assert matching_reliability([_profile(REL), _profile(BE)], REL) == BE
     assert matching_reliability([_profile(BE)], REL) == BE
@@ -60,6 +68,7 @@ def _receives(ex, listener, pub, text, timeout=10.0):
     def cond():
         pub.publish(String(data=text))
         return text in listener.got
+
     return spin_until(ex, cond, timeout=timeout, step=0.05)
 
 
@@ -67,7 +76,9 @@ def test_subscription_follows_publishers(ctx):
     listener = Listener(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(listener)
-    assert listener.input.reliability == REL and not listener.input.fixed  # no publisher yet: reliable
+    assert (
+        listener.input.reliability == REL and not listener.input.fixed
+    )  # no publisher yet: reliable
     talker, pub = _talker(ctx, BE)  # a camera driver with the sensor-data profile
     ex.add_node(talker)
     try:
@@ -81,7 +92,9 @@ def test_subscription_follows_publishers(ctx):
         assert _receives(ex, listener, pub, "reliable")
         assert listener.input.changes == 2
         assert listener.input.subscription.qos_profile.depth == 1
-        assert len([s for s in listener.subscriptions if s.topic_name == TOPIC]) == 1  # the old one destroyed
+        assert (
+            len([s for s in listener.subscriptions if s.topic_name == TOPIC]) == 1
+        )  # the old one destroyed
         d = {v.key: v.value for v in listener.diagnostic_status().values}
         assert d["reliability"] == "reliable" and d["messages_lost"] == "0"
     finally:
@@ -99,7 +112,9 @@ def test_override_parameter_fixes_reliability(ctx):
     ex.add_node(talker)
     try:
         assert listener.input.fixed and listener.input.reliability == BE
-        assert _receives(ex, listener, pub, "fixed")  # a best-effort reader still hears a reliable writer
+        assert _receives(
+            ex, listener, pub, "fixed"
+        )  # a best-effort reader still hears a reliable writer
         assert listener.input.changes == 0 and listener.input.reliability == BE
         assert listener.get_parameter(name).value == "best_effort"
         assert listener.describe_parameter(name).read_only
@@ -110,13 +125,17 @@ def test_override_parameter_fixes_reliability(ctx):
         talker.destroy_node()
         listener.destroy_node()
     # the history / depth overrides of rclpy's QoSOverridingOptions apply as well
-    depth = Listener(context=ctx, parameter_overrides=[Parameter(f"qos_overrides.{TOPIC}.subscription.depth",
-                                                                 value=3)])
+    depth = Listener(
+        context=ctx,
+        parameter_overrides=[Parameter(f"qos_overrides.{TOPIC}.subscription.depth", value=3)],
+    )
     try:
         assert depth.input.subscription.qos_profile.depth == 3
     finally:
         depth.destroy_node()
-    with pytest.raises(NodeError, match="reliability.*'sometimes' is not one of auto, reliable, best_effort"):
+    with pytest.raises(
+        NodeError, match="reliability.*'sometimes' is not one of auto, reliable, best_effort"
+    ):
         Listener(context=ctx, parameter_overrides=[Parameter(name, value="sometimes")])
 
 
@@ -130,8 +149,15 @@ def _lost_info(total, change):
 def test_lost_messages_counted_and_warned_once(ctx, monkeypatch):
     listener = Listener(context=ctx)
     warnings = []
-    monkeypatch.setattr(listener, "get_logger", lambda: type("L", (), {
-        "warning": staticmethod(warnings.append), "info": staticmethod(lambda m: None)})())
+    monkeypatch.setattr(
+        listener,
+        "get_logger",
+        lambda: type(
+            "L",
+            (),
+            {"warning": staticmethod(warnings.append), "info": staticmethod(lambda m: None)},
+        )(),
+    )
     try:
         assert listener.diagnostic_status().level == DiagnosticStatus.OK
         lost = listener.input._on_lost  # what the middleware's message-lost event calls
@@ -149,13 +175,27 @@ def test_lost_messages_counted_and_warned_once(ctx, monkeypatch):
 def test_command_line_accepts_qos_overrides(tmp_path):
     specs = known_node_specs()
     name = reliability_parameter("/camera/depth_registered/points")
-    check_ros_args(["x", "--ros-args", "-p", f"{name}:=reliable"], {"keypart_node": specs["keypart_node"]}, specs)
+    check_ros_args(
+        ["x", "--ros-args", "-p", f"{name}:=reliable"],
+        {"keypart_node": specs["keypart_node"]},
+        specs,
+    )
     nested = tmp_path / "qos.yaml"
-    nested.write_text("keypart_node:\n  ros__parameters:\n    qos_overrides:\n      /camera/depth_registered/points:\n"
-                      "        subscription:\n          reliability: best_effort\n")
-    check_ros_args(["x", "--ros-args", "--params-file", str(nested)], {"keypart_node": specs["keypart_node"]}, specs)
+    nested.write_text(
+        "keypart_node:\n  ros__parameters:\n    qos_overrides:\n      /camera/depth_registered/points:\n"
+        "        subscription:\n          reliability: best_effort\n"
+    )
+    check_ros_args(
+        ["x", "--ros-args", "--params-file", str(nested)],
+        {"keypart_node": specs["keypart_node"]},
+        specs,
+    )
     with pytest.raises(NodeError, match="unknown parameter 'qos_override'"):
-        check_ros_args(["x", "--ros-args", "-p", "qos_override:=x"], {"keypart_node": specs["keypart_node"]}, specs)
+        check_ros_args(
+            ["x", "--ros-args", "-p", "qos_override:=x"],
+            {"keypart_node": specs["keypart_node"]},
+            specs,
+        )
 
 
 def test_reliable_subscription_keeps_only_the_newest(ctx):

@@ -1,11 +1,11 @@
 """replay_node: in-process (private Context) and as a separate process over loopback DDS."""
+
 import os
 import pathlib
 import shutil
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +15,9 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import child_env as _env  # noqa: E402
+from ros_helpers import ctx  # noqa: E402,F401  (fixture)
+from ros_helpers import spin_until as _spin_until  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2  # noqa: E402
 
 import msg_adapters  # noqa: E402
@@ -23,9 +26,6 @@ from clothgrasp_ros.io.pcd import read_pcd, write_pcd  # noqa: E402
 from clothgrasp_ros.nodes.common import NodeError  # noqa: E402
 from clothgrasp_ros.nodes.qos import subscriber_qos  # noqa: E402
 from clothgrasp_ros.nodes.replay_node import ReplayNode, resolve_paths  # noqa: E402
-from ros_helpers import ctx  # noqa: E402,F401  (fixture)
-from ros_helpers import child_env as _env  # noqa: E402
-from ros_helpers import spin_until as _spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -54,9 +54,15 @@ class Probe:
 
         for key, (topic, cls) in TOPICS.items():
             self.node.create_subscription(cls, topic, keep(self.got[key]), RELIABLE)
-        if extra_best_effort:  # a best-effort subscriber (e.g. rviz set to sensor-data QoS) is served too
-            self.node.create_subscription(PointCloud2, TOPICS["cloud"][0], keep(self.best_effort),
-                                          subscriber_qos(ReliabilityPolicy.BEST_EFFORT))
+        if (
+            extra_best_effort
+        ):  # a best-effort subscriber (e.g. rviz set to sensor-data QoS) is served too
+            self.node.create_subscription(
+                PointCloud2,
+                TOPICS["cloud"][0],
+                keep(self.best_effort),
+                subscriber_qos(ReliabilityPolicy.BEST_EFFORT),
+            )
 
     def stamps(self, key):
         return {(m.header.stamp.sec, m.header.stamp.nanosec) for m in self.got[key]}
@@ -72,9 +78,14 @@ def _by_stamp(msgs, stamp):
 
 def test_replay_realdata_bit_for_bit(ctx, realdata):
     path = realdata[0]
-    node = ReplayNode(context=ctx, parameter_overrides=[
-        Parameter("path", value=str(path)), Parameter("rate_hz", value=20.0),
-        Parameter("frame_id", value=FRAME)])
+    node = ReplayNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("path", value=str(path)),
+            Parameter("rate_hz", value=20.0),
+            Parameter("frame_id", value=FRAME),
+        ],
+    )
     probe = Probe(ctx, FRAME, extra_best_effort=True)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -86,13 +97,19 @@ def test_replay_realdata_bit_for_bit(ctx, realdata):
         want = read_pcd(path)
         got = msg_adapters.from_pointcloud2(cloud_msg)
         assert got == want
-        assert np.array_equal(got.xyz.view(np.uint32), want.xyz.view(np.uint32))  # NaN payloads too
-        assert bytes(cloud_msg.data) == bytes(msg_adapters.to_pointcloud2(want, cloud_msg.header).data)
+        assert np.array_equal(
+            got.xyz.view(np.uint32), want.xyz.view(np.uint32)
+        )  # NaN payloads too
+        assert bytes(cloud_msg.data) == bytes(
+            msg_adapters.to_pointcloud2(want, cloud_msg.header).data
+        )
         assert (cloud_msg.height, cloud_msg.width) == (480, 640)
         rgb = _by_stamp(probe.got["rgb"], stamp)
         depth = _by_stamp(probe.got["depth"], stamp)
         info = _by_stamp(probe.got["info"], stamp)
-        assert rgb.encoding == "rgb8" and np.array_equal(msg_adapters.image_to_array(rgb), want.rgb)
+        assert rgb.encoding == "rgb8" and np.array_equal(
+            msg_adapters.image_to_array(rgb), want.rgb
+        )
         assert depth.encoding == "32FC1"
         assert np.array_equal(msg_adapters.image_to_array(depth), want.depth, equal_nan=True)
         cam = want.camera()
@@ -109,8 +126,10 @@ def test_replay_realdata_bit_for_bit(ctx, realdata):
 
 def _small_cloud(seed, h=4, w=5):
     rng = np.random.default_rng(seed)
-    return OrganizedCloud(xyz=rng.uniform(0.5, 1.5, (h, w, 3)).astype(np.float32),
-                          rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8))
+    return OrganizedCloud(
+        xyz=rng.uniform(0.5, 1.5, (h, w, 3)).astype(np.float32),
+        rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8),
+    )
 
 
 def test_file_order_bad_files_skipped_and_no_loop(ctx, tmp_path):
@@ -119,8 +138,13 @@ def test_file_order_bad_files_skipped_and_no_loop(ctx, tmp_path):
     (tmp_path / "b.pcd").write_bytes(b"not a pcd\n")  # bad header: skipped at start-up
     blob = (tmp_path / "c.pcd").read_bytes()
     (tmp_path / "d.pcd").write_bytes(blob[:-7])  # truncated data: skipped when played
-    node = ReplayNode(context=ctx, parameter_overrides=[
-        Parameter("path", value=str(tmp_path)), Parameter("loop", value=False)])
+    node = ReplayNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("path", value=str(tmp_path)),
+            Parameter("loop", value=False),
+        ],
+    )
     try:
         assert [pathlib.Path(f).name for f in node.files] == ["a.pcd", "c.pcd", "d.pcd", "e.pcd"]
         sent = []
@@ -139,10 +163,14 @@ def test_file_order_bad_files_skipped_and_no_loop(ctx, tmp_path):
 def test_loop_and_cache(ctx, tmp_path):
     for i in range(2):
         write_pcd(tmp_path / f"f{i}.pcd", _small_cloud(i))
-    node = ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path / "f*.pcd"))])
+    node = ReplayNode(
+        context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path / "f*.pcd"))]
+    )
     try:
         frames = [node._next_frame() for _ in range(5)]
-        assert frames[0] is frames[2] is frames[4] and frames[1] is frames[3]  # decoded once, reused
+        assert (
+            frames[0] is frames[2] is frames[4] and frames[1] is frames[3]
+        )  # decoded once, reused
         assert msg_adapters.from_pointcloud2(frames[1][0]) == _small_cloud(1)
     finally:
         node.destroy_node()
@@ -150,7 +178,10 @@ def test_loop_and_cache(ctx, tmp_path):
 
 def test_no_readable_file(ctx, tmp_path):
     with pytest.raises(NodeError, match="no such file"):
-        ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path / "nothing*.pcd"))])
+        ReplayNode(
+            context=ctx,
+            parameter_overrides=[Parameter("path", value=str(tmp_path / "nothing*.pcd"))],
+        )
     (tmp_path / "bad.pcd").write_bytes(b"")
     with pytest.raises(NodeError, match="no readable PCD file"):
         ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path))])
@@ -159,7 +190,9 @@ def test_no_readable_file(ctx, tmp_path):
     # a header that parses but data that does not: fatal when the last file fails
     write_pcd(tmp_path / "ok.pcd", _small_cloud(0), "binary")
     (tmp_path / "bad.pcd").write_bytes((tmp_path / "ok.pcd").read_bytes()[:-1])
-    node = ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path / "bad.pcd"))])
+    node = ReplayNode(
+        context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path / "bad.pcd"))]
+    )
     try:
         with pytest.raises(NodeError, match="bad.pcd"):
             node._tick()
@@ -170,19 +203,33 @@ def test_no_readable_file(ctx, tmp_path):
 def test_parameters_validated(ctx, tmp_path):
     write_pcd(tmp_path / "a.pcd", _small_cloud(0))
     with pytest.raises(NodeError, match="rate_hz"):
-        ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path)),
-                                                     Parameter("rate_hz", value=0.0)])
+        ReplayNode(
+            context=ctx,
+            parameter_overrides=[
+                Parameter("path", value=str(tmp_path)),
+                Parameter("rate_hz", value=0.0),
+            ],
+        )
     with pytest.raises(NodeError, match="rate_hz.*wrong type"):
-        ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path)),
-                                                     Parameter("rate_hz", value=5)])
+        ReplayNode(
+            context=ctx,
+            parameter_overrides=[
+                Parameter("path", value=str(tmp_path)),
+                Parameter("rate_hz", value=5),
+            ],
+        )
     node = ReplayNode(context=ctx, parameter_overrides=[Parameter("path", value=str(tmp_path))])
     try:
         desc = node.describe_parameter("rate_hz")
         assert desc.description and desc.floating_point_range[0].to_value == 100.0
         assert node.describe_parameter("cloud_topic").read_only
-        for bad in (Parameter("rate_hz", value=-1.0), Parameter("rate_hz", value=1e6),
-                    Parameter("rate_hz", value="fast"), Parameter("frame_id", value=" "),
-                    Parameter("cloud_topic", value="/x")):
+        for bad in (
+            Parameter("rate_hz", value=-1.0),
+            Parameter("rate_hz", value=1e6),
+            Parameter("rate_hz", value="fast"),
+            Parameter("frame_id", value=" "),
+            Parameter("cloud_topic", value="/x"),
+        ):
             (result,) = node.set_parameters([bad])
             assert not result.successful and result.reason, bad.name
         assert node.get_parameter("rate_hz").value == 5.0 and node.params["rate_hz"] == 5.0
@@ -197,7 +244,11 @@ def test_resolve_paths(tmp_path):
     for name in ("b.pcd", "a.pcd", "c.txt"):
         (tmp_path / name).write_bytes(b"")
     assert [pathlib.Path(p).name for p in resolve_paths(str(tmp_path))] == ["a.pcd", "b.pcd"]
-    assert [pathlib.Path(p).name for p in resolve_paths(str(tmp_path / "*"))] == ["a.pcd", "b.pcd", "c.txt"]
+    assert [pathlib.Path(p).name for p in resolve_paths(str(tmp_path / "*"))] == [
+        "a.pcd",
+        "b.pcd",
+        "c.txt",
+    ]
     assert resolve_paths(str(tmp_path / "b.pcd")) == [str(tmp_path / "b.pcd")]
     (tmp_path / "empty").mkdir()
     with pytest.raises(NodeError, match="no \\*.pcd"):
@@ -208,10 +259,25 @@ def test_separate_process_over_dds(ctx, realdata, tmp_path):
     path = tmp_path / "frame.pcd"
     shutil.copy(realdata[1], path)  # a private copy in tmp, not in the repo
     proc = subprocess.Popen(
-        [sys.executable, "-m", "clothgrasp_ros.nodes.replay_node", "--ros-args",
-         "--params-file", str(ROOT / "config" / "clothgrasp.yaml"),
-         "-p", f"path:={path}", "-p", "rate_hz:=10.0", "-p", f"frame_id:=proc_{FRAME}"],
-        env=_env(), cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        [
+            sys.executable,
+            "-m",
+            "clothgrasp_ros.nodes.replay_node",
+            "--ros-args",
+            "--params-file",
+            str(ROOT / "config" / "clothgrasp.yaml"),
+            "-p",
+            f"path:={path}",
+            "-p",
+            "rate_hz:=10.0",
+            "-p",
+            f"frame_id:=proc_{FRAME}",
+        ],
+        env=_env(),
+        cwd=str(tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     probe = Probe(ctx, f"proc_{FRAME}")
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(probe.node)
@@ -244,8 +310,18 @@ def msgs_equal_file(msg, path):
 
 def test_separate_process_no_file_exits_nonzero(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "clothgrasp_ros.nodes.replay_node", "--ros-args", "-p",
-         f"path:={tmp_path / 'missing.pcd'}"], env=_env(), capture_output=True, timeout=60)
+        [
+            sys.executable,
+            "-m",
+            "clothgrasp_ros.nodes.replay_node",
+            "--ros-args",
+            "-p",
+            f"path:={tmp_path / 'missing.pcd'}",
+        ],
+        env=_env(),
+        capture_output=True,
+        timeout=60,
+    )
     assert proc.returncode == 1
     out = (proc.stdout + proc.stderr).decode()
     assert "missing.pcd" in out and "Traceback" not in out

@@ -1,10 +1,15 @@
 """Table plane (RANSAC) and garment segmentation on hand-built scenes and real frames."""
+
 import numpy as np
 import pytest
 
 from clothgrasp_ros import OrganizedCloud
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.segmentation import fit_table_plane, height_above_plane, segment_garment
+from clothgrasp_ros.perception.segmentation import (
+    fit_table_plane,
+    height_above_plane,
+    segment_garment,
+)
 from clothgrasp_ros.types import CameraIntrinsics
 
 CAM = CameraIntrinsics(fx=300, fy=300, cx=79.5, cy=59.5, width=160, height=120)
@@ -16,11 +21,11 @@ def scene(tilt=(0.05, -0.08), table_z=1.0, objects=(), noise=0.0, seed=0):
     ``objects``: (r0, r1, c0, c1, height) pixel rectangles raised by ``height`` m
     towards the camera (along the table's normal).
     """
-    v, u = np.mgrid[:CAM.height, :CAM.width].astype(np.float64)
+    v, u = np.mgrid[: CAM.height, : CAM.width].astype(np.float64)
     rays = np.stack([(u - CAM.cx) / CAM.fx, (v - CAM.cy) / CAM.fy, np.ones_like(u)], -1)
     n = np.array([tilt[0], tilt[1], -1.0])
-    n /= np.linalg.norm(n)           # points towards the camera (negative z)
-    d = table_z * -n[2]              # plane n.p + d = 0 through (0, 0, table_z); d > 0
+    n /= np.linalg.norm(n)  # points towards the camera (negative z)
+    d = table_z * -n[2]  # plane n.p + d = 0 through (0, 0, table_z); d > 0
     off = np.zeros(u.shape)
     for r0, r1, c0, c1, hgt in objects:
         off[r0:r1, c0:c1] = hgt
@@ -36,7 +41,7 @@ def test_plane_exact_and_oriented():
     xyz, truth = scene(objects=[(30, 80, 40, 120, 0.05)])
     plane, inliers = fit_table_plane(xyz, distance=0.005)
     assert plane.dtype == np.float64 and plane.shape == (4,)
-    assert plane[3] > 0                                   # camera on the positive side
+    assert plane[3] > 0  # camera on the positive side
     np.testing.assert_allclose(plane, truth, atol=1e-6)
     expect = np.ones((120, 160), bool)
     expect[30:80, 40:120] = False
@@ -73,11 +78,11 @@ def test_segment_garment_keeps_openings_fills_dropouts():
     # a sensor dropout (NaN) of 12 x 12 px, a 2-px speckle and a small far blob
     xyz, truth = scene(objects=[(20, 100, 20, 140, 0.03)])
     table, _ = scene()
-    xyz[40:50, 40:50] = table[40:50, 40:50]          # opening: table visible
-    xyz[60:72, 100:112] = np.nan                      # dropout on the cloth
+    xyz[40:50, 40:50] = table[40:50, 40:50]  # opening: table visible
+    xyz[60:72, 100:112] = np.nan  # dropout on the cloth
     raised, _ = scene(objects=[(5, 7, 150, 152, 0.03), (108, 116, 5, 13, 0.03)])
-    xyz[5:7, 150:152] = raised[5:7, 150:152]          # speckle
-    xyz[108:116, 5:13] = raised[108:116, 5:13]        # 64-px blob
+    xyz[5:7, 150:152] = raised[5:7, 150:152]  # speckle
+    xyz[108:116, 5:13] = raised[108:116, 5:13]  # 64-px blob
     m = segment_garment(xyz, min_height=0.008, plane=truth, min_area=100)
     expect = np.zeros((120, 160), bool)
     expect[20:100, 20:140] = True
@@ -92,7 +97,9 @@ def test_segment_garment_keeps_openings_fills_dropouts():
 
 
 def test_segment_garment_components_and_heights():
-    xyz, truth = scene(objects=[(10, 50, 10, 70, 0.02), (60, 110, 80, 150, 0.04), (70, 75, 20, 25, 0.02)])
+    xyz, truth = scene(
+        objects=[(10, 50, 10, 70, 0.02), (60, 110, 80, 150, 0.04), (70, 75, 20, 25, 0.02)]
+    )
     m = segment_garment(xyz, plane=truth, min_area=100, min_fraction=0.2)
     assert m[10:50, 10:70].all() and m[60:110, 80:150].all() and not m[70:75, 20:25].any()
     assert m.sum() == 40 * 60 + 50 * 70
@@ -108,11 +115,11 @@ def test_segment_garment_components_and_heights():
 
 def test_segment_garment_empty_cases():
     table, _ = scene(noise=0.001)
-    assert not segment_garment(table).any()                                   # nothing above
+    assert not segment_garment(table).any()  # nothing above
     assert not segment_garment(np.full((20, 30, 3), np.nan, np.float32)).any()  # all NaN
     few = np.full((20, 30, 3), np.nan, np.float32)
     few[0, :5] = [0, 0, 1]
-    assert not segment_garment(few).any()                                     # too few points
+    assert not segment_garment(few).any()  # too few points
     with pytest.raises(ValueError, match="too few"):
         fit_table_plane(few)
 
@@ -139,10 +146,13 @@ def test_input_checks():
 def test_real_frames_plane_matches_open3d(realdata):
     """Same table as Open3D's segment_plane (measured on all 29 frames: < 0.2 deg, < 1 mm)."""
     import open3d as o3d
+
     for path in realdata[::7]:
         cloud = read_pcd(path)
         plane, inliers = fit_table_plane(cloud)
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.xyz[cloud.valid].astype(np.float64)))
+        pc = o3d.geometry.PointCloud(
+            o3d.utility.Vector3dVector(cloud.xyz[cloud.valid].astype(np.float64))
+        )
         o3d.utility.random.seed(0)
         ref, _ = pc.segment_plane(0.01, 3, 1000)
         ref = np.asarray(ref) / np.linalg.norm(ref[:3])

@@ -1,14 +1,14 @@
 """The soak machinery (tools/soak.py over benchmark/graph.py): sampled runs, RSS growth, restart detection."""
+
 import importlib.util
 import json
 import os
 import pathlib
 
 import pytest
+from nodes_fixtures import synth_dir  # noqa: F401  (fixture)
 
 from clothgrasp_ros.benchmark.graph import counter_resets, rss_growth
-
-from nodes_fixtures import synth_dir  # noqa: F401  (fixture)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODES = ("replay_node", "keypart_node", "wrinkle_node", "grasp_node")
@@ -66,20 +66,39 @@ def _report(exit_status=0, alive=True, failure=None, resets=False):
     samples = []
     for i, t in enumerate(range(0, 13)):
         fin = 0 if resets and i == 5 else 10 * i  # restarted before sample 5
-        samples.append({"t_s": float(t), "rss_mib": {n: 100.0 for n in NODES},
-                        "diagnostics": {n: {"frames_in": fin} for n in NODES}})
-    nodes = {n: {"process": n, "diagnostics": {"frames_in": "12", "frames_out": "11", "frames_dropped": "1"}}
-             for n in NODES}
-    return {"samples": samples, "nodes": nodes, "alive_at_end": {n: alive for n in NODES},
-            "exit_status": {n: (exit_status if n == "grasp_node" else 0) for n in NODES}, "failure": failure,
-            "frames_processed": 5}
+        samples.append(
+            {
+                "t_s": float(t),
+                "rss_mib": {n: 100.0 for n in NODES},
+                "diagnostics": {n: {"frames_in": fin} for n in NODES},
+            }
+        )
+    nodes = {
+        n: {
+            "process": n,
+            "diagnostics": {"frames_in": "12", "frames_out": "11", "frames_dropped": "1"},
+        }
+        for n in NODES
+    }
+    return {
+        "samples": samples,
+        "nodes": nodes,
+        "alive_at_end": {n: alive for n in NODES},
+        "exit_status": {n: (exit_status if n == "grasp_node" else 0) for n in NODES},
+        "failure": failure,
+        "frames_processed": 5,
+    }
 
 
 def test_summarize_verdicts():
     soak = _soak_module()
     s = soak.summarize(_report())
     assert s["passed"] and all(s["checks"].values())
-    assert s["nodes"]["grasp_node"]["frames"] == {"frames_in": 12, "frames_out": 11, "frames_dropped": 1}
+    assert s["nodes"]["grasp_node"]["frames"] == {
+        "frames_in": 12,
+        "frames_out": 11,
+        "frames_dropped": 1,
+    }
     assert s["nodes"]["keypart_node"]["rss"]["growth_percent"] == 0.0
     s = soak.summarize(_report(exit_status=1))
     assert not s["passed"] and not s["checks"]["clean_exit"] and s["checks"]["all_alive"]
@@ -106,10 +125,17 @@ def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
     from clothgrasp_ros.benchmark.graph import run_graph_benchmark
 
     soak = _soak_module()
-    report = run_graph_benchmark(str(synth_dir), rate_hz=2.0, duration_s=8.0, warmup_s=1.0,
-                                 params_file=str(ROOT / "config" / "clothgrasp.yaml"),
-                                 domain_id=int(os.environ["ROS_DOMAIN_ID"]), log_dir=str(tmp_path),
-                                 sample_period_s=1.0, raise_on_exit=False)
+    report = run_graph_benchmark(
+        str(synth_dir),
+        rate_hz=2.0,
+        duration_s=8.0,
+        warmup_s=1.0,
+        params_file=str(ROOT / "config" / "clothgrasp.yaml"),
+        domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+        log_dir=str(tmp_path),
+        sample_period_s=1.0,
+        raise_on_exit=False,
+    )
     assert report["failure"] is None
     assert report["alive_at_end"] == {n: True for n in NODES}
     assert report["exit_status"] == {n: 0 for n in NODES}  # SIGINT: clean stop
@@ -117,8 +143,16 @@ def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
     assert len(samples) >= 8 and samples[0]["t_s"] < 1.0 and samples[-1]["t_s"] >= 8.0
     assert all(b["t_s"] > a["t_s"] for a, b in zip(samples, samples[1:]))
     for smp in samples:
-        assert set(smp) == {"t_s", "load_average", "rss_mib", "cpu_s", "diagnostics", "frames_sent",
-                            "frames_processed", "latency_ms_median"}
+        assert set(smp) == {
+            "t_s",
+            "load_average",
+            "rss_mib",
+            "cpu_s",
+            "diagnostics",
+            "frames_sent",
+            "frames_processed",
+            "latency_ms_median",
+        }
         assert set(smp["rss_mib"]) == set(NODES) and all(v > 10 for v in smp["rss_mib"].values())
     assert samples[-1]["frames_sent"] >= samples[0]["frames_sent"]
     assert samples[-1]["frames_processed"] <= samples[-1]["frames_sent"]

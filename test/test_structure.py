@@ -7,6 +7,7 @@ resolved.  ``from package import name`` is an edge to ``package.name`` when
 that is a module, else to the package itself.  Both checks run per package so
 that the report names the package at fault.
 """
+
 import ast
 from pathlib import Path
 
@@ -15,7 +16,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 TOP_PACKAGES = ("clothgrasp_ros", "msg_adapters")
 MAX_LINES = 500
-
 
 
 def _module_name(path: Path) -> str:
@@ -42,7 +42,7 @@ def _resolve(module: str, is_package: bool, level: int, target) -> str:
     if not is_package:
         base = base[:-1]
     if level > 1:
-        base = base[:-(level - 1)]
+        base = base[: -(level - 1)]
     return ".".join(base + ([target] if target else []))
 
 
@@ -113,13 +113,17 @@ def a_cycle(graph: dict, component) -> list:
     while True:
         nxt = min(w for w in graph[path[-1]] if w in comp)
         if nxt in path:
-            return path[path.index(nxt):] + [nxt]
+            return path[path.index(nxt) :] + [nxt]
         path.append(nxt)
 
 
 def _package_of(module: str) -> str:
     parts = module.split(".")
-    return ".".join(parts[:2]) if len(parts) > 1 and (ROOT / parts[0] / parts[1]).is_dir() else parts[0]
+    return (
+        ".".join(parts[:2])
+        if len(parts) > 1 and (ROOT / parts[0] / parts[1]).is_dir()
+        else parts[0]
+    )
 
 
 def packages() -> list:
@@ -132,7 +136,9 @@ def test_import_graph_is_read():
     assert "clothgrasp_ros.nodes.common" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert "msg_adapters" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert "clothgrasp_ros.perception.labels" in graph["clothgrasp_ros.nodes.keypart_node"]
-    assert "clothgrasp_ros.perception.classifier" in graph["clothgrasp_ros.nodes.keypart_node"]  # in load_model
+    assert (
+        "clothgrasp_ros.perception.classifier" in graph["clothgrasp_ros.nodes.keypart_node"]
+    )  # in load_model
     assert "clothgrasp_ros.types" in graph["msg_adapters.pointcloud2"]
 
 
@@ -147,8 +153,15 @@ def test_cycle_finder_finds_cycles():
 def test_no_import_cycle(package):
     graph = import_graph()
     bad = [c for c in cycles(graph) if any(_package_of(m) == package for m in c)]
-    assert not bad, "import cycles through " + package + ":\n" + "\n".join(
-        " -> ".join(a_cycle(graph, c)) + f"  ({len(c)} modules in the cycle's component)" for c in bad)
+    assert not bad, (
+        "import cycles through "
+        + package
+        + ":\n"
+        + "\n".join(
+            " -> ".join(a_cycle(graph, c)) + f"  ({len(c)} modules in the cycle's component)"
+            for c in bad
+        )
+    )
 
 
 def _source_files():
@@ -166,8 +179,13 @@ def _group(rel: Path) -> str:
 
 @pytest.mark.parametrize("group", sorted({_group(r) for r in _source_files()}))
 def test_no_module_over_500_lines(group):
-    long = {str(r): n for r in _source_files() if _group(r) == group
-            for n in [len((ROOT / r).read_text().splitlines())] if n > MAX_LINES}
+    long = {
+        str(r): n
+        for r in _source_files()
+        if _group(r) == group
+        for n in [len((ROOT / r).read_text().splitlines())]
+        if n > MAX_LINES
+    }
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 
 

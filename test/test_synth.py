@@ -1,4 +1,5 @@
 """Synthetic garment scenes: determinism, schema, geometric consistency of the labels."""
+
 import filecmp
 import json
 import os
@@ -37,7 +38,9 @@ def test_same_seed_same_bytes_whatever_jobs(dataset, tmp_path):
 
 def test_other_seed_other_scene(dataset, tmp_path):
     generate_dataset(tmp_path, 1, 12, config=SynthConfig(folds="some"))
-    assert not filecmp.cmp(dataset / "synth_000000.pcd", tmp_path / "synth_000000.pcd", shallow=False)
+    assert not filecmp.cmp(
+        dataset / "synth_000000.pcd", tmp_path / "synth_000000.pcd", shallow=False
+    )
 
 
 def test_sample_seed_is_seedsequence_of_seed_and_index():
@@ -56,8 +59,14 @@ def test_classes_round_robin_and_schema(samples):
         assert s.cloud.shape == (480, 640) and s.cloud.rgb is not None
         assert s.mask is not None and s.mask.shape == (480, 640)
         assert s.meta["generator"]["seed"] == sample_seed(11, s.meta["generator"]["index"])
-        assert s.meta["camera"] == {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640,
-                                    "height": 480}
+        assert s.meta["camera"] == {
+            "fx": 525.0,
+            "fy": 525.0,
+            "cx": 319.5,
+            "cy": 239.5,
+            "width": 640,
+            "height": 480,
+        }
 
 
 def test_mask_png_is_0_255_uint8(dataset):
@@ -74,11 +83,11 @@ def test_grasp_points_in_image_on_garment_and_consistent(samples):
             # uv is the projection of xyz
             np.testing.assert_allclose(cam.project(np.array(gp["xyz"])), gp["uv"], atol=0.01)
             ui, vi = int(round(u)), int(round(v))
-            win = s.mask[max(vi - 2, 0):vi + 3, max(ui - 2, 0):ui + 3]
+            win = s.mask[max(vi - 2, 0) : vi + 3, max(ui - 2, 0) : ui + 3]
             assert win.any(), (s.name, gp)
             if gp["visible"]:
                 assert s.mask[vi, ui], (s.name, gp)
-                pts = s.cloud.xyz[max(vi - 1, 0):vi + 2, max(ui - 1, 0):ui + 2].reshape(-1, 3)
+                pts = s.cloud.xyz[max(vi - 1, 0) : vi + 2, max(ui - 1, 0) : ui + 2].reshape(-1, 3)
                 pts = pts[np.isfinite(pts).all(1)]
                 assert len(pts) > 0
                 # within sensor noise + quantisation at ~1 m
@@ -103,7 +112,10 @@ def _hidden_sample():
     for i in range(40):
         cls = GARMENT_CLASSES[i % 3]
         cloud, meta, mask = make_sample(cls, sample_seed(7, i), cfg)
-        if any(not gp["visible"] for gp in meta["grasp_points"]) and meta["generator"]["fold_overs"]:
+        if (
+            any(not gp["visible"] for gp in meta["grasp_points"])
+            and meta["generator"]["fold_overs"]
+        ):
             return cloud, meta, mask
     pytest.fail("no sample with a hidden grasp point among 40 with many folds")
 
@@ -114,12 +126,16 @@ def test_visibility_agrees_with_rendered_depth(samples):
     for c, m in [(s.cloud, s.meta) for s in samples] + [(cloud, meta)]:
         for gp in m["grasp_points"]:
             ui, vi = int(round(gp["uv"][0])), int(round(gp["uv"][1]))
-            z = c.depth[max(vi - 1, 0):vi + 2, max(ui - 1, 0):ui + 2]
+            z = c.depth[max(vi - 1, 0) : vi + 2, max(ui - 1, 0) : ui + 2]
             z = float(np.nanmedian(z))
             if gp["visible"]:
                 assert abs(z - gp["xyz"][2]) < 0.008, (m["class"], gp, z)
             elif m["generator"]["fold_overs"]:
-                assert z < gp["xyz"][2] - 0.003, (m["class"], gp, z)  # the fold lies in front of it
+                assert z < gp["xyz"][2] - 0.003, (
+                    m["class"],
+                    gp,
+                    z,
+                )  # the fold lies in front of it
             checked[gp["visible"]] += 1
     assert checked[True] > 0 and checked[False] > 0
 
@@ -136,7 +152,11 @@ def test_garment_stands_above_the_table(samples):
 
 def test_garment_sizes_are_real():
     rng = np.random.default_rng(0)
-    for cls, (lo, hi) in {"shirt": (0.68, 0.85), "tshirt": (0.62, 0.78), "pants": (0.93, 1.1)}.items():
+    for cls, (lo, hi) in {
+        "shirt": (0.68, 0.85),
+        "tshirt": (0.62, 0.78),
+        "pants": (0.93, 1.1),
+    }.items():
         g = make_garment(cls, rng)
         rows = np.nonzero(g.cloth.any(1))[0]
         assert g.params["length"] >= lo and g.params["length"] <= hi
@@ -159,8 +179,29 @@ def test_fold_count_levels():
 def test_cli_generates_and_previews(tmp_path, capsys):
     out = tmp_path / "cli"
     png = tmp_path / "sheet.png"
-    assert main(["synth", "--out", str(out), "--count", "2", "--seed", "4", "--classes", "pants",
-                 "--wrinkle", "low", "--folds", "0.5", "--quiet", "--preview", str(png)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--out",
+                str(out),
+                "--count",
+                "2",
+                "--seed",
+                "4",
+                "--classes",
+                "pants",
+                "--wrinkle",
+                "low",
+                "--folds",
+                "0.5",
+                "--quiet",
+                "--preview",
+                str(png),
+            ]
+        )
+        == 0
+    )
     assert list_samples(out) == ["synth_000000", "synth_000001"]
     meta = json.loads((out / "synth_000001.json").read_text())
     assert meta["class"] == "pants" and meta["generator"]["wrinkle"] == "low"
@@ -170,12 +211,15 @@ def test_cli_generates_and_previews(tmp_path, capsys):
     assert png2.exists()
 
 
-@pytest.mark.parametrize("argv, word", [
-    (["--out", "X", "--folds", "lots"], "--folds"),
-    (["--out", "X", "--count", "0"], "--count"),
-    (["--out", "X", "--classes", "sock"], "classes"),
-    ([], "--out"),
-])
+@pytest.mark.parametrize(
+    "argv, word",
+    [
+        (["--out", "X", "--folds", "lots"], "--folds"),
+        (["--out", "X", "--count", "0"], "--count"),
+        (["--out", "X", "--classes", "sock"], "classes"),
+        ([], "--out"),
+    ],
+)
 def test_cli_bad_arguments_exit_2(tmp_path, capsys, argv, word):
     argv = [a.replace("X", str(tmp_path / "o")) for a in argv]
     assert main(["synth", *argv, "--quiet"]) == 2

@@ -1,10 +1,11 @@
 """Synthetic frames against the real ones: sensor statistics measured the same way on both."""
+
 import numpy as np
 import pytest
 
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.synth.generator import SynthConfig, make_sample, sample_seed
 from clothgrasp_ros.synth.garments import GARMENT_CLASSES
+from clothgrasp_ros.synth.generator import SynthConfig, make_sample, sample_seed
 from clothgrasp_ros.synth.sensor import frame_statistics
 
 KEYS = ("inv_depth_step", "nan_fraction", "table_noise_1m")
@@ -15,7 +16,10 @@ def synthetic_stats():
     # The real frames were taken about 1 m above the table, tilted by at most 7 degrees (README of
     # shared/realdata): compare under the same conditions.
     cfg = SynthConfig(height_range=(0.95, 1.05), max_tilt_deg=7.0)
-    return [frame_statistics(make_sample(GARMENT_CLASSES[i % 3], sample_seed(2, i), cfg)[0]) for i in range(6)]
+    return [
+        frame_statistics(make_sample(GARMENT_CLASSES[i % 3], sample_seed(2, i), cfg)[0])
+        for i in range(6)
+    ]
 
 
 @pytest.mark.realdata

@@ -4,6 +4,7 @@ No Fast DDS profile is exported anywhere (the children's environment has none,
 see ``GraphProcesses(dds_profile=None)``); traffic stays on loopback in this
 test process's own ROS_DOMAIN_ID.
 """
+
 import os
 import pathlib
 import subprocess
@@ -17,6 +18,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
+from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
@@ -24,8 +26,6 @@ from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 HERE = pathlib.Path(__file__).resolve().parent
@@ -42,9 +42,15 @@ class _Probe:
         self.diag = {}
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(
-            PoseArray, "/clothgrasp/grasp_points",
-            lambda m: self.poses.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), m)
-            if m.header.frame_id == frame_id else None, reliable)
+            PoseArray,
+            "/clothgrasp/grasp_points",
+            lambda m: (
+                self.poses.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), m)
+                if m.header.frame_id == frame_id
+                else None
+            ),
+            reliable,
+        )
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
 
     def _on_diag(self, msg):
@@ -59,15 +65,25 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
     profile in every process, the driver's too).
     """
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        assert var not in os.environ, f"{var} is set: this test is about running without a DDS profile"
+        assert var not in os.environ, (
+            f"{var} is set: this test is about running without a DDS profile"
+        )
     frame_id = f"transport_{qos}_{dds_profile}_{os.getpid()}"
     context = rclpy.Context()
     rclpy.init(context=context)
     probe = _Probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(probe.node)
-    graph = GraphProcesses(pcd, rate, context.get_domain_id(), frame_id, str(tmp_path), params_file=YAML,
-                           model_path=model_path, dds_profile=dds_profile)
+    graph = GraphProcesses(
+        pcd,
+        rate,
+        context.get_domain_id(),
+        frame_id,
+        str(tmp_path),
+        params_file=YAML,
+        model_path=model_path,
+        dds_profile=dds_profile,
+    )
     assert ("FASTDDS_DEFAULT_PROFILES_FILE" in graph.env()) == (dds_profile is not None)
     driver = None
     try:
@@ -75,13 +91,27 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
             graph.start(name)
         # the nodes are up when each has published its diagnostics
         end = time.monotonic() + 60
-        while time.monotonic() < end and not (set(NODES) <= set(probe.diag)) and not graph.failed():
+        while (
+            time.monotonic() < end and not (set(NODES) <= set(probe.diag)) and not graph.failed()
+        ):
             ex.spin_once(timeout_sec=0.1)
         assert graph.failed() is None and set(NODES) <= set(probe.diag), graph.failed()
         env = graph.env()
         env["PYTHONPATH"] = str(HERE.parent) + os.pathsep + env.get("PYTHONPATH", "")
-        driver = subprocess.Popen([sys.executable, str(HERE / "cloud_publisher.py"), pcd, str(rate), str(count), qos,
-                                   frame_id], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        driver = subprocess.Popen(
+            [
+                sys.executable,
+                str(HERE / "cloud_publisher.py"),
+                pcd,
+                str(rate),
+                str(count),
+                qos,
+                frame_id,
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
         end = time.monotonic() + count / rate + 60
         while time.monotonic() < end and driver.poll() is None:
             ex.spin_once(timeout_sec=0.1)
@@ -101,7 +131,9 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
         assert status == {n: 0 for n in NODES}, status
 
 
-def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(synth_dir, model_path, tmp_path):
+def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(
+    synth_dir, model_path, tmp_path
+):
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
     count = 120  # 60 s at 2 Hz
     probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "default", 2.0, count)
@@ -109,35 +141,51 @@ def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(synth_dir
     print(f"PoseArrays for {answered} of {count} frames (default reliable driver, no DDS profile)")
     assert answered >= 0.95 * count, (answered, [graph.log_tail(n) for n in NODES])
     for name in ("keypart_node", "wrinkle_node"):
-        assert probe.diag[name]["reliability"] == "reliable"  # matched the driver's reliable publisher
+        assert (
+            probe.diag[name]["reliability"] == "reliable"
+        )  # matched the driver's reliable publisher
         assert probe.diag[name]["messages_lost"] == "0"
-    expected = GraspDetector(model=load_model(model_path)).detect(read_pcd(pcd)).grasp.xyz.astype(np.float64)
+    expected = (
+        GraspDetector(model=load_model(model_path))
+        .detect(read_pcd(pcd))
+        .grasp.xyz.astype(np.float64)
+    )
     for msg in probe.poses.values():
-        np.testing.assert_array_equal([[p.position.x, p.position.y, p.position.z] for p in msg.poses], expected)
+        np.testing.assert_array_equal(
+            [[p.position.x, p.position.y, p.position.z] for p in msg.poses], expected
+        )
 
 
 def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, tmp_path):
     """640 x 480 clouds from a best-effort driver: matched, and every cloud received or reported lost."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
-    # 1 Hz: a node that takes longer than the period (a loaded machine) would let a received cloud be
+    # 1 Hz: a node that takes longer than the period (a loaded machine) would let a received cloud
+    # be
     # replaced in its depth-1 history before it runs, neither processed nor reported lost
     count = 20
     probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 1.0, count)
     keypart, wrinkle = probe.diag["keypart_node"], probe.diag["wrinkle_node"]
-    print(f"best-effort driver: PoseArrays for {len(probe.poses)} of {count} frames; received / reported lost: "
-          f"keypart_node {keypart['frames_in']} / {keypart['messages_lost']}, "
-          f"wrinkle_node {wrinkle['frames_in']} / {wrinkle['messages_lost']}")
-    # connected: the subscriptions switched to best effort (a reliable one would match no best-effort writer)
+    print(
+        f"best-effort driver: PoseArrays for {len(probe.poses)} of {count} frames; received / reported lost: "
+        f"keypart_node {keypart['frames_in']} / {keypart['messages_lost']}, "
+        f"wrinkle_node {wrinkle['frames_in']} / {wrinkle['messages_lost']}"
+    )
+    # connected: the subscriptions switched to best effort (a reliable one would match no
+    # best-effort writer)
     assert keypart["reliability"] == wrinkle["reliability"] == "best_effort"
     for name, d in (("keypart_node", keypart), ("wrinkle_node", wrinkle)):
         received, lost = int(d["frames_in"]), int(d["messages_lost"])
         assert int(d["frames_out"]) == received
-        # every cloud sent is accounted for in /diagnostics: received, or reported lost by the middleware
-        # (a loss is seen when a fragment of a later sample arrives, so the last few may be neither)
+        # every cloud sent is accounted for in /diagnostics: received, or reported lost by the
+        # middleware
+        # (a loss is seen when a fragment of a later sample arrives, so the last few may be
+        # neither)
         assert count - 4 <= received + lost <= count, (name, received, lost)
         if lost:  # warned once, naming the remedy
             log = (tmp_path / f"{name}.log").read_text()
-            assert log.count("message(s) lost by the middleware") == 1 and "publish RELIABLE" in log
+            assert (
+                log.count("message(s) lost by the middleware") == 1 and "publish RELIABLE" in log
+            )
     # the grasp node's inputs come from reliable clothgrasp publishers
     assert probe.diag["grasp_node"]["mask.reliability"] == "reliable"
 
@@ -148,12 +196,16 @@ def test_best_effort_driver_small_clouds_are_processed(synth_dir, model_path, tm
     from clothgrasp_ros.types import OrganizedCloud
 
     full = read_pcd(str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3]))
-    small = OrganizedCloud(xyz=full.xyz[::4, ::4].copy(), rgb=full.rgb[::4, ::4].copy())  # 160 x 120, 0.3 MB
+    small = OrganizedCloud(
+        xyz=full.xyz[::4, ::4].copy(), rgb=full.rgb[::4, ::4].copy()
+    )  # 160 x 120, 0.3 MB
     pcd = str(tmp_path / "small.pcd")
     write_pcd(pcd, small)
     count = 20
     probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count)
-    print(f"best-effort driver, 160 x 120 clouds: PoseArrays for {len(probe.poses)} of {count} frames")
+    print(
+        f"best-effort driver, 160 x 120 clouds: PoseArrays for {len(probe.poses)} of {count} frames"
+    )
     assert probe.diag["keypart_node"]["reliability"] == "best_effort"
     assert len(probe.poses) >= 0.9 * count
 
@@ -162,8 +214,12 @@ def test_best_effort_driver_with_the_shared_memory_profile(synth_dir, model_path
     """The remedy the nodes name: with the profile in every process a best-effort driver's clouds arrive."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
     count = 30
-    probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 2.0, count, dds_profile="shm")
-    print(f"best-effort driver, shared-memory profile: PoseArrays for {len(probe.poses)} of {count} frames")
+    probe, graph, _ = _run_graph(
+        tmp_path, pcd, model_path, "sensor_data", 2.0, count, dds_profile="shm"
+    )
+    print(
+        f"best-effort driver, shared-memory profile: PoseArrays for {len(probe.poses)} of {count} frames"
+    )
     assert probe.diag["keypart_node"]["reliability"] == "best_effort"
     assert len(probe.poses) >= 0.9 * count
 
@@ -184,8 +240,16 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
     probe = _Probe(context, frame_id)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(probe.node)
-    graph = GraphProcesses(str(bag), 2.0, context.get_domain_id(), "unused", str(tmp_path), params_file=YAML,
-                           model_path=model_path, dds_profile=None)
+    graph = GraphProcesses(
+        str(bag),
+        2.0,
+        context.get_domain_id(),
+        "unused",
+        str(tmp_path),
+        params_file=YAML,
+        model_path=model_path,
+        dds_profile=None,
+    )
     try:
         for name in NODES + ("replay_node",):
             graph.start(name)
@@ -198,7 +262,10 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
                 if i is not None:
                     frames.setdefault(i, msg)
         assert graph.failed() is None, graph.failed()
-        assert sorted(frames) == list(range(len(pcds))), (sorted(probe.poses), graph.log_tail("replay_node"))
+        assert sorted(frames) == list(range(len(pcds))), (
+            sorted(probe.poses),
+            graph.log_tail("replay_node"),
+        )
         detector = GraspDetector(model=load_model(model_path))
         for i, pcd in enumerate(pcds):
             expected = detector.detect(read_pcd(pcd)).grasp.xyz.astype(np.float64).reshape(-1, 3)

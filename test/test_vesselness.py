@@ -4,6 +4,7 @@ Measured (real 640 x 480 frame robe01_1_fold, NaN-filled float32 depth in
 metres, sigmas (2, 3, 4, 5, 6), 2-core machine, median of 20): ours 19.4 ms,
 skimage 310 ms (x16); float64: 111 ms against 423 ms.
 """
+
 import numpy as np
 import pytest
 import skimage.filters
@@ -14,11 +15,11 @@ from clothgrasp_ros.perception.vesselness import fill_nan, frangi, gaussian_kern
 
 def _images():
     rng = np.random.default_rng(4)
-    yield rng.normal(size=(7, 9))            # smaller than the kernels: multiple reflections
+    yield rng.normal(size=(7, 9))  # smaller than the kernels: multiple reflections
     yield rng.normal(size=(40, 53))
     r, c = np.mgrid[:48, :64]
     yield np.exp(-((c - 30.5 - 0.2 * r) ** 2) / 8.0) + 0.01 * rng.normal(size=r.shape)
-    yield np.zeros((16, 16))                # gamma falls back to 1
+    yield np.zeros((16, 16))  # gamma falls back to 1
 
 
 @pytest.mark.parametrize("sigmas", [(1,), (0.5, 1.5), (1, 2, 3), (2.5, 4)])
@@ -34,8 +35,12 @@ def test_float64_parity_exact(sigmas, black_ridges):
 def test_parameters_parity():
     img = np.random.default_rng(1).normal(size=(32, 32))
     for kw in (dict(beta=0.8), dict(gamma=0.3), dict(alpha=0.1, beta=0.3, gamma=2.0)):
-        np.testing.assert_allclose(frangi(img, (1, 2), **kw), skimage.filters.frangi(img, (1, 2), **kw),
-                                   rtol=0, atol=1e-11)
+        np.testing.assert_allclose(
+            frangi(img, (1, 2), **kw),
+            skimage.filters.frangi(img, (1, 2), **kw),
+            rtol=0,
+            atol=1e-11,
+        )
 
 
 def test_integer_input_like_skimage():
@@ -58,9 +63,11 @@ def test_float32_parity_design_criterion():
 
 def test_kernel_equals_scipy():
     from scipy.ndimage._filters import _gaussian_kernel1d
+
     for sigma, order, radius in [(0.7, 0, 70), (2.1, 1, 17), (4.24, 0, 34), (3.0, 1, 24)]:
-        np.testing.assert_array_equal(gaussian_kernel1d(sigma, order, radius),
-                                      _gaussian_kernel1d(sigma, order, radius)[::-1])
+        np.testing.assert_array_equal(
+            gaussian_kernel1d(sigma, order, radius), _gaussian_kernel1d(sigma, order, radius)[::-1]
+        )
 
 
 def test_synthetic_ridge_polarity():
@@ -69,7 +76,7 @@ def test_synthetic_ridge_polarity():
     # metres, ridge along col 50 whose height varies along it (on a perfectly
     # straight ridge lambda1 is exactly 0 and skimage's polarity test, which
     # relies on |lambda1| / 1e-10 being large, cannot act)
-    depth = 1.0 - 0.006 * (1 + 0.3 * np.sin(r / 5.0)) * np.exp(-((c - 50.0) ** 2) / (2 * 2.5 ** 2))
+    depth = 1.0 - 0.006 * (1 + 0.3 * np.sin(r / 5.0)) * np.exp(-((c - 50.0) ** 2) / (2 * 2.5**2))
     depth = depth.astype(np.float32)
     v = frangi(depth, (2, 3, 4), black_ridges=True)
     core = v[20:60]
@@ -156,8 +163,9 @@ def _child_frangi(_):
 def test_thread_pool_survives_fork():
     """The module's thread pool is made again in a forked child (else it would hang)."""
     import multiprocessing
+
     img = np.random.default_rng(0).normal(size=(80, 90)).astype(np.float32)
-    here = float(frangi(img, (1, 2, 3)).sum())          # creates the pool in the parent
+    here = float(frangi(img, (1, 2, 3)).sum())  # creates the pool in the parent
     # close() + join() rather than the context manager's terminate(): a SIGTERM
     # does not end a forked child when an earlier test left rclpy's signal
     # handlers installed in this process.

@@ -4,6 +4,7 @@ Golden fixtures: test/fixtures/vfh, made by tools/make_vfh_fixtures.sh (see COMM
 Histogram mass: f1, f2, f3 blocks each 100 * n_valid / (N - 1), f4 block 0, viewpoint block 100,
 so about 400 in all ("the 400-unit histogram" of issue 4).  The issue's bound is L1 < 1.
 """
+
 import pathlib
 
 import numpy as np
@@ -14,10 +15,23 @@ from clothgrasp_ros.perception.vfh import NR_BINS_F, NR_BINS_VP, VFH_SIZE, compu
 from clothgrasp_ros.perception.voxel import voxel_grid_filter
 
 FIX = pathlib.Path(__file__).resolve().parent / "fixtures" / "vfh"
-F1, F2, F3, F4, VP = (slice(0, 45), slice(45, 90), slice(90, 135), slice(135, 180), slice(180, 308))
-PATCHES = ["real_polo01_1_fold", "real_s1_sweater01_1_fold", "real_robe01_1_fold",
-           "syn_plane", "syn_sphere_cap", "syn_ridge", "syn_cylinder"]
-RADIUS, LEAF = 0.012, 0.005          # the arguments of tools/make_vfh_fixtures.sh
+F1, F2, F3, F4, VP = (
+    slice(0, 45),
+    slice(45, 90),
+    slice(90, 135),
+    slice(135, 180),
+    slice(180, 308),
+)
+PATCHES = [
+    "real_polo01_1_fold",
+    "real_s1_sweater01_1_fold",
+    "real_robe01_1_fold",
+    "syn_plane",
+    "syn_sphere_cap",
+    "syn_ridge",
+    "syn_cylinder",
+]
+RADIUS, LEAF = 0.012, 0.005  # the arguments of tools/make_vfh_fixtures.sh
 
 
 def read_ascii_pcd(path):
@@ -29,12 +43,12 @@ def read_ascii_pcd(path):
         head[key] = vals
         if key == "DATA":
             assert vals == ["ascii"], path
-            body = lines[i + 1:]
+            body = lines[i + 1 :]
             break
     arr = np.array([[float(t) for t in ln.split()] for ln in body if ln.strip()], dtype=np.float32)
     out, col = {}, 0
     for name, cnt in zip(head["FIELDS"], map(int, head["COUNT"])):
-        out[name] = arr[:, col] if cnt == 1 else arr[:, col:col + cnt]
+        out[name] = arr[:, col] if cnt == 1 else arr[:, col : col + cnt]
         col += cnt
     return out
 
@@ -53,8 +67,10 @@ def load_vfh(path):
 def fixture_cases():
     cases = [(f"{n}_ne.pcd", f"{n}_vfh.pcd") for n in PATCHES]
     cases += [(f"{n}_vg_ne.pcd", f"{n}_vg_vfh.pcd") for n in PATCHES]
-    cases += [("scaled_sphere_cap_ne.pcd", "scaled_sphere_cap_vfh.pcd"),
-              ("tiny_two_points_ne.pcd", "tiny_two_points_vfh.pcd")]
+    cases += [
+        ("scaled_sphere_cap_ne.pcd", "scaled_sphere_cap_vfh.pcd"),
+        ("tiny_two_points_ne.pcd", "tiny_two_points_vfh.pcd"),
+    ]
     return cases
 
 
@@ -68,7 +84,7 @@ def test_parity_with_pcl_given_pcl_normals(ne_file, vfh_file):
     # digits PCL's ASCII writer keeps (we reproduce PCL's float32 accumulation).
     np.testing.assert_array_equal(h > 0, ref > 0)
     np.testing.assert_allclose(h, ref, rtol=2e-7, atol=1e-6)
-    assert np.abs(h - ref).sum() < 1.0                   # the issue's bound, met by far
+    assert np.abs(h - ref).sum() < 1.0  # the issue's bound, met by far
     npts = p.shape[0]
     # Mass: 100 * N / (N - 1) per angular block (all pairs valid here), 100 for the viewpoint.
     for blk in (F1, F2, F3):
@@ -106,11 +122,14 @@ def test_scaled_normals_are_not_normalised_like_pcl():
     p, n = load_pn(FIX / "syn_sphere_cap_ne.pcd")
     scaled = load_vfh(FIX / "scaled_sphere_cap_vfh.pcd")
     unit = load_vfh(FIX / "syn_sphere_cap_vfh.pcd")
-    assert np.abs(scaled - unit).sum() > 10              # PCL's answer changes with |n| ...
-    np.testing.assert_allclose(compute_vfh(p, 1.5 * n), scaled, rtol=2e-7, atol=1e-6)   # ... and ours
+    assert np.abs(scaled - unit).sum() > 10  # PCL's answer changes with |n| ...
+    np.testing.assert_allclose(
+        compute_vfh(p, 1.5 * n), scaled, rtol=2e-7, atol=1e-6
+    )  # ... and ours
 
 
 # ---------------------------------------------------------------- hand-built cases
+
 
 def _bin_of_zero():
     # floor(45 * ((0 + pi) * d_pi_)) = floor(22.5) = 22
@@ -130,7 +149,7 @@ def test_perfect_plane_all_pairs_in_one_bin():
     for off in (0, 45, 90):
         expect = np.zeros(45, np.float32)
         expect[b] = 100.0
-        np.testing.assert_allclose(h[off:off + 45], expect, rtol=1e-6)
+        np.testing.assert_allclose(h[off : off + 45], expect, rtol=1e-6)
     assert not h[F4].any()
     # Viewpoint: d_vp_p = ((0,0,0,0) - (0,0,1,1)) / sqrt(2) (the centroid's w = 1 is normalised
     # too), n . d = 1/sqrt(2), bin floor(128 * (1 + 0.7071) / 2) = 109, not the last bin 127.
@@ -176,7 +195,7 @@ def test_known_f3_bin_and_full_range():
         assert occupied.min() >= 15 and occupied.max() <= 29
         assert hf[blk].sum() == pytest.approx(h[blk].sum(), rel=1e-5)
         assert np.count_nonzero(hf[blk]) > np.count_nonzero(h[blk])
-    np.testing.assert_array_equal(hf[F1], h[F1])        # f1 already spans [-pi, pi]
+    np.testing.assert_array_equal(hf[F1], h[F1])  # f1 already spans [-pi, pi]
     np.testing.assert_array_equal(hf[VP], h[VP])
 
 
@@ -196,9 +215,9 @@ def test_nan_normal_binned_like_pcl():
     n[3] = np.nan
     h = compute_vfh(p, n)
     incr = 100.0 / 15
-    assert h[0] == pytest.approx(incr) and h[45] == pytest.approx(incr)        # f1, f2 -> bin 0
-    assert h[90 + 22] == pytest.approx(16 * incr)                              # f3 finite
-    assert h[180 + 127] == pytest.approx(100.0 / 16)                           # vp -> bin 127
+    assert h[0] == pytest.approx(incr) and h[45] == pytest.approx(incr)  # f1, f2 -> bin 0
+    assert h[90 + 22] == pytest.approx(16 * incr)  # f3 finite
+    assert h[180 + 127] == pytest.approx(100.0 / 16)  # vp -> bin 127
 
 
 def test_viewpoint_moves_only_the_viewpoint_block():
@@ -211,21 +230,26 @@ def test_viewpoint_moves_only_the_viewpoint_block():
 
 def test_float64_input_same_as_float32():
     p, n = load_pn(FIX / "syn_cylinder_ne.pcd")
-    np.testing.assert_array_equal(compute_vfh(p.astype(np.float64), n.astype(np.float64)),
-                                  compute_vfh(p, n))
+    np.testing.assert_array_equal(
+        compute_vfh(p.astype(np.float64), n.astype(np.float64)), compute_vfh(p, n)
+    )
 
 
 # ---------------------------------------------------------------- input checks
 
-@pytest.mark.parametrize("points,normals,match", [
-    (np.zeros((5, 2)), np.zeros((5, 3)), "points"),
-    (np.zeros((5, 3)), np.zeros((4, 3)), "normals"),
-    (np.zeros((5, 3)), np.zeros((5, 3, 1)), "normals"),
-    (np.zeros((1, 3)), np.zeros((1, 3)), "at least 2"),
-    (np.zeros((0, 3)), np.zeros((0, 3)), "at least 2"),
-    (np.array([[0, 0, np.nan], [0, 0, 1.0]]), np.zeros((2, 3)), "points"),
-    (np.array([[0, 0, 1.0], [0, 0, 2.0]]), np.array([[0, 0, np.inf], [0, 0, 1.0]]), "normals"),
-])
+
+@pytest.mark.parametrize(
+    "points,normals,match",
+    [
+        (np.zeros((5, 2)), np.zeros((5, 3)), "points"),
+        (np.zeros((5, 3)), np.zeros((4, 3)), "normals"),
+        (np.zeros((5, 3)), np.zeros((5, 3, 1)), "normals"),
+        (np.zeros((1, 3)), np.zeros((1, 3)), "at least 2"),
+        (np.zeros((0, 3)), np.zeros((0, 3)), "at least 2"),
+        (np.array([[0, 0, np.nan], [0, 0, 1.0]]), np.zeros((2, 3)), "points"),
+        (np.array([[0, 0, 1.0], [0, 0, 2.0]]), np.array([[0, 0, np.inf], [0, 0, 1.0]]), "normals"),
+    ],
+)
 def test_bad_input_raises_value_error(points, normals, match):
     with pytest.raises(ValueError, match=match):
         compute_vfh(points, normals)

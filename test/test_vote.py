@@ -1,4 +1,5 @@
 """choose_candidate: the k-NN vote over key-part candidates, on hand-built votes with exact answers."""
+
 import numpy as np
 import pytest
 
@@ -51,7 +52,9 @@ def test_fallback_tie_goes_to_the_first_column():
 def test_a_recognised_candidate_beats_any_fallback():
     labels = ["none", "waist"]
     votes = np.array([[0, 0, 4, 6], [2, 2, 4, 2]])
-    dsum = np.array([[0.0, 0.0, 0.4, 3.0], [1.0, 1.0, 2.0, 1.0]])  # row 0's waist is nearer (0.1 vs 0.5)
+    dsum = np.array(
+        [[0.0, 0.0, 0.4, 3.0], [1.0, 1.0, 2.0, 1.0]]
+    )  # row 0's waist is nearer (0.1 vs 0.5)
     assert choose_candidate(labels, votes, dsum, NAMES, min_votes=3) == (1, "waist", 0.5)
 
 

@@ -9,15 +9,23 @@ from clothgrasp_ros.perception.wrinkles import roughness, wrinkle_candidates
 
 def _reference(v, mask, min_distance, max_candidates, threshold_rel, exclude_border=False):
     img = np.where(mask & np.isfinite(v), v, 0).astype(v.dtype)
-    return peak_local_max(img, min_distance=min_distance, threshold_rel=threshold_rel,
-                          num_peaks=np.inf if max_candidates is None else max_candidates,
-                          exclude_border=exclude_border)
+    return peak_local_max(
+        img,
+        min_distance=min_distance,
+        threshold_rel=threshold_rel,
+        num_peaks=np.inf if max_candidates is None else max_candidates,
+        exclude_border=exclude_border,
+    )
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("min_distance,max_candidates,threshold_rel,exclude_border",
-                         [(1, None, 0.0, False), (3, 20, 0.1, False), (5, 7, 0.3, True), (2, None, 0.5, 4)])
-def test_equal_to_peak_local_max(seed, min_distance, max_candidates, threshold_rel, exclude_border):
+@pytest.mark.parametrize(
+    "min_distance,max_candidates,threshold_rel,exclude_border",
+    [(1, None, 0.0, False), (3, 20, 0.1, False), (5, 7, 0.3, True), (2, None, 0.5, 4)],
+)
+def test_equal_to_peak_local_max(
+    seed, min_distance, max_candidates, threshold_rel, exclude_border
+):
     rng = np.random.default_rng(seed)
     v = rng.random((60, 80))
     if seed % 2:  # quantised values: plateaus and ties exercise the spacing step
@@ -25,7 +33,9 @@ def test_equal_to_peak_local_max(seed, min_distance, max_candidates, threshold_r
         v = v.astype(np.float32)
     mask = np.zeros(v.shape, bool)
     mask[5:55, 10:75] = True
-    rc, scores = wrinkle_candidates(v, mask, min_distance, max_candidates, threshold_rel, exclude_border)
+    rc, scores = wrinkle_candidates(
+        v, mask, min_distance, max_candidates, threshold_rel, exclude_border
+    )
     ref = _reference(v, mask, min_distance, max_candidates, threshold_rel, exclude_border)
     assert rc.dtype == np.int64 and rc.shape[1] == 2
     np.testing.assert_array_equal(rc, ref)
@@ -109,7 +119,9 @@ def test_roughness_only_garment_and_bins():
     # Two values in the same one of 2 bins, two in the other.
     assert roughness(v, mask, bins=2)["entropy"] == pytest.approx(math.log(2), abs=1e-15)
     # Data range: [0, 1] here too.
-    assert roughness(v, mask, bins=4, value_range=None)["entropy"] == pytest.approx(math.log(4), abs=1e-15)
+    assert roughness(v, mask, bins=4, value_range=None)["entropy"] == pytest.approx(
+        math.log(4), abs=1e-15
+    )
     # NaN left out; empty -> NaN.
     v[0, 0] = np.nan
     assert roughness(v, mask, bins=4)["count"] == 3

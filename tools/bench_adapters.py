@@ -3,6 +3,7 @@
 
 Usage: python tools/bench_adapters.py [--repeat N] [--pcd FILE]
 """
+
 import argparse
 import os
 import sys
@@ -20,12 +21,17 @@ def main(argv=None):
     cloud = None
     if args.pcd:
         from clothgrasp_ros.io.pcd import read_pcd
+
         cloud = read_pcd(args.pcd)
     r = bench_pointcloud2(cloud, repeat=args.repeat)
     h, w = r["shape"]
     print(f"{w}x{h} x/y/z/rgb, {r['repeat']} runs each:")
-    print(f"  OrganizedCloud -> PointCloud2: median {r['to_msg_ms']['median']:.2f} ms (min {r['to_msg_ms']['min']:.2f})")
-    print(f"  PointCloud2 -> OrganizedCloud: median {r['from_msg_ms']['median']:.2f} ms (min {r['from_msg_ms']['min']:.2f})")
+    print(
+        f"  OrganizedCloud -> PointCloud2: median {r['to_msg_ms']['median']:.2f} ms (min {r['to_msg_ms']['min']:.2f})"
+    )
+    print(
+        f"  PointCloud2 -> OrganizedCloud: median {r['from_msg_ms']['median']:.2f} ms (min {r['from_msg_ms']['min']:.2f})"
+    )
     return 0
 
 

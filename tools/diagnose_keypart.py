@@ -15,6 +15,7 @@ Usage::
 
     python tools/diagnose_keypart.py --dataset DIR [--model M.npz] [-p name:=value ...] [--limit N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -63,12 +64,25 @@ def diagnose(samples, detector, with_model):
         centre = np.array([[int(round(rr.mean())), int(round(cc.mean()))]])
         gt_seed = detector.describe_candidates(prep, centre)
         seed_iou = _iou(gt_seed[0][1], truth) if gt_seed else 0.0
-        row = {"name": s.name, "label": kp["label"], "n_cands": int(len(cands)), "cand_hit": hit,
-               "best_cand_iou": best_iou, "seed_iou": seed_iou}
+        row = {
+            "name": s.name,
+            "label": kp["label"],
+            "n_cands": int(len(cands)),
+            "cand_hit": hit,
+            "best_cand_iou": best_iou,
+            "seed_iou": seed_iou,
+        }
         wr = detector.analyse_wrinkles(prep)
         code = L.LABEL_CODES[kp["label"]]
-        g_truth = select_grasps(truth.astype(np.uint8) * code, wr.rc, wr.scores, wr.xyz, wr.normals,
-                                ring_px=detector.config.ring_px, method=detector.config.grasp_method)
+        g_truth = select_grasps(
+            truth.astype(np.uint8) * code,
+            wr.rc,
+            wr.scores,
+            wr.xyz,
+            wr.normals,
+            ring_px=detector.config.ring_px,
+            method=detector.config.grasp_method,
+        )
         if gt_uv:
             sc = metrics.grasp_point_scores(g_truth.rc[:, ::-1].tolist(), gt_uv)
             row["gtmask_best_iou"] = sc["best_iou"]
@@ -84,8 +98,15 @@ def diagnose(samples, detector, with_model):
             row["det_pred"] = res.label
             row["det_iou"] = _iou(res.mask, truth) if res.label else 0.0
             if res.label and gt_uv:
-                g = select_grasps(res.label_mask, wr.rc, wr.scores, wr.xyz, wr.normals,
-                                  ring_px=detector.config.ring_px, method=detector.config.grasp_method)
+                g = select_grasps(
+                    res.label_mask,
+                    wr.rc,
+                    wr.scores,
+                    wr.xyz,
+                    wr.normals,
+                    ring_px=detector.config.ring_px,
+                    method=detector.config.grasp_method,
+                )
                 sc = metrics.grasp_point_scores(g.rc[:, ::-1].tolist(), gt_uv)
                 row["det_best_iou"] = sc["best_iou"]
         rows.append(row)
@@ -98,11 +119,13 @@ def report(rows):
         by[r["label"]].append(r)
     out = {}
     for lab, rs in sorted(by.items()):
-        o = {"n": len(rs),
-             "cand_recall": float(np.mean([r["cand_hit"] for r in rs])),
-             "best_cand_iou": float(np.mean([r["best_cand_iou"] for r in rs])),
-             "seed_iou": float(np.mean([r["seed_iou"] for r in rs])),
-             "mean_n_cands": float(np.mean([r["n_cands"] for r in rs]))}
+        o = {
+            "n": len(rs),
+            "cand_recall": float(np.mean([r["cand_hit"] for r in rs])),
+            "best_cand_iou": float(np.mean([r["best_cand_iou"] for r in rs])),
+            "seed_iou": float(np.mean([r["seed_iou"] for r in rs])),
+            "mean_n_cands": float(np.mean([r["n_cands"] for r in rs])),
+        }
         g = [r["gtmask_best_iou"] for r in rs if "gtmask_best_iou" in r]
         if g:
             o["gtmask_best_iou"] = float(np.mean(g))

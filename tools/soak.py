@@ -21,6 +21,7 @@ of frames, SIGINTs the nodes and reports:
 
 Exit status 0 when every check passes, 1 when one fails, 2 on a start-up error.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,8 +32,13 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from clothgrasp_ros.benchmark.graph import (counter_resets, diag_counters, format_report,  # noqa: E402
-                                            run_graph_benchmark, rss_growth)
+from clothgrasp_ros.benchmark.graph import (  # noqa: E402
+    counter_resets,
+    diag_counters,
+    format_report,
+    rss_growth,
+    run_graph_benchmark,
+)
 from clothgrasp_ros.benchmark.processes import PACKAGE_ROOT  # noqa: E402
 
 
@@ -61,8 +67,10 @@ def summarize(report: dict, max_growth_percent: float = 5.0) -> dict:
         proc = report["nodes"][name]["process"]
         diag = report["nodes"][name]["diagnostics"]
         nodes[name] = {
-            "alive": report["alive_at_end"].get(proc), "exit_status": report["exit_status"].get(proc),
-            "counter_resets": counter_resets(samples, name), "rss": rss_growth(samples, proc),
+            "alive": report["alive_at_end"].get(proc),
+            "exit_status": report["exit_status"].get(proc),
+            "counter_resets": counter_resets(samples, name),
+            "rss": rss_growth(samples, proc),
             "frames": diag_counters(diag),
         }
     growths = [n["rss"]["growth_percent"] for n in nodes.values() if n["rss"]]
@@ -70,18 +78,26 @@ def summarize(report: dict, max_growth_percent: float = 5.0) -> dict:
         "all_alive": all(n["alive"] for n in nodes.values()) and report["failure"] is None,
         "clean_exit": all(n["exit_status"] == 0 for n in nodes.values()),
         "no_restart": all(n["counter_resets"] == 0 for n in nodes.values()),
-        "rss_growth_ok": len(growths) == len(nodes) and all(g < max_growth_percent for g in growths),
+        "rss_growth_ok": len(growths) == len(nodes)
+        and all(g < max_growth_percent for g in growths),
         "frames_processed": report["frames_processed"] > 0,
     }
-    return {"nodes": nodes, "checks": checks, "passed": all(checks.values()),
-            "max_growth_percent": max_growth_percent}
+    return {
+        "nodes": nodes,
+        "checks": checks,
+        "passed": all(checks.values()),
+        "max_growth_percent": max_growth_percent,
+    }
 
 
 def format_summary(report: dict, summary: dict) -> str:
     """Human-readable lines: the benchmark's report, then the soak table and checks."""
-    lines = [format_report(report), "",
-             f"  {'node':<14}{'alive':>6}{'exit':>5}{'resets':>7}{'RSS first':>10}{'warm':>7}{'final':>7}"
-             f"{'max':>7}{'growth %':>9}{'in':>7}{'out':>7}{'dropped':>8}{'skipped':>8}"]
+    lines = [
+        format_report(report),
+        "",
+        f"  {'node':<14}{'alive':>6}{'exit':>5}{'resets':>7}{'RSS first':>10}{'warm':>7}{'final':>7}"
+        f"{'max':>7}{'growth %':>9}{'in':>7}{'out':>7}{'dropped':>8}{'skipped':>8}",
+    ]
     for name, n in summary["nodes"].items():
         r, f = n["rss"] or {}, n["frames"]
 
@@ -89,16 +105,23 @@ def format_summary(report: dict, summary: dict) -> str:
             return f"{r[k]:.0f}" if k in r else "-"
 
         growth = f"{r['growth_percent']:+.2f}" if r else "-"
-        lines.append(f"  {name:<14}{str(n['alive']):>6}{str(n['exit_status']):>5}{n['counter_resets']:>7}"
-                     f"{mib('first_mib'):>10}{mib('warm_mib'):>7}{mib('final_mib'):>7}{mib('max_mib'):>7}"
-                     f"{growth:>9}{f.get('frames_in', '-'):>7}{f.get('frames_out', '-'):>7}"
-                     f"{f.get('frames_dropped', '-'):>8}{f.get('frames_skipped', '-'):>8}")
+        lines.append(
+            f"  {name:<14}{str(n['alive']):>6}{str(n['exit_status']):>5}{n['counter_resets']:>7}"
+            f"{mib('first_mib'):>10}{mib('warm_mib'):>7}{mib('final_mib'):>7}{mib('max_mib'):>7}"
+            f"{growth:>9}{f.get('frames_in', '-'):>7}{f.get('frames_out', '-'):>7}"
+            f"{f.get('frames_dropped', '-'):>8}{f.get('frames_skipped', '-'):>8}"
+        )
     any_r = next((n["rss"] for n in summary["nodes"].values() if n["rss"]), None)
     if any_r:
-        lines.append(f"  RSS windows: warm {any_r['warm_window_s'][0]:.0f}-{any_r['warm_window_s'][1]:.0f} s, "
-                     f"final {any_r['final_window_s'][0]:.0f}-{any_r['final_window_s'][1]:.0f} s of the measured "
-                     f"window (medians; MiB)")
-    lines.append("  checks: " + ", ".join(f"{k} {'ok' if v else 'FAILED'}" for k, v in summary["checks"].items()))
+        lines.append(
+            f"  RSS windows: warm {any_r['warm_window_s'][0]:.0f}-{any_r['warm_window_s'][1]:.0f} s, "
+            f"final {any_r['final_window_s'][0]:.0f}-{any_r['final_window_s'][1]:.0f} s of the measured "
+            f"window (medians; MiB)"
+        )
+    lines.append(
+        "  checks: "
+        + ", ".join(f"{k} {'ok' if v else 'FAILED'}" for k, v in summary["checks"].items())
+    )
     lines.append("  soak " + ("PASSED" if summary["passed"] else "FAILED"))
     if report.get("failure"):
         lines.append(f"  failure: {report['failure']}")
@@ -107,21 +130,48 @@ def format_summary(report: dict, summary: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("frames", nargs="?", help="replay_node path: file, folder or glob (default: "
-                        "shared/realdata when present, else synthetic frames)")
+    parser.add_argument(
+        "frames",
+        nargs="?",
+        help="replay_node path: file, folder or glob (default: "
+        "shared/realdata when present, else synthetic frames)",
+    )
     parser.add_argument("--rate", type=float, default=15.0, help="replay rate in Hz (default 15)")
-    parser.add_argument("--duration", type=float, default=600.0, help="measured seconds after warm-up (default 600)")
-    parser.add_argument("--warmup-s", type=float, default=10.0, help="seconds after the first PoseArray (default 10)")
-    parser.add_argument("--max-rate", type=float, default=3.0,
-                        help="max_rate_hz of keypart_node and wrinkle_node, so both take the same frames "
-                             "(default 3; 0: every frame they can)")
-    parser.add_argument("--sample-s", type=float, default=5.0, help="sampling period in s (default 5)")
-    parser.add_argument("--max-growth", type=float, default=5.0, help="RSS growth limit in percent (default 5)")
-    parser.add_argument("--config", default=str(PACKAGE_ROOT / "config" / "clothgrasp.yaml"),
-                        help="--params-file of the nodes (default config/clothgrasp.yaml)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=600.0,
+        help="measured seconds after warm-up (default 600)",
+    )
+    parser.add_argument(
+        "--warmup-s",
+        type=float,
+        default=10.0,
+        help="seconds after the first PoseArray (default 10)",
+    )
+    parser.add_argument(
+        "--max-rate",
+        type=float,
+        default=3.0,
+        help="max_rate_hz of keypart_node and wrinkle_node, so both take the same frames "
+        "(default 3; 0: every frame they can)",
+    )
+    parser.add_argument(
+        "--sample-s", type=float, default=5.0, help="sampling period in s (default 5)"
+    )
+    parser.add_argument(
+        "--max-growth", type=float, default=5.0, help="RSS growth limit in percent (default 5)"
+    )
+    parser.add_argument(
+        "--config",
+        default=str(PACKAGE_ROOT / "config" / "clothgrasp.yaml"),
+        help="--params-file of the nodes (default config/clothgrasp.yaml)",
+    )
     parser.add_argument("--model", help="keypart_node model_path (default: the bundled model)")
     parser.add_argument("--logs", metavar="DIR", help="keep the nodes' logs in DIR")
-    parser.add_argument("--json", metavar="OUT", help="write the report, its samples and the verdict as JSON")
+    parser.add_argument(
+        "--json", metavar="OUT", help="write the report, its samples and the verdict as JSON"
+    )
     args = parser.parse_args(argv)
     for name in ("rate", "duration", "sample_s"):
         if not getattr(args, name) > 0:
@@ -130,12 +180,19 @@ def main(argv=None) -> int:
         parser.error(f"{args.frames}: no such file or folder")
     t0 = time.time()
     try:
-        report = run_graph_benchmark(args.frames, rate_hz=args.rate, duration_s=args.duration,
-                                     warmup_s=args.warmup_s, params_file=args.config if os.path.isfile(args.config)
-                                     else None, model_path=os.path.abspath(args.model) if args.model else None,
-                                     log_dir=args.logs, max_rate_hz=args.max_rate, sample_period_s=args.sample_s,
-                                     raise_on_exit=False,
-                                     progress=lambda s: print(s, file=sys.stderr, flush=True))
+        report = run_graph_benchmark(
+            args.frames,
+            rate_hz=args.rate,
+            duration_s=args.duration,
+            warmup_s=args.warmup_s,
+            params_file=args.config if os.path.isfile(args.config) else None,
+            model_path=os.path.abspath(args.model) if args.model else None,
+            log_dir=args.logs,
+            max_rate_hz=args.max_rate,
+            sample_period_s=args.sample_s,
+            raise_on_exit=False,
+            progress=lambda s: print(s, file=sys.stderr, flush=True),
+        )
     except RuntimeError as exc:
         print(f"soak: error: {exc}", file=sys.stderr)
         return 2

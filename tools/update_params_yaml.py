@@ -5,6 +5,7 @@
 Keeps the rest of the file.  test/test_nodes.py checks that the file's values
 equal GraspDetectorConfig's defaults, so run this after changing a default.
 """
+
 import dataclasses
 import pathlib
 import re
@@ -17,12 +18,16 @@ from clothgrasp_ros.nodes.params import NODE_STAGES  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
 
 TITLES = {
-    "segmentation": "1. garment segmentation", "normals": "2. surface normals",
+    "segmentation": "1. garment segmentation",
+    "normals": "2. surface normals",
     "entropy": "3. orientation entropy (64 x 64 bins in the paper)",
-    "candidates": "4. key-part candidates (entropy maxima)", "contour": "5. active contour around each candidate",
-    "descriptor": "6. VFH descriptor of the region", "classifier": "7. k-NN classifier (k = 10 in the paper)",
+    "candidates": "4. key-part candidates (entropy maxima)",
+    "contour": "5. active contour around each candidate",
+    "descriptor": "6. VFH descriptor of the region",
+    "classifier": "7. k-NN classifier (k = 10 in the paper)",
     "vesselness": "8. multiscale Frangi vesselness of the depth image",
-    "wrinkles": "9. wrinkle candidates (vesselness maxima)", "roughness": "10. roughness index",
+    "wrinkles": "9. wrinkle candidates (vesselness maxima)",
+    "roughness": "10. roughness index",
     "grasp": "11. grasp selection (Algorithms 2 and 3)",
 }
 
@@ -47,7 +52,9 @@ def detector_section() -> str:
         m = f.metadata
         if m["stage"] != stage:
             stage = m["stage"]
-            out.append(f"    # -- {TITLES.get(stage, stage)}: {', '.join(users.get(stage, ['(no node)']))}")
+            out.append(
+                f"    # -- {TITLES.get(stage, stage)}: {', '.join(users.get(stage, ['(no node)']))}"
+            )
         d = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         rng = f" [{m['low']} - {m['high']}]" if m.get("low") is not None else ""
         if m.get("choices"):
@@ -64,9 +71,11 @@ def main(path=None):
     if not m:
         raise SystemExit(f"{path}: no '/**:' section")
     body = detector_section()
-    new = text[:m.start(1)] + body + "\n" + text[m.end(1):].lstrip("\n")
+    new = text[: m.start(1)] + body + "\n" + text[m.end(1) :].lstrip("\n")
     path.write_text(new)
-    print(f"{path}: /** section rewritten ({len(dataclasses.fields(GraspDetectorConfig))} parameters)")
+    print(
+        f"{path}: /** section rewritten ({len(dataclasses.fields(GraspDetectorConfig))} parameters)"
+    )
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ With ``sample_period_s`` > 0 the measured window is also sampled over time
 counts and latency): the soak test (``tools/soak.py``) is this benchmark run
 for ten minutes, with :func:`rss_growth` over the samples.
 """
+
 from __future__ import annotations
 
 import os
@@ -32,14 +33,30 @@ from typing import List, Optional
 import numpy as np
 
 from ..nodes import names as N
-from .processes import PACKAGE_ROOT, GraphProcesses, private_domain_id, proc_cpu_seconds, proc_rss_mib
+from .processes import (
+    PACKAGE_ROOT,
+    GraphProcesses,
+    private_domain_id,
+    proc_cpu_seconds,
+    proc_rss_mib,
+)
 
-__all__ = ["default_frames", "run_graph_benchmark", "format_report", "rss_growth", "counter_resets", "diag_counters"]
+__all__ = [
+    "default_frames",
+    "run_graph_benchmark",
+    "format_report",
+    "rss_growth",
+    "counter_resets",
+    "diag_counters",
+]
 
 
 def default_frames(tmp: str) -> str:
     """The real frames of ``shared/realdata`` when present, else a few synthetic frames written in ``tmp``."""
-    for cand in (PACKAGE_ROOT.parent / "shared" / "realdata", pathlib.Path("/work/shared/realdata")):
+    for cand in (
+        PACKAGE_ROOT.parent / "shared" / "realdata",
+        pathlib.Path("/work/shared/realdata"),
+    ):
         if cand.is_dir() and any(cand.glob("*.pcd")):
             return str(cand)
     from ..synth import generate_dataset
@@ -71,7 +88,9 @@ class _Probe:
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(CameraInfo, N.CAMERA_INFO_TOPIC, self._on_info, reliable)
         self.node.create_subscription(PoseArray, POSES_TOPIC, self._on_poses, reliable)
-        self.node.create_subscription(DiagnosticArray, N.DIAGNOSTICS_TOPIC, self._on_diag, reliable)
+        self.node.create_subscription(
+            DiagnosticArray, N.DIAGNOSTICS_TOPIC, self._on_diag, reliable
+        )
 
     def _on_info(self, msg):
         if msg.header.frame_id == self.frame_id:
@@ -117,7 +136,9 @@ def counter_resets(samples: List[dict], node: str) -> int:
     return sum(1 for a, b in zip(values, values[1:]) if b < a)
 
 
-def rss_growth(samples: List[dict], node: str, warm_window_s=None, final_window_s=None) -> Optional[dict]:
+def rss_growth(
+    samples: List[dict], node: str, warm_window_s=None, final_window_s=None
+) -> Optional[dict]:
     """RSS growth of one node over a run: median RSS of a window after warm-up vs the last window.
 
     Parameters
@@ -157,17 +178,36 @@ def rss_growth(samples: List[dict], node: str, warm_window_s=None, final_window_
     if not warm or not final:
         return None
     w, f = float(np.median(warm)), float(np.median(final))
-    return {"first_mib": pts[0][1], "warm_mib": w, "final_mib": f, "last_mib": pts[-1][1],
-            "max_mib": max(v for _, v in pts), "growth_percent": 100.0 * (f - w) / w,
-            "warm_window_s": [lo, hi], "final_window_s": [total - float(final_window_s), total]}
+    return {
+        "first_mib": pts[0][1],
+        "warm_mib": w,
+        "final_mib": f,
+        "last_mib": pts[-1][1],
+        "max_mib": max(v for _, v in pts),
+        "growth_percent": 100.0 * (f - w) / w,
+        "warm_window_s": [lo, hi],
+        "final_window_s": [total - float(final_window_s), total],
+    }
 
 
-def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, duration_s: float = 30.0,
-                        warmup_s: float = 5.0, startup_timeout_s: float = 120.0, params_file: Optional[str] = None,
-                        model_path: Optional[str] = None, domain_id: Optional[int] = None,
-                        log_dir: Optional[str] = None, progress=None, dds_profile: Optional[str] = "auto",
-                        threads: Optional[int] = 1, max_rate_hz: float = 0.0, bringup: bool = False,
-                        sample_period_s: float = 0.0, raise_on_exit: bool = True) -> dict:
+def run_graph_benchmark(
+    frames: Optional[str] = None,
+    rate_hz: float = 5.0,
+    duration_s: float = 30.0,
+    warmup_s: float = 5.0,
+    startup_timeout_s: float = 120.0,
+    params_file: Optional[str] = None,
+    model_path: Optional[str] = None,
+    domain_id: Optional[int] = None,
+    log_dir: Optional[str] = None,
+    progress=None,
+    dds_profile: Optional[str] = "auto",
+    threads: Optional[int] = 1,
+    max_rate_hz: float = 0.0,
+    bringup: bool = False,
+    sample_period_s: float = 0.0,
+    raise_on_exit: bool = True,
+) -> dict:
     """Run the separate-process graph for ``warmup_s + duration_s`` seconds of frames; return the figures.
 
     Parameters
@@ -261,37 +301,61 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
 
         extra = {}
         if max_rate_hz:
-            extra = {n: ["-p", f"max_rate_hz:={float(max_rate_hz)!r}"]
-                     for n in (N.KEYPART_NODE, N.WRINKLE_NODE, N.BRINGUP)}
+            extra = {
+                n: ["-p", f"max_rate_hz:={float(max_rate_hz)!r}"]
+                for n in (N.KEYPART_NODE, N.WRINKLE_NODE, N.BRINGUP)
+            }
         try:
-            with GraphProcesses(frames, rate_hz, domain_id, frame_id, logs, params_file, model_path, extra=extra,
-                                dds_profile=dds_profile, threads=threads) as graph:
+            with GraphProcesses(
+                frames,
+                rate_hz,
+                domain_id,
+                frame_id,
+                logs,
+                params_file,
+                model_path,
+                extra=extra,
+                dds_profile=dds_profile,
+                threads=threads,
+            ) as graph:
                 t0 = time.monotonic()
-                for name in ((N.BRINGUP,) if bringup else (N.KEYPART_NODE, N.WRINKLE_NODE, N.GRASP_NODE)):
+                for name in (
+                    (N.BRINGUP,) if bringup else (N.KEYPART_NODE, N.WRINKLE_NODE, N.GRASP_NODE)
+                ):
                     graph.start(name)
-                say(f"starting nodes (ROS_DOMAIN_ID={domain_id}, DDS profile {graph.dds_profile or 'default'}, "
-                    f"logs in {logs})")
+                say(
+                    f"starting nodes (ROS_DOMAIN_ID={domain_id}, DDS profile {graph.dds_profile or 'default'}, "
+                    f"logs in {logs})"
+                )
                 dds_profile = graph.dds_profile
 
                 def ready():
                     n = probe.node
-                    return (n.count_subscribers(N.CLOUD_TOPIC) >= 2
-                            and n.count_publishers(POSES_TOPIC) >= 1) or graph.failed() is not None
+                    return (
+                        n.count_subscribers(N.CLOUD_TOPIC) >= 2
+                        and n.count_publishers(POSES_TOPIC) >= 1
+                    ) or graph.failed() is not None
 
                 if not bringup:  # the bringup process replays as soon as it is up
                     spin_for(startup_timeout_s, ready)
                     if graph.failed():
                         raise RuntimeError(graph.failed())
                     graph.start(N.REPLAY_NODE)
-                say(f"nodes up after {time.monotonic() - t0:.1f} s; replaying {frames} at {rate_hz} Hz")
-                ok = spin_for(max(startup_timeout_s - (time.monotonic() - t0), 5.0),
-                              lambda: bool(probe.poses) or graph.failed() is not None)
+                say(
+                    f"nodes up after {time.monotonic() - t0:.1f} s; replaying {frames} at {rate_hz} Hz"
+                )
+                ok = spin_for(
+                    max(startup_timeout_s - (time.monotonic() - t0), 5.0),
+                    lambda: bool(probe.poses) or graph.failed() is not None,
+                )
                 if graph.failed():
                     raise RuntimeError(graph.failed())
                 if not ok:
                     source = N.BRINGUP if bringup else N.REPLAY_NODE
-                    raise RuntimeError(f"no PoseArray within {startup_timeout_s:.0f} s "
-                                       f"({source}: {graph.log_tail(source)})")
+                    raise RuntimeError(
+                        f"no PoseArray within {startup_timeout_s:.0f} s "
+                        f"({source}: {graph.log_tail(source)})"
+                    )
                 spin_for(warmup_s)
                 pids = {name: p.pid for name, p in graph.procs.items()}
                 cpu0 = {n: proc_cpu_seconds(pid) for n, pid in pids.items()}
@@ -304,16 +368,24 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
                 def sample():
                     now = time.time()
                     sent_w = [st for st in probe.sent if st >= start_ns]
-                    lat_i = [(a - st / 1e9) * 1e3 for st, (a, _) in probe.poses.items()
-                             if st >= start_ns and last_wall[0] < a <= now]
+                    lat_i = [
+                        (a - st / 1e9) * 1e3
+                        for st, (a, _) in probe.poses.items()
+                        if st >= start_ns and last_wall[0] < a <= now
+                    ]
                     last_wall[0] = now
-                    samples.append({
-                        "t_s": round(time.monotonic() - w0, 3), "load_average": list(os.getloadavg()),
-                        "rss_mib": {n: proc_rss_mib(pid) for n, pid in pids.items()},
-                        "cpu_s": {n: proc_cpu_seconds(pid) for n, pid in pids.items()},
-                        "diagnostics": {n: diag_counters(d) for n, d in probe.diag.items()},
-                        "frames_sent": len(sent_w), "frames_processed": sum(1 for st in sent_w if st in probe.poses),
-                        "latency_ms_median": float(np.median(lat_i)) if lat_i else None})
+                    samples.append(
+                        {
+                            "t_s": round(time.monotonic() - w0, 3),
+                            "load_average": list(os.getloadavg()),
+                            "rss_mib": {n: proc_rss_mib(pid) for n, pid in pids.items()},
+                            "cpu_s": {n: proc_cpu_seconds(pid) for n, pid in pids.items()},
+                            "diagnostics": {n: diag_counters(d) for n, d in probe.diag.items()},
+                            "frames_sent": len(sent_w),
+                            "frames_processed": sum(1 for st in sent_w if st in probe.poses),
+                            "latency_ms_median": float(np.median(lat_i)) if lat_i else None,
+                        }
+                    )
 
                 def stopped():
                     return graph.failed() is not None
@@ -322,13 +394,25 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
                     sample()
                     while time.monotonic() - w0 < duration_s and not stopped():
                         left = duration_s - (time.monotonic() - w0)
-                        spin_for(min(sample_period_s - (time.monotonic() - w0) % sample_period_s, left), stopped)
+                        spin_for(
+                            min(sample_period_s - (time.monotonic() - w0) % sample_period_s, left),
+                            stopped,
+                        )
                         sample()
-                        if progress and len(samples) % max(1, int(round(60.0 / sample_period_s))) == 1:
+                        if (
+                            progress
+                            and len(samples) % max(1, int(round(60.0 / sample_period_s))) == 1
+                        ):
                             s_ = samples[-1]
-                            say(f"t={s_['t_s']:.0f} s: {s_['frames_sent']} sent, {s_['frames_processed']} processed, "
-                                "RSS MiB " + ", ".join(f"{n} {v:.0f}" for n, v in s_["rss_mib"].items()
-                                                       if v is not None))
+                            say(
+                                f"t={s_['t_s']:.0f} s: {s_['frames_sent']} sent, {s_['frames_processed']} processed, "
+                                "RSS MiB "
+                                + ", ".join(
+                                    f"{n} {v:.0f}"
+                                    for n, v in s_["rss_mib"].items()
+                                    if v is not None
+                                )
+                            )
                 else:
                     spin_for(duration_s, stopped)
                 end_ns = time.time_ns()
@@ -356,42 +440,78 @@ def run_graph_benchmark(frames: Optional[str] = None, rate_hz: float = 5.0, dura
     back = [s for s in sent if s in probe.poses]
     lat = np.array([(probe.poses[s][0] - s / 1e9) * 1e3 for s in back], float)
     nodes = {}
-    for name in (N.NODE_NAMES if bringup else pids):
+    for name in N.NODE_NAMES if bringup else pids:
         proc = N.BRINGUP if bringup else name
         c0, c1 = cpu0.get(proc), cpu1.get(proc)
-        nodes[name] = {"cpu_percent": None if c0 is None or c1 is None else 100.0 * (c1 - c0) / wall,
-                       "rss_mib": rss.get(proc), "diagnostics": diag.get(name, {}), "process": proc}
+        nodes[name] = {
+            "cpu_percent": None if c0 is None or c1 is None else 100.0 * (c1 - c0) / wall,
+            "rss_mib": rss.get(proc),
+            "diagnostics": diag.get(name, {}),
+            "process": proc,
+        }
     return {
-        "rate_hz": rate_hz, "frames": frames, "duration_s": wall, "frames_sent": len(sent),
-        "frames_processed": len(back), "frames_dropped": len(sent) - len(back),
+        "rate_hz": rate_hz,
+        "frames": frames,
+        "duration_s": wall,
+        "frames_sent": len(sent),
+        "frames_processed": len(back),
+        "frames_dropped": len(sent) - len(back),
         "detections": sum(1 for s in back if probe.poses[s][1] == 2),
-        "latency_ms": ({"median": float(np.median(lat)), "p95": float(np.percentile(lat, 95)),
-                        "max": float(lat.max())} if len(lat) else None),
+        "latency_ms": (
+            {
+                "median": float(np.median(lat)),
+                "p95": float(np.percentile(lat, 95)),
+                "max": float(lat.max()),
+            }
+            if len(lat)
+            else None
+        ),
         "throughput_hz": len(back) / wall if wall > 0 else 0.0,
-        "nodes": nodes, "cores": os.cpu_count(), "load_average": os.getloadavg(), "dds_profile": dds_profile,
-        "threads_per_node": threads, "max_rate_hz": max_rate_hz, "bringup": bool(bringup),
-        "alive_at_end": alive, "exit_status": exit_status, "failure": failure,
-        **({"samples": samples, "sample_period_s": sample_period_s} if sample_period_s > 0 else {}),
+        "nodes": nodes,
+        "cores": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "dds_profile": dds_profile,
+        "threads_per_node": threads,
+        "max_rate_hz": max_rate_hz,
+        "bringup": bool(bringup),
+        "alive_at_end": alive,
+        "exit_status": exit_status,
+        "failure": failure,
+        **(
+            {"samples": samples, "sample_period_s": sample_period_s} if sample_period_s > 0 else {}
+        ),
     }
 
 
 def format_report(r: dict) -> str:
     """Human-readable lines of a :func:`run_graph_benchmark` result."""
     cap = f", max_rate_hz {r['max_rate_hz']:g}" if r.get("max_rate_hz") else ""
-    cap += ", one clothgrasp_bringup process (CPU and RSS: the whole process)" if r.get("bringup") else ""
-    lines = [f"graph at {r['rate_hz']:g} Hz{cap} for {r['duration_s']:.0f} s on {r['cores']} cores, load average "
-             f"{r['load_average'][0]:.1f} ({r['frames']}):",
-             f"  frames sent {r['frames_sent']}, processed {r['frames_processed']}, dropped {r['frames_dropped']} "
-             f"({r['throughput_hz']:.2f} frames/s out, {r['detections']} with two grasp points)"]
+    cap += (
+        ", one clothgrasp_bringup process (CPU and RSS: the whole process)"
+        if r.get("bringup")
+        else ""
+    )
+    lines = [
+        f"graph at {r['rate_hz']:g} Hz{cap} for {r['duration_s']:.0f} s on {r['cores']} cores, load average "
+        f"{r['load_average'][0]:.1f} ({r['frames']}):",
+        f"  frames sent {r['frames_sent']}, processed {r['frames_processed']}, dropped {r['frames_dropped']} "
+        f"({r['throughput_hz']:.2f} frames/s out, {r['detections']} with two grasp points)",
+    ]
     lat = r["latency_ms"]
     if lat:
-        lines.append(f"  end-to-end latency (replay stamp -> PoseArray): median {lat['median']:.0f} ms, "
-                     f"p95 {lat['p95']:.0f} ms, max {lat['max']:.0f} ms")
-    lines.append(f"  {'node':<14}{'CPU %':>8}{'RSS MiB':>9}{'proc ms (mean)':>16}{'in':>6}{'out':>6}{'dropped':>9}")
+        lines.append(
+            f"  end-to-end latency (replay stamp -> PoseArray): median {lat['median']:.0f} ms, "
+            f"p95 {lat['p95']:.0f} ms, max {lat['max']:.0f} ms"
+        )
+    lines.append(
+        f"  {'node':<14}{'CPU %':>8}{'RSS MiB':>9}{'proc ms (mean)':>16}{'in':>6}{'out':>6}{'dropped':>9}"
+    )
     for name, n in r["nodes"].items():
         d = n["diagnostics"]
         cpu = "-" if n["cpu_percent"] is None else f"{n['cpu_percent']:.0f}"
         rss = "-" if n["rss_mib"] is None else f"{n['rss_mib']:.0f}"
-        lines.append(f"  {name:<14}{cpu:>8}{rss:>9}{d.get('processing_ms_mean', '-'):>16}"
-                     f"{d.get('frames_in', '-'):>6}{d.get('frames_out', '-'):>6}{d.get('frames_dropped', '-'):>9}")
+        lines.append(
+            f"  {name:<14}{cpu:>8}{rss:>9}{d.get('processing_ms_mean', '-'):>16}"
+            f"{d.get('frames_in', '-'):>6}{d.get('frames_out', '-'):>6}{d.get('frames_dropped', '-'):>9}"
+        )
     return "\n".join(lines)

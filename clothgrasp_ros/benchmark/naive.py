@@ -21,6 +21,7 @@ The other stages (segmentation, candidates, descriptor, classifier,
 wrinkles, grasp) are the same calls in both compositions; ``bench`` counts
 them at the fast path's time.  Nothing here is used by the detector.
 """
+
 from __future__ import annotations
 
 import time
@@ -59,7 +60,9 @@ def direct_entropy(normals: np.ndarray, radius: int, bins: int, mask: np.ndarray
     joint = np.where(ok, bi * bins + ba, -1).astype(np.int64)
     out = np.full((h, w), np.nan, np.float32)
     for r, c in zip(*np.nonzero(mask)):
-        win = joint[max(r - radius, 0):r + radius + 1, max(c - radius, 0):c + radius + 1].ravel()
+        win = joint[
+            max(r - radius, 0) : r + radius + 1, max(c - radius, 0) : c + radius + 1
+        ].ravel()
         win = win[win >= 0]
         if win.size:
             p = np.bincount(win).astype(np.float64)
@@ -110,8 +113,12 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
     times["normals"] = (time.perf_counter() - t0) * 1e3
 
     t0 = time.perf_counter()
-    direct_entropy(np.where(prep.garment[..., None], normals, np.nan), c.entropy_radius_px,
-                   c.entropy_bins, prep.garment)
+    direct_entropy(
+        np.where(prep.garment[..., None], normals, np.nan),
+        c.entropy_radius_px,
+        c.entropy_bins,
+        prep.garment,
+    )
     times["entropy"] = (time.perf_counter() - t0) * 1e3
 
     _, cands = detector.keypart_candidates(prep)
@@ -123,14 +130,30 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
         rad = 0.9 * c.contour_radius_px
         for r0, c0 in cands:
             init = np.stack([r0 + rad * np.sin(t), c0 + rad * np.cos(t)], axis=1)
-            active_contour(energy, init, alpha=0.01, beta=0.1, gamma=0.01, w_line=1.0, w_edge=0.0,
-                           max_px_move=1.0, max_num_iter=200, convergence=0.1)
+            active_contour(
+                energy,
+                init,
+                alpha=0.01,
+                beta=0.1,
+                gamma=0.01,
+                w_line=1.0,
+                w_edge=0.0,
+                max_px_move=1.0,
+                max_num_iter=200,
+                convergence=0.1,
+            )
     times["contour"] = (time.perf_counter() - t0) * 1e3
 
     t0 = time.perf_counter()
     gamma = c.frangi_gamma if c.frangi_gamma > 0 else None
-    ves = sk_frangi(prep.depth_filled.astype(np.float32) * np.float32(c.depth_scale), sigmas=c.frangi_sigmas,
-                    alpha=c.frangi_alpha, beta=c.frangi_beta, gamma=gamma, black_ridges=True)
+    ves = sk_frangi(
+        prep.depth_filled.astype(np.float32) * np.float32(c.depth_scale),
+        sigmas=c.frangi_sigmas,
+        alpha=c.frangi_alpha,
+        beta=c.frangi_beta,
+        gamma=gamma,
+        black_ridges=True,
+    )
     np.where(prep.garment, ves, 0).astype(np.float32)
     times["vesselness"] = (time.perf_counter() - t0) * 1e3
     times["total"] = sum(times.values())

@@ -7,6 +7,7 @@ on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) with a given
 timeout.  Per-process CPU time and resident memory come from ``/proc``
 (proc(5)).  Used by ``clothgrasp bench --graph`` (:mod:`.graph`) and the tests.
 """
+
 from __future__ import annotations
 
 import os
@@ -19,8 +20,15 @@ from typing import Dict, List, Optional
 
 from ..nodes import names as N
 
-__all__ = ["PACKAGE_ROOT", "DDS_PROFILE", "GraphProcesses", "loopback_dds_profile", "proc_cpu_seconds",
-           "proc_rss_mib", "private_domain_id"]
+__all__ = [
+    "PACKAGE_ROOT",
+    "DDS_PROFILE",
+    "GraphProcesses",
+    "loopback_dds_profile",
+    "proc_cpu_seconds",
+    "proc_rss_mib",
+    "private_domain_id",
+]
 
 PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[2]
 #: Fast DDS profile for 4.9 MB clouds between processes (a big shared-memory segment).
@@ -36,8 +44,12 @@ def loopback_dds_profile(out_dir: str) -> Optional[str]:
     if not DDS_PROFILE.is_file():
         return None
     text = DDS_PROFILE.read_text()
-    text = text.replace("<type>UDPv4</type>", "<type>UDPv4</type>\n      <interfaceWhiteList><address>127.0.0.1"
-                        "</address></interfaceWhiteList>", 1)
+    text = text.replace(
+        "<type>UDPv4</type>",
+        "<type>UDPv4</type>\n      <interfaceWhiteList><address>127.0.0.1"
+        "</address></interfaceWhiteList>",
+        1,
+    )
     path = os.path.join(out_dir, "fastdds_loopback.xml")
     with open(path, "w") as f:
         f.write(text)
@@ -51,8 +63,10 @@ def proc_cpu_seconds(pid: int) -> Optional[float]:
             data = f.read().decode()
     except OSError:
         return None
-    fields = data[data.rindex(")") + 2:].split()  # after "pid (comm) "; comm may hold spaces
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # fields 14 and 15 of stat(5)
+    fields = data[data.rindex(")") + 2 :].split()  # after "pid (comm) "; comm may hold spaces
+    return (int(fields[11]) + int(fields[12])) / os.sysconf(
+        "SC_CLK_TCK"
+    )  # fields 14 and 15 of stat(5)
 
 
 def proc_rss_mib(pid: int) -> Optional[float]:
@@ -101,15 +115,33 @@ class GraphProcesses:
         environment's.
     """
 
-    def __init__(self, frames: str, rate_hz: float, domain_id: int, frame_id: str, log_dir: str,
-                 params_file: Optional[str] = None, model_path: Optional[str] = None, extra: Optional[dict] = None,
-                 dds_profile: Optional[str] = "auto", threads: Optional[int] = 1):
-        self.frames, self.rate_hz, self.domain_id, self.frame_id = frames, float(rate_hz), int(domain_id), frame_id
+    def __init__(
+        self,
+        frames: str,
+        rate_hz: float,
+        domain_id: int,
+        frame_id: str,
+        log_dir: str,
+        params_file: Optional[str] = None,
+        model_path: Optional[str] = None,
+        extra: Optional[dict] = None,
+        dds_profile: Optional[str] = "auto",
+        threads: Optional[int] = 1,
+    ):
+        self.frames, self.rate_hz, self.domain_id, self.frame_id = (
+            frames,
+            float(rate_hz),
+            int(domain_id),
+            frame_id,
+        )
         self.params_file, self.model_path, self.log_dir = params_file, model_path, log_dir
         self.extra = extra or {}
         if dds_profile == "auto":
-            dds_profile = (os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
-                           or os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or None)
+            dds_profile = (
+                os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
+                or os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE")
+                or None
+            )
         elif dds_profile == "shm":
             dds_profile = loopback_dds_profile(log_dir)
         self.dds_profile = dds_profile
@@ -126,10 +158,17 @@ class GraphProcesses:
         env["PYTHONPATH"] = str(PACKAGE_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
         if self.threads:
-            for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            for var in (
+                "OMP_NUM_THREADS",
+                "NUMBA_NUM_THREADS",
+                "OPENBLAS_NUM_THREADS",
+                "MKL_NUM_THREADS",
+            ):
                 env[var] = str(int(self.threads))
         if self.dds_profile:
-            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(self.dds_profile)
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(
+                self.dds_profile
+            )
         else:
             env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
             env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
@@ -140,9 +179,16 @@ class GraphProcesses:
         if self.params_file:
             cmd += ["--params-file", str(self.params_file)]
         if name in (N.REPLAY_NODE, N.BRINGUP):
-            cmd += ["-p", f"path:={self.frames}", "-p", f"rate_hz:={self.rate_hz!r}",
-                    "-p", f"frame_id:={self.frame_id}",
-                    "-p", "loop:=true"]
+            cmd += [
+                "-p",
+                f"path:={self.frames}",
+                "-p",
+                f"rate_hz:={self.rate_hz!r}",
+                "-p",
+                f"frame_id:={self.frame_id}",
+                "-p",
+                "loop:=true",
+            ]
         if name in (N.KEYPART_NODE, N.BRINGUP) and self.model_path:
             cmd += ["-p", f"model_path:={self.model_path}"]
         cmd += list(self.extra.get(name, []))
@@ -151,8 +197,13 @@ class GraphProcesses:
     def start(self, name: str) -> subprocess.Popen:
         log = open(os.path.join(self.log_dir, f"{name}.log"), "wb")
         self._logs[name] = log
-        self.procs[name] = subprocess.Popen(self.command(name), env=self.env(), stdout=log, stderr=subprocess.STDOUT,
-                                            cwd=self.log_dir)
+        self.procs[name] = subprocess.Popen(
+            self.command(name),
+            env=self.env(),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=self.log_dir,
+        )
         return self.procs[name]
 
     def failed(self) -> Optional[str]:
@@ -165,7 +216,12 @@ class GraphProcesses:
     def log_tail(self, name: str, lines: int = 3) -> str:
         try:
             self._logs[name].flush()
-            text = pathlib.Path(self.log_dir, f"{name}.log").read_text(errors="replace").strip().splitlines()
+            text = (
+                pathlib.Path(self.log_dir, f"{name}.log")
+                .read_text(errors="replace")
+                .strip()
+                .splitlines()
+            )
         except (OSError, KeyError):
             return ""
         return " | ".join(text[-lines:])

@@ -1,4 +1,5 @@
 """Arguments and helpers shared by the ``clothgrasp`` verbs."""
+
 from __future__ import annotations
 
 import json
@@ -11,12 +12,24 @@ from ..nodes.names import CLOUD_TOPIC
 def add_config_arguments(p, model: bool = True):
     """``--config PARAMS.yaml`` and ``--model MODEL.npz`` (and ``-p name:=value`` overrides)."""
     if model:
-        p.add_argument("--model", metavar="MODEL.npz",
-                       help="key-part model (default: config's model_path, else the bundled model)")
-    p.add_argument("--config", metavar="PARAMS.yaml",
-                   help="ROS 2 parameter file with detector parameters (e.g. config/clothgrasp.yaml)")
-    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="override one detector parameter, as with --ros-args -p (repeatable)")
+        p.add_argument(
+            "--model",
+            metavar="MODEL.npz",
+            help="key-part model (default: config's model_path, else the bundled model)",
+        )
+    p.add_argument(
+        "--config",
+        metavar="PARAMS.yaml",
+        help="ROS 2 parameter file with detector parameters (e.g. config/clothgrasp.yaml)",
+    )
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="override one detector parameter, as with --ros-args -p (repeatable)",
+    )
 
 
 def _parse_overrides(items):
@@ -57,9 +70,12 @@ def add_input_arguments(p, nargs: str, help: str):
     """The ``files`` (PCD files and rosbag2 bags), :func:`add_config_arguments` and ``--topic`` (of bag inputs)."""
     p.add_argument("files", nargs=nargs, metavar="FILE.pcd|BAG", help=help)
     add_config_arguments(p)
-    p.add_argument("--topic", metavar="TOPIC",
-                   help=f"PointCloud2 topic of bag inputs (default: {CLOUD_TOPIC} when the bag "
-                        "has it, else the bag's only PointCloud2 topic)")
+    p.add_argument(
+        "--topic",
+        metavar="TOPIC",
+        help=f"PointCloud2 topic of bag inputs (default: {CLOUD_TOPIC} when the bag "
+        "has it, else the bag's only PointCloud2 topic)",
+    )
 
 
 def check_at_least(args, **minimums) -> None:
@@ -68,7 +84,8 @@ def check_at_least(args, **minimums) -> None:
     Raises
     ------
     ValueError
-        ``"--jobs must be >= 1, got 0"`` for the first option (in the order given) that is too small.
+        ``"--jobs must be >= 1, got 0"`` for the first option (in the order given) that is too
+        small.
     """
     for name, low in minimums.items():
         value = getattr(args, name)
@@ -117,7 +134,9 @@ def load_cloud_for_detection(path, use_dataset_mask=False):
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
     if os.path.isdir(path):
-        raise ValueError(f"{path}: is a directory, neither a PCD file nor a rosbag2 bag (no metadata.yaml)")
+        raise ValueError(
+            f"{path}: is a directory, neither a PCD file nor a rosbag2 bag (no metadata.yaml)"
+        )
     if not os.path.isfile(path):  # a FIFO or a device would block or never end
         raise ValueError(f"{path}: not a regular file")
     cloud = read_pcd(path)

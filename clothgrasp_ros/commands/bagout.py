@@ -1,4 +1,5 @@
 """``clothgrasp detect --bag OUT``: a detection run as a rosbag2 bag, with the node graph's messages."""
+
 from __future__ import annotations
 
 import time
@@ -45,7 +46,9 @@ class DetectionBag:
 
         if frame is not None:
             return Header(stamp=frame.msg.header.stamp, frame_id=frame.msg.header.frame_id)
-        t = max(time.time_ns(), self._last_ns + 1)  # strictly increasing even within one clock tick
+        t = max(
+            time.time_ns(), self._last_ns + 1
+        )  # strictly increasing even within one clock tick
         self._last_ns = t
         h = Header(frame_id=self.frame_id)
         h.stamp.sec, h.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
@@ -60,13 +63,26 @@ class DetectionBag:
 
         header = self._header(frame)
         t_ns = frame.t_ns if frame is not None else msg_adapters.stamp_ns(header)
-        contour = contour_points_3d(det.keypart.contour_rc, cloud.xyz) if det.label else np.zeros((0, 3))
+        contour = (
+            contour_points_3d(det.keypart.contour_rc, cloud.xyz) if det.label else np.zeros((0, 3))
+        )
         messages = [
-            (N.CLOUD_TOPIC, frame.msg if frame is not None else msg_adapters.to_pointcloud2(cloud, header)),
-            (N.RGB_TOPIC, msg_adapters.array_to_image(cloud.rgb, "rgb8", header) if cloud.rgb is not None else None),
+            (
+                N.CLOUD_TOPIC,
+                frame.msg if frame is not None else msg_adapters.to_pointcloud2(cloud, header),
+            ),
+            (
+                N.RGB_TOPIC,
+                msg_adapters.array_to_image(cloud.rgb, "rgb8", header)
+                if cloud.rgb is not None
+                else None,
+            ),
             (N.CONTOUR_TOPIC, msg_adapters.make_polygon_stamped(header, contour)),
             (N.MASK_TOPIC, msg_adapters.array_to_image(det.keypart.label_mask, "mono8", header)),
-            (N.POSES_TOPIC, msg_adapters.make_pose_array(header, det.grasp.xyz, det.grasp.normals)),
+            (
+                N.POSES_TOPIC,
+                msg_adapters.make_pose_array(header, det.grasp.xyz, det.grasp.normals),
+            ),
             (N.MARKERS_TOPIC, grasp_markers(header, det.label, det.grasp, contour)),
         ]
         for topic, msg in messages:

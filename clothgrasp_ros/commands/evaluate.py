@@ -15,6 +15,7 @@ Writes the three tables to stdout (``ours / paper``), and on request the
 evaluate JSON (``--json``), Markdown tables (``--markdown``) and the
 confusion-matrix and worst-failure figures (``--figures DIR``).
 """
+
 from __future__ import annotations
 
 import glob
@@ -28,23 +29,59 @@ HELP = "the paper's Tables 1-3 on a labelled dataset"
 
 
 def register(p):
-    p.add_argument("--dataset", required=True, metavar="DIR", help="labelled dataset folder (NAME.pcd + NAME.json)")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        metavar="DIR",
+        help="labelled dataset folder (NAME.pcd + NAME.json)",
+    )
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--model", metavar="MODEL.npz",
-                       help="evaluate this key-part model on every sample (no training)")
-    group.add_argument("--train-split", type=float, default=None, metavar="F",
-                       help="train on a stratified fraction F of the dataset, test on the rest (default 0.6)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the train/test split (default 0)")
-    p.add_argument("--config", metavar="PARAMS.yaml",
-                   help="ROS 2 parameter file with detector parameters (e.g. config/clothgrasp.yaml)")
-    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="override one detector parameter (repeatable)")
-    p.add_argument("--mask", choices=("auto", "dataset"), default="auto",
-                   help="garment foreground at test time: segment it (auto, default) or use NAME_mask.png")
-    p.add_argument("--json", metavar="OUT.json", help="write the evaluate JSON (tables, counts, per-sample records)")
+    group.add_argument(
+        "--model",
+        metavar="MODEL.npz",
+        help="evaluate this key-part model on every sample (no training)",
+    )
+    group.add_argument(
+        "--train-split",
+        type=float,
+        default=None,
+        metavar="F",
+        help="train on a stratified fraction F of the dataset, test on the rest (default 0.6)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the train/test split (default 0)"
+    )
+    p.add_argument(
+        "--config",
+        metavar="PARAMS.yaml",
+        help="ROS 2 parameter file with detector parameters (e.g. config/clothgrasp.yaml)",
+    )
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="override one detector parameter (repeatable)",
+    )
+    p.add_argument(
+        "--mask",
+        choices=("auto", "dataset"),
+        default="auto",
+        help="garment foreground at test time: segment it (auto, default) or use NAME_mask.png",
+    )
+    p.add_argument(
+        "--json",
+        metavar="OUT.json",
+        help="write the evaluate JSON (tables, counts, per-sample records)",
+    )
     p.add_argument("--markdown", metavar="OUT.md", help="write the three tables as Markdown")
-    p.add_argument("--figures", metavar="DIR", help="write confusion.png and worst_failures.png into DIR")
-    p.add_argument("--save-model", metavar="MODEL.npz", help="keep the model trained on the training part")
+    p.add_argument(
+        "--figures", metavar="DIR", help="write confusion.png and worst_failures.png into DIR"
+    )
+    p.add_argument(
+        "--save-model", metavar="MODEL.npz", help="keep the model trained on the training part"
+    )
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -137,7 +174,7 @@ def _write(path, text):
 def run(args) -> int:
     from ..cli import CommandError
     from ..evaluation import figures, tables
-    from ..evaluation.protocol import PipelineDetectFn, evaluate, stratified_split, sample_truth
+    from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
 
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
@@ -149,8 +186,11 @@ def run(args) -> int:
     try:
         dataset = _need("clothgrasp_ros.io.dataset", "the dataset loader")
         _need("clothgrasp_ros.perception.pipeline", "the perception pipeline (GraspDetector)")
-        training = None if args.model else _need("clothgrasp_ros.perception.training",
-                                                 "the key-part training (train_model)")
+        training = (
+            None
+            if args.model
+            else _need("clothgrasp_ros.perception.training", "the key-part training (train_model)")
+        )
     except _MissingPart as exc:
         raise CommandError(str(exc)) from None
 
@@ -169,9 +209,15 @@ def run(args) -> int:
             classes = [sample_truth(m)["class"] for m in metas]
             train_names, test_names = stratified_split(names, classes, fraction, args.seed)
             if not train_names or not test_names:
-                raise ValueError(f"{args.dataset}: {len(names)} samples are too few to split at {fraction}")
-            train_samples = [_LazySample(by_name[n][0], by_name[n][1], dataset.load_sample) for n in train_names]
-            trained = training.train_model(train_samples, config, jobs=args.jobs, progress=progress)
+                raise ValueError(
+                    f"{args.dataset}: {len(names)} samples are too few to split at {fraction}"
+                )
+            train_samples = [
+                _LazySample(by_name[n][0], by_name[n][1], dataset.load_sample) for n in train_names
+            ]
+            trained = training.train_model(
+                train_samples, config, jobs=args.jobs, progress=progress
+            )
             model = trained[0] if isinstance(trained, tuple) else trained
             if args.save_model:
                 model_path = args.save_model
@@ -185,8 +231,13 @@ def run(args) -> int:
                 model_path += ".npz"
 
         detect_fn = PipelineDetectFn(model_path, config, use_dataset_mask=args.mask == "dataset")
-        result = evaluate([by_name[n][0] for n in test_names], detect_fn, jobs=args.jobs, progress=progress,
-                          loader=dataset.load_sample)
+        result = evaluate(
+            [by_name[n][0] for n in test_names],
+            detect_fn,
+            jobs=args.jobs,
+            progress=progress,
+            loader=dataset.load_sample,
+        )
         result["protocol"] = {
             "dataset": os.path.abspath(args.dataset),
             "model": os.path.abspath(args.model) if args.model else None,
@@ -206,7 +257,9 @@ def run(args) -> int:
                 sample = dataset.load_sample(rec["path"])
                 return figures.detection_arrays(sample.cloud, detect_fn.detect(sample))
 
-            figures.worst_failures_figure(result["records"], arrays, os.path.join(args.figures, "worst_failures.png"))
+            figures.worst_failures_figure(
+                result["records"], arrays, os.path.join(args.figures, "worst_failures.png")
+            )
     finally:
         if tmpdir is not None:
             for f in os.listdir(tmpdir):
@@ -218,7 +271,11 @@ def run(args) -> int:
     if args.markdown:
         _write(args.markdown, tables.render_markdown(result))
     sys.stdout.write(tables.render_text(result))
-    for what, path in (("JSON", args.json), ("Markdown", args.markdown), ("figures", args.figures)):
+    for what, path in (
+        ("JSON", args.json),
+        ("Markdown", args.markdown),
+        ("figures", args.figures),
+    ):
         if path:
             print(f"wrote {what}: {path}", file=sys.stderr)
     return 0

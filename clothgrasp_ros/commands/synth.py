@@ -1,4 +1,5 @@
 """``clothgrasp synth``: make a labelled synthetic dataset, or preview one."""
+
 from __future__ import annotations
 
 import os
@@ -13,17 +14,35 @@ def register(parser) -> None:
     """Add the ``synth`` arguments to an argparse (sub-)parser."""
     parser.add_argument("--out", help="output folder of the new dataset")
     parser.add_argument("--count", type=int, default=30, help="number of samples (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default 0); same seed, same bytes")
-    parser.add_argument("--classes", default="shirt,tshirt,pants",
-                        help="comma-separated garment classes, taken round-robin (default all three)")
-    parser.add_argument("--wrinkle", default="medium", choices=("low", "medium", "high"),
-                        help="how many wrinkles (default medium)")
-    parser.add_argument("--folds", default="some",
-                        help="fold-overs: none, some, many, or a probability in [0, 1] (default some)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="dataset seed (default 0); same seed, same bytes"
+    )
+    parser.add_argument(
+        "--classes",
+        default="shirt,tshirt,pants",
+        help="comma-separated garment classes, taken round-robin (default all three)",
+    )
+    parser.add_argument(
+        "--wrinkle",
+        default="medium",
+        choices=("low", "medium", "high"),
+        help="how many wrinkles (default medium)",
+    )
+    parser.add_argument(
+        "--folds",
+        default="some",
+        help="fold-overs: none, some, many, or a probability in [0, 1] (default some)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--preview", metavar="PNG", help="write a contact sheet of the dataset to PNG")
-    parser.add_argument("--dataset", help="with --preview and no --out: preview this existing folder")
-    parser.add_argument("--preview-count", type=int, default=9, help="samples on the contact sheet (default 9)")
+    parser.add_argument(
+        "--preview", metavar="PNG", help="write a contact sheet of the dataset to PNG"
+    )
+    parser.add_argument(
+        "--dataset", help="with --preview and no --out: preview this existing folder"
+    )
+    parser.add_argument(
+        "--preview-count", type=int, default=9, help="samples on the contact sheet (default 9)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -35,7 +54,9 @@ def _folds(value):
     try:
         p = float(value)
     except ValueError:
-        raise ValueError(f"--folds must be none, some, many or a probability, got {value!r}") from None
+        raise ValueError(
+            f"--folds must be none, some, many or a probability, got {value!r}"
+        ) from None
     if not 0.0 <= p <= 1.0:
         raise ValueError(f"--folds probability must be in [0, 1], got {value!r}")
     return p
@@ -55,14 +76,19 @@ def run(args) -> int:
         cfg = SynthConfig(wrinkle=args.wrinkle, folds=_folds(args.folds))
         if os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"{args.out}: exists and is not a folder")
-        generate_dataset(args.out, args.count, args.seed, classes, cfg, jobs=args.jobs,
-                         progress=not args.quiet)
+        generate_dataset(
+            args.out, args.count, args.seed, classes, cfg, jobs=args.jobs, progress=not args.quiet
+        )
         if not args.quiet:
             print(f"wrote {args.count} samples to {args.out}", file=sys.stderr)
     if args.preview:
         folder = args.dataset or args.out
-        path = contact_sheet(iter_dataset(folder), args.preview, max_samples=args.preview_count,
-                             title=os.path.abspath(folder))
+        path = contact_sheet(
+            iter_dataset(folder),
+            args.preview,
+            max_samples=args.preview_count,
+            title=os.path.abspath(folder),
+        )
         if not args.quiet:
             print(f"wrote {path}", file=sys.stderr)
     return 0

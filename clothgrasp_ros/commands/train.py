@@ -1,4 +1,5 @@
 """``clothgrasp train --dataset DIR --out MODEL.npz``: fit the key-part k-NN model."""
+
 from __future__ import annotations
 
 import os
@@ -10,7 +11,12 @@ HELP = "fit the key-part model from a labelled dataset"
 
 
 def register(p):
-    p.add_argument("--dataset", required=True, metavar="DIR", help="labelled dataset folder (clothgrasp synth)")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        metavar="DIR",
+        help="labelled dataset folder (clothgrasp synth)",
+    )
     p.add_argument("--out", required=True, metavar="MODEL.npz", help="model file to write")
     add_config_arguments(p, model=False)
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
@@ -44,8 +50,10 @@ def run(args) -> int:
     pred = model.leave_one_out()
     labels = [lab for lab in (*L.KEYPART_LABELS, L.NONE) if lab in set(y) | set(pred)]
     correct = sum(a == b for a, b in zip(y, pred))
-    print(f"trained on {len(samples)} samples: {len(y)} regions "
-          + ", ".join(f"{lab} {y.count(lab)}" for lab in labels))
+    print(
+        f"trained on {len(samples)} samples: {len(y)} regions "
+        + ", ".join(f"{lab} {y.count(lab)}" for lab in labels)
+    )
     print("training-set confusion matrix (leave-one-out k-NN, counts):")
     print(confusion_text(y, pred, labels))
     print(f"leave-one-out accuracy: {100.0 * correct / len(y):.1f}%")

@@ -9,6 +9,7 @@ contour, vesselness with its maxima, and the chosen versus ground-truth grasp
 points with their 51 x 51 boxes. Its arrays come from a callable, so any
 source (a re-run of the pipeline's ``Detection``, or only the cloud) works.
 """
+
 from __future__ import annotations
 
 import os
@@ -101,8 +102,16 @@ def _draw_points(ax, uv, marker, colour, label, size=None):
 
         half = size // 2
         for u, v in metrics.round_uv(uv):
-            ax.add_patch(Rectangle((u - half - 0.5, v - half - 0.5), size, size, fill=False,
-                                   edgecolor=colour, linewidth=1.0))
+            ax.add_patch(
+                Rectangle(
+                    (u - half - 0.5, v - half - 0.5),
+                    size,
+                    size,
+                    fill=False,
+                    edgecolor=colour,
+                    linewidth=1.0,
+                )
+            )
 
 
 def _draw_polygon(ax, uv, colour, label):
@@ -175,7 +184,9 @@ def _draw_row(axes, arrays: dict, rec: dict, title: str, size: int) -> None:
     gt_poly = np.asarray(rec.get("polygon_uv") or [], dtype=np.float64).reshape(-1, 2)
     if gt_poly.shape[0] >= 2:
         closed = np.vstack([gt_poly, gt_poly[:1]])
-        axes[1].plot(closed[:, 0], closed[:, 1], "--", color="white", linewidth=1.0, label="true key part")
+        axes[1].plot(
+            closed[:, 0], closed[:, 1], "--", color="white", linewidth=1.0, label="true key part"
+        )
     axes[1].set_title("depth, key-part contour", fontsize=9)
     # 3. vesselness + maxima
     if vessel is not None:
@@ -183,7 +194,14 @@ def _draw_row(axes, arrays: dict, rec: dict, title: str, size: int) -> None:
         _draw_points(axes[2], arrays.get("candidates_uv", []), ".", "cyan", "maxima")
         axes[2].set_title("vesselness, maxima", fontsize=9)
     else:
-        axes[2].text(0.5, 0.5, "vesselness not available", ha="center", va="center", transform=axes[2].transAxes)
+        axes[2].text(
+            0.5,
+            0.5,
+            "vesselness not available",
+            ha="center",
+            va="center",
+            transform=axes[2].transAxes,
+        )
         axes[2].set_title("vesselness", fontsize=9)
     # 4. chosen vs ground-truth grasp points with their boxes
     if rgb is not None:
@@ -193,8 +211,10 @@ def _draw_row(axes, arrays: dict, rec: dict, title: str, size: int) -> None:
     _draw_points(axes[3], rec.get("gt_uv", []), "o", "lime", "ground truth", size)
     _draw_points(axes[3], det_uv, "x", "red", "chosen", size)
     ious = rec.get("point_ious")
-    axes[3].set_title("grasp points" + (f" (IoU {', '.join(f'{x:.2f}' for x in ious)})" if ious else ""),
-                      fontsize=9)
+    axes[3].set_title(
+        "grasp points" + (f" (IoU {', '.join(f'{x:.2f}' for x in ious)})" if ious else ""),
+        fontsize=9,
+    )
     if axes[3].get_legend_handles_labels()[0]:
         axes[3].legend(loc="lower right", fontsize=7)
     base = rgb if rgb is not None else depth if depth is not None else vessel
@@ -207,8 +227,14 @@ def _draw_row(axes, arrays: dict, rec: dict, title: str, size: int) -> None:
         ax.set_yticks([])
 
 
-def detection_figure(cloud, detection, path, title: Optional[str] = None, truth: Optional[dict] = None,
-                     size: int = metrics.BOX_SIZE) -> str:
+def detection_figure(
+    cloud,
+    detection,
+    path,
+    title: Optional[str] = None,
+    truth: Optional[dict] = None,
+    size: int = metrics.BOX_SIZE,
+) -> str:
     """The paper's Figure 4 panels for one frame (PNG).
 
     Parameters
@@ -233,7 +259,11 @@ def detection_figure(cloud, detection, path, title: Optional[str] = None, truth:
         The path written.
     """
     arrays = detection_arrays(cloud, detection)
-    label = detection.get("label") if isinstance(detection, dict) else getattr(detection, "label", None)
+    label = (
+        detection.get("label")
+        if isinstance(detection, dict)
+        else getattr(detection, "label", None)
+    )
     fig = _figure(16.0, 3.6)
     axes = [fig.add_subplot(1, 4, k + 1) for k in range(4)]
     head = f"{title}: " if title else ""
@@ -242,8 +272,13 @@ def detection_figure(cloud, detection, path, title: Optional[str] = None, truth:
     return _save(fig, path)
 
 
-def worst_failures_figure(records: Sequence[dict], arrays_fn: Callable[[dict], dict], path, n: int = 5,
-                          size: int = metrics.BOX_SIZE) -> Optional[str]:
+def worst_failures_figure(
+    records: Sequence[dict],
+    arrays_fn: Callable[[dict], dict],
+    path,
+    n: int = 5,
+    size: int = metrics.BOX_SIZE,
+) -> Optional[str]:
     """Figure-4 panels of the ``n`` lowest-IoU samples (PNG), one row each.
 
     Parameters
@@ -277,8 +312,10 @@ def worst_failures_figure(records: Sequence[dict], arrays_fn: Callable[[dict], d
     for i, rec in enumerate(worst):
         arrays = arrays_fn(rec) or {}
         axes = [fig.add_subplot(len(worst), 4, 4 * i + k + 1) for k in range(4)]
-        title = (f"{rec.get('name', '?')}: {rec.get('label')} -> {rec.get('pred_label')}\n"
-                 f"mean IoU {rec.get('mean_iou', float('nan')):.2f}, best {rec.get('best_iou', float('nan')):.2f}")
+        title = (
+            f"{rec.get('name', '?')}: {rec.get('label')} -> {rec.get('pred_label')}\n"
+            f"mean IoU {rec.get('mean_iou', float('nan')):.2f}, best {rec.get('best_iou', float('nan')):.2f}"
+        )
         _draw_row(axes, arrays, rec, title, size)
     fig.tight_layout()
     return _save(fig, path)

@@ -29,6 +29,7 @@ docstrings):
   (0.5, strictly greater); recall "both" is the share, among the samples
   whose two ground-truth points are visible, with both IoUs above it.
 """
+
 from __future__ import annotations
 
 import numbers
@@ -126,7 +127,9 @@ def box_iou(p_uv, q_uv, size: int = BOX_SIZE) -> float:
     for name, value in (("p_uv", p_uv), ("q_uv", q_uv)):
         arr = np.asarray(value, dtype=np.float64)
         if arr.shape != (2,):
-            raise ValueError(f"{name} must be one (u, v) point of shape (2,), got shape {arr.shape}")
+            raise ValueError(
+                f"{name} must be one (u, v) point of shape (2,), got shape {arr.shape}"
+            )
         points.append(_points(arr[None, :], name))
     return float(iou_matrix(points[0], points[1], size)[0, 0])
 
@@ -192,7 +195,9 @@ def match_points(detected, truth, size: int = BOX_SIZE):
     return pairs, iou[rows, cols].astype(np.float64)
 
 
-def grasp_point_scores(detected_uv, truth_uv, size: int = BOX_SIZE, threshold: float = IOU_THRESHOLD) -> dict:
+def grasp_point_scores(
+    detected_uv, truth_uv, size: int = BOX_SIZE, threshold: float = IOU_THRESHOLD
+) -> dict:
     """Per-sample grasp-point scores (one row of Tables 2 and 3).
 
     Parameters
@@ -337,5 +342,9 @@ def aggregate_grasp_scores(records: Iterable[dict]):
     for g, a in acc.items():
         table2[g] = {"mean_all": mean(a["points"]), "mean_best": mean(a["best"])}
         table3[g] = {"one": mean(a["one"], 100.0), "both": mean(a["both"], 100.0)}
-        counts[g] = {"samples": len(a["best"]), "points": len(a["points"]), "both_samples": len(a["both"])}
+        counts[g] = {
+            "samples": len(a["best"]),
+            "points": len(a["points"]),
+            "both_samples": len(a["both"]),
+        }
     return table2, table3, counts

@@ -24,6 +24,7 @@ Layout (the one of the project's ``clothgrasp evaluate`` JSON, ``docs/design.md`
 * ``PAPER_TABLE3[garment]``: ``one`` / ``both`` -- percent of samples with
   IoU > 0.5 for at least one point / for both points.
 """
+
 from __future__ import annotations
 
 import copy
@@ -56,7 +57,9 @@ PAPER_TABLE1 = {row: {col: None for col in _T1_COLUMNS} for row in ("NS", "NTS",
 
 # Table 2 -- grasp points, mean IoU of the 51 x 51 boxes.
 # not found in the stored copies
-PAPER_TABLE2 = {garment: {"mean_all": None, "mean_best": None} for garment in ("shirt", "tshirt", "pants")}
+PAPER_TABLE2 = {
+    garment: {"mean_all": None, "mean_best": None} for garment in ("shirt", "tshirt", "pants")
+}
 
 # Table 3 -- grasp points, percent of samples with IoU > 0.5.
 # not found in the stored copies

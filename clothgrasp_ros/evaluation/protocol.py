@@ -12,6 +12,7 @@ fields of ``clothgrasp detect --json`` (``docs/design.md``): ``label`` (str or N
 once into each worker process, so build heavy state lazily inside it (see
 :class:`PipelineDetectFn`, which builds one ``GraspDetector`` per process).
 """
+
 from __future__ import annotations
 
 import gc
@@ -40,7 +41,9 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- split
-def stratified_split(names: Sequence[str], classes: Sequence[str], train_fraction: float = 0.6, seed: int = 0):
+def stratified_split(
+    names: Sequence[str], classes: Sequence[str], train_fraction: float = 0.6, seed: int = 0
+):
     """Deterministic stratified train / test split.
 
     Parameters
@@ -64,7 +67,9 @@ def stratified_split(names: Sequence[str], classes: Sequence[str], train_fractio
     names = list(names)
     classes = list(classes)
     if len(names) != len(classes):
-        raise ValueError(f"names and classes must have the same length, got {len(names)} and {len(classes)}")
+        raise ValueError(
+            f"names and classes must have the same length, got {len(names)} and {len(classes)}"
+        )
     if len(set(names)) != len(names):
         raise ValueError("names must be unique")
     if isinstance(train_fraction, bool) or not isinstance(train_fraction, numbers.Real):
@@ -152,7 +157,9 @@ def detection_dict(result) -> dict:
     if hasattr(result, "to_json_dict"):
         result = result.to_json_dict()
     if not isinstance(result, dict):
-        raise TypeError(f"detect_fn must return a dict or an object with to_json_dict(), got {type(result).__name__}")
+        raise TypeError(
+            f"detect_fn must return a dict or an object with to_json_dict(), got {type(result).__name__}"
+        )
     label = metrics.normalize_label(result.get("label"))
     grasp_points = list(result.get("grasp_points") or [])
     grasp_uv = []
@@ -170,7 +177,9 @@ def detection_dict(result) -> dict:
     }
 
 
-def score_sample(meta: dict, detection, size: int = metrics.BOX_SIZE, threshold: float = metrics.IOU_THRESHOLD) -> dict:
+def score_sample(
+    meta: dict, detection, size: int = metrics.BOX_SIZE, threshold: float = metrics.IOU_THRESHOLD
+) -> dict:
     """Per-sample record: truth, prediction and grasp-point scores.
 
     Parameters
@@ -207,8 +216,12 @@ def score_sample(meta: dict, detection, size: int = metrics.BOX_SIZE, threshold:
 
 
 # --------------------------------------------------------------------------- aggregate
-def summarize(records: Iterable[dict], size: int = metrics.BOX_SIZE, threshold: float = metrics.IOU_THRESHOLD,
-              keep_records: bool = True) -> dict:
+def summarize(
+    records: Iterable[dict],
+    size: int = metrics.BOX_SIZE,
+    threshold: float = metrics.IOU_THRESHOLD,
+    keep_records: bool = True,
+) -> dict:
     """The evaluate JSON of ``docs/design.md`` from per-sample records.
 
     Parameters
@@ -239,8 +252,12 @@ def summarize(records: Iterable[dict], size: int = metrics.BOX_SIZE, threshold: 
         "samples": len(records),
         "table1": {row: sum(cells.values()) for row, cells in t1_counts.items()},
         "table1_matrix": t1_counts,
-        "table2": {g: {"samples": c["samples"], "points": c["points"]} for g, c in grasp_counts.items()},
-        "table3": {g: {"one": c["samples"], "both": c["both_samples"]} for g, c in grasp_counts.items()},
+        "table2": {
+            g: {"samples": c["samples"], "points": c["points"]} for g, c in grasp_counts.items()
+        },
+        "table3": {
+            g: {"one": c["samples"], "both": c["both_samples"]} for g, c in grasp_counts.items()
+        },
         "keypart_hidden": sum(1 for r in records if not r["keypart_visible"]),
         "correct_without_visible_grasp": sum(
             1 for r in records if r["keypart_visible"] and r["correct"] and not r["gt_uv"]
@@ -280,7 +297,9 @@ def _default_loader(path):
     try:
         from ..io.dataset import load_sample
     except ImportError as exc:  # pragma: no cover - until io.dataset lands
-        raise ImportError(f"clothgrasp_ros.io.dataset.load_sample is needed to load {path}: {exc}") from exc
+        raise ImportError(
+            f"clothgrasp_ros.io.dataset.load_sample is needed to load {path}: {exc}"
+        ) from exc
     return load_sample(path)
 
 
@@ -300,7 +319,9 @@ def _run_one(item, detect_fn=None, loader=None, on_error="raise"):
         sample = loader(path)
     else:
         sample = item
-    name = getattr(sample, "name", None) or (os.path.splitext(os.path.basename(path))[0] if path else None)
+    name = getattr(sample, "name", None) or (
+        os.path.splitext(os.path.basename(path))[0] if path else None
+    )
     meta = sample.meta
     try:
         return name, path, meta, detection_dict(detect_fn(sample)), None
@@ -315,9 +336,18 @@ def _run_one_worker(args):
     return _run_one(item, on_error=on_error)
 
 
-def evaluate(samples, detect_fn: Callable, *, jobs: int = 1, size: int = metrics.BOX_SIZE,
-             threshold: float = metrics.IOU_THRESHOLD, progress: bool = False, keep_records: bool = True,
-             loader: Optional[Callable] = None, on_error: str = "raise") -> dict:
+def evaluate(
+    samples,
+    detect_fn: Callable,
+    *,
+    jobs: int = 1,
+    size: int = metrics.BOX_SIZE,
+    threshold: float = metrics.IOU_THRESHOLD,
+    progress: bool = False,
+    keep_records: bool = True,
+    loader: Optional[Callable] = None,
+    on_error: str = "raise",
+) -> dict:
     """Run a detector over labelled samples and compute Tables 1-3.
 
     Parameters
@@ -376,9 +406,12 @@ def evaluate(samples, detect_fn: Callable, *, jobs: int = 1, size: int = metrics
                     pickle.dumps(obj)
                 except Exception as exc:  # noqa: BLE001
                     raise TypeError(f"{name} must be picklable for jobs > 1: {exc}") from exc
-            with ProcessPoolExecutor(max_workers=int(jobs), initializer=_init_worker,
-                                     initargs=(detect_fn, loader)) as pool:
-                for res in pool.map(_run_one_worker, [(item, on_error) for item in items], chunksize=1):
+            with ProcessPoolExecutor(
+                max_workers=int(jobs), initializer=_init_worker, initargs=(detect_fn, loader)
+            ) as pool:
+                for res in pool.map(
+                    _run_one_worker, [(item, on_error) for item in items], chunksize=1
+                ):
                     results.append(res)
                     if bar is not None:
                         bar.update(1)
@@ -444,7 +477,9 @@ class PipelineDetectFn:
         """The pipeline's ``Detection`` of ``sample.cloud``."""
         mask = getattr(sample, "mask", None) if self.use_dataset_mask else None
         if self.use_dataset_mask and mask is None:
-            raise ValueError(f"{getattr(sample, 'name', '?')}: no garment mask (needed by --mask dataset)")
+            raise ValueError(
+                f"{getattr(sample, 'name', '?')}: no garment mask (needed by --mask dataset)"
+            )
         if mask is None:
             return self.detector().detect(sample.cloud)
         return self.detector().detect(sample.cloud, garment_mask=mask)

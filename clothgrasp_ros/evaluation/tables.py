@@ -4,6 +4,7 @@ Every cell reads ``ours / paper``; ``n/a`` marks a paper value not available,
 ``-`` a cell of ours with no sample. The last columns give the counts each
 cell averages.
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -70,34 +71,57 @@ def table_rows(result: dict, paper: Optional[dict] = None) -> list:
     for row in metrics.TABLE1_ROWS:
         cells = [_KEYPART_NAMES[row]]
         for col in metrics.TABLE1_COLUMNS:
-            cells.append(_cell(_get(result, "table1", row, col), _get(paper, "table1", row, col), "percent"))
+            cells.append(
+                _cell(_get(result, "table1", row, col), _get(paper, "table1", row, col), "percent")
+            )
         cells.append(_count(_get(counts, "table1", row)))
         t1_rows.append(cells)
 
     t2_header = ["garment", "mean IoU, all points", "mean IoU, best point", "samples", "points"]
     t2_rows = []
     for g in metrics.GARMENTS:
-        t2_rows.append([
-            _GARMENT_NAMES[g],
-            _cell(_get(result, "table2", g, "mean_all"), _get(paper, "table2", g, "mean_all"), "iou"),
-            _cell(_get(result, "table2", g, "mean_best"), _get(paper, "table2", g, "mean_best"), "iou"),
-            _count(_get(counts, "table2", g, "samples")),
-            _count(_get(counts, "table2", g, "points")),
-        ])
+        t2_rows.append(
+            [
+                _GARMENT_NAMES[g],
+                _cell(
+                    _get(result, "table2", g, "mean_all"),
+                    _get(paper, "table2", g, "mean_all"),
+                    "iou",
+                ),
+                _cell(
+                    _get(result, "table2", g, "mean_best"),
+                    _get(paper, "table2", g, "mean_best"),
+                    "iou",
+                ),
+                _count(_get(counts, "table2", g, "samples")),
+                _count(_get(counts, "table2", g, "points")),
+            ]
+        )
 
-    t3_header = ["garment", "IoU > 0.5, at least 1 point (%)", "IoU > 0.5, both points (%)", "samples",
-                 "samples with 2 visible points"]
+    t3_header = [
+        "garment",
+        "IoU > 0.5, at least 1 point (%)",
+        "IoU > 0.5, both points (%)",
+        "samples",
+        "samples with 2 visible points",
+    ]
     t3_rows = []
     for g in metrics.GARMENTS:
         n_one = _get(counts, "table3", g, "one")
         n_both = _get(counts, "table3", g, "both")
-        t3_rows.append([
-            _GARMENT_NAMES[g],
-            _cell(_get(result, "table3", g, "one"), _get(paper, "table3", g, "one"), "percent"),
-            _cell(_get(result, "table3", g, "both"), _get(paper, "table3", g, "both"), "percent"),
-            _count(n_one),
-            _count(n_both),
-        ])
+        t3_rows.append(
+            [
+                _GARMENT_NAMES[g],
+                _cell(
+                    _get(result, "table3", g, "one"), _get(paper, "table3", g, "one"), "percent"
+                ),
+                _cell(
+                    _get(result, "table3", g, "both"), _get(paper, "table3", g, "both"), "percent"
+                ),
+                _count(n_one),
+                _count(n_both),
+            ]
+        )
 
     threshold = _get(result, "parameters", "iou_threshold")
     size = _get(result, "parameters", "box_size") or metrics.BOX_SIZE
@@ -105,8 +129,16 @@ def table_rows(result: dict, paper: Optional[dict] = None) -> list:
         t3_header[1] = f"IoU > {threshold:g}, at least 1 point (%)"
         t3_header[2] = f"IoU > {threshold:g}, both points (%)"
     return [
-        ("Table 1. Key-part recognition, percent of each true key part (ours / paper)", t1_header, t1_rows),
-        (f"Table 2. Grasp points, mean IoU of {size} x {size} px boxes (ours / paper)", t2_header, t2_rows),
+        (
+            "Table 1. Key-part recognition, percent of each true key part (ours / paper)",
+            t1_header,
+            t1_rows,
+        ),
+        (
+            f"Table 2. Grasp points, mean IoU of {size} x {size} px boxes (ours / paper)",
+            t2_header,
+            t2_rows,
+        ),
         ("Table 3. Grasp points, recall (ours / paper)", t3_header, t3_rows),
     ]
 
@@ -122,7 +154,9 @@ def _notes(result: dict, paper: Optional[dict]) -> list:
             "and that have at least one visible ground-truth grasp point."
         )
     if counts.get("keypart_hidden"):
-        notes.append(f"{counts['keypart_hidden']} samples with a hidden key part are left out of Table 1.")
+        notes.append(
+            f"{counts['keypart_hidden']} samples with a hidden key part are left out of Table 1."
+        )
     if counts.get("errors"):
         notes.append(f"{counts['errors']} samples failed in detection and count as no detection.")
     if paper.get("note"):
@@ -178,9 +212,19 @@ def render_text(result: dict, paper: Optional[dict] = None) -> str:
     for title, header, rows in table_rows(result, paper):
         widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
         out.append(title)
-        out.append("  ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(header, widths))))
+        out.append(
+            "  ".join(
+                h.ljust(w) if i == 0 else h.rjust(w)
+                for i, (h, w) in enumerate(zip(header, widths))
+            )
+        )
         for row in rows:
-            out.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+            out.append(
+                "  ".join(
+                    c.ljust(w) if i == 0 else c.rjust(w)
+                    for i, (c, w) in enumerate(zip(row, widths))
+                )
+            )
         out.append("")
     out.extend(_notes(result, paper))
     return "\n".join(out).rstrip() + "\n"

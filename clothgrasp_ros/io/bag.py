@@ -10,6 +10,7 @@ one ``.mcap`` / ``.db3`` storage file.  Every error is a ``ValueError``
 whose message starts with the bag's path and says what is wrong in one line:
 no cloud topic, a topic of another message type, a truncated or corrupt file.
 """
+
 from __future__ import annotations
 
 import os
@@ -19,9 +20,22 @@ from typing import Dict, Iterator, Optional, Sequence, Tuple
 
 from ..nodes.names import CLOUD_TOPIC as DEFAULT_CLOUD_TOPIC
 
-__all__ = ["CLOUD_TYPE", "IMAGE_TYPE", "CAMERA_INFO_TYPE", "DEFAULT_CLOUD_TOPIC", "STORAGES", "is_bag",
-           "bag_topics", "pick_cloud_topic", "read_bag_messages", "BagCloud", "read_bag_clouds", "shift_stamp",
-           "BagWriter", "ros_type_name"]
+__all__ = [
+    "CLOUD_TYPE",
+    "IMAGE_TYPE",
+    "CAMERA_INFO_TYPE",
+    "DEFAULT_CLOUD_TOPIC",
+    "STORAGES",
+    "is_bag",
+    "bag_topics",
+    "pick_cloud_topic",
+    "read_bag_messages",
+    "BagCloud",
+    "read_bag_clouds",
+    "shift_stamp",
+    "BagWriter",
+    "ros_type_name",
+]
 
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -40,7 +54,11 @@ def is_bag(path) -> bool:
 
 
 def _fail(path, what, exc=None) -> ValueError:
-    detail = f" ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})" if exc is not None else ""
+    detail = (
+        f" ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        if exc is not None
+        else ""
+    )
     return ValueError(f"{os.fspath(path)}: {what}{detail}")
 
 
@@ -56,7 +74,9 @@ def _reader(path):
     try:
         reader = Reader(path)
         reader.open()
-    except Exception as exc:  # rosbags raises ReaderError, sqlite3 and struct errors on damaged files
+    except (
+        Exception
+    ) as exc:  # rosbags raises ReaderError, sqlite3 and struct errors on damaged files
         raise _fail(path, "cannot open the bag (truncated or not a rosbag2 bag?)", exc) from None
     return reader
 
@@ -70,8 +90,12 @@ def bag_topics(path) -> Dict[str, Tuple[str, int]]:
         reader.close()
 
 
-def pick_cloud_topic(path, topics: Dict[str, Tuple[str, int]], wanted: Optional[str] = None,
-                     default: str = DEFAULT_CLOUD_TOPIC) -> str:
+def pick_cloud_topic(
+    path,
+    topics: Dict[str, Tuple[str, int]],
+    wanted: Optional[str] = None,
+    default: str = DEFAULT_CLOUD_TOPIC,
+) -> str:
     """The PointCloud2 topic to read from a bag.
 
     Parameters
@@ -95,10 +119,14 @@ def pick_cloud_topic(path, topics: Dict[str, Tuple[str, int]], wanted: Optional[
     clouds = sorted(t for t, (ty, _) in topics.items() if ty == CLOUD_TYPE)
     if wanted:
         if wanted not in topics:
-            raise ValueError(f"{os.fspath(path)}: no topic {wanted!r} in the bag (topics: "
-                             f"{', '.join(sorted(topics)) or 'none'})")
+            raise ValueError(
+                f"{os.fspath(path)}: no topic {wanted!r} in the bag (topics: "
+                f"{', '.join(sorted(topics)) or 'none'})"
+            )
         if topics[wanted][0] != CLOUD_TYPE:
-            raise ValueError(f"{os.fspath(path)}: topic {wanted!r} is {topics[wanted][0]}, not {CLOUD_TYPE}")
+            raise ValueError(
+                f"{os.fspath(path)}: topic {wanted!r} is {topics[wanted][0]}, not {CLOUD_TYPE}"
+            )
         return wanted
     if not clouds:
         listed = ", ".join(f"{t} ({ty})" for t, (ty, _) in sorted(topics.items())) or "none"
@@ -107,7 +135,9 @@ def pick_cloud_topic(path, topics: Dict[str, Tuple[str, int]], wanted: Optional[
         return default
     if len(clouds) == 1:
         return clouds[0]
-    raise ValueError(f"{os.fspath(path)}: several PointCloud2 topics ({', '.join(clouds)}): choose one")
+    raise ValueError(
+        f"{os.fspath(path)}: several PointCloud2 topics ({', '.join(clouds)}): choose one"
+    )
 
 
 def read_bag_messages(path, topics: Sequence[str]) -> Iterator[Tuple[str, str, int, bytes]]:
@@ -150,7 +180,9 @@ def _deserialize(data: bytes, msg_class):
     try:
         from rclpy.serialization import deserialize_message
     except ImportError:  # pragma: no cover - the ros extra is part of the documented install
-        raise ValueError("reading bags needs the ROS 2 message packages: pip install -e '.[ros]'") from None
+        raise ValueError(
+            "reading bags needs the ROS 2 message packages: pip install -e '.[ros]'"
+        ) from None
     return deserialize_message(data, msg_class)
 
 
@@ -163,8 +195,9 @@ def read_bag_clouds(path, topic: Optional[str] = None) -> Iterator[BagCloud]:
         See :func:`pick_cloud_topic` and :func:`read_bag_messages`; a message
         that is not a valid PointCloud2 names its index.
     """
-    import msg_adapters
     from sensor_msgs.msg import PointCloud2
+
+    import msg_adapters
 
     chosen = pick_cloud_topic(path, bag_topics(path), wanted=topic)
     for i, (_, _, t_ns, data) in enumerate(read_bag_messages(path, [chosen])):
@@ -175,8 +208,15 @@ def read_bag_clouds(path, topic: Optional[str] = None) -> Iterator[BagCloud]:
             raise ValueError(f"{os.fspath(path)}: {chosen} message {i}: {exc}") from None
         except Exception as exc:  # rclpy's deserializer on garbage bytes
             raise _fail(path, f"{chosen} message {i} is not a valid PointCloud2", exc) from None
-        yield BagCloud(i, chosen, t_ns, (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
-                       msg.header.frame_id, cloud, msg)
+        yield BagCloud(
+            i,
+            chosen,
+            t_ns,
+            (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
+            msg.header.frame_id,
+            cloud,
+            msg,
+        )
 
 
 def shift_stamp(data: bytes, offset_ns: int) -> bytes:
@@ -252,7 +292,9 @@ class BagWriter:
         msgtype = ros_type_name(msg)
         conn = self._connections.get(topic)
         if conn is None:
-            conn = self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self._typestore)
+            conn = self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self._typestore
+            )
         elif conn.msgtype != msgtype:
             raise ValueError(f"{self.path}: topic {topic} holds {conn.msgtype}, not {msgtype}")
         if t_ns is None:

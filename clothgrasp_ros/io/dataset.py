@@ -11,6 +11,7 @@ The JSON schema (``"format": "clothgrasp-sample/1"``, see INTERFACES.md)::
 
 A missing ``format`` key is read as version 1 (hand-made annotations).
 """
+
 from __future__ import annotations
 
 import json
@@ -25,7 +26,15 @@ import numpy as np
 from ..types import CameraIntrinsics, OrganizedCloud
 from .pcd import read_pcd, write_pcd
 
-__all__ = ["FORMAT", "Sample", "validate_meta", "load_sample", "list_samples", "iter_dataset", "save_sample"]
+__all__ = [
+    "FORMAT",
+    "Sample",
+    "validate_meta",
+    "load_sample",
+    "list_samples",
+    "iter_dataset",
+    "save_sample",
+]
 
 FORMAT = "clothgrasp-sample/1"
 _CLASS_LABEL = {"shirt": "neck_shirt", "tshirt": "neck_tshirt", "pants": "waist"}
@@ -61,7 +70,9 @@ class Sample:
     @property
     def camera(self) -> CameraIntrinsics:
         c = self.meta["camera"]
-        return CameraIntrinsics(fx=c["fx"], fy=c["fy"], cx=c["cx"], cy=c["cy"], width=c["width"], height=c["height"])
+        return CameraIntrinsics(
+            fx=c["fx"], fy=c["fy"], cx=c["cx"], cy=c["cy"], width=c["width"], height=c["height"]
+        )
 
 
 def _num(x):
@@ -107,7 +118,9 @@ def validate_meta(meta, path="<meta>") -> dict:
     if not isinstance(kp, dict):
         bad("missing object 'keypart'")
     if kp.get("label") != _CLASS_LABEL[cls]:
-        bad(f"keypart.label must be {_CLASS_LABEL[cls]!r} for class {cls!r}, got {kp.get('label')!r}")
+        bad(
+            f"keypart.label must be {_CLASS_LABEL[cls]!r} for class {cls!r}, got {kp.get('label')!r}"
+        )
     poly = kp.get("polygon_uv")
     if not isinstance(poly, list) or len(poly) < 3 or not all(_vec(p, 2) for p in poly):
         bad("keypart.polygon_uv must be a list of at least 3 [u, v] number pairs")
@@ -167,16 +180,20 @@ def load_sample(pcd_path) -> Sample:
     cloud = read_pcd(p["pcd"])
     cam = meta["camera"]
     if cloud.shape != (int(cam["height"]), int(cam["width"])):
-        raise ValueError(f"{p['pcd']}: cloud is {cloud.shape[1]}x{cloud.shape[0]} but the camera in "
-                         f"{p['json']} is {cam['width']}x{cam['height']}")
+        raise ValueError(
+            f"{p['pcd']}: cloud is {cloud.shape[1]}x{cloud.shape[0]} but the camera in "
+            f"{p['json']} is {cam['width']}x{cam['height']}"
+        )
     mask = None
     if os.path.isfile(p["mask"]):
         img = cv2.imread(p["mask"], cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise ValueError(f"{p['mask']}: not a readable image")
         if img.shape != cloud.shape:
-            raise ValueError(f"{p['mask']}: mask is {img.shape[1]}x{img.shape[0]}, cloud is "
-                             f"{cloud.shape[1]}x{cloud.shape[0]}")
+            raise ValueError(
+                f"{p['mask']}: mask is {img.shape[1]}x{img.shape[0]}, cloud is "
+                f"{cloud.shape[1]}x{cloud.shape[0]}"
+            )
         mask = img > 127
     else:
         p["mask"] = None

@@ -1,4 +1,5 @@
 """ROS 2 parameter files (``--params-file`` YAML) for the offline command and start-up checks."""
+
 from __future__ import annotations
 
 import os
@@ -54,14 +55,17 @@ def read_params_file(path, nodes: Optional[Iterable[str]] = None) -> Dict[str, D
     return out
 
 
-def detector_config_from_file(path, node: str = "clothgrasp_detector", extra: Optional[dict] = None):
+def detector_config_from_file(
+    path, node: str = "clothgrasp_detector", extra: Optional[dict] = None
+):
     """A :class:`GraspDetectorConfig` from the ``/**`` and ``node`` sections of a parameter file.
 
     Keys that are not detector parameters are refused with an error naming the
     file and the key, so a typo never passes silently.
     """
-    from ..perception.config import GraspDetectorConfig, config_from_dict
     import dataclasses
+
+    from ..perception.config import GraspDetectorConfig, config_from_dict
 
     names = {f.name for f in dataclasses.fields(GraspDetectorConfig)}
     sections = read_params_file(path)

@@ -32,6 +32,7 @@ Conventions
 * ``HEIGHT 1`` is an unorganized cloud: ``xyz`` has shape (1, N, 3).
 * Missing points are NaN in x, y and z (as PCL writes them).
 """
+
 from __future__ import annotations
 
 import os
@@ -54,7 +55,18 @@ MAX_HEADER_BYTES = 1 << 20
 #: most 264 bytes); a claimed uncompressed size beyond this bound is corrupt.
 _LZF_MAX_RATIO = 90
 
-_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+_KEYS = (
+    "VERSION",
+    "FIELDS",
+    "SIZE",
+    "TYPE",
+    "COUNT",
+    "WIDTH",
+    "HEIGHT",
+    "VIEWPOINT",
+    "POINTS",
+    "DATA",
+)
 _TYPE_SIZES = {"F": (4, 8), "I": (1, 2, 4, 8), "U": (1, 2, 4, 8)}
 _NUMPY_KIND = {"F": "f", "I": "i", "U": "u"}
 
@@ -76,8 +88,20 @@ class PcdHeader:
         Bytes per point, ``sum(size * count)``.
     """
 
-    __slots__ = ("fields", "sizes", "types", "counts", "width", "height", "points", "data",
-                 "viewpoint", "version", "data_offset", "point_size")
+    __slots__ = (
+        "fields",
+        "sizes",
+        "types",
+        "counts",
+        "width",
+        "height",
+        "points",
+        "data",
+        "viewpoint",
+        "version",
+        "data_offset",
+        "point_size",
+    )
 
     def dtype(self) -> np.dtype:
         """Little-endian structured dtype of one point (field i is named ``f{i}``)."""
@@ -110,11 +134,15 @@ def _read_header_lines(fp, path):
         consumed += len(raw)
         lineno += 1
         if consumed > MAX_HEADER_BYTES:
-            raise _fail(path, f"not a PCD file: no DATA line in the first {MAX_HEADER_BYTES} bytes")
+            raise _fail(
+                path, f"not a PCD file: no DATA line in the first {MAX_HEADER_BYTES} bytes"
+            )
         try:
             line = raw.decode("ascii").strip()
         except UnicodeDecodeError:
-            raise _fail(path, f"not a PCD file: line {lineno} of the header is not ASCII text") from None
+            raise _fail(
+                path, f"not a PCD file: line {lineno} of the header is not ASCII text"
+            ) from None
         if not line or line.startswith("#"):
             continue
         parts = line.split()
@@ -186,7 +214,10 @@ def read_pcd_header(path, fp=None) -> PcdHeader:
     h.counts = _ints(path, "COUNT", seen["COUNT"], 1) if "COUNT" in seen else (1,) * n
     for key, value in (("SIZE", h.sizes), ("TYPE", h.types), ("COUNT", h.counts)):
         if len(value) != n:
-            raise _fail(path, f"header/field mismatch: {n} FIELDS ({' '.join(h.fields)}) but {len(value)} {key} values")
+            raise _fail(
+                path,
+                f"header/field mismatch: {n} FIELDS ({' '.join(h.fields)}) but {len(value)} {key} values",
+            )
     for name, t, s in zip(h.fields, h.types, h.sizes):
         if t not in _TYPE_SIZES:
             raise _fail(path, f"field {name!r} has unknown TYPE {t!r} (expected F, I or U)")
@@ -205,13 +236,17 @@ def read_pcd_header(path, fp=None) -> PcdHeader:
             raise _fail(path, "POINTS must be one integer")
         h.points = _ints(path, "POINTS", seen["POINTS"], 0)[0]
         if h.points != expected:
-            raise _fail(path, f"POINTS {h.points} != WIDTH * HEIGHT = {h.width} * {h.height} = {expected}")
+            raise _fail(
+                path, f"POINTS {h.points} != WIDTH * HEIGHT = {h.width} * {h.height} = {expected}"
+            )
     else:
         h.points = expected
     if h.points == 0:
         raise _fail(path, "the cloud has no points (WIDTH * HEIGHT = 0)")
     if h.points > MAX_POINTS:
-        raise _fail(path, f"the header claims {h.points} points, more than the limit of {MAX_POINTS}")
+        raise _fail(
+            path, f"the header claims {h.points} points, more than the limit of {MAX_POINTS}"
+        )
     vp = seen.get("VIEWPOINT", ["0", "0", "0", "1", "0", "0", "0"])
     try:
         h.viewpoint = tuple(float(v) for v in vp)
@@ -221,7 +256,10 @@ def read_pcd_header(path, fp=None) -> PcdHeader:
         raise _fail(path, f"VIEWPOINT must hold 7 numbers, got {len(h.viewpoint)}")
     data = seen["DATA"]
     if len(data) != 1 or data[0].lower() not in ENCODINGS:
-        raise _fail(path, f"unknown DATA encoding {' '.join(data)!r} (expected one of {', '.join(ENCODINGS)})")
+        raise _fail(
+            path,
+            f"unknown DATA encoding {' '.join(data)!r} (expected one of {', '.join(ENCODINGS)})",
+        )
     h.data = data[0].lower()
     h.data_offset = offset
     h.point_size = int(sum(s * c for s, c in zip(h.sizes, h.counts)))
@@ -235,7 +273,10 @@ def _lzf_decompress(path, blob: bytes, size: int) -> bytes:
         raise _fail(path, f"corrupt binary_compressed data: {exc}") from None
     if out is None or len(out) != size:
         got = "more" if out is None else len(out)
-        raise _fail(path, f"corrupt binary_compressed data: decompressed to {got} bytes, header says {size}")
+        raise _fail(
+            path,
+            f"corrupt binary_compressed data: decompressed to {got} bytes, header says {size}",
+        )
     return out
 
 
@@ -243,7 +284,7 @@ def _lzf_literal(data: bytes) -> bytes:
     """A valid LZF stream made only of literal runs (for incompressible data)."""
     out = bytearray()
     for start in range(0, len(data), 32):
-        chunk = data[start:start + 32]
+        chunk = data[start : start + 32]
         out.append(len(chunk) - 1)
         out += chunk
     return bytes(out)
@@ -254,12 +295,18 @@ def _decode_ascii(path, h: PcdHeader, text: bytes):
     ncols = sum(h.counts)
     # Each value needs at least one character and one separator.
     if len(text) < h.points * ncols * 2 - 1:
-        raise _fail(path, f"truncated ascii data: {len(text)} bytes cannot hold {h.points} points "
-                          f"x {ncols} values")
+        raise _fail(
+            path,
+            f"truncated ascii data: {len(text)} bytes cannot hold {h.points} points "
+            f"x {ncols} values",
+        )
     tokens = text.split()
     if len(tokens) != h.points * ncols:
-        raise _fail(path, f"ascii data holds {len(tokens)} values, expected {h.points} points x {ncols} = "
-                          f"{h.points * ncols}")
+        raise _fail(
+            path,
+            f"ascii data holds {len(tokens)} values, expected {h.points} points x {ncols} = "
+            f"{h.points * ncols}",
+        )
     table = np.array(tokens, dtype=object).reshape(h.points, ncols)
     columns = []
     col = 0
@@ -280,12 +327,18 @@ def _decode_ascii(path, h: PcdHeader, text: bytes):
                     columns.append(values.astype(np.float64).astype(f"<f{s}"))
             else:
                 ints = np.array([int(v) for v in values], dtype=object)
-                lo, hi = (0, 2 ** (8 * s) - 1) if t == "U" else (-(2 ** (8 * s - 1)), 2 ** (8 * s - 1) - 1)
+                lo, hi = (
+                    (0, 2 ** (8 * s) - 1)
+                    if t == "U"
+                    else (-(2 ** (8 * s - 1)), 2 ** (8 * s - 1) - 1)
+                )
                 if len(ints) and (ints.min() < lo or ints.max() > hi):
                     raise ValueError("out of range")
                 columns.append(ints.astype(f"<{_NUMPY_KIND[t]}{s}"))
         except (ValueError, TypeError, OverflowError):
-            raise _fail(path, f"ascii data: field {name!r} holds a value that is not a valid {t}{s}") from None
+            raise _fail(
+                path, f"ascii data: field {name!r} holds a value that is not a valid {t}{s}"
+            ) from None
     return columns
 
 
@@ -303,7 +356,11 @@ def _ascii_packed_rgb(values) -> np.ndarray:
 
 def _unpack_rgb(column: np.ndarray) -> np.ndarray:
     """Packed colour (float32 bits or uint32 0x??RRGGBB) -> (N, 3) uint8."""
-    packed = np.ascontiguousarray(column).view(np.uint32) if column.dtype.itemsize == 4 else column.astype(np.uint32)
+    packed = (
+        np.ascontiguousarray(column).view(np.uint32)
+        if column.dtype.itemsize == 4
+        else column.astype(np.uint32)
+    )
     out = np.empty(packed.shape + (3,), dtype=np.uint8)
     out[..., 0] = (packed >> 16) & 0xFF
     out[..., 1] = (packed >> 8) & 0xFF
@@ -353,8 +410,11 @@ def read_pcd(path) -> OrganizedCloud:
         needed = h.points * h.point_size
         if h.data == "binary":
             if remaining < needed:
-                raise _fail(path, f"truncated binary data: {h.points} points x {h.point_size} bytes = "
-                                  f"{needed} bytes claimed, the file holds {remaining}")
+                raise _fail(
+                    path,
+                    f"truncated binary data: {h.points} points x {h.point_size} bytes = "
+                    f"{needed} bytes claimed, the file holds {remaining}",
+                )
             buf = fp.read(needed)
             records = np.frombuffer(buf, dtype=h.dtype(), count=h.points)
             columns = [records[f"f{i}"] if c == 1 else None for i, c in enumerate(h.counts)]
@@ -363,14 +423,23 @@ def read_pcd(path) -> OrganizedCloud:
                 raise _fail(path, "truncated binary_compressed data: no size words after DATA")
             csize, usize = struct.unpack("<II", fp.read(8))
             if usize != needed:
-                raise _fail(path, f"binary_compressed data: uncompressed size {usize} != {h.points} points x "
-                                  f"{h.point_size} bytes = {needed}")
+                raise _fail(
+                    path,
+                    f"binary_compressed data: uncompressed size {usize} != {h.points} points x "
+                    f"{h.point_size} bytes = {needed}",
+                )
             if csize > remaining - 8:
-                raise _fail(path, f"truncated binary_compressed data: {csize} compressed bytes claimed, "
-                                  f"the file holds {remaining - 8}")
+                raise _fail(
+                    path,
+                    f"truncated binary_compressed data: {csize} compressed bytes claimed, "
+                    f"the file holds {remaining - 8}",
+                )
             if usize > csize * _LZF_MAX_RATIO + 64:
-                raise _fail(path, f"corrupt binary_compressed data: {csize} compressed bytes cannot expand "
-                                  f"to the {usize} bytes claimed")
+                raise _fail(
+                    path,
+                    f"corrupt binary_compressed data: {csize} compressed bytes cannot expand "
+                    f"to the {usize} bytes claimed",
+                )
             buf = _lzf_decompress(path, fp.read(csize), usize)
             # Field-major layout: all points' values of field 0, then field 1, ...
             columns = []
@@ -378,15 +447,22 @@ def read_pcd(path) -> OrganizedCloud:
             for t, s, c in zip(h.types, h.sizes, h.counts):
                 nbytes = h.points * s * c
                 if c == 1:
-                    columns.append(np.frombuffer(buf, dtype=f"<{_NUMPY_KIND[t]}{s}", count=h.points, offset=offset))
+                    columns.append(
+                        np.frombuffer(
+                            buf, dtype=f"<{_NUMPY_KIND[t]}{s}", count=h.points, offset=offset
+                        )
+                    )
                 else:
                     columns.append(None)
                 offset += nbytes
         else:
             # An ascii value takes >= 2 bytes, so this bounds the read.
             if remaining < h.points * sum(h.counts) * 2 - 1:
-                raise _fail(path, f"truncated ascii data: {remaining} bytes cannot hold {h.points} points "
-                                  f"x {sum(h.counts)} values")
+                raise _fail(
+                    path,
+                    f"truncated ascii data: {remaining} bytes cannot hold {h.points} points "
+                    f"x {sum(h.counts)} values",
+                )
             columns = _decode_ascii(path, h, fp.read())
     hgt, wid = h.height, h.width
     xyz = np.empty((hgt * wid, 3), dtype=np.float32)
@@ -456,8 +532,10 @@ def write_pcd(path, cloud: OrganizedCloud, encoding: str = "binary_compressed") 
                 rec["rgb"] = packed.view("<f4")
             fp.write(rec.tobytes())
         elif encoding == "binary_compressed":
-            raw = b"".join([np.ascontiguousarray(xyz[:, i], dtype="<f4").tobytes() for i in range(3)]
-                           + ([packed.tobytes()] if has_rgb else []))
+            raw = b"".join(
+                [np.ascontiguousarray(xyz[:, i], dtype="<f4").tobytes() for i in range(3)]
+                + ([packed.tobytes()] if has_rgb else [])
+            )
             comp = lzf.compress(raw)
             if comp is None:  # incompressible: a literal-only stream is still valid LZF
                 comp = _lzf_literal(raw)

@@ -1,4 +1,5 @@
 """Base of the nodes that run detector stages: config from parameters, guarded callbacks."""
+
 from __future__ import annotations
 
 import math
@@ -54,8 +55,11 @@ class DetectorNode(ClothgraspNode):
     # ------------------------------------------------------------------ callbacks
     def subscribe_cloud(self):
         """Subscribe ``cloud_topic``; each cloud goes to ``self.process`` through :meth:`guarded`."""
-        return self.subscribe(PointCloud2, self.params["cloud_topic"],
-                              lambda msg: self.guarded("PointCloud2", self.process, msg))
+        return self.subscribe(
+            PointCloud2,
+            self.params["cloud_topic"],
+            lambda msg: self.guarded("PointCloud2", self.process, msg),
+        )
 
     def frame_due(self, header) -> bool:
         """Whether a frame is to be processed under the ``max_rate_hz`` parameter (if the node has one).
@@ -73,7 +77,11 @@ class DetectorNode(ClothgraspNode):
             return True
         t = int(header.stamp.sec) + int(header.stamp.nanosec) * 1e-9
         bucket = math.floor(t * rate)
-        if self._last_bucket is not None and self._last_bucket[0] >= bucket and t >= self._last_bucket[1]:
+        if (
+            self._last_bucket is not None
+            and self._last_bucket[0] >= bucket
+            and t >= self._last_bucket[1]
+        ):
             self.frames_skipped += 1
             return False
         self._last_bucket = (bucket, t)
@@ -104,7 +112,11 @@ class DetectorNode(ClothgraspNode):
         return True
 
     def _drop(self, kind, what, exc):
-        reason = f"{what} {kind}: {type(exc).__name__}: {exc}" if what == "failed" else f"bad {kind}: {exc}"
+        reason = (
+            f"{what} {kind}: {type(exc).__name__}: {exc}"
+            if what == "failed"
+            else f"bad {kind}: {exc}"
+        )
         self.stats.dropped(reason)
         # one throttle per kind of reason (numbers stripped), so different faults each get logged
         key = f"{kind}:{what}:{type(exc).__name__}:{re.sub(r'[0-9]+', '#', str(exc))[:80]}"

@@ -18,6 +18,7 @@ processed gets both halves that grasp_node pairs.
 Unknown or out-of-range parameters in the file, and a missing or bad model,
 stop it at start-up with one line naming the file and the parameter (exit 1).
 """
+
 from __future__ import annotations
 
 import sys
@@ -45,8 +46,13 @@ NODE_CLASSES = (ReplayNode, KeypartNode, WrinkleNode, GraspNode)
 
 def replay_path(context=None, parameter_overrides=None) -> str:
     """The ``path`` parameter replay_node would get ('' when none is given)."""
-    node = rclpy.create_node(ReplayNode.NODE_NAME, context=context, parameter_overrides=parameter_overrides or [],
-                             start_parameter_services=False, enable_rosout=False)
+    node = rclpy.create_node(
+        ReplayNode.NODE_NAME,
+        context=context,
+        parameter_overrides=parameter_overrides or [],
+        start_parameter_services=False,
+        enable_rosout=False,
+    )
     try:
         return str(node.declare_parameter("path", "").value or "")
     finally:
@@ -74,16 +80,25 @@ def share_input(keypart: KeypartNode, wrinkle: WrinkleNode):
         ok = keypart.guarded("PointCloud2", keypart.process, msg)
         last = keypart.last_prep
         prep = None
-        if ok and last is not None and last[0] == msg_adapters.header_key(msg.header) and all(
-                getattr(keypart.config, n) == getattr(wrinkle.config, n) for n in fields):
+        if (
+            ok
+            and last is not None
+            and last[0] == msg_adapters.header_key(msg.header)
+            and all(getattr(keypart.config, n) == getattr(wrinkle.config, n) for n in fields)
+        ):
             prep = last[1]
         wrinkle.guarded("PointCloud2", lambda m: wrinkle.process(m, prep=prep), msg)
 
     return keypart.subscribe(PointCloud2, keypart.params["cloud_topic"], on_cloud)
 
 
-def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Optional[dict] = None,
-               shared_input: bool = True, **kwargs) -> List:
+def make_graph(
+    context=None,
+    with_replay: Optional[bool] = None,
+    overrides: Optional[dict] = None,
+    shared_input: bool = True,
+    **kwargs,
+) -> List:
     """Make the graph's nodes (not spun).
 
     Parameters
@@ -118,8 +133,17 @@ def make_graph(context=None, with_replay: Optional[bool] = None, overrides: Opti
         for cls in NODE_CLASSES:
             if cls is ReplayNode and not with_replay:
                 continue
-            extra = {"subscribe": False} if shared_input and cls in (KeypartNode, WrinkleNode) else {}
-            nodes.append(cls(context=context, parameter_overrides=params_for(cls.NODE_NAME), **extra, **kwargs))
+            extra = (
+                {"subscribe": False} if shared_input and cls in (KeypartNode, WrinkleNode) else {}
+            )
+            nodes.append(
+                cls(
+                    context=context,
+                    parameter_overrides=params_for(cls.NODE_NAME),
+                    **extra,
+                    **kwargs,
+                )
+            )
         if shared_input:
             keypart = next(n for n in nodes if isinstance(n, KeypartNode))
             wrinkle = next(n for n in nodes if isinstance(n, WrinkleNode))
@@ -139,8 +163,12 @@ def main(args=None) -> None:
     """Entry point of the ``clothgrasp_bringup`` executable (exit 1 on a start-up error)."""
 
     def make(argv):
-        nodes = make_graph(overrides={name: command_line_overrides(argv, name) for name in NODE_PARAMS})
-        nodes[0].get_logger().info("clothgrasp graph up: " + ", ".join(n.get_name() for n in nodes))
+        nodes = make_graph(
+            overrides={name: command_line_overrides(argv, name) for name in NODE_PARAMS}
+        )
+        nodes[0].get_logger().info(
+            "clothgrasp graph up: " + ", ".join(n.get_name() for n in nodes)
+        )
         return nodes
 
     sys.exit(run_nodes(make, N.BRINGUP, NODE_PARAMS, args))

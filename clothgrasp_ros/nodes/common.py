@@ -14,6 +14,7 @@
 
 The ``main()`` of the executables is in :mod:`.lifecycle`.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,15 +26,28 @@ from typing import Any, Callable, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.node import Node
 
 from . import names
 from .qos import DIAGNOSTICS_QOS, PUBLISHER_QOS, MatchedSubscription
 
 __all__ = [
-    "PUBLISHER_QOS", "DIAGNOSTICS_QOS", "ParamSpec", "declare_parameters",
-    "make_parameter_validator", "check_value", "FrameStats", "ClothgraspNode", "NodeError",
+    "PUBLISHER_QOS",
+    "DIAGNOSTICS_QOS",
+    "ParamSpec",
+    "declare_parameters",
+    "make_parameter_validator",
+    "check_value",
+    "FrameStats",
+    "ClothgraspNode",
+    "NodeError",
 ]
 
 
@@ -84,22 +98,35 @@ class ParamSpec:
             return ParameterType.PARAMETER_STRING_ARRAY
         if isinstance(d, (list, tuple)) and d and all(isinstance(v, float) for v in d):
             return ParameterType.PARAMETER_DOUBLE_ARRAY
-        if isinstance(d, (list, tuple)) and d and all(isinstance(v, int) and not isinstance(v, bool) for v in d):
+        if (
+            isinstance(d, (list, tuple))
+            and d
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in d)
+        ):
             return ParameterType.PARAMETER_INTEGER_ARRAY
         raise TypeError(f"ParamSpec {self.name!r}: unsupported default {d!r}")
 
     def descriptor(self) -> ParameterDescriptor:
         """The ``ParameterDescriptor`` declared for this parameter."""
-        desc = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
-                                   read_only=self.read_only)
+        desc = ParameterDescriptor(
+            name=self.name, type=self.type, description=self.description, read_only=self.read_only
+        )
         if self.range is not None:
             lo, hi, *step = self.range
             if self.type == ParameterType.PARAMETER_INTEGER:
-                desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
-                                                   step=int(step[0]) if step else 1)]
+                desc.integer_range = [
+                    IntegerRange(
+                        from_value=int(lo), to_value=int(hi), step=int(step[0]) if step else 1
+                    )
+                ]
             elif self.type == ParameterType.PARAMETER_DOUBLE:
-                desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                                step=float(step[0]) if step else 0.0)]
+                desc.floating_point_range = [
+                    FloatingPointRange(
+                        from_value=float(lo),
+                        to_value=float(hi),
+                        step=float(step[0]) if step else 0.0,
+                    )
+                ]
             else:
                 raise TypeError(f"ParamSpec {self.name!r}: a range needs an int or float default")
         notes = []
@@ -131,14 +158,24 @@ def check_value(spec: ParamSpec, value) -> Optional[str]:
     if item is not None:
         if isinstance(value, tuple):
             value = list(value)
-        if not isinstance(value, list) or not all(isinstance(v, item) and not isinstance(v, bool) for v in value):
-            return (f"parameter {spec.name!r} must be a list of {item.__name__}s, got {value!r}"
-                    + (" (write doubles with a decimal point, e.g. [2.0, 3.0])" if item is float else ""))
+        if not isinstance(value, list) or not all(
+            isinstance(v, item) and not isinstance(v, bool) for v in value
+        ):
+            return f"parameter {spec.name!r} must be a list of {item.__name__}s, got {value!r}" + (
+                " (write doubles with a decimal point, e.g. [2.0, 3.0])" if item is float else ""
+            )
     if types is not None:
-        if not isinstance(value, types) or (spec.type == ParameterType.PARAMETER_INTEGER and isinstance(value, bool)):
-            return (f"parameter {spec.name!r} must be a {types[0].__name__}, got {type(value).__name__} {value!r}"
-                    + (" (write a double with a decimal point, e.g. 5.0)" if spec.type == ParameterType.PARAMETER_DOUBLE
-                       and isinstance(value, int) else ""))
+        if not isinstance(value, types) or (
+            spec.type == ParameterType.PARAMETER_INTEGER and isinstance(value, bool)
+        ):
+            return (
+                f"parameter {spec.name!r} must be a {types[0].__name__}, got {type(value).__name__} {value!r}"
+                + (
+                    " (write a double with a decimal point, e.g. 5.0)"
+                    if spec.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int)
+                    else ""
+                )
+            )
     if spec.range is not None:
         lo, hi = spec.range[0], spec.range[1]
         if isinstance(value, float) and not math.isfinite(value):
@@ -237,10 +274,17 @@ class FrameStats:
     def summary(self) -> dict:
         """name -> value of the counters and processing times (ms)."""
         t = list(self._times)
-        out = {"frames_in": self.frames_in, "frames_out": self.frames_out, "frames_dropped": self.frames_dropped}
+        out = {
+            "frames_in": self.frames_in,
+            "frames_out": self.frames_out,
+            "frames_dropped": self.frames_dropped,
+        }
         if t:
-            out.update(processing_ms_last=1e3 * t[-1], processing_ms_mean=1e3 * sum(t) / len(t),
-                       processing_ms_max=1e3 * max(t))
+            out.update(
+                processing_ms_last=1e3 * t[-1],
+                processing_ms_mean=1e3 * sum(t) / len(t),
+                processing_ms_max=1e3 * max(t),
+            )
         return out
 
 
@@ -271,7 +315,9 @@ class ClothgraspNode(Node):
         self._warned = {}
         self._diag_pub = None
         if diagnostics_period_s > 0:
-            self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+            self._diag_pub = self.create_publisher(
+                DiagnosticArray, names.DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS
+            )
             self.create_timer(diagnostics_period_s, self.publish_diagnostics)
 
     def _after_set(self, params):
@@ -314,7 +360,11 @@ class ClothgraspNode(Node):
         message = "ok"
         if self.stats.frames_dropped:
             level = DiagnosticStatus.WARN
-            message = f"{self.stats.frames_dropped} frames dropped; last: {self.stats.last_drop_reason}"[:200]
+            message = (
+                f"{self.stats.frames_dropped} frames dropped; last: {self.stats.last_drop_reason}"[
+                    :200
+                ]
+            )
         for sub in self.inputs:
             prefix = "" if len(self.inputs) == 1 else sub.topic.rsplit("/", 1)[-1] + "."
             s.update({prefix + k: v for k, v in sub.diagnostics().items()})
@@ -323,9 +373,17 @@ class ClothgraspNode(Node):
             level = DiagnosticStatus.WARN
             message = f"{lost} input messages lost by the middleware"
         s.update(self.extra_diagnostics())
-        values = [KeyValue(key=k, value=(f"{v:.3f}" if isinstance(v, float) else str(v))) for k, v in s.items()]
-        return DiagnosticStatus(level=level, name=self.get_fully_qualified_name(), message=message,
-                                hardware_id=self.get_name(), values=values)
+        values = [
+            KeyValue(key=k, value=(f"{v:.3f}" if isinstance(v, float) else str(v)))
+            for k, v in s.items()
+        ]
+        return DiagnosticStatus(
+            level=level,
+            name=self.get_fully_qualified_name(),
+            message=message,
+            hardware_id=self.get_name(),
+            values=values,
+        )
 
     def extra_diagnostics(self) -> dict:
         """More name -> value pairs for this node's diagnostic status (override)."""

@@ -39,6 +39,7 @@ Run::
 
     grasp_node --ros-args --params-file config/clothgrasp.yaml -p pair_timeout_s:=1.0
 """
+
 from __future__ import annotations
 
 import sys
@@ -66,8 +67,11 @@ from .wrinkle_node import CANDIDATE_FIELDS
 
 __all__ = ["GraspNode", "decode_mask", "decode_candidates", "grasp_markers", "main"]
 
-LABEL_RGBA = {L.NECK_SHIRT: (1.0, 0.25, 0.25, 1.0), L.NECK_TSHIRT: (0.25, 1.0, 0.25, 1.0),
-              L.WAIST: (0.25, 0.6, 1.0, 1.0)}
+LABEL_RGBA = {
+    L.NECK_SHIRT: (1.0, 0.25, 0.25, 1.0),
+    L.NECK_TSHIRT: (0.25, 1.0, 0.25, 1.0),
+    L.WAIST: (0.25, 0.6, 1.0, 1.0),
+}
 APPROACH_M = 0.08  # length of the approach arrows (m)
 
 
@@ -109,9 +113,12 @@ def decode_candidates(msg: PointCloud2, shape) -> dict:
     h, w = shape
     if len(rc) and ((rc < 0).any() or (rc[:, 0] >= h).any() or (rc[:, 1] >= w).any()):
         raise ValueError(f"wrinkle candidates have pixels outside the {w} x {h} mask")
-    return {"rc": rc, "scores": f["score"],
-            "xyz": np.stack([f["x"], f["y"], f["z"]], axis=1),
-            "normals": np.stack([f["nx"], f["ny"], f["nz"]], axis=1)}
+    return {
+        "rc": rc,
+        "scores": f["score"],
+        "xyz": np.stack([f["x"], f["y"], f["z"]], axis=1),
+        "normals": np.stack([f["nx"], f["ny"], f["nz"]], axis=1),
+    }
 
 
 def grasp_markers(header, label: Optional[str], grasp: GraspResult, contour=None) -> MarkerArray:
@@ -131,21 +138,44 @@ def grasp_markers(header, label: Optional[str], grasp: GraspResult, contour=None
     pts = np.asarray(grasp.xyz, np.float64).reshape(-1, 3)
     nrm = np.asarray(grasp.normals, np.float64).reshape(-1, 3)
     for i, (p, n) in enumerate(zip(pts, nrm)):
-        markers.append(msg_adapters.sphere_marker(header, "grasp_points", i, p, diameter=0.02, color=colour))
+        markers.append(
+            msg_adapters.sphere_marker(header, "grasp_points", i, p, diameter=0.02, color=colour)
+        )
         unit = n / max(np.linalg.norm(n), 1e-12)
         # the gripper comes from the camera side (along +n) and ends at the point (pose z = -n)
-        markers.append(msg_adapters.arrow_marker(header, "approach", i, p + APPROACH_M * unit, p,
-                                                 shaft_diameter=0.006, color=(1.0, 1.0, 0.0, 1.0)))
+        markers.append(
+            msg_adapters.arrow_marker(
+                header,
+                "approach",
+                i,
+                p + APPROACH_M * unit,
+                p,
+                shaft_diameter=0.006,
+                color=(1.0, 1.0, 0.0, 1.0),
+            )
+        )
     c = np.zeros((0, 3)) if contour is None else np.asarray(contour, np.float64).reshape(-1, 3)
     if len(c) >= 2:
-        markers.append(msg_adapters.line_strip_marker(header, "keypart_contour", 0, c, width=0.004, color=colour,
-                                                      closed=True))
+        markers.append(
+            msg_adapters.line_strip_marker(
+                header, "keypart_contour", 0, c, width=0.004, color=colour, closed=True
+            )
+        )
     if label is not None:
         anchor = c.mean(0) if len(c) else (pts.mean(0) if len(pts) else None)
         if anchor is not None:
             # a little toward the camera (optical frame: -z) so it is not hidden in the cloth
-            markers.append(msg_adapters.text_marker(header, "label", 0, anchor + [0.0, -0.04, -0.03], label,
-                                                    height=0.03, color=(1.0, 1.0, 1.0, 1.0)))
+            markers.append(
+                msg_adapters.text_marker(
+                    header,
+                    "label",
+                    0,
+                    anchor + [0.0, -0.04, -0.03],
+                    label,
+                    height=0.03,
+                    color=(1.0, 1.0, 1.0, 1.0),
+                )
+            )
     return msg_adapters.make_marker_array(markers, header=header, delete_all=True)
 
 
@@ -179,16 +209,29 @@ class GraspNode(DetectorNode):
         self._cache: "OrderedDict[tuple, _Frame]" = OrderedDict()
         self._finished = deque(maxlen=256)  # keys published or dropped: late halves are recognised
         self._finished_set = set()
-        self.counts = {"masks_in": 0, "candidates_in": 0, "contours_in": 0, "pairs": 0, "pairs_expired": 0,
-                       "pairs_evicted": 0, "late_inputs": 0}
+        self.counts = {
+            "masks_in": 0,
+            "candidates_in": 0,
+            "contours_in": 0,
+            "pairs": 0,
+            "pairs_expired": 0,
+            "pairs_evicted": 0,
+            "late_inputs": 0,
+        }
         self.last = None  # (key, label, GraspResult, header) of the last published frame
         self._pub_poses = self.create_publisher(PoseArray, N.POSES_TOPIC, PUBLISHER_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, N.MARKERS_TOPIC, PUBLISHER_QOS)
         self.subscribe(Image, N.MASK_TOPIC, lambda m: self.guarded("mask Image", self.on_mask, m))
-        self.subscribe(PointCloud2, N.CANDIDATES_TOPIC,
-                       lambda m: self.guarded("candidates PointCloud2", self.on_candidates, m))
-        self.subscribe(PolygonStamped, N.CONTOUR_TOPIC,
-                       lambda m: self.guarded("contour PolygonStamped", self.on_contour, m))
+        self.subscribe(
+            PointCloud2,
+            N.CANDIDATES_TOPIC,
+            lambda m: self.guarded("candidates PointCloud2", self.on_candidates, m),
+        )
+        self.subscribe(
+            PolygonStamped,
+            N.CONTOUR_TOPIC,
+            lambda m: self.guarded("contour PolygonStamped", self.on_contour, m),
+        )
         self._timer = self.create_timer(0.1, self.expire)
 
     # ------------------------------------------------------------------ cache
@@ -233,13 +276,18 @@ class GraspNode(DetectorNode):
                 self._finish(old_key)
                 if old.mask is not None or old.candidates is not None:
                     self.counts["pairs_evicted"] += 1
-                    self.stats.dropped(f"frame {old_key[0]}.{old_key[1]:09d} evicted (cache_size full)")
+                    self.stats.dropped(
+                        f"frame {old_key[0]}.{old_key[1]:09d} evicted (cache_size full)"
+                    )
         return frame
 
     def _late(self, header, what):
         self.counts["late_inputs"] += 1
-        self.warn_throttled("late", f"{what} of frame {header.stamp.sec}.{header.stamp.nanosec:09d} arrived after "
-                            "its frame was published or dropped: ignored")
+        self.warn_throttled(
+            "late",
+            f"{what} of frame {header.stamp.sec}.{header.stamp.nanosec:09d} arrived after "
+            "its frame was published or dropped: ignored",
+        )
 
     # ------------------------------------------------------------------ inputs
     def on_mask(self, msg: Image) -> None:
@@ -253,7 +301,9 @@ class GraspNode(DetectorNode):
 
     def on_candidates(self, msg: PointCloud2) -> None:
         self.counts["candidates_in"] += 1
-        msg_adapters.read_fields(msg, CANDIDATE_FIELDS)  # refuse a bad message before it takes a cache slot
+        msg_adapters.read_fields(
+            msg, CANDIDATE_FIELDS
+        )  # refuse a bad message before it takes a cache slot
         frame = self._frame(msg.header)
         if frame is None:
             return self._late(msg.header, "candidates")
@@ -287,8 +337,15 @@ class GraspNode(DetectorNode):
         header = frame.mask.header
         mask = frame.extra["mask"]
         cand = decode_candidates(frame.candidates, mask.shape)
-        grasp = select_grasps(mask, cand["rc"], cand["scores"], cand["xyz"], cand["normals"],
-                              ring_px=self.params["ring_px"], method=self.params["grasp_method"])
+        grasp = select_grasps(
+            mask,
+            cand["rc"],
+            cand["scores"],
+            cand["xyz"],
+            cand["normals"],
+            ring_px=self.params["ring_px"],
+            method=self.params["grasp_method"],
+        )
         codes = mask[mask > 0]
         label = L.CODE_LABELS[int(codes[0])] if codes.size else None
         self._pub_poses.publish(msg_adapters.make_pose_array(header, grasp.xyz, grasp.normals))

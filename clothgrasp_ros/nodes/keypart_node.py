@@ -31,6 +31,7 @@ Run::
     keypart_node --ros-args --params-file config/clothgrasp.yaml
     keypart_node --ros-args -r /camera/depth_registered/points:=/my_camera/points -p debug:=true
 """
+
 from __future__ import annotations
 
 import sys
@@ -56,8 +57,12 @@ from .params import KEYPART_PARAMS
 __all__ = ["KeypartNode", "load_model", "contour_points_3d", "candidates_overlay", "main"]
 
 #: Overlay colours (RGB) of the candidates' k-NN labels.
-LABEL_COLOURS = {L.NECK_SHIRT: (255, 64, 64), L.NECK_TSHIRT: (64, 255, 64), L.WAIST: (64, 160, 255),
-                 L.NONE: (160, 160, 160)}
+LABEL_COLOURS = {
+    L.NECK_SHIRT: (255, 64, 64),
+    L.NECK_TSHIRT: (64, 255, 64),
+    L.WAIST: (64, 160, 255),
+    L.NONE: (160, 160, 160),
+}
 
 
 def load_model(path: str):
@@ -76,7 +81,9 @@ def load_model(path: str):
         return KeypartClassifier.load(path)
     except (OSError, ValueError) as exc:
         msg = str(exc)
-        raise NodeError(f"model_path {path}: {msg[len(path) + 2:] if msg.startswith(path + ': ') else msg}") from None
+        raise NodeError(
+            f"model_path {path}: {msg[len(path) + 2 :] if msg.startswith(path + ': ') else msg}"
+        ) from None
 
 
 def contour_points_3d(contour_rc, xyz, window: int = 3) -> np.ndarray:
@@ -110,7 +117,9 @@ def contour_points_3d(contour_rc, xyz, window: int = 3) -> np.ndarray:
     pts = xyz[pix[:, 0], pix[:, 1]].astype(np.float64)
     for k in np.nonzero(~np.isfinite(pts).all(1))[0]:
         r, c = pix[k]
-        win = xyz[max(r - window, 0):r + window + 1, max(c - window, 0):c + window + 1].reshape(-1, 3)
+        win = xyz[
+            max(r - window, 0) : r + window + 1, max(c - window, 0) : c + window + 1
+        ].reshape(-1, 3)
         win = win[np.isfinite(win).all(1)]
         pts[k] = np.median(win, axis=0) if len(win) else np.nan
     return pts[np.isfinite(pts).all(1)]
@@ -130,7 +139,9 @@ def candidates_overlay(cloud, result: KeypartResult) -> np.ndarray:
             lo, hi = float(d[ok].min()), float(d[ok].max())
             g[ok] = (255 * (hi - d[ok]) / max(hi - lo, 1e-6)).astype(np.uint8)
         img = np.repeat(g[..., None], 3, axis=2)
-    labels = list(result.candidate_labels) + [L.NONE] * (len(result.candidates_rc) - len(result.candidate_labels))
+    labels = list(result.candidate_labels) + [L.NONE] * (
+        len(result.candidates_rc) - len(result.candidate_labels)
+    )
     for (r, c), lab in zip(np.asarray(result.candidates_rc, int).reshape(-1, 2), labels):
         cv2.circle(img, (int(c), int(r)), 6, LABEL_COLOURS.get(lab, LABEL_COLOURS[L.NONE]), 2)
     if len(result.contour_rc) >= 2:
@@ -167,10 +178,14 @@ class KeypartNode(DetectorNode):
         self._pub_mask = self.create_publisher(Image, N.MASK_TOPIC, PUBLISHER_QOS)
         self._pub_entropy = self.create_publisher(Image, N.ENTROPY_TOPIC, PUBLISHER_QOS)
         self._pub_overlay = self.create_publisher(Image, N.OVERLAY_TOPIC, PUBLISHER_QOS)
-        self.last_prep = None  # (header key, Prepared) of the last frame, for a composed wrinkle_node
+        self.last_prep = (
+            None  # (header key, Prepared) of the last frame, for a composed wrinkle_node
+        )
         self._sub = self.subscribe_cloud() if subscribe else None
-        self.get_logger().info(f"key-part model {self.params['model_path'] or bundled_model_path()}"
-                               + (f"; listening on {self._sub.topic_name}" if self._sub else ""))
+        self.get_logger().info(
+            f"key-part model {self.params['model_path'] or bundled_model_path()}"
+            + (f"; listening on {self._sub.topic_name}" if self._sub else "")
+        )
 
     # ------------------------------------------------------------------ parameters
     def _check_model(self, params) -> SetParametersResult:
@@ -205,19 +220,32 @@ class KeypartNode(DetectorNode):
         self.last_result = result
         self.last_prep = (msg_adapters.header_key(msg.header), prep) if prep is not None else None
         header = msg.header
-        contour = contour_points_3d(result.contour_rc, cloud.xyz) if result.label else np.zeros((0, 3))
+        contour = (
+            contour_points_3d(result.contour_rc, cloud.xyz) if result.label else np.zeros((0, 3))
+        )
         self._pub_contour.publish(msg_adapters.make_polygon_stamped(header, contour))
         self._pub_mask.publish(msg_adapters.array_to_image(result.label_mask, "mono8", header))
         if self.params["debug"]:
-            ent = result.entropy if result.entropy is not None else np.full(cloud.shape, np.nan, np.float32)
-            self._pub_entropy.publish(msg_adapters.array_to_image(ent.astype(np.float32), "32FC1", header))
-            self._pub_overlay.publish(msg_adapters.array_to_image(candidates_overlay(cloud, result), "rgb8", header))
+            ent = (
+                result.entropy
+                if result.entropy is not None
+                else np.full(cloud.shape, np.nan, np.float32)
+            )
+            self._pub_entropy.publish(
+                msg_adapters.array_to_image(ent.astype(np.float32), "32FC1", header)
+            )
+            self._pub_overlay.publish(
+                msg_adapters.array_to_image(candidates_overlay(cloud, result), "rgb8", header)
+            )
         self.stats.published()
 
     def extra_diagnostics(self) -> dict:
         r = self.last_result
-        return dict(super().extra_diagnostics(), last_label=(r.label or "none") if r is not None else "",
-                    model=self.params["model_path"] or "bundled")
+        return dict(
+            super().extra_diagnostics(),
+            last_label=(r.label or "none") if r is not None else "",
+            model=self.params["model_path"] or "bundled",
+        )
 
 
 def main(args=None):

@@ -16,6 +16,7 @@ needed for a tested behaviour:
   ``take_message`` it surfaces as a pybind11 ``RuntimeError`` (a traceback,
   exit 1).
 """
+
 from __future__ import annotations
 
 import signal
@@ -38,7 +39,9 @@ def _fatal(name: str, message: str) -> None:
     print(f"[ERROR] [{name}]: {message}", file=sys.stderr, flush=True)
 
 
-def init_rclpy(args, name: str, specs_by_node: Optional[Dict[str, Sequence[ParamSpec]]] = None) -> bool:
+def init_rclpy(
+    args, name: str, specs_by_node: Optional[Dict[str, Sequence[ParamSpec]]] = None
+) -> bool:
     """Check the command line's parameters against ``specs_by_node``, then ``rclpy.init(args=args)``.
 
     Returns False (after printing one line naming the file / parameter)
@@ -51,17 +54,25 @@ def init_rclpy(args, name: str, specs_by_node: Optional[Dict[str, Sequence[Param
         _fatal(name, str(exc))
         return False
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda signum, frame: None)  # rclpy's handler alone stops the executor
+        signal.signal(
+            signal.SIGINT, lambda signum, frame: None
+        )  # rclpy's handler alone stops the executor
     try:
         rclpy.init(args=args)
     except Exception as exc:  # rclpy's RCLError: unparsable --ros-args, a params file rcl refuses
-        _fatal(name, f"cannot start: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+        _fatal(
+            name, f"cannot start: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        )
         return False
     return True
 
 
-def run_nodes(make_nodes: Callable[[list], list], name: str, specs_by_node: Dict[str, Sequence[ParamSpec]],
-              args=None) -> int:
+def run_nodes(
+    make_nodes: Callable[[list], list],
+    name: str,
+    specs_by_node: Dict[str, Sequence[ParamSpec]],
+    args=None,
+) -> int:
     """Check the parameters, init rclpy, spin ``make_nodes(args)`` on one executor until shut down, clean up.
 
     Parameters
@@ -96,7 +107,9 @@ def run_nodes(make_nodes: Callable[[list], list], name: str, specs_by_node: Dict
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except NodeError as exc:
-        (nodes[0].get_logger() if len(nodes) == 1 else rclpy.logging.get_logger(name)).error(str(exc))
+        (nodes[0].get_logger() if len(nodes) == 1 else rclpy.logging.get_logger(name)).error(
+            str(exc)
+        )
         return 1
     except Exception:
         if rclpy.ok():  # not a shutdown request tearing a callback down: a real error
@@ -114,6 +127,8 @@ def run_node(node_cls, args=None, **node_kwargs) -> int:
     extra = list(node_kwargs.pop("parameter_overrides", []))
 
     def make(argv):
-        return [node_cls(parameter_overrides=command_line_overrides(argv, name) + extra, **node_kwargs)]
+        return [
+            node_cls(parameter_overrides=command_line_overrides(argv, name) + extra, **node_kwargs)
+        ]
 
     return run_nodes(make, name, {name: node_cls.PARAMS}, args)

@@ -10,7 +10,8 @@ a leading ``/`` are relative: they resolve in the node's namespace
 
 PACKAGE = "clothgrasp_ros"
 
-#: The graph's nodes.  Each name is also the node's executable and its section in ``config/clothgrasp.yaml``.
+#: The graph's nodes.  Each name is also the node's executable and its section in
+#: ``config/clothgrasp.yaml``.
 REPLAY_NODE = "replay_node"
 KEYPART_NODE = "keypart_node"
 WRINKLE_NODE = "wrinkle_node"
@@ -22,7 +23,10 @@ NODE_NAMES = (REPLAY_NODE, KEYPART_NODE, WRINKLE_NODE, GRASP_NODE)
 BRINGUP = "clothgrasp_bringup"
 
 #: Executable -> the module whose ``main()`` it runs (``python -m MODULE`` runs the same).
-EXECUTABLES = {**{name: f"{PACKAGE}.nodes.{name}" for name in NODE_NAMES}, BRINGUP: f"{PACKAGE}.nodes.bringup"}
+EXECUTABLES = {
+    **{name: f"{PACKAGE}.nodes.{name}" for name in NODE_NAMES},
+    BRINGUP: f"{PACKAGE}.nodes.bringup",
+}
 
 
 def console_scripts() -> list:
@@ -30,7 +34,8 @@ def console_scripts() -> list:
     return [f"{exe} = {module}:main" for exe, module in EXECUTABLES.items()]
 
 
-# ---------------------------------------------------------------- camera (defaults of the topic parameters)
+# ---------------------------------------------------------------- camera (defaults of the topic
+# parameters)
 #: Organized PointCloud2 of the camera (the ``cloud_topic`` of every node that reads or plays it).
 CLOUD_TOPIC = "/camera/depth_registered/points"
 RGB_TOPIC = "/camera/rgb/image_raw"
@@ -41,7 +46,8 @@ CAMERA_INFO_TOPIC = "/camera/rgb/camera_info"
 #: keypart_node: label-coded mask (mono8) and the key part's contour (PolygonStamped).
 MASK_TOPIC = "clothgrasp/keypart/mask"
 CONTOUR_TOPIC = "clothgrasp/keypart/contour"
-#: keypart_node with ``debug:=true``: the orientation entropy (32FC1) and the candidates overlay (rgb8).
+#: keypart_node with ``debug:=true``: the orientation entropy (32FC1) and the candidates overlay
+#: (rgb8).
 ENTROPY_TOPIC = "clothgrasp/debug/entropy"
 OVERLAY_TOPIC = "clothgrasp/debug/candidates"
 #: wrinkle_node: candidates (PointCloud2), vesselness (32FC1), roughness index (Float32).

@@ -17,7 +17,8 @@ graph is looked at twice a second), and can be fixed with ROS 2's standard
 override parameter (declared read-only, set at start-up; see
 https://docs.ros.org/en/jazzy/How-To-Guides/Overriding-QoS-Policies-For-Recording-And-Playback.html)::
 
-    qos_overrides./camera/depth_registered/points.subscription.reliability: reliable | best_effort | auto
+    qos_overrides./camera/depth_registered/points.subscription.reliability: reliable | best_effort
+    | auto
 
 ``auto`` (the default) is the matching above.  The ``history`` and ``depth``
 overrides of rclpy's :class:`~rclpy.qos_overriding_options.QoSOverridingOptions`
@@ -25,37 +26,72 @@ are honoured too.  Messages the middleware reports lost (rclpy's
 *message lost* event) are counted for ``/diagnostics`` and warned about once,
 with the remedy.
 """
+
 from __future__ import annotations
 
 from typing import Callable
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-__all__ = ["PUBLISHER_QOS", "DIAGNOSTICS_QOS", "subscriber_qos", "RELIABILITY_CHOICES", "reliability_parameter",
-           "matching_reliability", "MatchedSubscription", "LOST_MESSAGES_REMEDY"]
+__all__ = [
+    "PUBLISHER_QOS",
+    "DIAGNOSTICS_QOS",
+    "subscriber_qos",
+    "RELIABILITY_CHOICES",
+    "reliability_parameter",
+    "matching_reliability",
+    "MatchedSubscription",
+    "LOST_MESSAGES_REMEDY",
+]
 
-PUBLISHER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5,
-                           durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
-DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10,
-                             durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
+PUBLISHER_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+)
+DIAGNOSTICS_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+)
 
 #: Values of the ``qos_overrides.<topic>.subscription.reliability`` parameter.
 RELIABILITY_CHOICES = ("auto", "reliable", "best_effort")
 
 #: What the lost-messages warning tells the user to do.
-LOST_MESSAGES_REMEDY = ("a best-effort subscription loses a whole cloud when one UDP fragment is lost: make the "
-                        "camera driver publish RELIABLE, or use the shared-memory Fast DDS profile "
-                        "(config/fastdds_large_messages.xml, exported in every process as "
-                        "FASTDDS_DEFAULT_PROFILES_FILE)")
+LOST_MESSAGES_REMEDY = (
+    "a best-effort subscription loses a whole cloud when one UDP fragment is lost: make the "
+    "camera driver publish RELIABLE, or use the shared-memory Fast DDS profile "
+    "(config/fastdds_large_messages.xml, exported in every process as "
+    "FASTDDS_DEFAULT_PROFILES_FILE)"
+)
 
 
-def subscriber_qos(reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE, depth: int = 1) -> QoSProfile:
+def subscriber_qos(
+    reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE, depth: int = 1
+) -> QoSProfile:
     """KEEP_LAST ``depth`` (1: stale frames dropped, never queued), VOLATILE, the given reliability."""
-    return QoSProfile(reliability=reliability, history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
+    return QoSProfile(
+        reliability=reliability,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        durability=DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+    )
 
 
 def reliability_parameter(topic: str) -> str:
@@ -115,7 +151,9 @@ class MatchedSubscription:
         How often the subscription was made again with another reliability.
     """
 
-    def __init__(self, node, msg_type, topic: str, callback: Callable, check_period_s: float = 0.5):
+    def __init__(
+        self, node, msg_type, topic: str, callback: Callable, check_period_s: float = 0.5
+    ):
         self._node = node
         self._msg_type = msg_type
         self._callback = callback
@@ -124,16 +162,26 @@ class MatchedSubscription:
         if node.has_parameter(name):
             value = node.get_parameter(name).value
         else:
-            value = node.declare_parameter(name, "auto", ParameterDescriptor(
-                name=name, read_only=True,
-                description=f"Reliability of the subscription to {self.topic}: auto (match the publishers: "
-                            "reliable unless one is best effort), reliable or best_effort",
-                additional_constraints="one of: " + ", ".join(RELIABILITY_CHOICES))).value
+            value = node.declare_parameter(
+                name,
+                "auto",
+                ParameterDescriptor(
+                    name=name,
+                    read_only=True,
+                    description=f"Reliability of the subscription to {self.topic}: auto (match the publishers: "
+                    "reliable unless one is best effort), reliable or best_effort",
+                    additional_constraints="one of: " + ", ".join(RELIABILITY_CHOICES),
+                ),
+            ).value
         value = str(value).lower()
         if value not in RELIABILITY_CHOICES:
-            raise ValueError(f"parameter {name!r} = {value!r} is not one of {', '.join(RELIABILITY_CHOICES)}")
+            raise ValueError(
+                f"parameter {name!r} = {value!r} is not one of {', '.join(RELIABILITY_CHOICES)}"
+            )
         self.fixed = value != "auto"
-        self.reliability = ReliabilityPolicy.BEST_EFFORT if value == "best_effort" else ReliabilityPolicy.RELIABLE
+        self.reliability = (
+            ReliabilityPolicy.BEST_EFFORT if value == "best_effort" else ReliabilityPolicy.RELIABLE
+        )
         self.messages_lost = 0
         self.changes = 0
         self._lost_warned = False
@@ -153,11 +201,19 @@ class MatchedSubscription:
         return [info.qos_profile for info in self._node.get_publishers_info_by_topic(self.topic)]
 
     def _subscribe(self):
-        events = SubscriptionEventCallbacks(message_lost=self._on_lost, incompatible_qos=self._on_incompatible)
+        events = SubscriptionEventCallbacks(
+            message_lost=self._on_lost, incompatible_qos=self._on_incompatible
+        )
         self.subscription = self._node.create_subscription(
-            self._msg_type, self.topic, self._callback, subscriber_qos(self.reliability),
+            self._msg_type,
+            self.topic,
+            self._callback,
+            subscriber_qos(self.reliability),
             event_callbacks=events,
-            qos_overriding_options=QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH]))
+            qos_overriding_options=QoSOverridingOptions(
+                [QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH]
+            ),
+        )
 
     def update(self) -> bool:
         """Make the subscription again when the publishers need another reliability; returns whether it did."""
@@ -171,7 +227,9 @@ class MatchedSubscription:
         self._subscribe()  # the new one first: no moment without a subscription
         self._node.destroy_subscription(old)
         self.changes += 1
-        self._node.get_logger().info(f"{self.topic}: subscription now {want.name} (matching its publishers)")
+        self._node.get_logger().info(
+            f"{self.topic}: subscription now {want.name} (matching its publishers)"
+        )
         return True
 
     # ------------------------------------------------------------------ events
@@ -179,9 +237,12 @@ class MatchedSubscription:
         # In auto mode a best-effort publisher that does not match the reliable reader
         # is seen by the next update(), which switches; a fixed reliability stays.
         if self.fixed:
-            self._warn("incompatible", f"{self.topic}: a publisher's QoS is incompatible with the fixed "
-                       f"{self.reliability.name} subscription (policy {getattr(info, 'last_policy_kind', '?')}); "
-                       f"set {reliability_parameter(self.topic)} to auto")
+            self._warn(
+                "incompatible",
+                f"{self.topic}: a publisher's QoS is incompatible with the fixed "
+                f"{self.reliability.name} subscription (policy {getattr(info, 'last_policy_kind', '?')}); "
+                f"set {reliability_parameter(self.topic)} to auto",
+            )
 
     def _on_lost(self, info) -> None:
         # total_count is per reader and starts again when update() makes a new one: add the changes
@@ -190,7 +251,8 @@ class MatchedSubscription:
             self._lost_warned = True
             self._node.get_logger().warning(
                 f"{self.topic}: {self.messages_lost} message(s) lost by the middleware "
-                f"({self.reliability.name} subscription); {LOST_MESSAGES_REMEDY}")
+                f"({self.reliability.name} subscription); {LOST_MESSAGES_REMEDY}"
+            )
 
     def _warn(self, key: str, message: str) -> None:
         warn = getattr(self._node, "warn_throttled", None)
@@ -201,8 +263,10 @@ class MatchedSubscription:
 
     def diagnostics(self) -> dict:
         """name -> value for ``/diagnostics`` (reliability in use, messages lost)."""
-        return {"reliability": self.reliability.name.lower() + (" (fixed)" if self.fixed else ""),
-                "messages_lost": self.messages_lost}
+        return {
+            "reliability": self.reliability.name.lower() + (" (fixed)" if self.fixed else ""),
+            "messages_lost": self.messages_lost,
+        }
 
     def destroy(self) -> None:
         if self._timer is not None:

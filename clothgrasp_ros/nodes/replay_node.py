@@ -33,6 +33,7 @@ Run::
     python -m clothgrasp_ros.nodes.replay_node --ros-args -p path:='/data/*.pcd' -p rate_hz:=2.0
     replay_node --ros-args -p path:=/data/run1 -p bag_rate:=0.5      # a bag, at half speed
 """
+
 from __future__ import annotations
 
 import glob
@@ -123,11 +124,15 @@ class ReplayNode(ClothgraspNode):
             except (ValueError, OSError) as exc:
                 self._skip(f, exc)
         if not self.files:
-            raise NodeError(f"{p['path']}: no readable PCD file among {len(candidates)} candidate(s)")
+            raise NodeError(
+                f"{p['path']}: no readable PCD file among {len(candidates)} candidate(s)"
+            )
         self._cache = OrderedDict()
         self._index = 0
         self._timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
-        self.get_logger().info(f"replaying {len(self.files)} file(s) from {p['path']} at {p['rate_hz']} Hz")
+        self.get_logger().info(
+            f"replaying {len(self.files)} file(s) from {p['path']} at {p['rate_hz']} Hz"
+        )
 
     # ------------------------------------------------------------------ parameters
     def on_parameters_changed(self, changed):
@@ -162,7 +167,9 @@ class ReplayNode(ClothgraspNode):
             header = Header()
             frame = (
                 msg_adapters.to_pointcloud2(cloud, header),
-                msg_adapters.array_to_image(cloud.rgb, "rgb8", header) if cloud.rgb is not None else None,
+                msg_adapters.array_to_image(cloud.rgb, "rgb8", header)
+                if cloud.rgb is not None
+                else None,
                 msg_adapters.array_to_image(cloud.depth, "32FC1", header),
                 msg_adapters.make_camera_info(header, cloud.camera()),
             )
@@ -190,8 +197,11 @@ class ReplayNode(ClothgraspNode):
             self._index += 1
             self.stats.received()
             return frame
-        raise NodeError(f"{self.params['path']}: no readable PCD file (skipped: "
-                        + "; ".join(f"{os.path.basename(f)}: {r}" for f, r in self.skipped)[:500] + ")")
+        raise NodeError(
+            f"{self.params['path']}: no readable PCD file (skipped: "
+            + "; ".join(f"{os.path.basename(f)}: {r}" for f, r in self.skipped)[:500]
+            + ")"
+        )
 
     def _tick(self):
         if self.finished:
@@ -251,8 +261,9 @@ class _BagPlayer:
         self.node, self.path = node, path
         try:
             topics = rosbag.bag_topics(path)
-            cloud = rosbag.pick_cloud_topic(path, topics, wanted=p["bag_cloud_topic"] or None,
-                                            default=p["cloud_topic"])
+            cloud = rosbag.pick_cloud_topic(
+                path, topics, wanted=p["bag_cloud_topic"] or None, default=p["cloud_topic"]
+            )
         except ValueError as exc:
             raise NodeError(str(exc)) from None
         if topics[cloud][1] == 0:
@@ -260,19 +271,25 @@ class _BagPlayer:
         self.cloud_topic = cloud
         self.routes = {cloud: (node._pub_cloud, True)}
         if p["publish_images"]:
-            for name, pub, msgtype in ((p["rgb_topic"], node._pub_rgb, rosbag.IMAGE_TYPE),
-                                       (p["depth_topic"], node._pub_depth, rosbag.IMAGE_TYPE),
-                                       (p["camera_info_topic"], node._pub_info, rosbag.CAMERA_INFO_TYPE)):
+            for name, pub, msgtype in (
+                (p["rgb_topic"], node._pub_rgb, rosbag.IMAGE_TYPE),
+                (p["depth_topic"], node._pub_depth, rosbag.IMAGE_TYPE),
+                (p["camera_info_topic"], node._pub_info, rosbag.CAMERA_INFO_TYPE),
+            ):
                 if name in topics and topics[name][0] == msgtype:
                     self.routes[name] = (pub, False)
                 elif name in topics:
-                    node.get_logger().warning(f"{path}: topic {name} is {topics[name][0]}, not {msgtype}: not played")
+                    node.get_logger().warning(
+                        f"{path}: topic {name} is {topics[name][0]}, not {msgtype}: not played"
+                    )
         self.rate = p["bag_rate"]
         self.passes = 0
         self._offset_ns = 0  # added to every stamp: a loop's later passes get later stamps
         self.restart()
-        node.get_logger().info(f"playing {path}: {', '.join(f'{t} ({topics[t][1]})' for t in self.routes)} "
-                               f"at {self.rate}x the recorded timing")
+        node.get_logger().info(
+            f"playing {path}: {', '.join(f'{t} ({topics[t][1]})' for t in self.routes)} "
+            f"at {self.rate}x the recorded timing"
+        )
 
     def restart(self):
         """Back to the bag's first message (a new pass, later stamps); its clock starts at the next :meth:`step`."""

@@ -8,6 +8,7 @@ silently ignores overrides of parameters a node never declares, so a typo
 would otherwise pass unnoticed.  The syntax is that of
 https://docs.ros.org/en/jazzy/How-To-Guides/Node-arguments.html.
 """
+
 from __future__ import annotations
 
 import os
@@ -15,22 +16,39 @@ from typing import Dict, List, Optional, Sequence
 
 from .common import NodeError, ParamSpec, check_value
 
-__all__ = ["ALWAYS_ALLOWED", "parse_ros_args", "check_params_file", "check_ros_args", "command_line_overrides"]
+__all__ = [
+    "ALWAYS_ALLOWED",
+    "parse_ros_args",
+    "check_params_file",
+    "check_ros_args",
+    "command_line_overrides",
+]
 
 #: Parameters every rclpy node has (allowed in any section).
 ALWAYS_ALLOWED = frozenset({"use_sim_time", "start_type_description_service"})
 
-#: Prefix of ROS 2's standard QoS override parameters (``qos_overrides.<topic>.subscription.<policy>``),
+#: Prefix of ROS 2's standard QoS override parameters
+#: (``qos_overrides.<topic>.subscription.<policy>``),
 #: checked by rclpy and :class:`~.qos.MatchedSubscription`, not here.
 QOS_OVERRIDES_PREFIX = "qos_overrides."
 
 #: Options followed by a value, and what :func:`parse_ros_args` does with it.
-_WITH_VALUE = {"--params-file": "file", "-p": "param", "--param": "param", "-r": "remap", "--remap": "remap"}
+_WITH_VALUE = {
+    "--params-file": "file",
+    "-p": "param",
+    "--param": "param",
+    "-r": "remap",
+    "--remap": "remap",
+}
 
 
 def _always_allowed(key: str) -> bool:
     key = str(key)  # the nested YAML form is one key "qos_overrides" holding a mapping
-    return key in ALWAYS_ALLOWED or key == QOS_OVERRIDES_PREFIX[:-1] or key.startswith(QOS_OVERRIDES_PREFIX)
+    return (
+        key in ALWAYS_ALLOWED
+        or key == QOS_OVERRIDES_PREFIX[:-1]
+        or key.startswith(QOS_OVERRIDES_PREFIX)
+    )
 
 
 def parse_ros_args(args: Sequence[str]) -> dict:
@@ -87,13 +105,18 @@ def _by_name(nodes: Dict[str, Sequence[ParamSpec]]) -> Dict[str, List[ParamSpec]
 def _refuse_bad_value(where: str, specs: Sequence[ParamSpec], value) -> None:
     """Raise ``NodeError("<where>: <reason>")`` when one of ``specs`` refuses ``value``."""
     for spec in specs:
-        reason = check_value(spec, list(value) if isinstance(value, tuple) else value)  # YAML tuples as rclpy lists
+        reason = check_value(
+            spec, list(value) if isinstance(value, tuple) else value
+        )  # YAML tuples as rclpy lists
         if reason:
             raise NodeError(f"{where}: {reason}")
 
 
-def check_params_file(path, specs_by_node: Dict[str, Sequence[ParamSpec]], known_nodes: Dict[str, Sequence[ParamSpec]]
-                      ) -> None:
+def check_params_file(
+    path,
+    specs_by_node: Dict[str, Sequence[ParamSpec]],
+    known_nodes: Dict[str, Sequence[ParamSpec]],
+) -> None:
     """Refuse unknown or bad parameters of our nodes in one ``--params-file``.
 
     Parameters
@@ -129,14 +152,22 @@ def check_params_file(path, specs_by_node: Dict[str, Sequence[ParamSpec]], known
             if _always_allowed(key):
                 continue
             if key not in table:
-                raise NodeError(f"{where}: unknown parameter {key!r} " + (
-                    "(not a parameter of any clothgrasp node)" if node == "**"
-                    else f"of {node} (known: {', '.join(sorted(table))})"))
+                raise NodeError(
+                    f"{where}: unknown parameter {key!r} "
+                    + (
+                        "(not a parameter of any clothgrasp node)"
+                        if node == "**"
+                        else f"of {node} (known: {', '.join(sorted(table))})"
+                    )
+                )
             _refuse_bad_value(where, table[key], value)
 
 
-def check_ros_args(args: Sequence[str], specs_by_node: Dict[str, Sequence[ParamSpec]],
-                   known_nodes: Optional[Dict[str, Sequence[ParamSpec]]] = None) -> None:
+def check_ros_args(
+    args: Sequence[str],
+    specs_by_node: Dict[str, Sequence[ParamSpec]],
+    known_nodes: Optional[Dict[str, Sequence[ParamSpec]]] = None,
+) -> None:
     """Check a command line's params files and ``-p`` overrides before ``rclpy.init``.
 
     A missing params file, an unknown key in one of our sections or in
@@ -161,8 +192,10 @@ def check_ros_args(args: Sequence[str], specs_by_node: Dict[str, Sequence[ParamS
             continue  # meant for another node of the process
         table = every if node is None else _by_name({node: specs_by_node[node]})
         if name not in table:
-            raise NodeError(f"-p {name}:={text}: unknown parameter {name!r}"
-                            + (f" of {node}" if node else " (not a parameter of any clothgrasp node)"))
+            raise NodeError(
+                f"-p {name}:={text}: unknown parameter {name!r}"
+                + (f" of {node}" if node else " (not a parameter of any clothgrasp node)")
+            )
         _refuse_bad_value(f"-p {name}:={text}", table[name], _yaml_value(text))
 
 

@@ -24,6 +24,7 @@ Run::
 
     wrinkle_node --ros-args --params-file config/clothgrasp.yaml -p roughness_variant:=mean
 """
+
 from __future__ import annotations
 
 import sys
@@ -53,9 +54,20 @@ def candidates_message(header, result: WrinkleResult):
     rc = np.asarray(result.rc).reshape(-1, 2)
     xyz = np.asarray(result.xyz, np.float32).reshape(-1, 3)
     nrm = np.asarray(result.normals, np.float32).reshape(-1, 3)
-    cols = {"u": rc[:, 1], "v": rc[:, 0], "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
-            "nx": nrm[:, 0], "ny": nrm[:, 1], "nz": nrm[:, 2], "score": np.asarray(result.scores).reshape(-1)}
-    return msg_adapters.make_pointcloud2(header, {k: np.asarray(cols[k], np.float32) for k in CANDIDATE_FIELDS})
+    cols = {
+        "u": rc[:, 1],
+        "v": rc[:, 0],
+        "x": xyz[:, 0],
+        "y": xyz[:, 1],
+        "z": xyz[:, 2],
+        "nx": nrm[:, 0],
+        "ny": nrm[:, 1],
+        "nz": nrm[:, 2],
+        "score": np.asarray(result.scores).reshape(-1),
+    }
+    return msg_adapters.make_pointcloud2(
+        header, {k: np.asarray(cols[k], np.float32) for k in CANDIDATE_FIELDS}
+    )
 
 
 class WrinkleNode(DetectorNode):
@@ -112,8 +124,12 @@ class WrinkleNode(DetectorNode):
         result = self.analyse(cloud, prep)
         self.last_result = result
         self._pub_cand.publish(candidates_message(msg.header, result))
-        self._pub_ves.publish(msg_adapters.array_to_image(result.vesselness.astype(np.float32), "32FC1", msg.header))
-        self._pub_rough.publish(Float32(data=float(result.roughness.get(self.params["roughness_variant"], 0.0))))
+        self._pub_ves.publish(
+            msg_adapters.array_to_image(result.vesselness.astype(np.float32), "32FC1", msg.header)
+        )
+        self._pub_rough.publish(
+            Float32(data=float(result.roughness.get(self.params["roughness_variant"], 0.0)))
+        )
         self.stats.published()
 
     def extra_diagnostics(self) -> dict:

@@ -13,6 +13,7 @@ max-heaps per OpenMP thread's block of chunks, merged in thread order, and the
 same introsort, so distances are bit for bit and indices element for element
 scikit-learn's (``test/test_fast_paths.py``).
 """
+
 from __future__ import annotations
 
 import functools
@@ -56,6 +57,7 @@ def _one_blas_thread():
     if _CONTROLLER is None:
         _CONTROLLER = ThreadpoolController()  # finds the loaded BLAS libraries once
     return _CONTROLLER.limit(limits=1, user_api="blas")
+
 
 def _physical_cores(cpus):
     """Distinct (package, core) among the CPU ids ``cpus`` (Linux sysfs), or None."""
@@ -181,7 +183,9 @@ def kneighbors_euclidean(X, Y, k, Y_sq=None, n_threads=None, chunk_size=None):
             x1 = min(x0 + xc, Q)
             for y0 in range(0, N, yc):
                 y1 = min(y0 + yc, N)
-                mid = _blas.dgemm(-2.0, Y[y0:y1].T, X[x0:x1].T, trans_a=1)  # (n, m) Fortran = (m, n) C
+                mid = _blas.dgemm(
+                    -2.0, Y[y0:y1].T, X[x0:x1].T, trans_a=1
+                )  # (n, m) Fortran = (m, n) C
                 sq[x0:x1, y0:y1] = mid.T
     _finish_sq(sq, X_sq, Y_sq)
     dist, ind = _argkmin(sq, k, yc, threads, on_y)

@@ -27,6 +27,7 @@ For the (default) euclidean metric the neighbours come from
 metrics, and the small models on which scikit-learn would use a KD-tree, go
 through ``sklearn.neighbors.NearestNeighbors``.
 """
+
 from __future__ import annotations
 
 import json
@@ -120,15 +121,21 @@ class KeypartClassifier:
         self._X = X
         self._y = yi
         # The fast path only where scikit-learn itself would search by brute force.
-        self._fast = self.metric == "euclidean" and sklearn_uses_brute_force(X.shape[0], X.shape[1], self.k)
+        self._fast = self.metric == "euclidean" and sklearn_uses_brute_force(
+            X.shape[0], X.shape[1], self.k
+        )
         self._nn = None
         if self._fast:
             self._X_sq = row_norms_sq(X)
         else:
-            from sklearn.neighbors import NearestNeighbors  # a heavy import, which the fast path avoids
+            from sklearn.neighbors import (
+                NearestNeighbors,  # a heavy import, which the fast path avoids
+            )
 
             self._X_sq = None
-            self._nn = NearestNeighbors(n_neighbors=min(self.k, X.shape[0]), metric=self.metric).fit(X)
+            self._nn = NearestNeighbors(
+                n_neighbors=min(self.k, X.shape[0]), metric=self.metric
+            ).fit(X)
 
     def _kneighbors(self, X, n_neighbors):
         """(distances (Q, n) float64, indices (Q, n) intp), equal to ``self._nn.kneighbors``."""
@@ -149,8 +156,10 @@ class KeypartClassifier:
             if self._X is None:
                 raise ValueError("the classifier is not fitted: call fit() or load() first")
             if X.shape[1] != self._X.shape[1]:
-                raise ValueError(f"{name} must have {self._X.shape[1]} columns (the training "
-                                 f"descriptor size), got {X.shape[1]}")
+                raise ValueError(
+                    f"{name} must have {self._X.shape[1]} columns (the training "
+                    f"descriptor size), got {X.shape[1]}"
+                )
         return np.ascontiguousarray(X)
 
     # -------------------------------------------------------------- predict
@@ -228,8 +237,12 @@ class KeypartClassifier:
 
     # ------------------------------------------------------------ save/load
     def params(self):
-        return {"format_version": FORMAT_VERSION, "k": self.k, "metric": self.metric,
-                "meta": self.meta}
+        return {
+            "format_version": FORMAT_VERSION,
+            "k": self.k,
+            "metric": self.metric,
+            "meta": self.meta,
+        }
 
     def save(self, path):
         """Write the model to one ``.npz`` file (``path`` as given; numpy appends
@@ -240,9 +253,13 @@ class KeypartClassifier:
             params = json.dumps(self.params(), sort_keys=True)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"meta must be JSON-serialisable: {exc}") from None
-        np.savez_compressed(os.fspath(path), descriptors=self._X, label_index=self._y,
-                            label_names=np.array(self.labels, dtype=np.str_),
-                            params=np.array(params, dtype=np.str_))
+        np.savez_compressed(
+            os.fspath(path),
+            descriptors=self._X,
+            label_index=self._y,
+            label_names=np.array(self.labels, dtype=np.str_),
+            params=np.array(params, dtype=np.str_),
+        )
 
     @classmethod
     def load(cls, path):
@@ -294,7 +311,9 @@ class KeypartClassifier:
             raise bad(f"format version {version!r}, expected {FORMAT_VERSION!r}")
         X, yi, names = arrays["descriptors"], arrays["label_index"], arrays["label_names"]
         if X.dtype != np.float64 or X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
-            raise bad(f"descriptors must be a non-empty (N, D) float64 array, got {X.dtype} {X.shape}")
+            raise bad(
+                f"descriptors must be a non-empty (N, D) float64 array, got {X.dtype} {X.shape}"
+            )
         if not np.isfinite(X).all():
             raise bad("descriptors hold NaN or inf")
         if yi.dtype != np.int64 or yi.shape != (X.shape[0],):
@@ -304,8 +323,12 @@ class KeypartClassifier:
         if yi.min() < 0 or yi.max() >= len(names):
             raise bad("label_index out of range of label_names")
         try:
-            model = cls(k=params.get("k"), labels=[str(s) for s in names],
-                        metric=params.get("metric"), meta=params.get("meta") or {})
+            model = cls(
+                k=params.get("k"),
+                labels=[str(s) for s in names],
+                metric=params.get("metric"),
+                meta=params.get("meta") or {},
+            )
         except (TypeError, ValueError) as exc:
             raise bad(f"bad params ({exc})") from None
         model._set(np.ascontiguousarray(X), yi)

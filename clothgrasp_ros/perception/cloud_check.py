@@ -5,6 +5,7 @@ is not organized (the method works on an image), when a side is shorter than
 :data:`MIN_SIDE` pixels, or when it has no valid point (:func:`unusable_reason`).
 Points beyond :data:`MAX_RANGE_M` are treated as missing (:func:`sanitize_cloud`).
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -18,7 +19,8 @@ __all__ = ["MIN_SIDE", "MAX_RANGE_M", "unusable_reason", "sanitize_cloud", "chec
 #: Smallest image side the method works on (pixels).
 MIN_SIDE = 32
 #: Points with a coordinate beyond this (metres) are corrupt readings, treated as missing: a
-#: Kinect-class camera measures up to ~10 m, and 1e20 m values would overflow float32 in the filters.
+#: Kinect-class camera measures up to ~10 m, and 1e20 m values would overflow float32 in the
+#: filters.
 MAX_RANGE_M = 100.0
 
 
@@ -70,7 +72,9 @@ def sanitize_cloud(cloud: OrganizedCloud) -> OrganizedCloud:
     if not np.fmax.reduce(np.abs(xyz), axis=None, initial=0.0) > MAX_RANGE_M:
         return cloud
     with np.errstate(invalid="ignore"):
-        far = (np.abs(xyz) > MAX_RANGE_M).any(axis=2)  # NaN compares False; +-inf is already invalid
+        far = (np.abs(xyz) > MAX_RANGE_M).any(
+            axis=2
+        )  # NaN compares False; +-inf is already invalid
     if not far.any():
         return cloud
     xyz = xyz.copy()

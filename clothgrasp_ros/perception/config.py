@@ -5,6 +5,7 @@ dataclass metadata; the nodes declare their ROS parameters from these fields
 (same names, same defaults), so ``config/clothgrasp.yaml``, the nodes and the
 offline ``clothgrasp`` command cannot drift apart.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -16,7 +17,13 @@ __all__ = ["GraspDetectorConfig", "param", "config_from_dict", "describe"]
 
 def param(default, description: str, *, low=None, high=None, choices=None, stage: str = ""):
     """A config field with its ROS parameter description and range."""
-    meta = {"description": description, "low": low, "high": high, "choices": choices, "stage": stage}
+    meta = {
+        "description": description,
+        "low": low,
+        "high": high,
+        "choices": choices,
+        "stage": stage,
+    }
     if isinstance(default, (list, tuple)):
         value = tuple(default)
         return field(default_factory=lambda: value, metadata=meta)
@@ -32,102 +39,261 @@ class GraspDetectorConfig:
     """
 
     # -- 1. garment segmentation ------------------------------------------
-    table_distance: float = param(0.012, "RANSAC inlier distance of the table plane (m)", low=0.001, high=0.1,
-                                  stage="segmentation")
-    min_height: float = param(0.0035, "height above the table from which a point belongs to the garment (m)",
-                              low=0.0, high=0.2, stage="segmentation")
-    min_garment_area_px: int = param(1500, "smallest garment area kept (pixels)", low=0, high=307200,
-                                     stage="segmentation")
+    table_distance: float = param(
+        0.012,
+        "RANSAC inlier distance of the table plane (m)",
+        low=0.001,
+        high=0.1,
+        stage="segmentation",
+    )
+    min_height: float = param(
+        0.0035,
+        "height above the table from which a point belongs to the garment (m)",
+        low=0.0,
+        high=0.2,
+        stage="segmentation",
+    )
+    min_garment_area_px: int = param(
+        1500, "smallest garment area kept (pixels)", low=0, high=307200, stage="segmentation"
+    )
     # -- 2. normals -------------------------------------------------------
-    normal_smoothing_px: int = param(2, "half-side of the NaN-aware box mean before the image-space normals "
-                                     "(pixels)", low=0, high=15, stage="normals")
-    normal_step_px: int = param(2, "pixel offset of the central differences of the normals", low=1, high=10,
-                                stage="normals")
+    normal_smoothing_px: int = param(
+        2,
+        "half-side of the NaN-aware box mean before the image-space normals (pixels)",
+        low=0,
+        high=15,
+        stage="normals",
+    )
+    normal_step_px: int = param(
+        2,
+        "pixel offset of the central differences of the normals",
+        low=1,
+        high=10,
+        stage="normals",
+    )
     # -- 3. entropy -------------------------------------------------------
-    entropy_radius_px: int = param(6, "half-side of the square entropy window (pixels)", low=1, high=31,
-                                   stage="entropy")
-    entropy_bins: int = param(64, "bins per angle of the (inclination, azimuth) histogram", low=2, high=256,
-                              stage="entropy")
-    entropy_stride: int = param(2, "compute the entropy on every n-th pixel (1 = every pixel)", low=1, high=8,
-                                stage="entropy")
+    entropy_radius_px: int = param(
+        6, "half-side of the square entropy window (pixels)", low=1, high=31, stage="entropy"
+    )
+    entropy_bins: int = param(
+        64,
+        "bins per angle of the (inclination, azimuth) histogram",
+        low=2,
+        high=256,
+        stage="entropy",
+    )
+    entropy_stride: int = param(
+        2,
+        "compute the entropy on every n-th pixel (1 = every pixel)",
+        low=1,
+        high=8,
+        stage="entropy",
+    )
     # -- 4. candidates ----------------------------------------------------
-    candidate_min_distance_px: int = param(25, "smallest distance between two key-part candidates (pixels)",
-                                           low=1, high=200, stage="candidates")
-    max_candidates: int = param(8, "most key-part candidates examined per frame", low=1, high=100,
-                                stage="candidates")
-    hole_candidates: int = param(4, "candidates at the centroids of the largest interior holes of the garment "
-                                 "mask (neck openings), examined before the entropy maxima; 0: the paper's "
-                                 "entropy maxima only", low=0, high=20, stage="candidates")
-    hole_min_area_px: int = param(300, "smallest garment-mask hole that gives a candidate (pixels)", low=1,
-                                  high=307200, stage="candidates")
-    opening_gap_px: int = param(7, "narrow gaps of the garment mask (what a closing of this half-side adds: "
-                                "the waist opening) are openings too: candidates and shape features; 0: holes "
-                                "only", low=0, high=30, stage="candidates")
-    candidate_priority: str = param("openings", "which recognised candidate is the key part: openings (a "
-                                    "candidate at a garment-mask opening first, then the most k-NN votes) or "
-                                    "votes (the most votes, then the smallest mean neighbour distance)",
-                                    choices=("openings", "votes"), stage="candidates")
+    candidate_min_distance_px: int = param(
+        25,
+        "smallest distance between two key-part candidates (pixels)",
+        low=1,
+        high=200,
+        stage="candidates",
+    )
+    max_candidates: int = param(
+        8, "most key-part candidates examined per frame", low=1, high=100, stage="candidates"
+    )
+    hole_candidates: int = param(
+        4,
+        "candidates at the centroids of the largest interior holes of the garment "
+        "mask (neck openings), examined before the entropy maxima; 0: the paper's "
+        "entropy maxima only",
+        low=0,
+        high=20,
+        stage="candidates",
+    )
+    hole_min_area_px: int = param(
+        300,
+        "smallest garment-mask hole that gives a candidate (pixels)",
+        low=1,
+        high=307200,
+        stage="candidates",
+    )
+    opening_gap_px: int = param(
+        7,
+        "narrow gaps of the garment mask (what a closing of this half-side adds: "
+        "the waist opening) are openings too: candidates and shape features; 0: holes "
+        "only",
+        low=0,
+        high=30,
+        stage="candidates",
+    )
+    candidate_priority: str = param(
+        "openings",
+        "which recognised candidate is the key part: openings (a "
+        "candidate at a garment-mask opening first, then the most k-NN votes) or "
+        "votes (the most votes, then the smallest mean neighbour distance)",
+        choices=("openings", "votes"),
+        stage="candidates",
+    )
     # -- 5. key-part contour ----------------------------------------------
-    contour_method: str = param("snake", "region around a candidate: snake (active contour)",
-                                choices=("snake",), stage="contour")
-    contour_radius_px: int = param(45, "radius of the initial contour and half-size of its crop (pixels)",
-                                   low=5, high=200, stage="contour")
-    opening_contour_scale: float = param(1.5, "a candidate on a garment-mask opening whose equivalent radius "
-                                         "times this exceeds contour_radius_px gets a contour of that radius, so "
-                                         "that it reaches the band around a large opening (0: off)", low=0.0,
-                                         high=5.0, stage="contour")
-    neck_ring_px: int = param(10, "after a neck is recognised, add a ring of this width around the opening its "
-                              "contour encloses, so the key-part mask holds the opening as a hole (0: off)",
-                              low=0, high=100, stage="contour")
-    waist_band_extend: bool = param(True, "after a waist is recognised, extend its region along the waist "
-                                    "opening to the whole waistband (else the snake's region)", stage="contour")
+    contour_method: str = param(
+        "snake",
+        "region around a candidate: snake (active contour)",
+        choices=("snake",),
+        stage="contour",
+    )
+    contour_radius_px: int = param(
+        45,
+        "radius of the initial contour and half-size of its crop (pixels)",
+        low=5,
+        high=200,
+        stage="contour",
+    )
+    opening_contour_scale: float = param(
+        1.5,
+        "a candidate on a garment-mask opening whose equivalent radius "
+        "times this exceeds contour_radius_px gets a contour of that radius, so "
+        "that it reaches the band around a large opening (0: off)",
+        low=0.0,
+        high=5.0,
+        stage="contour",
+    )
+    neck_ring_px: int = param(
+        10,
+        "after a neck is recognised, add a ring of this width around the opening its "
+        "contour encloses, so the key-part mask holds the opening as a hole (0: off)",
+        low=0,
+        high=100,
+        stage="contour",
+    )
+    waist_band_extend: bool = param(
+        True,
+        "after a waist is recognised, extend its region along the waist "
+        "opening to the whole waistband (else the snake's region)",
+        stage="contour",
+    )
     # -- 6. descriptor ----------------------------------------------------
-    voxel_leaf_size: float = param(0.005, "voxel-grid leaf size before the VFH descriptor (m)", low=0.0005,
-                                   high=0.1, stage="descriptor")
-    descriptor_normal_radius: float = param(0.015, "radius of the patch normals of the descriptor (m)",
-                                            low=0.002, high=0.2, stage="descriptor")
-    descriptor: str = param("vfh+shape+context", "key-part descriptor: vfh (PCL VFH, 308 bins, the paper's), "
-                            "vfh+shape (VFH times descriptor_vfh_weight, then 5 region shape features: opening "
-                            "area and elongation, prominence, outline fraction, area) or vfh+shape+context "
-                            "(vfh+shape, then 16 context features: the extent, circularity and band height "
-                            "profile of the opening under the region, the garment's area, extents and solidity)",
-                            choices=("vfh", "vfh+shape", "vfh+shape+context"), stage="descriptor")
-    descriptor_vfh_weight: float = param(1.0, "weight of the VFH bins in the vfh+shape and vfh+shape+context "
-                                         "descriptors", low=0.0, high=10.0, stage="descriptor")
+    voxel_leaf_size: float = param(
+        0.005,
+        "voxel-grid leaf size before the VFH descriptor (m)",
+        low=0.0005,
+        high=0.1,
+        stage="descriptor",
+    )
+    descriptor_normal_radius: float = param(
+        0.015,
+        "radius of the patch normals of the descriptor (m)",
+        low=0.002,
+        high=0.2,
+        stage="descriptor",
+    )
+    descriptor: str = param(
+        "vfh+shape+context",
+        "key-part descriptor: vfh (PCL VFH, 308 bins, the paper's), "
+        "vfh+shape (VFH times descriptor_vfh_weight, then 5 region shape features: opening "
+        "area and elongation, prominence, outline fraction, area) or vfh+shape+context "
+        "(vfh+shape, then 16 context features: the extent, circularity and band height "
+        "profile of the opening under the region, the garment's area, extents and solidity)",
+        choices=("vfh", "vfh+shape", "vfh+shape+context"),
+        stage="descriptor",
+    )
+    descriptor_vfh_weight: float = param(
+        1.0,
+        "weight of the VFH bins in the vfh+shape and vfh+shape+context descriptors",
+        low=0.0,
+        high=10.0,
+        stage="descriptor",
+    )
     # -- 7. classifier ----------------------------------------------------
-    knn_k: int = param(10, "neighbours of the k-NN vote of a model trained with this config (clothgrasp train); "
-                       "a model file keeps the k it was trained with", low=1, high=100, stage="classifier")
-    model_path: str = param("", "key-part model (.npz); empty: the model bundled with the package",
-                            stage="classifier")
-    fallback_min_votes: int = param(3, "when no candidate is recognised (each one's k-NN majority is none), the "
-                                    "candidate with the most votes for one key part is taken if it has at least "
-                                    "this many; 0: off (no detection)", low=0, high=100, stage="classifier")
+    knn_k: int = param(
+        10,
+        "neighbours of the k-NN vote of a model trained with this config (clothgrasp train); "
+        "a model file keeps the k it was trained with",
+        low=1,
+        high=100,
+        stage="classifier",
+    )
+    model_path: str = param(
+        "", "key-part model (.npz); empty: the model bundled with the package", stage="classifier"
+    )
+    fallback_min_votes: int = param(
+        3,
+        "when no candidate is recognised (each one's k-NN majority is none), the "
+        "candidate with the most votes for one key part is taken if it has at least "
+        "this many; 0: off (no detection)",
+        low=0,
+        high=100,
+        stage="classifier",
+    )
     # -- 8. vesselness ----------------------------------------------------
-    frangi_sigmas: Tuple[float, ...] = param((2.0, 3.0, 4.0, 5.0), "Gaussian scales of the Frangi filter (pixels)",
-                                             low=0.5, high=20.0, stage="vesselness")
-    frangi_alpha: float = param(0.5, "Frangi plate-sensitivity alpha", low=0.01, high=10.0, stage="vesselness")
-    frangi_beta: float = param(0.5, "Frangi blob-sensitivity beta", low=0.01, high=10.0, stage="vesselness")
-    frangi_gamma: float = param(0.0, "Frangi structure-sensitivity gamma; 0: half the largest Hessian norm "
-                                "of the first scale (scikit-image's default)", low=0.0, high=1e6,
-                                stage="vesselness")
-    depth_scale: float = param(1000.0, "depth units fed to the vesselness filter per metre (1000: mm)",
-                               low=1.0, high=1e5, stage="vesselness")
+    frangi_sigmas: Tuple[float, ...] = param(
+        (2.0, 3.0, 4.0, 5.0),
+        "Gaussian scales of the Frangi filter (pixels)",
+        low=0.5,
+        high=20.0,
+        stage="vesselness",
+    )
+    frangi_alpha: float = param(
+        0.5, "Frangi plate-sensitivity alpha", low=0.01, high=10.0, stage="vesselness"
+    )
+    frangi_beta: float = param(
+        0.5, "Frangi blob-sensitivity beta", low=0.01, high=10.0, stage="vesselness"
+    )
+    frangi_gamma: float = param(
+        0.0,
+        "Frangi structure-sensitivity gamma; 0: half the largest Hessian norm "
+        "of the first scale (scikit-image's default)",
+        low=0.0,
+        high=1e6,
+        stage="vesselness",
+    )
+    depth_scale: float = param(
+        1000.0,
+        "depth units fed to the vesselness filter per metre (1000: mm)",
+        low=1.0,
+        high=1e5,
+        stage="vesselness",
+    )
     # -- 9. wrinkle candidates --------------------------------------------
-    wrinkle_min_distance_px: int = param(6, "smallest distance between two wrinkle candidates (pixels)",
-                                         low=1, high=100, stage="wrinkles")
-    max_wrinkles: int = param(200, "most wrinkle candidates per frame", low=1, high=5000, stage="wrinkles")
-    wrinkle_threshold_rel: float = param(0.05, "wrinkle candidates have at least this fraction of the largest "
-                                         "vesselness", low=0.0, high=1.0, stage="wrinkles")
+    wrinkle_min_distance_px: int = param(
+        6,
+        "smallest distance between two wrinkle candidates (pixels)",
+        low=1,
+        high=100,
+        stage="wrinkles",
+    )
+    max_wrinkles: int = param(
+        200, "most wrinkle candidates per frame", low=1, high=5000, stage="wrinkles"
+    )
+    wrinkle_threshold_rel: float = param(
+        0.05,
+        "wrinkle candidates have at least this fraction of the largest vesselness",
+        low=0.0,
+        high=1.0,
+        stage="wrinkles",
+    )
     # -- 10. roughness ----------------------------------------------------
-    roughness_bins: int = param(64, "histogram bins of the vesselness entropy (roughness)", low=2, high=1024,
-                                stage="roughness")
+    roughness_bins: int = param(
+        64,
+        "histogram bins of the vesselness entropy (roughness)",
+        low=2,
+        high=1024,
+        stage="roughness",
+    )
     # -- 11. grasp selection ----------------------------------------------
-    grasp_method: str = param("improved", "grasp selection: paper (Algorithms 2/3 on the wrinkle candidates) "
-                              "or improved (points from the neck opening's frame / the waistband's inset ends, "
-                              "the paper's rule where that geometry is missing)", choices=("improved", "paper"),
-                              stage="grasp")
-    ring_px: int = param(20, "width of the ring around the key part where grasp candidates are taken (pixels)",
-                         low=1, high=200, stage="grasp")
+    grasp_method: str = param(
+        "improved",
+        "grasp selection: paper (Algorithms 2/3 on the wrinkle candidates) "
+        "or improved (points from the neck opening's frame / the waistband's inset ends, "
+        "the paper's rule where that geometry is missing)",
+        choices=("improved", "paper"),
+        stage="grasp",
+    )
+    ring_px: int = param(
+        20,
+        "width of the ring around the key part where grasp candidates are taken (pixels)",
+        low=1,
+        high=200,
+        stage="grasp",
+    )
 
     def __post_init__(self):
         validate(self)
@@ -136,8 +302,10 @@ class GraspDetectorConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> Dict[str, Any]:
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
+        return {
+            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+            for f in dataclasses.fields(self)
+        }
 
 
 def describe(name: str) -> Dict[str, Any]:
@@ -197,7 +365,9 @@ def validate(config: GraspDetectorConfig) -> None:
                 raise ValueError(f"{f.name} must be <= {meta['high']}, got {v!r}")
 
 
-def config_from_dict(values: Optional[Dict[str, Any]] = None, *, source: str = "config") -> GraspDetectorConfig:
+def config_from_dict(
+    values: Optional[Dict[str, Any]] = None, *, source: str = "config"
+) -> GraspDetectorConfig:
     """Build a config from a dict, refusing unknown keys (the message names ``source`` and the key)."""
     values = dict(values or {})
     names = {f.name for f in dataclasses.fields(GraspDetectorConfig)}

@@ -33,6 +33,7 @@ synthetic collar of ``test/test_contour.py`` both reach the same IoU (0.95 at
 ``sigma`` 2, full resolution, the defaults); with more noise skimage can stop
 at its initial circle while the snake does not.
 """
+
 from __future__ import annotations
 
 import functools
@@ -61,16 +62,22 @@ def snake_matrix(n, alpha, beta, gamma):
     """
     eye = np.eye(n)
     a = np.roll(eye, -1, axis=0) + np.roll(eye, -1, axis=1) - 2 * eye
-    b = (np.roll(eye, -2, axis=0) + np.roll(eye, -2, axis=1) - 4 * np.roll(eye, -1, axis=0)
-         - 4 * np.roll(eye, -1, axis=1) + 6 * eye)
+    b = (
+        np.roll(eye, -2, axis=0)
+        + np.roll(eye, -2, axis=1)
+        - 4 * np.roll(eye, -1, axis=0)
+        - 4 * np.roll(eye, -1, axis=1)
+        + 6 * eye
+    )
     A = -alpha * a + beta * b
     inv = np.linalg.inv(A + gamma * eye)
     inv.setflags(write=False)
     return inv
 
 
-def evolve_snakes(gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.0,
-                  max_iter=200, convergence=0.1):
+def evolve_snakes(
+    gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.0, max_iter=200, convergence=0.1
+):
     """Move K closed snakes on K external-force images together.
 
     The update of ``skimage.segmentation.active_contour`` (periodic boundary),
@@ -94,12 +101,26 @@ def evolve_snakes(gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.
     K, h, w = gx.shape
     n = x.shape[0]
     inv = snake_matrix(int(n), float(alpha), float(beta), float(gamma))
-    # One numba loop over the iterations, the update equations above; the matrix product is summed in
-    # order instead of by BLAS, so points differ from the numpy loop (test/test_fast_paths.py) by ~1e-12 px.
+    # One numba loop over the iterations, the update equations above; the matrix product is summed
+    # in
+    # order instead of by BLAS, so points differ from the numpy loop (test/test_fast_paths.py) by
+    # ~1e-12 px.
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
-    it = _evolve(np.ascontiguousarray(gx).reshape(-1), np.ascontiguousarray(gy).reshape(-1), K, h, w,
-                 inv, x, y, float(gamma), float(max_px_move), int(max_iter), float(convergence))
+    it = _evolve(
+        np.ascontiguousarray(gx).reshape(-1),
+        np.ascontiguousarray(gy).reshape(-1),
+        K,
+        h,
+        w,
+        inv,
+        x,
+        y,
+        float(gamma),
+        float(max_px_move),
+        int(max_iter),
+        float(convergence),
+    )
     return x, y, it
 
 
@@ -131,8 +152,18 @@ def _evolve(fgx, fgy, K, h, w, inv, x, y, gamma, max_px_move, max_iter, converge
                 w01 = fx_ * (1 - fy_)
                 w10 = (1 - fx_) * fy_
                 w11 = fx_ * fy_
-                fx[i, k] = fgx[i00] * w00 + fgx[i00 + 1] * w01 + fgx[i00 + w] * w10 + fgx[i00 + w + 1] * w11
-                fy[i, k] = fgy[i00] * w00 + fgy[i00 + 1] * w01 + fgy[i00 + w] * w10 + fgy[i00 + w + 1] * w11
+                fx[i, k] = (
+                    fgx[i00] * w00
+                    + fgx[i00 + 1] * w01
+                    + fgx[i00 + w] * w10
+                    + fgx[i00 + w + 1] * w11
+                )
+                fy[i, k] = (
+                    fgy[i00] * w00
+                    + fgy[i00 + 1] * w01
+                    + fgy[i00 + w] * w10
+                    + fgy[i00 + w + 1] * w11
+                )
         for i in range(n):
             for k in range(K):
                 fx[i, k] += gamma * x[i, k]
@@ -186,7 +217,9 @@ def _check_inputs(depth, garment_mask, candidates_rc):
     if d.ndim != 2:
         raise ValueError(f"depth must be a 2-D (H, W) array, got shape {d.shape}")
     if not np.issubdtype(d.dtype, np.floating):
-        raise TypeError(f"depth must be a float array (metres, NaN = no depth), got dtype {d.dtype}")
+        raise TypeError(
+            f"depth must be a float array (metres, NaN = no depth), got dtype {d.dtype}"
+        )
     if garment_mask is None:
         m = np.isfinite(d)
     else:
@@ -199,7 +232,9 @@ def _check_inputs(depth, garment_mask, candidates_rc):
     if c.ndim == 1:
         c = c.reshape(1, -1)
     if c.ndim != 2 or c.shape[1] != 2 or not np.isfinite(c).all():
-        raise ValueError(f"candidate_rc must be finite (row, col) pairs, got shape {np.shape(candidates_rc)}")
+        raise ValueError(
+            f"candidate_rc must be finite (row, col) pairs, got shape {np.shape(candidates_rc)}"
+        )
     H, W = d.shape
     if ((c[:, 0] < 0) | (c[:, 0] > H - 1) | (c[:, 1] < 0) | (c[:, 1] > W - 1)).any():
         raise ValueError(f"candidate_rc must lie inside the (H, W) = {(H, W)} image")
@@ -222,16 +257,32 @@ def _energy(crop, sigma):
         height = cv2.GaussianBlur(height, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its result depends on the
-    # buffers' alignment; numpy's float32 multiply, add and sqrt are correctly rounded whatever it is.
+    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its result depends on
+    # the
+    # buffers' alignment; numpy's float32 multiply, add and sqrt are correctly rounded whatever it
+    # is.
     e = np.sqrt(gx * gx + gy * gy)
     top = float(e.max())
     return e / top if top > 0 else e
 
 
-def keypart_regions(depth, garment_mask, candidates_rc, crop_radius=60, method="snake",
-                    init_radius=None, downsample=1, sigma=2.0, n_points=40, alpha=0.01,
-                    beta=0.1, gamma=0.01, max_px_move=1.0, max_iter=200, convergence=0.1):
+def keypart_regions(
+    depth,
+    garment_mask,
+    candidates_rc,
+    crop_radius=60,
+    method="snake",
+    init_radius=None,
+    downsample=1,
+    sigma=2.0,
+    n_points=40,
+    alpha=0.01,
+    beta=0.1,
+    gamma=0.01,
+    max_px_move=1.0,
+    max_iter=200,
+    convergence=0.1,
+):
     """Snakes around several candidates of one frame (see :func:`keypart_region`).
 
     Returns
@@ -241,9 +292,17 @@ def keypart_regions(depth, garment_mask, candidates_rc, crop_radius=60, method="
     d, m, c = _check_inputs(depth, garment_mask, candidates_rc)
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-    if isinstance(crop_radius, bool) or not isinstance(crop_radius, (int, np.integer)) or crop_radius < 4:
+    if (
+        isinstance(crop_radius, bool)
+        or not isinstance(crop_radius, (int, np.integer))
+        or crop_radius < 4
+    ):
         raise ValueError(f"crop_radius must be an integer >= 4, got {crop_radius!r}")
-    if isinstance(downsample, bool) or not isinstance(downsample, (int, np.integer)) or downsample < 1:
+    if (
+        isinstance(downsample, bool)
+        or not isinstance(downsample, (int, np.integer))
+        or downsample < 1
+    ):
         raise ValueError(f"downsample must be an integer >= 1, got {downsample!r}")
     if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 8:
         raise ValueError(f"n_points must be an integer >= 8, got {n_points!r}")
@@ -260,13 +319,16 @@ def keypart_regions(depth, garment_mask, candidates_rc, crop_radius=60, method="
     dp = cv2.copyMakeBorder(d, R, R, R, R, cv2.BORDER_CONSTANT, value=float("nan"))
     centres = np.rint(c).astype(np.int64)
     energies, valid = [], []
-    for (r0, c0) in centres:
-        crop = dp[r0:r0 + side, c0:c0 + side]
+    for r0, c0 in centres:
+        crop = dp[r0 : r0 + side, c0 : c0 + side]
         if s > 1:
             # Area average ignoring NaN: sum of values / count of valid.
             ok = np.isfinite(crop)
-            num = cv2.resize(np.where(ok, crop, 0).astype(np.float32), (small, small),
-                             interpolation=cv2.INTER_AREA)
+            num = cv2.resize(
+                np.where(ok, crop, 0).astype(np.float32),
+                (small, small),
+                interpolation=cv2.INTER_AREA,
+            )
             den = cv2.resize(ok.astype(np.float32), (small, small), interpolation=cv2.INTER_AREA)
             with np.errstate(invalid="ignore", divide="ignore"):
                 crop = np.where(den > 0, num / den, np.nan).astype(np.float32)
@@ -284,15 +346,27 @@ def keypart_regions(depth, garment_mask, candidates_rc, crop_radius=60, method="
     if method == "snake":
         gy = np.gradient(E, axis=1)
         gx = np.gradient(E, axis=2)
-        x, y, _ = evolve_snakes(gx, gy, x, y, alpha, beta, gamma, max_px_move, max_iter, convergence)
+        x, y, _ = evolve_snakes(
+            gx, gy, x, y, alpha, beta, gamma, max_px_move, max_iter, convergence
+        )
     else:
-        from skimage.segmentation import active_contour  # the reference method only: a heavy import
+        from skimage.segmentation import (
+            active_contour,  # the reference method only: a heavy import
+        )
 
         for k in range(K):
-            snake = active_contour(E[k].astype(np.float64), np.stack([y[:, k], x[:, k]], axis=1),
-                                   alpha=alpha, beta=beta, gamma=gamma, w_line=1.0, w_edge=0.0,
-                                   max_px_move=max_px_move, max_num_iter=max_iter,
-                                   convergence=convergence)
+            snake = active_contour(
+                E[k].astype(np.float64),
+                np.stack([y[:, k], x[:, k]], axis=1),
+                alpha=alpha,
+                beta=beta,
+                gamma=gamma,
+                w_line=1.0,
+                w_edge=0.0,
+                max_px_move=max_px_move,
+                max_num_iter=max_iter,
+                convergence=convergence,
+            )
             y[:, k], x[:, k] = snake[:, 0], snake[:, 1]
     out = []
     for k, (r0, c0) in enumerate(centres):
@@ -344,5 +418,11 @@ def keypart_region(depth, garment_mask, candidate_rc, crop_radius=60, method="sn
         Polygon fill of the contour (``cv2.fillPoly``) intersected with the
         garment mask.
     """
-    return keypart_regions(depth, garment_mask, np.asarray(candidate_rc, dtype=np.float64).reshape(1, 2),
-                           crop_radius=crop_radius, method=method, **kwargs)[0]
+    return keypart_regions(
+        depth,
+        garment_mask,
+        np.asarray(candidate_rc, dtype=np.float64).reshape(1, 2),
+        crop_radius=crop_radius,
+        method=method,
+        **kwargs,
+    )[0]

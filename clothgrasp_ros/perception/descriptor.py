@@ -3,6 +3,7 @@
 Step 6 of the method: "the points inside [the contour] (voxel-grid filtered)
 get normals and a VFH descriptor" (Martinez & Ruiz-del-Solar, Sec. 3.1).
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -15,9 +16,20 @@ from .patch_normals import estimate_patch_normals
 from .vfh import VFH_SIZE, compute_vfh
 from .voxel import voxel_grid_filter
 
-__all__ = ["region_descriptor", "region_shape_features", "frame_shape_maps", "SHAPE_WEIGHTS", "MIN_POINTS",
-           "garment_features", "opening_features", "region_opening_id", "ContextFeatures", "CONTEXT_WEIGHTS",
-           "PROFILE_BINS_MM", "descriptor_size"]
+__all__ = [
+    "region_descriptor",
+    "region_shape_features",
+    "frame_shape_maps",
+    "SHAPE_WEIGHTS",
+    "MIN_POINTS",
+    "garment_features",
+    "opening_features",
+    "region_opening_id",
+    "ContextFeatures",
+    "CONTEXT_WEIGHTS",
+    "PROFILE_BINS_MM",
+    "descriptor_size",
+]
 
 #: Weights of the five shape features of :func:`region_shape_features` (hole
 #: area in cm^2, hole elongation, prominence in mm, fraction near the garment's
@@ -40,8 +52,13 @@ CONTEXT_WEIGHTS = (2.0, 40.0) + (4.0,) * len(PROFILE_BINS_MM) + (5.0, 10.0, 10.0
 MIN_POINTS = 20
 
 
-def region_descriptor(xyz: np.ndarray, region: np.ndarray, leaf_size: float = 0.005,
-                      normal_radius: float = 0.015, viewpoint=(0.0, 0.0, 0.0)) -> Optional[np.ndarray]:
+def region_descriptor(
+    xyz: np.ndarray,
+    region: np.ndarray,
+    leaf_size: float = 0.005,
+    normal_radius: float = 0.015,
+    viewpoint=(0.0, 0.0, 0.0),
+) -> Optional[np.ndarray]:
     """VFH descriptor of the points of ``xyz`` inside ``region``.
 
     Parameters
@@ -96,8 +113,9 @@ def region_descriptor(xyz: np.ndarray, region: np.ndarray, leaf_size: float = 0.
     return np.asarray(compute_vfh(pts[ok], normals[ok], viewpoint=viewpoint), dtype=np.float64)
 
 
-def frame_shape_maps(garment: np.ndarray, close_px: int = 2, gap_px: int = 7, min_hole_area: int = 30,
-                     openings=None):
+def frame_shape_maps(
+    garment: np.ndarray, close_px: int = 2, gap_px: int = 7, min_hole_area: int = 30, openings=None
+):
     """Per-frame maps the shape features need.
 
     Returns
@@ -118,9 +136,16 @@ def frame_shape_maps(garment: np.ndarray, close_px: int = 2, gap_px: int = 7, mi
     return holes, cv2.distanceTransform(solid, cv2.DIST_L2, 3)
 
 
-def region_shape_features(depth: np.ndarray, region: np.ndarray, contour_rc: np.ndarray, holes: np.ndarray,
-                          outside_dist: np.ndarray, fx: float = 525.0, weights=SHAPE_WEIGHTS,
-                          edge_px: float = 12.0) -> np.ndarray:
+def region_shape_features(
+    depth: np.ndarray,
+    region: np.ndarray,
+    contour_rc: np.ndarray,
+    holes: np.ndarray,
+    outside_dist: np.ndarray,
+    fx: float = 525.0,
+    weights=SHAPE_WEIGHTS,
+    edge_px: float = 12.0,
+) -> np.ndarray:
     """Five weighted shape features of a key-part region (the ``vfh+shape`` descriptor).
 
     Measured on the development set (``tools/diagnose_keypart.py``), VFH alone
@@ -189,8 +214,11 @@ def region_shape_features(depth: np.ndarray, region: np.ndarray, contour_rc: np.
 
 def descriptor_size(descriptor: str) -> int:
     """Length of the descriptor of a config's ``descriptor`` setting (308, 313 or 329)."""
-    sizes = {"vfh": VFH_SIZE, "vfh+shape": VFH_SIZE + len(SHAPE_WEIGHTS),
-             "vfh+shape+context": VFH_SIZE + len(SHAPE_WEIGHTS) + len(CONTEXT_WEIGHTS)}
+    sizes = {
+        "vfh": VFH_SIZE,
+        "vfh+shape": VFH_SIZE + len(SHAPE_WEIGHTS),
+        "vfh+shape+context": VFH_SIZE + len(SHAPE_WEIGHTS) + len(CONTEXT_WEIGHTS),
+    }
     if descriptor not in sizes:
         raise ValueError(f"descriptor must be one of {tuple(sizes)}, got {descriptor!r}")
     return sizes[descriptor]
@@ -238,8 +266,13 @@ def garment_features(garment: np.ndarray, depth: np.ndarray, fx: float = 525.0) 
     return out
 
 
-def opening_features(opening: np.ndarray, garment: np.ndarray, depth: np.ndarray, fx: float = 525.0,
-                     base_mm=(55.0, 75.0)) -> np.ndarray:
+def opening_features(
+    opening: np.ndarray,
+    garment: np.ndarray,
+    depth: np.ndarray,
+    fx: float = 525.0,
+    base_mm=(55.0, 75.0),
+) -> np.ndarray:
     """Twelve unweighted features of one opening of the garment mask and the band around it.
 
     A shirt's collar is a 30-36 mm wide band raised 5-9 mm around an oval
@@ -282,7 +315,9 @@ def opening_features(opening: np.ndarray, garment: np.ndarray, depth: np.ndarray
     depth = np.asarray(depth)
     n = int(np.count_nonzero(opening))
     px_mm = float(np.median(depth[opening])) / float(fx) * 1000.0
-    o8 = np.ascontiguousarray(opening[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]).view(np.uint8)
+    o8 = np.ascontiguousarray(opening[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]).view(
+        np.uint8
+    )
     m = cv2.moments(o8, binaryImage=True)
     cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     out[0] = 4.0 * np.sqrt(max(float(np.linalg.eigvalsh(cov)[1]), 0.0)) * px_mm / 10.0
@@ -303,7 +338,7 @@ def opening_features(opening: np.ndarray, garment: np.ndarray, depth: np.ndarray
     rr, cc = np.nonzero(base)
     A = np.column_stack([rr, cc, np.ones(len(rr))]).astype(np.float64)
     coef, *_ = np.linalg.lstsq(A, h[base], rcond=None)
-    R, C = np.mgrid[0:h.shape[0], 0:h.shape[1]]
+    R, C = np.mgrid[0 : h.shape[0], 0 : h.shape[1]]
     hr = h - (coef[0] * R + coef[1] * C + coef[2])
     lo = 0.0
     for i, hi in enumerate(PROFILE_BINS_MM):

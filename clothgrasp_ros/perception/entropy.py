@@ -24,6 +24,7 @@ that ``H = log n - S / n``: ``O(2 r + 1)`` updates per pixel whatever the
 number of bins.  The values agree with ``skimage.filters.rank.entropy`` of the
 same bin image to 2.4e-7.
 """
+
 from __future__ import annotations
 
 import math
@@ -65,10 +66,13 @@ def orientation_bins(normals, bins=64, need=None):
         n = n.astype(np.float64)
     n = np.ascontiguousarray(n)
     if h * w >= 4096 and h >= 2:
-        # numba scalar libm acos/atan2 in float64 (as Python's math module), rows split over 2 threads.
+        # numba scalar libm acos/atan2 in float64 (as Python's math module), rows split over 2
+        # threads.
         mid = h // 2
-        futs = [_pool().submit(_bins_rows, n, bins, need, 0, mid, out),
-                _pool().submit(_bins_rows, n, bins, need, mid, h, out)]
+        futs = [
+            _pool().submit(_bins_rows, n, bins, need, 0, mid, out),
+            _pool().submit(_bins_rows, n, bins, need, mid, h, out),
+        ]
         for f in futs:
             f.result()
     else:
@@ -89,8 +93,8 @@ def _bins_rows(n, bins, need, row0, row1, out):
                 out[i, j] = -1
                 continue
             nz = min(1.0, max(-1.0, nz))
-            theta = math.acos(nz)          # [0, pi]
-            phi = math.atan2(ny, nx)       # (-pi, pi]
+            theta = math.acos(nz)  # [0, pi]
+            phi = math.atan2(ny, nx)  # (-pi, pi]
             ti = max(0, min(int(math.floor(theta / pi * bins)), bins - 1))
             pj = max(0, min(int(math.floor((phi + pi) / (2.0 * pi) * bins)), bins - 1))
             out[i, j] = ti * bins + pj
@@ -216,7 +220,9 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
         want &= mask.astype(bool)
         # bins are needed only within the windows of the wanted pixels
         k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-        need = cv2.dilate(want.view(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+        need = cv2.dilate(
+            want.view(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0
+        ).view(bool)
     ids = orientation_bins(n, bins, need=need)
     out = np.full((h, w), np.nan, np.float32)
     side = min(2 * radius + 1, h) * min(2 * radius + 1, w)
@@ -230,8 +236,10 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
     if h * w >= 4096 and rows.size >= 8:
         # two halves of the wanted rows, one per core (numba releases the GIL)
         mid = int(rows[rows.size // 2])
-        futs = [_pool().submit(_entropy_rows, ids, nb, radius, want, 0, mid, clogc, out),
-                _pool().submit(_entropy_rows, ids, nb, radius, want, mid, h, clogc, out)]
+        futs = [
+            _pool().submit(_entropy_rows, ids, nb, radius, want, 0, mid, clogc, out),
+            _pool().submit(_entropy_rows, ids, nb, radius, want, mid, h, clogc, out),
+        ]
         for f in futs:
             f.result()
     else:
@@ -282,7 +290,8 @@ def entropy_candidates(entropy, mask, min_distance=5, max_candidates=20, thresho
         return np.zeros((0, 2), np.int64)
     floor_ = min(thr, float(e[ok].min())) - 1.0
     if e.dtype == np.float32:
-        # float32 entropy (orientation_entropy's output) stays float32 for cv2.dilate: every value is
+        # float32 entropy (orientation_entropy's output) stays float32 for cv2.dilate: every value
+        # is
         # exact, so the maxima, their order and ties are those of the float64 image.  The floor is
         # rounded down, never up.
         f32 = np.float32(floor_)

@@ -16,6 +16,7 @@ it; we implement the intent, a true minimum over all pairs.  The
 ``improved`` method (:mod:`.grasp_improved`) places the points from the key
 part's geometry instead.  All pixel coordinates are (row, col) = ``rc``.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -23,16 +24,35 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from . import labels as L
-from .grasp_improved import (NECK_MIN_ELONGATION, NECK_OFFSETS, WAIST_INSET, neck_targets, opening_frame,
-                             points_from_candidates, waist_targets)
+from .grasp_improved import (
+    NECK_MIN_ELONGATION,
+    NECK_OFFSETS,
+    WAIST_INSET,
+    neck_targets,
+    opening_frame,
+    points_from_candidates,
+    waist_targets,
+)
 from .keypart_geometry import as_bool_mask, contour_extremes, neck_geometry
 from .results import GraspResult, empty_grasp
 
-__all__ = ["select_grasps", "select_grasp_neck", "select_grasp_waist", "grasp_points_3d", "grasp_orientations",
-           "GRASP_METHODS",
-           # re-exported from .keypart_geometry and .grasp_improved, where they are defined
-           "neck_geometry", "contour_extremes", "opening_frame", "neck_targets", "waist_targets",
-           "NECK_OFFSETS", "NECK_MIN_ELONGATION", "WAIST_INSET"]
+__all__ = [
+    "select_grasps",
+    "select_grasp_neck",
+    "select_grasp_waist",
+    "grasp_points_3d",
+    "grasp_orientations",
+    "GRASP_METHODS",
+    # re-exported from .keypart_geometry and .grasp_improved, where they are defined
+    "neck_geometry",
+    "contour_extremes",
+    "opening_frame",
+    "neck_targets",
+    "waist_targets",
+    "NECK_OFFSETS",
+    "NECK_MIN_ELONGATION",
+    "WAIST_INSET",
+]
 
 #: Values of ``grasp_method`` (:func:`select_grasps`).
 GRASP_METHODS = ("improved", "paper")
@@ -44,7 +64,9 @@ def _candidates(candidates_rc, scores):
     if c.size == 0:
         c = c.reshape(0, 2)
     if c.ndim != 2 or c.shape[1] != 2:
-        raise ValueError(f"candidates_rc must be an (N, 2) array of (row, col), got shape {c.shape}")
+        raise ValueError(
+            f"candidates_rc must be an (N, 2) array of (row, col), got shape {c.shape}"
+        )
     c = c.astype(np.float64)
     if not np.isfinite(c).all():
         raise ValueError("candidates_rc must be finite")
@@ -124,7 +146,7 @@ def select_grasp_neck(candidates_rc, keypart_mask, ring_px=15, scores=None, min_
     ii, jj = idx[ii], idx[jj]
     a, b = c[ii], c[jj]
     ab = b - a
-    L2 = (ab ** 2).sum(axis=1)
+    L2 = (ab**2).sum(axis=1)
     ok = np.sqrt(L2) >= float(min_separation)
     ok &= L2 > 0
     if not ok.any():
@@ -221,7 +243,12 @@ def grasp_points_3d(rc, xyz, normals, window=2):
         raise ValueError(f"window must be an integer >= 0, got {window!r}")
     H, W = xyz.shape[:2]
     pix = np.rint(p).astype(np.int64)
-    if (pix[:, 0] < 0).any() or (pix[:, 0] >= H).any() or (pix[:, 1] < 0).any() or (pix[:, 1] >= W).any():
+    if (
+        (pix[:, 0] < 0).any()
+        or (pix[:, 0] >= H).any()
+        or (pix[:, 1] < 0).any()
+        or (pix[:, 1] >= W).any()
+    ):
         raise ValueError(f"rc must lie inside the (H, W) = {(H, W)} image, got {pix.tolist()}")
     pos_out = np.full((len(pix), 3), np.nan)
     nrm_out = np.full((len(pix), 3), np.nan)
@@ -230,7 +257,7 @@ def grasp_points_3d(rc, xyz, normals, window=2):
         v = arr[r, cc].astype(np.float64)
         if np.isfinite(v).all():
             return v
-        win = arr[max(r - window, 0):r + window + 1, max(cc - window, 0):cc + window + 1]
+        win = arr[max(r - window, 0) : r + window + 1, max(cc - window, 0) : cc + window + 1]
         win = win.reshape(-1, 3).astype(np.float64)
         win = win[np.isfinite(win).all(axis=1)]
         return np.median(win, axis=0) if len(win) else np.full(3, np.nan)
@@ -279,8 +306,15 @@ def grasp_orientations(normals):
 
 
 # ------------------------------------------------------------ grasp_node's rule
-def select_grasps(label_mask: np.ndarray, rc: np.ndarray, scores: np.ndarray, xyz: np.ndarray,
-                  normals: np.ndarray, ring_px: int = 20, method: str = "improved") -> GraspResult:
+def select_grasps(
+    label_mask: np.ndarray,
+    rc: np.ndarray,
+    scores: np.ndarray,
+    xyz: np.ndarray,
+    normals: np.ndarray,
+    ring_px: int = 20,
+    method: str = "improved",
+) -> GraspResult:
     """Grasp selection of grasp_node: Algorithm 2 (necks) or 3 (waist).
 
     Parameters
@@ -341,5 +375,9 @@ def select_grasps(label_mask: np.ndarray, rc: np.ndarray, scores: np.ndarray, xy
     if pair is None:
         return empty
     idx = np.asarray(pair, int)
-    return GraspResult(rc=rc[idx], xyz=np.asarray(xyz, np.float32)[idx],
-                       normals=np.asarray(normals, np.float32)[idx], indices=tuple(int(i) for i in idx))
+    return GraspResult(
+        rc=rc[idx],
+        xyz=np.asarray(xyz, np.float32)[idx],
+        normals=np.asarray(normals, np.float32)[idx],
+        indices=tuple(int(i) for i in idx),
+    )

@@ -9,6 +9,7 @@ direction, the candidates' centroid); :func:`points_from_candidates` gives
 their 3D point and normal from the nearest wrinkle candidates, so that
 grasp_node and the offline detector agree.  Pixels are (row, col) = ``rc``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,13 +17,22 @@ import numpy as np
 from .keypart_geometry import as_bool_mask, contour_extremes
 from .openings import mask_holes
 
-__all__ = ["opening_frame", "neck_targets", "waist_targets", "points_from_candidates",
-           "NECK_OFFSETS", "NECK_MIN_ELONGATION", "WAIST_INSET"]
+__all__ = [
+    "opening_frame",
+    "neck_targets",
+    "waist_targets",
+    "points_from_candidates",
+    "NECK_OFFSETS",
+    "NECK_MIN_ELONGATION",
+    "WAIST_INSET",
+]
 
 #: Neck grasp points relative to the opening, in units of its half width ``a``: (lateral, along the
-#: major axis; up, along the minor axis away from the candidates), the medians on the development set.
+#: major axis; up, along the minor axis away from the candidates), the medians on the development
+#: set.
 NECK_OFFSETS = {"neck_shirt": (1.40, 0.55), "neck_tshirt": (1.115, 0.41)}
-#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening (elongation ~1.25) always
+#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening (elongation ~1.25)
+#: always
 #: gives its axes, a t-shirt's rounder one (~1.13) only above 1.15 (best on the development set).
 NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
 #: Inset of the waist grasp points from the ends of the waist region, as a
@@ -94,7 +104,9 @@ def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None):
         return None
     centre, a, l_ax, u_ax = frame
     kl, ku = (offsets or NECK_OFFSETS).get(label, NECK_OFFSETS["neck_shirt"])
-    pts = np.array([centre - kl * a * l_ax + ku * a * u_ax, centre + kl * a * l_ax + ku * a * u_ax])
+    pts = np.array(
+        [centre - kl * a * l_ax + ku * a * u_ax, centre + kl * a * l_ax + ku * a * u_ax]
+    )
     return pts[np.lexsort((pts[:, 0], pts[:, 1]))]
 
 

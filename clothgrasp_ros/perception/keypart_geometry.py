@@ -5,6 +5,7 @@ Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3) and :mod:`.grasp_improved` derive
 from the mask alone, so that grasp_node (which receives only the mask) and
 the offline detector agree.  All pixel coordinates are (row, col) = ``rc``.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -27,7 +28,9 @@ def as_bool_mask(keypart_mask, name="keypart_mask"):
     if m.ndim != 2:
         raise ValueError(f"{name} must be a 2-D (H, W) array, got shape {m.shape}")
     if m.dtype != bool and not np.issubdtype(m.dtype, np.integer):
-        raise TypeError(f"{name} must be bool or an integer label-coded image, got dtype {m.dtype}")
+        raise TypeError(
+            f"{name} must be bool or an integer label-coded image, got dtype {m.dtype}"
+        )
     return m != 0
 
 

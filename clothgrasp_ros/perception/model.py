@@ -3,6 +3,7 @@
 A model trained on other descriptors would fail on every frame, blaming the
 frame; these checks refuse it when it is loaded instead.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,10 +48,12 @@ def load_model(path) -> KeypartClassifier:
     model = KeypartClassifier.load(path)
     sizes = tuple(descriptor_size(d) for d in _DESCRIPTORS)
     if model.n_features not in sizes:
-        raise ValueError(f"{os.fspath(path)}: not a valid clothgrasp model: descriptors have "
-                         f"{model.n_features} values, expected the {VFH_SIZE} of a VFH, the {sizes[1]} "
-                         f"of a VFH with shape features or the {sizes[2]} of a VFH with shape and "
-                         f"context features")
+        raise ValueError(
+            f"{os.fspath(path)}: not a valid clothgrasp model: descriptors have "
+            f"{model.n_features} values, expected the {VFH_SIZE} of a VFH, the {sizes[1]} "
+            f"of a VFH with shape features or the {sizes[2]} of a VFH with shape and "
+            f"context features"
+        )
     return model
 
 
@@ -73,14 +76,22 @@ def check_model(model, config: GraspDetectorConfig) -> None:
     meta_config = (getattr(model, "meta", {}) or {}).get("config", {})
     if have is not None and have != want:
         made = meta_config.get("descriptor", "?")
-        raise ValueError(f"the key-part model has {have}-value descriptors (descriptor {made!r}) but "
-                         f"descriptor {config.descriptor!r} makes {want}: retrain the model or set "
-                         f"descriptor to match it")
-    # Same length, other scale: a vfh+shape(+context) model records the VFH weight it was trained with
+        raise ValueError(
+            f"the key-part model has {have}-value descriptors (descriptor {made!r}) but "
+            f"descriptor {config.descriptor!r} makes {want}: retrain the model or set "
+            f"descriptor to match it"
+        )
+    # Same length, other scale: a vfh+shape(+context) model records the VFH weight it was trained
+    # with
     # (models without that record, e.g. hand-made ones, are taken as they are).
     made_w = meta_config.get("descriptor_vfh_weight")
-    if (config.descriptor != "vfh" and isinstance(made_w, (int, float))
-            and not math.isclose(float(made_w), config.descriptor_vfh_weight, rel_tol=1e-9)):
-        raise ValueError(f"the key-part model was trained with descriptor_vfh_weight {made_w!r} but the "
-                         f"config has {config.descriptor_vfh_weight!r}: retrain the model or set "
-                         f"descriptor_vfh_weight to match it")
+    if (
+        config.descriptor != "vfh"
+        and isinstance(made_w, (int, float))
+        and not math.isclose(float(made_w), config.descriptor_vfh_weight, rel_tol=1e-9)
+    ):
+        raise ValueError(
+            f"the key-part model was trained with descriptor_vfh_weight {made_w!r} but the "
+            f"config has {config.descriptor_vfh_weight!r}: retrain the model or set "
+            f"descriptor_vfh_weight to match it"
+        )

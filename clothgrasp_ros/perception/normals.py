@@ -19,6 +19,7 @@ A plane gives its exact normal (box means of coplanar points are coplanar).
 Measured on a real 640 x 480 frame against Open3D's k-NN normals: see
 ``test/test_normals.py``'s docstring.
 """
+
 from __future__ import annotations
 
 import os
@@ -72,16 +73,24 @@ def _cross_normals(num, cnt, xyz, step, min_count, max_dz, out, row0, row1):
             idn = i + step
             if jl < 0 or jr >= w or iu < 0 or idn >= h:
                 continue
-            if (cnt[i, jl] < min_count or cnt[i, jr] < min_count or cnt[iu, j] < min_count
-                    or cnt[idn, j] < min_count):
+            if (
+                cnt[i, jl] < min_count
+                or cnt[i, jr] < min_count
+                or cnt[iu, j] < min_count
+                or cnt[idn, j] < min_count
+            ):
                 continue
             zl = xyz[i, jl, 2]
             zr = xyz[i, jr, 2]
             zu = xyz[iu, j, 2]
             zd = xyz[idn, j, 2]
             # NaN fails every comparison: an invalid difference point is rejected here
-            if not (abs(zl - z) <= max_dz and abs(zr - z) <= max_dz
-                    and abs(zu - z) <= max_dz and abs(zd - z) <= max_dz):
+            if not (
+                abs(zl - z) <= max_dz
+                and abs(zr - z) <= max_dz
+                and abs(zu - z) <= max_dz
+                and abs(zd - z) <= max_dz
+            ):
                 continue
             a = cnt[i, jr]
             b = cnt[i, jl]
@@ -165,7 +174,10 @@ def estimate_normals(xyz, smoothing=2, step=2, max_depth_step=0.01, min_valid_fr
         # two halves of the rows, one per core (numba releases the GIL); every
         # pixel is computed independently, so the result is the same
         mid = h // 2
-        futs = [_pool().submit(_cross_normals, *args, 0, mid), _pool().submit(_cross_normals, *args, mid, h)]
+        futs = [
+            _pool().submit(_cross_normals, *args, 0, mid),
+            _pool().submit(_cross_normals, *args, mid, h),
+        ]
         for f in futs:
             f.result()
     else:

@@ -19,6 +19,7 @@ the narrow gaps.  Measured on 8 development pants: the lens is such a gap
 (elongation 5-23, inside the annotated waist) in 6 of them with ``gap_px`` 7,
 in 2 with ``gap_px`` 4.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -93,12 +94,16 @@ def opening_map(garment_mask: np.ndarray, crack_px: int = 2, gap_px: int = 7, mi
     g1 = m
     if crack_px > 0:
         k = 2 * int(crack_px) + 1
-        g1 = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8)).view(bool)
+        g1 = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8)).view(
+            bool
+        )
     holes, _, _ = mask_holes(g1, 1)
     openings = (holes > 0) & ~m
     if gap_px > 0:
         k = 2 * int(gap_px) + 1
-        g2 = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8)).view(bool)
+        g2 = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8)).view(
+            bool
+        )
         openings |= g2 & ~m
     n, lab, stats, cen = cv2.connectedComponentsWithStats(openings.view(np.uint8), connectivity=8)
     a = stats[:, cv2.CC_STAT_AREA]
@@ -125,8 +130,14 @@ def _openings(garment_mask, crack_px, gap_px, min_area, openings=None):
     return lut[lab], areas[keep], cen[keep]
 
 
-def hole_candidates(garment_mask: np.ndarray, min_area: int = 300, max_holes: int = 3,
-                    close_px: int = 2, gap_px: int = 0, openings=None) -> np.ndarray:
+def hole_candidates(
+    garment_mask: np.ndarray,
+    min_area: int = 300,
+    max_holes: int = 3,
+    close_px: int = 2,
+    gap_px: int = 0,
+    openings=None,
+) -> np.ndarray:
     """Centroids of the largest interior holes of the garment mask, largest first.
 
     Parameters
@@ -154,7 +165,11 @@ def hole_candidates(garment_mask: np.ndarray, min_area: int = 300, max_holes: in
     C-shaped hole) is moved to the hole's pixel nearest to it.  Ties in area
     go by row, then column of the centroid.
     """
-    if isinstance(max_holes, bool) or not isinstance(max_holes, (int, np.integer)) or max_holes < 0:
+    if (
+        isinstance(max_holes, bool)
+        or not isinstance(max_holes, (int, np.integer))
+        or max_holes < 0
+    ):
         raise ValueError(f"max_holes must be an integer >= 0, got {max_holes!r}")
     lab, areas, cen = _openings(garment_mask, close_px, gap_px, min_area, openings)
     if len(areas) == 0 or max_holes == 0:
@@ -212,10 +227,20 @@ def _label_moments(lab, n_labels):
     return n.astype(np.int64), means, covs
 
 
-def waist_band_region(garment_mask: np.ndarray, region: np.ndarray, gap_px: int = 7, crack_px: int = 2,
-                      half_width_px: int = 12, min_area: int = 30, side_px: int = 10, max_gap_px: int = 8,
-                      openings=None, min_elongation: float = WAIST_OPENING_MIN_ELONGATION,
-                      min_length_px: float = WAIST_OPENING_MIN_LENGTH_PX, outline_px: int = 10):
+def waist_band_region(
+    garment_mask: np.ndarray,
+    region: np.ndarray,
+    gap_px: int = 7,
+    crack_px: int = 2,
+    half_width_px: int = 12,
+    min_area: int = 30,
+    side_px: int = 10,
+    max_gap_px: int = 8,
+    openings=None,
+    min_elongation: float = WAIST_OPENING_MIN_ELONGATION,
+    min_length_px: float = WAIST_OPENING_MIN_LENGTH_PX,
+    outline_px: int = 10,
+):
     """The whole waistband from a recognised waist region (a partial snake region).
 
     The snake's region covers some 90 px of a ~250 px waistband.  The waist
@@ -268,7 +293,8 @@ def waist_band_region(garment_mask: np.ndarray, region: np.ndarray, gap_px: int 
 
     k = int(np.argmax(counts)) if len(counts) and counts.max() > 0 else None
     if k is None or not waistlike(k):
-        # Not on a waist opening: the most elongated waist-like one of the garment (ties: the lower index).
+        # Not on a waist opening: the most elongated waist-like one of the garment (ties: the lower
+        # index).
         best = None
         for i in range(len(areas)):
             if waistlike(i) and (best is None or frame(i)[2] > frame(best)[2]):
@@ -285,7 +311,9 @@ def waist_band_region(garment_mask: np.ndarray, region: np.ndarray, gap_px: int 
         # followed half_width_px inside the outline, toward the region.
         edge = g & ~cv2.erode(g.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
         kk = 2 * int(outline_px) + 1
-        reach = cv2.dilate(r.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk))).view(bool)
+        reach = cv2.dilate(
+            r.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk))
+        ).view(bool)
         pts = np.argwhere(edge & reach).astype(np.float64)
         if len(pts) < 20:
             return None
@@ -318,14 +346,27 @@ def waist_band_region(garment_mask: np.ndarray, region: np.ndarray, gap_px: int 
 
     e0, e1 = march(-1.0), march(1.0)
     band = np.zeros((H, W), np.uint8)
-    cv2.line(band, (int(round(e0[1])), int(round(e0[0]))), (int(round(e1[1])), int(round(e1[0]))), 1,
-             thickness=2 * int(half_width_px) + 1)
+    cv2.line(
+        band,
+        (int(round(e0[1])), int(round(e0[0]))),
+        (int(round(e1[1])), int(round(e1[0]))),
+        1,
+        thickness=2 * int(half_width_px) + 1,
+    )
     out = band.view(bool) & g
     return out if out.any() else None
 
 
-def neck_ring_region(garment_mask: np.ndarray, region: np.ndarray, contour_rc: np.ndarray, ring_px: int = 10,
-                     gap_px: int = 7, crack_px: int = 2, min_area: int = 300, openings=None):
+def neck_ring_region(
+    garment_mask: np.ndarray,
+    region: np.ndarray,
+    contour_rc: np.ndarray,
+    ring_px: int = 10,
+    gap_px: int = 7,
+    crack_px: int = 2,
+    min_area: int = 300,
+    openings=None,
+):
     """A recognised neck region made to enclose its opening.
 
     The opening of :func:`opening_map` that the region's contour encloses most
@@ -361,7 +402,9 @@ def neck_ring_region(garment_mask: np.ndarray, region: np.ndarray, contour_rc: n
     if opening is None:
         # The opening is joined to the outside (a broken band): take what of
         # it the contour encloses, the largest off-garment part inside it.
-        n, cl, st, _ = cv2.connectedComponentsWithStats((poly.view(bool) & ~g).view(np.uint8), connectivity=4)
+        n, cl, st, _ = cv2.connectedComponentsWithStats(
+            (poly.view(bool) & ~g).view(np.uint8), connectivity=4
+        )
         if n <= 1:
             return None
         k = 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))
@@ -369,5 +412,7 @@ def neck_ring_region(garment_mask: np.ndarray, region: np.ndarray, contour_rc: n
             return None
         opening = cl == k
     kk = 2 * int(ring_px) + 1
-    ring = cv2.dilate(opening.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk))).view(bool)
+    ring = cv2.dilate(
+        opening.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk))
+    ).view(bool)
     return (r | ring) & ~opening

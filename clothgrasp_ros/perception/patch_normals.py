@@ -29,6 +29,7 @@ pairs ``cKDTree.query_ball_point`` finds, each list in its sorted order) and
 sums them in numpy's ``add.reduceat`` order, so the normals are bit for bit
 those of ``query_ball_point`` + ``reduceat`` (``test/test_fast_paths.py``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,8 +39,13 @@ from scipy.spatial import cKDTree
 __all__ = ["estimate_patch_normals", "estimate_normals_pcl"]
 
 
-def estimate_patch_normals(points, radius: float | None = None, k: int | None = None,
-                           viewpoint=(0.0, 0.0, 0.0), return_curvature: bool = False):
+def estimate_patch_normals(
+    points,
+    radius: float | None = None,
+    k: int | None = None,
+    viewpoint=(0.0, 0.0, 0.0),
+    return_curvature: bool = False,
+):
     """Per-point normals of an unorganized patch from the covariance of its neighbours.
 
     Parameters
@@ -81,7 +87,9 @@ def estimate_patch_normals(points, radius: float | None = None, k: int | None = 
     if not np.all(np.isfinite(p)):
         raise ValueError("points contains NaN or infinite values; drop them first")
     if (radius is None) == (k is None):
-        raise ValueError("give exactly one of radius and k (PCL: 'Both radius and K defined' / neither)")
+        raise ValueError(
+            "give exactly one of radius and k (PCL: 'Both radius and K defined' / neither)"
+        )
     vp = np.asarray(viewpoint, dtype=np.float64)
     if vp.shape != (3,) or not np.all(np.isfinite(vp)):
         raise ValueError(f"viewpoint must be 3 finite numbers, got {viewpoint!r}")
@@ -125,7 +133,7 @@ def estimate_patch_normals(points, radius: float | None = None, k: int | None = 
     cov = s2 / cnt[:, :, None] - mean[:, :, None] * mean[:, None, :]
     cov = cov[good]
     w, v = np.linalg.eigh(cov)
-    nn = v[:, :, 0]                                      # smallest eigenvalue's eigenvector
+    nn = v[:, :, 0]  # smallest eigenvalue's eigenvector
     sw = w.sum(axis=1)
     c = np.where(sw != 0, w[:, 0] / np.where(sw != 0, sw, 1.0), 0.0)
     # flipNormalTowardsViewpoint: flip when (vp - p) . n < 0.
@@ -177,7 +185,7 @@ def _radius_sums(p, r, counts, s1, s2):
         order[fill[key[i]]] = i
         fill[key[i]] += 1
     nbr = np.empty(n, np.int64)
-    qb = np.empty((3, n))   # one row per component: contiguous pairwise sums
+    qb = np.empty((3, n))  # one row per component: contiguous pairwise sums
     qq = np.empty((9, n))
     for i in range(n):
         m = 0

@@ -5,6 +5,7 @@ candidates (entropy maxima, stage 4) and the wrinkle candidates (vesselness
 maxima, stage 9).  ``cv2.dilate`` replaces scipy's maximum filter.
 The peaks and their order are those of scikit-image 0.26 (tested against it).
 """
+
 from __future__ import annotations
 
 import cv2

@@ -26,6 +26,7 @@ The result types are in :mod:`.results`, the usable-cloud rule in
 :mod:`.cloud_check`, the model checks in :mod:`.model`; their names are
 re-exported here.
 """
+
 from __future__ import annotations
 
 import os
@@ -49,16 +50,35 @@ from .keypart_geometry import region_contour
 from .model import bundled_model_path, check_model, load_model
 from .normals import estimate_normals
 from .openings import hole_candidates, neck_ring_region, opening_map, waist_band_region
-from .results import (Detection, GraspResult, KeypartResult, Prepared, WrinkleResult, empty_grasp, empty_keypart,
-                      empty_wrinkles)
+from .results import (
+    Detection,
+    GraspResult,
+    KeypartResult,
+    Prepared,
+    WrinkleResult,
+    empty_grasp,
+    empty_keypart,
+    empty_wrinkles,
+)
 from .segmentation import segment_garment
 from .vesselness import fill_nan, frangi
 from .vote import choose_candidate
 from .warmup import warmup_cloud
 from .wrinkles import roughness, wrinkle_candidates
 
-__all__ = ["GraspDetector", "Detection", "KeypartResult", "WrinkleResult", "GraspResult", "Prepared",
-           "select_grasps", "bundled_model_path", "sanitize_cloud", "MAX_RANGE_M", "MIN_SIDE"]
+__all__ = [
+    "GraspDetector",
+    "Detection",
+    "KeypartResult",
+    "WrinkleResult",
+    "GraspResult",
+    "Prepared",
+    "select_grasps",
+    "bundled_model_path",
+    "sanitize_cloud",
+    "MAX_RANGE_M",
+    "MIN_SIDE",
+]
 
 # Names that lived here before they moved to the modules above, for callers that still use them.
 _empty_keypart, _empty_grasp, _check_mask = empty_keypart, empty_grasp, check_garment_mask
@@ -101,7 +121,12 @@ class GraspDetector:
         Per-stage timings then overlap (their sum exceeds ``total``).
     """
 
-    def __init__(self, config: Optional[GraspDetectorConfig] = None, model=None, parallel: Optional[bool] = None):
+    def __init__(
+        self,
+        config: Optional[GraspDetectorConfig] = None,
+        model=None,
+        parallel: Optional[bool] = None,
+    ):
         self.config = config if config is not None else GraspDetectorConfig()
         self._model = model
         if model is not None and not hasattr(model, "predict_with_scores"):
@@ -140,7 +165,9 @@ class GraspDetector:
         return self._model
 
     # -- shared preparation -------------------------------------------------
-    def prepare(self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None) -> Prepared:
+    def prepare(
+        self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None
+    ) -> Prepared:
         """Stages 1-2: the garment's pixels, the normals and the NaN-free depth of one cloud.
 
         ``garment_mask`` (H, W) bool, when given, replaces the segmentation.
@@ -157,21 +184,31 @@ class GraspDetector:
         t = _Timer(timings)
         with t("segmentation"):
             if garment_mask is None:
-                garment = segment_garment(cloud, min_height=c.min_height, distance=c.table_distance,
-                                          min_area=c.min_garment_area_px)
+                garment = segment_garment(
+                    cloud,
+                    min_height=c.min_height,
+                    distance=c.table_distance,
+                    min_area=c.min_garment_area_px,
+                )
             else:
                 garment = np.asarray(garment_mask, bool) & cloud.valid
         with t("normals"):
-            normals = estimate_normals(cloud.xyz, smoothing=c.normal_smoothing_px, step=c.normal_step_px)
+            normals = estimate_normals(
+                cloud.xyz, smoothing=c.normal_smoothing_px, step=c.normal_step_px
+            )
         with t("fill_depth"):
             depth = fill_nan(cloud.depth)
-        return Prepared(cloud=cloud, garment=garment, normals=normals, depth_filled=depth, timings_ms=timings)
+        return Prepared(
+            cloud=cloud, garment=garment, normals=normals, depth_filled=depth, timings_ms=timings
+        )
 
     # -- key part (keypart_node) ---------------------------------------------
     def _opening_map(self, prep: Prepared):
         """The garment's openings (:func:`.openings.opening_map`), computed once per frame."""
         if prep.openings is None:
-            prep.openings = opening_map(prep.garment, crack_px=2, gap_px=self.config.opening_gap_px, min_area=30)
+            prep.openings = opening_map(
+                prep.garment, crack_px=2, gap_px=self.config.opening_gap_px, min_area=30
+            )
         return prep.openings
 
     def keypart_candidates(self, prep: Prepared):
@@ -180,15 +217,32 @@ class GraspDetector:
         t = _Timer(prep.timings_ms)
         with t("entropy"):
             normals = np.where(prep.garment[..., None], prep.normals, np.nan).astype(np.float32)
-            ent = orientation_entropy(normals, c.entropy_radius_px, bins=c.entropy_bins, mask=prep.garment,
-                                      stride=c.entropy_stride)
+            ent = orientation_entropy(
+                normals,
+                c.entropy_radius_px,
+                bins=c.entropy_bins,
+                mask=prep.garment,
+                stride=c.entropy_stride,
+            )
         with t("candidates"):
-            cands = np.asarray(entropy_candidates(ent, prep.garment, min_distance=c.candidate_min_distance_px,
-                                                  max_candidates=c.max_candidates), int).reshape(-1, 2)
+            cands = np.asarray(
+                entropy_candidates(
+                    ent,
+                    prep.garment,
+                    min_distance=c.candidate_min_distance_px,
+                    max_candidates=c.max_candidates,
+                ),
+                int,
+            ).reshape(-1, 2)
             prep.n_opening_candidates = 0
             if c.hole_candidates > 0:
-                holes = hole_candidates(prep.garment, min_area=c.hole_min_area_px, max_holes=c.hole_candidates,
-                                        gap_px=c.opening_gap_px, openings=self._opening_map(prep))
+                holes = hole_candidates(
+                    prep.garment,
+                    min_area=c.hole_min_area_px,
+                    max_holes=c.hole_candidates,
+                    gap_px=c.opening_gap_px,
+                    openings=self._opening_map(prep),
+                )
                 prep.n_opening_candidates = len(holes)
                 cands = np.vstack([holes.astype(int).reshape(-1, 2), cands])
         return ent, cands
@@ -218,25 +272,42 @@ class GraspDetector:
             regions = [None] * len(candidates_rc)
             for radius in np.unique(radii):
                 idx = np.flatnonzero(radii == radius)
-                for i, reg in zip(idx, keypart_regions(prep.depth_filled, prep.garment, candidates_rc[idx],
-                                                       crop_radius=int(radius))):
+                for i, reg in zip(
+                    idx,
+                    keypart_regions(
+                        prep.depth_filled,
+                        prep.garment,
+                        candidates_rc[idx],
+                        crop_radius=int(radius),
+                    ),
+                ):
                     regions[i] = reg
         out = []
         with t("descriptor"):
             shape_maps = context = None
             if c.descriptor != "vfh":
-                shape_maps = frame_shape_maps(prep.garment, gap_px=c.opening_gap_px,
-                                              openings=self._opening_map(prep))
+                shape_maps = frame_shape_maps(
+                    prep.garment, gap_px=c.opening_gap_px, openings=self._opening_map(prep)
+                )
             if c.descriptor == "vfh+shape+context":
-                context = ContextFeatures(prep.garment, prep.depth_filled, self._opening_map(prep)[0],
-                                          fx=prep.cloud.camera().fx)
+                context = ContextFeatures(
+                    prep.garment,
+                    prep.depth_filled,
+                    self._opening_map(prep)[0],
+                    fx=prep.cloud.camera().fx,
+                )
             for contour, region in regions:
                 contour = np.asarray(contour, float).reshape(-1, 2)
-                desc = region_descriptor(prep.cloud.xyz, region, leaf_size=c.voxel_leaf_size,
-                                         normal_radius=c.descriptor_normal_radius)
+                desc = region_descriptor(
+                    prep.cloud.xyz,
+                    region,
+                    leaf_size=c.voxel_leaf_size,
+                    normal_radius=c.descriptor_normal_radius,
+                )
                 if desc is not None and shape_maps is not None:
-                    feats = region_shape_features(prep.depth_filled, region, contour, *shape_maps,
-                                                  fx=prep.cloud.camera().fx)
+                    feats = region_shape_features(
+                        prep.depth_filled, region, contour, *shape_maps, fx=prep.cloud.camera().fx
+                    )
                     parts = [desc * c.descriptor_vfh_weight, feats]
                     if context is not None:
                         parts.append(context(contour))
@@ -252,13 +323,17 @@ class GraspDetector:
         ent, cands = self.keypart_candidates(prep)
         t = _Timer(prep.timings_ms)
         labels_out: List[str] = []
-        # The classified candidates of every batch, in order: their (contour, region) and k-NN votes.
+        # The classified candidates of every batch, in order: their (contour, region) and k-NN
+        # votes.
         regions, labs, dsums, votes = [], [], [], []
-        # With candidate_priority "openings" a recognised opening of the garment mask beats every entropy
+        # With candidate_priority "openings" a recognised opening of the garment mask beats every
+        # entropy
         # maximum, so the openings are examined first and the maxima only when none is recognised.
         openings_first = self.config.candidate_priority == "openings"
         n_open = prep.n_opening_candidates if openings_first else 0
-        batches = [(0, n_open), (n_open, len(cands))] if 0 < n_open < len(cands) else [(0, len(cands))]
+        batches = (
+            [(0, n_open), (n_open, len(cands))] if 0 < n_open < len(cands) else [(0, len(cands))]
+        )
         for start, stop in batches:
             if any(lab != L.NONE for lab in labs):
                 break  # an opening was recognised (first batch)
@@ -268,7 +343,8 @@ class GraspDetector:
             if keep:
                 with t("classifier"):
                     b_labs, b_dsum, b_votes = self.model.predict_with_scores(
-                        np.stack([described[i][2] for i in keep]))
+                        np.stack([described[i][2] for i in keep])
+                    )
                 for j, i in enumerate(keep):
                     batch_labels[i] = b_labs[j]
                 regions.extend(described[i][:2] for i in keep)
@@ -278,8 +354,13 @@ class GraspDetector:
             labels_out.extend(batch_labels)
         won = None
         if labs:
-            won = choose_candidate(labs, np.concatenate(votes), np.concatenate(dsums), self.model.labels,
-                                   min_votes=self.config.fallback_min_votes)
+            won = choose_candidate(
+                labs,
+                np.concatenate(votes),
+                np.concatenate(dsums),
+                self.model.labels,
+                min_votes=self.config.fallback_min_votes,
+            )
         if won is None:
             res = empty_keypart(shape)
             res.candidates_rc, res.candidate_labels, res.entropy = cands, labels_out, ent
@@ -288,20 +369,37 @@ class GraspDetector:
         contour, region = regions[row]
         if label in (L.NECK_SHIRT, L.NECK_TSHIRT) and self.config.neck_ring_px > 0:
             with t("neck_ring"):
-                ring = neck_ring_region(prep.garment, region, contour, ring_px=self.config.neck_ring_px,
-                                        gap_px=self.config.opening_gap_px, openings=self._opening_map(prep))
+                ring = neck_ring_region(
+                    prep.garment,
+                    region,
+                    contour,
+                    ring_px=self.config.neck_ring_px,
+                    gap_px=self.config.opening_gap_px,
+                    openings=self._opening_map(prep),
+                )
             if ring is not None:
                 region = ring
                 contour = region_contour(ring, contour)
         if label == L.WAIST and self.config.waist_band_extend:
             with t("waist_band"):
-                band = waist_band_region(prep.garment, region, gap_px=self.config.opening_gap_px,
-                                         openings=self._opening_map(prep))
+                band = waist_band_region(
+                    prep.garment,
+                    region,
+                    gap_px=self.config.opening_gap_px,
+                    openings=self._opening_map(prep),
+                )
             if band is not None:
                 region = band
                 contour = region_contour(band, contour)
-        return KeypartResult(label=label, mask=region, contour_rc=contour, candidates_rc=cands,
-                             candidate_labels=labels_out, score=score, entropy=ent)
+        return KeypartResult(
+            label=label,
+            mask=region,
+            contour_rc=contour,
+            candidates_rc=cands,
+            candidate_labels=labels_out,
+            score=score,
+            entropy=ent,
+        )
 
     # -- wrinkles (wrinkle_node) --------------------------------------------
     def analyse_wrinkles(self, prep: Prepared) -> WrinkleResult:
@@ -310,24 +408,42 @@ class GraspDetector:
         t = _Timer(prep.timings_ms)
         with t("vesselness"):
             gamma = c.frangi_gamma if c.frangi_gamma > 0 else None
-            ves = frangi(prep.depth_filled.astype(np.float32) * np.float32(c.depth_scale), c.frangi_sigmas,
-                         alpha=c.frangi_alpha, beta=c.frangi_beta, gamma=gamma, black_ridges=True)
+            ves = frangi(
+                prep.depth_filled.astype(np.float32) * np.float32(c.depth_scale),
+                c.frangi_sigmas,
+                alpha=c.frangi_alpha,
+                beta=c.frangi_beta,
+                gamma=gamma,
+                black_ridges=True,
+            )
             ves = np.where(prep.garment, ves, 0).astype(np.float32)
         with t("wrinkles"):
-            rc, scores = wrinkle_candidates(ves, prep.garment, min_distance=c.wrinkle_min_distance_px,
-                                            max_candidates=c.max_wrinkles, threshold_rel=c.wrinkle_threshold_rel)
+            rc, scores = wrinkle_candidates(
+                ves,
+                prep.garment,
+                min_distance=c.wrinkle_min_distance_px,
+                max_candidates=c.max_wrinkles,
+                threshold_rel=c.wrinkle_threshold_rel,
+            )
             rc = np.asarray(rc, int).reshape(-1, 2)
             xyz = prep.cloud.xyz[rc[:, 0], rc[:, 1]].astype(np.float32)
             nrm = prep.normals[rc[:, 0], rc[:, 1]].astype(np.float32)
             ok = np.isfinite(xyz).all(1) & np.isfinite(nrm).all(1)
             rc, scores, xyz, nrm = rc[ok], np.asarray(scores, np.float32)[ok], xyz[ok], nrm[ok]
         with t("roughness"):
-            rough = {k: float(v) for k, v in roughness(ves, prep.garment, bins=c.roughness_bins).items()
-                     if k in ("entropy", "mean")}
-        return WrinkleResult(vesselness=ves, rc=rc, scores=scores, xyz=xyz, normals=nrm, roughness=rough)
+            rough = {
+                k: float(v)
+                for k, v in roughness(ves, prep.garment, bins=c.roughness_bins).items()
+                if k in ("entropy", "mean")
+            }
+        return WrinkleResult(
+            vesselness=ves, rc=rc, scores=scores, xyz=xyz, normals=nrm, roughness=rough
+        )
 
     # -- everything -----------------------------------------------------------
-    def detect(self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None) -> Detection:
+    def detect(
+        self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None
+    ) -> Detection:
         """Run stages 1-11 on one cloud.
 
         Parameters
@@ -370,7 +486,8 @@ class GraspDetector:
         if not prep.garment.any():
             return self._nothing(cloud, "no garment above the table", t0, prep)
         if self.parallel:
-            # The wrinkle stages on a second thread while the key-part stages run: numba, OpenCV and
+            # The wrinkle stages on a second thread while the key-part stages run: numba, OpenCV
+            # and
             # numpy release the GIL, and both read only ``prep``.
             self.model  # noqa: B018 - loaded here, not in the thread
             future = thread_pool(_WRINKLE_POOL, workers=1).submit(self.analyse_wrinkles, prep)
@@ -383,17 +500,37 @@ class GraspDetector:
             wrinkles = self.analyse_wrinkles(prep)
         t = _Timer(prep.timings_ms)
         with t("grasp"):
-            grasp = select_grasps(keypart.label_mask, wrinkles.rc, wrinkles.scores, wrinkles.xyz,
-                                  wrinkles.normals, ring_px=self.config.ring_px, method=self.config.grasp_method)
+            grasp = select_grasps(
+                keypart.label_mask,
+                wrinkles.rc,
+                wrinkles.scores,
+                wrinkles.xyz,
+                wrinkles.normals,
+                ring_px=self.config.ring_px,
+                method=self.config.grasp_method,
+            )
         prep.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
-        return Detection(label=keypart.label, keypart=keypart, wrinkles=wrinkles, grasp=grasp,
-                         garment=prep.garment, timings_ms=prep.timings_ms,
-                         reason=None if keypart.label else "no key part recognised")
+        return Detection(
+            label=keypart.label,
+            keypart=keypart,
+            wrinkles=wrinkles,
+            grasp=grasp,
+            garment=prep.garment,
+            timings_ms=prep.timings_ms,
+            reason=None if keypart.label else "no key part recognised",
+        )
 
     @staticmethod
     def _nothing(cloud, reason, t0, prep=None) -> Detection:
         shape = cloud.shape
         timings = prep.timings_ms if prep is not None else {}
         timings["total"] = (time.perf_counter() - t0) * 1e3
-        return Detection(label=None, keypart=empty_keypart(shape), wrinkles=empty_wrinkles(shape),
-                         grasp=empty_grasp(), garment=np.zeros(shape, bool), timings_ms=timings, reason=reason)
+        return Detection(
+            label=None,
+            keypart=empty_keypart(shape),
+            wrinkles=empty_wrinkles(shape),
+            grasp=empty_grasp(),
+            garment=np.zeros(shape, bool),
+            timings_ms=timings,
+            reason=reason,
+        )

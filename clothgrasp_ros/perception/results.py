@@ -8,6 +8,7 @@ constructors give the "no detection" value of each, of a frame's shape.
 All pixel coordinates are (row, col) = ``rc``; points are metres in the
 camera frame.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,8 +19,16 @@ import numpy as np
 from ..types import OrganizedCloud
 from . import labels as L
 
-__all__ = ["Prepared", "KeypartResult", "WrinkleResult", "GraspResult", "Detection",
-           "empty_keypart", "empty_wrinkles", "empty_grasp"]
+__all__ = [
+    "Prepared",
+    "KeypartResult",
+    "WrinkleResult",
+    "GraspResult",
+    "Detection",
+    "empty_keypart",
+    "empty_wrinkles",
+    "empty_grasp",
+]
 
 
 @dataclass
@@ -88,7 +97,7 @@ class KeypartResult:
     def label_mask(self) -> np.ndarray:
         """(H, W) uint8 label-coded mask of the ``clothgrasp/keypart/mask`` topic."""
         code = L.LABEL_CODES.get(self.label or L.NONE, 0)
-        return (self.mask.astype(np.uint8) * np.uint8(code))
+        return self.mask.astype(np.uint8) * np.uint8(code)
 
 
 @dataclass
@@ -175,8 +184,13 @@ class Detection:
         points = []
         if self.label is not None:
             for uv, p, n in zip(self.grasp_uv, self.grasp.xyz, self.grasp.normals):
-                points.append({"uv": [int(uv[0]), int(uv[1])], "xyz": [round(float(v), 5) for v in p],
-                               "normal": [round(float(v), 5) for v in n]})
+                points.append(
+                    {
+                        "uv": [int(uv[0]), int(uv[1])],
+                        "xyz": [round(float(v), 5) for v in p],
+                        "normal": [round(float(v), 5) for v in n],
+                    }
+                )
         out = {
             "label": self.label,
             "contour_uv": [[round(float(u), 1), round(float(v), 1)] for u, v in self.contour_uv],
@@ -191,18 +205,32 @@ class Detection:
 
 def empty_keypart(shape) -> KeypartResult:
     """No key part in an ``(H, W)`` frame: empty mask, contour and candidates, score inf."""
-    return KeypartResult(label=None, mask=np.zeros(shape, bool), contour_rc=np.zeros((0, 2)),
-                         candidates_rc=np.zeros((0, 2), int), candidate_labels=[], score=float("inf"))
+    return KeypartResult(
+        label=None,
+        mask=np.zeros(shape, bool),
+        contour_rc=np.zeros((0, 2)),
+        candidates_rc=np.zeros((0, 2), int),
+        candidate_labels=[],
+        score=float("inf"),
+    )
 
 
 def empty_wrinkles(shape) -> WrinkleResult:
     """No wrinkle in an ``(H, W)`` frame: zero vesselness, no candidate, roughness 0."""
-    return WrinkleResult(vesselness=np.zeros(shape, np.float32), rc=np.zeros((0, 2), int),
-                         scores=np.zeros(0, np.float32), xyz=np.zeros((0, 3), np.float32),
-                         normals=np.zeros((0, 3), np.float32), roughness={"entropy": 0.0, "mean": 0.0})
+    return WrinkleResult(
+        vesselness=np.zeros(shape, np.float32),
+        rc=np.zeros((0, 2), int),
+        scores=np.zeros(0, np.float32),
+        xyz=np.zeros((0, 3), np.float32),
+        normals=np.zeros((0, 3), np.float32),
+        roughness={"entropy": 0.0, "mean": 0.0},
+    )
 
 
 def empty_grasp() -> GraspResult:
     """No grasp point."""
-    return GraspResult(rc=np.zeros((0, 2), int), xyz=np.zeros((0, 3), np.float32),
-                       normals=np.zeros((0, 3), np.float32))
+    return GraspResult(
+        rc=np.zeros((0, 2), int),
+        xyz=np.zeros((0, 3), np.float32),
+        normals=np.zeros((0, 3), np.float32),
+    )

@@ -20,6 +20,7 @@ the gap between the legs of pants) is a real opening and stays open; a hole
 made only of invalid pixels (no depth: sensor dropout on the cloth) or
 smaller than ``max_hole_area`` pixels (noise) is filled.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -30,11 +31,16 @@ __all__ = ["fit_table_plane", "height_above_plane", "segment_garment"]
 
 
 def _xyz_of(cloud_or_xyz):
-    xyz = cloud_or_xyz.xyz if hasattr(cloud_or_xyz, "xyz") and not isinstance(cloud_or_xyz, np.ndarray) \
+    xyz = (
+        cloud_or_xyz.xyz
+        if hasattr(cloud_or_xyz, "xyz") and not isinstance(cloud_or_xyz, np.ndarray)
         else cloud_or_xyz
+    )
     p = np.asarray(xyz)
     if p.ndim != 3 or p.shape[2] != 3:
-        raise ValueError(f"cloud must be an OrganizedCloud or an (H, W, 3) array, got shape {p.shape}")
+        raise ValueError(
+            f"cloud must be an OrganizedCloud or an (H, W, 3) array, got shape {p.shape}"
+        )
     if not np.issubdtype(p.dtype, np.floating):
         raise TypeError(f"cloud xyz must be floating point, got {p.dtype}")
     return p
@@ -69,7 +75,9 @@ def _valid(p):
 def _check_plane(plane):
     pl = np.asarray(plane, dtype=np.float64)
     if pl.shape != (4,) or not np.isfinite(pl).all() or not np.linalg.norm(pl[:3]) > 0:
-        raise ValueError(f"plane must be 4 finite numbers [a, b, c, d] with (a, b, c) != 0, got {plane!r}")
+        raise ValueError(
+            f"plane must be 4 finite numbers [a, b, c, d] with (a, b, c) != 0, got {plane!r}"
+        )
     return pl / np.linalg.norm(pl[:3])
 
 
@@ -91,7 +99,7 @@ def height_above_plane(xyz, plane):
     """
     p = _xyz_of(xyz)
     pl = _check_plane(plane)
-    if pl[3] < 0:          # orient so that the origin (the camera) is on the positive side
+    if pl[3] < 0:  # orient so that the origin (the camera) is on the positive side
         pl = -pl
     pl = pl.astype(np.float32)
     with np.errstate(invalid="ignore", over="ignore"):
@@ -102,8 +110,16 @@ def height_above_plane(xyz, plane):
     return h
 
 
-def fit_table_plane(cloud_or_xyz, distance=0.01, iterations=200, sample_points=4000, seed=0,
-                    min_points=100, refine_points=20000, _inliers=True):
+def fit_table_plane(
+    cloud_or_xyz,
+    distance=0.01,
+    iterations=200,
+    sample_points=4000,
+    seed=0,
+    min_points=100,
+    refine_points=20000,
+    _inliers=True,
+):
     """The dominant plane of the cloud (the table), by RANSAC.
 
     Parameters
@@ -140,8 +156,12 @@ def fit_table_plane(cloud_or_xyz, distance=0.01, iterations=200, sample_points=4
     p = _xyz_of(cloud_or_xyz)
     if not (np.isfinite(distance) and distance > 0):
         raise ValueError(f"distance must be a positive number of metres, got {distance!r}")
-    for name, v in (("iterations", iterations), ("sample_points", sample_points), ("min_points", min_points),
-                    ("refine_points", refine_points)):
+    for name, v in (
+        ("iterations", iterations),
+        ("sample_points", sample_points),
+        ("min_points", min_points),
+        ("refine_points", refine_points),
+    ):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
     hgt, wid, _ = p.shape
@@ -169,7 +189,8 @@ def fit_table_plane(cloud_or_xyz, distance=0.01, iterations=200, sample_points=4
     counts = _score(sub, n, d, float(distance))
     best = int(np.argmax(counts))
     plane = np.concatenate([n[best], [d[best]]])
-    # least-squares refinement (PCA of the inliers) on a denser grid subsample of ~refine_points points:
+    # least-squares refinement (PCA of the inliers) on a denser grid subsample of ~refine_points
+    # points:
     # all the points move the plane by less than 0.1 mm
     s2 = max(1, int(np.sqrt(nvalid / float(refine_points))))
     pts = p[::s2, ::s2][valid[::s2, ::s2]].astype(np.float64)
@@ -192,8 +213,18 @@ def fit_table_plane(cloud_or_xyz, distance=0.01, iterations=200, sample_points=4
     return plane, inliers
 
 
-def segment_garment(cloud, min_height=0.008, plane=None, distance=0.01, max_height=None, min_area=200,
-                    min_fraction=0.2, open_radius=1, max_hole_area=64, seed=0):
+def segment_garment(
+    cloud,
+    min_height=0.008,
+    plane=None,
+    distance=0.01,
+    max_height=None,
+    min_area=200,
+    min_fraction=0.2,
+    open_radius=1,
+    max_hole_area=64,
+    seed=0,
+):
     """The garment: what stands above the table plane.
 
     Parameters
@@ -232,7 +263,11 @@ def segment_garment(cloud, min_height=0.008, plane=None, distance=0.01, max_heig
         raise ValueError(f"min_height must be a non-negative number of metres, got {min_height!r}")
     if max_height is not None and not max_height > min_height:
         raise ValueError(f"max_height must be None or > min_height, got {max_height!r}")
-    for name, v in (("min_area", min_area), ("open_radius", open_radius), ("max_hole_area", max_hole_area)):
+    for name, v in (
+        ("min_area", min_area),
+        ("open_radius", open_radius),
+        ("max_hole_area", max_hole_area),
+    ):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
     if not 0 <= min_fraction <= 1:
@@ -279,7 +314,7 @@ def segment_garment(cloud, min_height=0.008, plane=None, distance=0.01, max_heig
         has_valid = np.bincount(hl[valid & ~box].ravel(), minlength=nh) > 0
         fill = (hstats[:, cv2.CC_STAT_AREA] <= max_hole_area) | ~has_valid
         fill[border] = False
-        fill[0] = False          # label 0 of the inverted box is the mask itself
+        fill[0] = False  # label 0 of the inverted box is the mask itself
         if fill.any():
             mask[r0:r1, c0:c1] |= fill[hl]
     return mask

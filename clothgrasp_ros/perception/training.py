@@ -21,6 +21,7 @@ the way detection makes them:
 Candidates in between (touching the key part but overlapping it less) are
 ambiguous and left out.
 """
+
 from __future__ import annotations
 
 import gc
@@ -61,9 +62,13 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / union if union else 0.0
 
 
-def sample_examples(detector, sample, max_negatives: Optional[int] = MAX_NEGATIVES,
-                    jitter_px: int = JITTER_PX, use_dataset_mask: bool = False
-                    ) -> Tuple[List[np.ndarray], List[str]]:
+def sample_examples(
+    detector,
+    sample,
+    max_negatives: Optional[int] = MAX_NEGATIVES,
+    jitter_px: int = JITTER_PX,
+    use_dataset_mask: bool = False,
+) -> Tuple[List[np.ndarray], List[str]]:
     """Descriptors and labels of one labelled sample (see the module docstring).
 
     ``max_negatives`` None keeps every negative; ``jitter_px`` 0 adds no
@@ -82,7 +87,11 @@ def sample_examples(detector, sample, max_negatives: Optional[int] = MAX_NEGATIV
     keypart = meta.get("keypart") or {}
     label = keypart.get("label")
     visible = bool(keypart.get("visible", True)) and label in L.KEYPART_LABELS
-    truth = polygon_mask(keypart.get("polygon_uv", []), cloud.shape) & prep.garment if visible else None
+    truth = (
+        polygon_mask(keypart.get("polygon_uv", []), cloud.shape) & prep.garment
+        if visible
+        else None
+    )
     if truth is not None and not truth.any():
         truth = None
     _, cands = detector.keypart_candidates(prep)
@@ -140,9 +149,14 @@ def _worker_run(pcd_path):
     return sample_examples(_WORKER["detector"], load_sample(pcd_path), **_WORKER["options"])
 
 
-def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None, jobs: int = 1,
-                progress: bool = False, max_negatives: Optional[int] = MAX_NEGATIVES,
-                jitter_px: int = JITTER_PX):
+def train_model(
+    samples: Iterable,
+    config: Optional[GraspDetectorConfig] = None,
+    jobs: int = 1,
+    progress: bool = False,
+    max_negatives: Optional[int] = MAX_NEGATIVES,
+    jitter_px: int = JITTER_PX,
+):
     """Fit a :class:`~clothgrasp_ros.perception.classifier.KeypartClassifier`.
 
     Parameters
@@ -174,7 +188,9 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
         paths = [s if isinstance(s, str) else s.pcd_path for s in samples]
         if any(p is None for p in paths):
             raise ValueError("train_model with jobs > 1 needs samples read from files")
-        with ProcessPoolExecutor(jobs, initializer=_worker_init, initargs=(config.to_dict(), options)) as pool:
+        with ProcessPoolExecutor(
+            jobs, initializer=_worker_init, initargs=(config.to_dict(), options)
+        ) as pool:
             for d, lab in pool.map(_worker_run, paths, chunksize=2):
                 X.extend(d)
                 y.extend(lab)
@@ -183,7 +199,9 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
     else:
         detector = GraspDetector(config)
         for s in samples:
-            d, lab = sample_examples(detector, load_sample(s) if isinstance(s, str) else s, **options)
+            d, lab = sample_examples(
+                detector, load_sample(s) if isinstance(s, str) else s, **options
+            )
             X.extend(d)
             y.extend(lab)
             if bar:
@@ -194,7 +212,9 @@ def train_model(samples: Iterable, config: Optional[GraspDetectorConfig] = None,
         raise ValueError("the dataset gave no training region (no garment found in any sample)")
     present = set(y) - {L.NONE}
     if not present:
-        raise ValueError("the dataset gave no key-part region: check the samples' keypart polygons")
+        raise ValueError(
+            "the dataset gave no key-part region: check the samples' keypart polygons"
+        )
     Xa = np.vstack(X).astype(np.float64)
     model = KeypartClassifier(k=config.knn_k, meta={"config": config.to_dict()})
     model.fit(Xa, y)

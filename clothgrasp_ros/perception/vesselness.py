@@ -46,6 +46,7 @@ Units: the pipeline feeds the NaN-filled depth in metres as float32
 image except for the 1e-10 clip of ``lambda2``, so metres and millimetres give
 the same mask of ridges.
 """
+
 from __future__ import annotations
 
 import functools
@@ -75,7 +76,7 @@ def gaussian_kernel1d(sigma: float, order: int, radius: int) -> np.ndarray:
         raise ValueError(f"order must be 0 or 1, got {order!r}")
     sigma2 = sigma * sigma
     x = np.arange(-radius, radius + 1)
-    phi_x = np.exp(-0.5 / sigma2 * x ** 2)
+    phi_x = np.exp(-0.5 / sigma2 * x**2)
     phi_x = phi_x / phi_x.sum()
     if order == 1:
         # q(x) = -x / sigma^2 (scipy's polynomial recursion for order 1)
@@ -99,7 +100,7 @@ def _pass(image, kernel, axis):
         pad = ((0, 0), (r, r)) if axis == 1 else ((r, r), (0, 0))
         padded = np.pad(image, pad, mode="symmetric")
         out = cv2.filter2D(padded, ddepth, k, borderType=cv2.BORDER_CONSTANT)
-        return np.ascontiguousarray(out[:, r:r + w] if axis == 1 else out[r:r + h, :])
+        return np.ascontiguousarray(out[:, r : r + w] if axis == 1 else out[r : r + h, :])
     return cv2.filter2D(image, ddepth, k, borderType=cv2.BORDER_REFLECT)
 
 
@@ -122,9 +123,12 @@ def _kernels(sigma, trim):
     g = gaussian_kernel1d(s, 0, radius)
     d = gaussian_kernel1d(s, 1, radius)
     if trim > 0:
-        keep = max(np.nonzero(g >= trim * g.max())[0].min(), np.nonzero(np.abs(d) >= trim * np.abs(d).max())[0].min())
-        g = g[keep:len(g) - keep].copy()
-        d = d[keep:len(d) - keep].copy()
+        keep = max(
+            np.nonzero(g >= trim * g.max())[0].min(),
+            np.nonzero(np.abs(d) >= trim * np.abs(d).max())[0].min(),
+        )
+        g = g[keep : len(g) - keep].copy()
+        d = d[keep : len(d) - keep].copy()
     g.flags.writeable = False
     d.flags.writeable = False
     return g, d
@@ -157,10 +161,10 @@ def _eig_norm_max(hrr, hrc, hcc):
             b = hrc[i, j]
             c = hcc[i, j]
             half = (a + c) / two
-            hs = np.sqrt(b ** 2 + ((a - c) / two) ** 2)
+            hs = np.sqrt(b**2 + ((a - c) / two) ** 2)
             e0 = half + hs
             e1 = half - hs
-            s = np.sqrt(e0 ** 2 + e1 ** 2)
+            s = np.sqrt(e0**2 + e1**2)
             if s > smax:
                 smax = s
     return smax
@@ -184,15 +188,15 @@ def _exponents(hrr, hrc, hcc, den_b, den_g, arg_b, arg_g):
             b = hrc[i, j]
             c = hcc[i, j]
             half = (a + c) / two
-            hs = np.sqrt(b ** 2 + ((a - c) / two) ** 2)
+            hs = np.sqrt(b**2 + ((a - c) / two) ** 2)
             e0 = half + hs
             e1 = half - hs
             swap = abs(e1) < abs(e0)
             l1 = e1 if swap else e0
             l2 = e0 if swap else e1
-            arg_g[i, j] = -(l1 ** 2 + l2 ** 2) / den_g  # s**2 of eq. (12), before the clip
+            arg_g[i, j] = -(l1**2 + l2**2) / den_g  # s**2 of eq. (12), before the clip
             l2 = max(l2, clip)
-            arg_b[i, j] = -(l1 ** 2 / l2 ** 2) / den_b
+            arg_b[i, j] = -(l1**2 / l2**2) / den_b
 
 
 def _response(hessian, beta, gamma):
@@ -201,7 +205,7 @@ def _response(hessian, beta, gamma):
     dt = hrr.dtype.type
     arg_b = np.empty_like(hrr)
     arg_g = np.empty_like(hrr)
-    _exponents(hrr, hrc, hcc, dt(2.0 * beta ** 2), dt(2.0) * gamma ** 2, arg_b, arg_g)
+    _exponents(hrr, hrc, hcc, dt(2.0 * beta**2), dt(2.0) * gamma**2, arg_b, arg_g)
     np.exp(arg_b, out=arg_b)
     np.exp(arg_g, out=arg_g)
     np.subtract(dt(1.0), arg_g, out=arg_g)
@@ -252,7 +256,9 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         raise ValueError("image must be finite (NaN-fill the depth first: fill_nan)")
     sigmas = [float(s) for s in sigmas]
     if not sigmas or min(sigmas) <= 0:
-        raise ValueError(f"sigmas must be a non-empty sequence of positive numbers, got {sigmas!r}")
+        raise ValueError(
+            f"sigmas must be a non-empty sequence of positive numbers, got {sigmas!r}"
+        )
     if not beta > 0:
         raise ValueError(f"beta must be > 0, got {beta!r}")
     if gamma is not None and not gamma > 0:
@@ -278,7 +284,9 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         if g == 0:
             g = dtype(1)
     if parallel:
-        responses = _pool().map(_response, hessians, [float(beta)] * len(sigmas), [dtype(g)] * len(sigmas))
+        responses = _pool().map(
+            _response, hessians, [float(beta)] * len(sigmas), [dtype(g)] * len(sigmas)
+        )
     else:
         responses = (_response(h, float(beta), dtype(g)) for h in hessians)
     for v in responses:
@@ -325,7 +333,9 @@ def fill_nan(depth, mask=None, max_iterations=64):
         return d
     if not valid.any():
         return np.zeros(d.shape, np.float32)
-    filled = _fill_level(np.where(valid, d, 0).astype(np.float32), valid.astype(np.float32), max_iterations)
+    filled = _fill_level(
+        np.where(valid, d, 0).astype(np.float32), valid.astype(np.float32), max_iterations
+    )
     out = d.copy()
     out[~valid] = filled[~valid]
     return out

@@ -63,6 +63,7 @@ PCL's defaults and quirks reproduced here (PCL 1.13.0 sources
 Total mass of the default histogram: ``3 * 100 * n_valid / (N - 1) + 100``,
 i.e. about 400.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -100,12 +101,19 @@ def _seq_mean(a: np.ndarray) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # Explicit component form: faster than np.cross for (N, 3) float32 and keeps float32.
-    return np.stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1)
+    return np.stack(
+        (
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ),
+        axis=1,
+    )
 
 
-def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = False) -> np.ndarray:
+def compute_vfh(
+    points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = False
+) -> np.ndarray:
     """VFH descriptor of a point set, equal to PCL 1.13 ``pcl::VFHEstimation`` defaults.
 
     Parameters
@@ -148,7 +156,9 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
     npts = p.shape[0]
     if npts < 2:
         # VFHEstimation::initCompute refuses fewer than 2 points.
-        raise ValueError(f"points must hold at least 2 points (PCL VFHEstimation requires it), got {npts}")
+        raise ValueError(
+            f"points must hold at least 2 points (PCL VFHEstimation requires it), got {npts}"
+        )
     vp = np.asarray(viewpoint, dtype=np.float64)
     if vp.shape != (3,) or not np.all(np.isfinite(vp)):
         raise ValueError(f"viewpoint must be 3 finite numbers, got {viewpoint!r}")
@@ -165,9 +175,9 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
 
     # ---- computePointSPFHSignature: pair (centroid, centroid normal) with each point ----
     # computePairFeatures(p1 = centroid, n1 = cn, p2 = p_i, n2 = n_i)
-    dp = p - c                                           # dp2p1 = p2 - p1, w zeroed
-    f4 = np.sqrt(np.einsum("ij,ij->i", dp, dp))          # float32
-    ok = f4 != 0                                         # "distance between points is 0" -> skip
+    dp = p - c  # dp2p1 = p2 - p1, w zeroed
+    f4 = np.sqrt(np.einsum("ij,ij->i", dp, dp))  # float32
+    ok = f4 != 0  # "distance between points is 0" -> skip
     f4s = np.where(ok, f4, np.float32(1))
     angle1 = (dp @ cn) / f4s
     angle2 = np.einsum("ij,ij->i", n, dp) / f4s
@@ -176,15 +186,15 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
     # A NaN normal compares False: no swap, f3 = angle1 stays finite, f1 and f2 become NaN.
     with np.errstate(invalid="ignore"):
         swap = np.arccos(np.abs(angle1)) > np.arccos(np.abs(angle2))
-    u = np.where(swap[:, None], n, cn[None, :])          # n1_copy
-    n2 = np.where(swap[:, None], cn[None, :], n)         # n2_copy
+    u = np.where(swap[:, None], n, cn[None, :])  # n1_copy
+    n2 = np.where(swap[:, None], cn[None, :], n)  # n2_copy
     d = np.where(swap[:, None], -dp, dp)
     f3 = np.where(swap, -angle2, angle1)
-    v = _cross(d, u)                                     # v = dp2p1 x n1
+    v = _cross(d, u)  # v = dp2p1 x n1
     vn = np.sqrt(np.einsum("ij,ij->i", v, v))
-    ok &= vn != 0                                        # "Norm of Delta x U is 0" -> skip
+    ok &= vn != 0  # "Norm of Delta x U is 0" -> skip
     v = v / np.where(vn != 0, vn, np.float32(1))[:, None]
-    w = _cross(u, v)                                     # not normalised in PCL either
+    w = _cross(u, v)  # not normalised in PCL either
     f2 = np.einsum("ij,ij->i", v, n2)
     f1 = np.arctan2(np.einsum("ij,ij->i", w, n2), np.einsum("ij,ij->i", u, n2))
 
@@ -193,7 +203,9 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
     # PCL adds the float increment once per pair (hist_f_[i](h_index) += hist_incr), so a bin
     # hit c times holds the sequential float32 sum of c increments, not c * incr: look it up
     # in a float32 cumulative sum (numpy's cumsum is sequential) to match PCL bit for bit.
-    acc_f = np.concatenate(([0], np.cumsum(np.full(npts, hist_incr, np.float32), dtype=np.float32)))
+    acc_f = np.concatenate(
+        ([0], np.cumsum(np.full(npts, hist_incr, np.float32), dtype=np.float32))
+    )
     hist = np.zeros(VFH_SIZE, dtype=np.float32)
     for k, f in enumerate((f1, f2, f3)):
         f = f[ok].astype(np.float64)
@@ -205,7 +217,7 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
         # static_cast<int>(NaN) is INT_MIN on x86 (cvttsd2si), clamped to bin 0 by
         # std::max(std::min(raw, nr_bins - 1), 0): NaN features land in the FIRST bin.
         idx = np.where(np.isnan(idx), 0, np.clip(idx, 0, NR_BINS_F - 1)).astype(np.intp)
-        hist[k * NR_BINS_F:(k + 1) * NR_BINS_F] = acc_f[np.bincount(idx, minlength=NR_BINS_F)]
+        hist[k * NR_BINS_F : (k + 1) * NR_BINS_F] = acc_f[np.bincount(idx, minlength=NR_BINS_F)]
     # f4 block [135:180) stays zero: size_component_ is false by default.
 
     # ---- Step 2: viewpoint component ----
@@ -218,7 +230,7 @@ def compute_vfh(points, normals, viewpoint=(0.0, 0.0, 0.0), full_range: bool = F
     # size_t cast: negative (or NaN, from a NaN normal) -> huge -> clipped to the last bin
     # 127 by std::min; std::max<size_t>(0, fi) is a no-op (quirk 7).
     fi = np.where(~(fi >= 0), NR_BINS_VP - 1, np.minimum(fi, NR_BINS_VP - 1)).astype(np.intp)
-    vp_incr = np.float32(100.0 / npts)                   # float hist_incr = 100.0 / double(N)
+    vp_incr = np.float32(100.0 / npts)  # float hist_incr = 100.0 / double(N)
     acc_v = np.concatenate(([0], np.cumsum(np.full(npts, vp_incr, np.float32), dtype=np.float32)))
-    hist[4 * NR_BINS_F:] = acc_v[np.bincount(fi, minlength=NR_BINS_VP)]
+    hist[4 * NR_BINS_F :] = acc_v[np.bincount(fi, minlength=NR_BINS_VP)]
     return hist

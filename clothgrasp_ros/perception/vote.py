@@ -8,6 +8,7 @@ When no candidate's majority is a key part, the candidate with the most
 votes for one key part is taken if it has at least ``min_votes`` of them
 (``fallback_min_votes``; 0: no detection).
 """
+
 from __future__ import annotations
 
 from typing import Optional, Sequence, Tuple
@@ -19,16 +20,19 @@ from .labels import NONE
 __all__ = ["choose_candidate"]
 
 
-def choose_candidate(labels: Sequence[str], votes, dist_sum, label_names: Sequence[str],
-                     min_votes: int = 0) -> Optional[Tuple[int, str, float]]:
+def choose_candidate(
+    labels: Sequence[str], votes, dist_sum, label_names: Sequence[str], min_votes: int = 0
+) -> Optional[Tuple[int, str, float]]:
     """The winning row of a k-NN vote over candidates, or None.
 
     Parameters
     ----------
     labels : sequence of Q str
-        Each candidate's k-NN label (``KeypartClassifier.predict_with_scores``), ``"none"`` for no key part.
+        Each candidate's k-NN label (``KeypartClassifier.predict_with_scores``), ``"none"`` for no
+        key part.
     votes : (Q, L) int
-        Per candidate and class (columns in the order of ``label_names``), its neighbours among the k.
+        Per candidate and class (columns in the order of ``label_names``), its neighbours among the
+        k.
     dist_sum : (Q, L) float
         Per candidate and class, the summed distance of those neighbours.
     label_names : sequence of L str
@@ -47,16 +51,21 @@ def choose_candidate(labels: Sequence[str], votes, dist_sum, label_names: Sequen
     Raises
     ------
     ValueError
-        ``votes`` or ``dist_sum`` is not (Q, L), ``min_votes`` < 0, or a label is not in ``label_names``.
+        ``votes`` or ``dist_sum`` is not (Q, L), ``min_votes`` < 0, or a label is not in
+        ``label_names``.
     """
     names = list(label_names)
     votes = np.asarray(votes)
     dist_sum = np.asarray(dist_sum, dtype=np.float64)
     shape = (len(labels), len(names))
     if votes.shape != shape:
-        raise ValueError(f"votes must have shape {shape} (candidates, label_names), got {votes.shape}")
+        raise ValueError(
+            f"votes must have shape {shape} (candidates, label_names), got {votes.shape}"
+        )
     if dist_sum.shape != shape:
-        raise ValueError(f"dist_sum must have shape {shape} (candidates, label_names), got {dist_sum.shape}")
+        raise ValueError(
+            f"dist_sum must have shape {shape} (candidates, label_names), got {dist_sum.shape}"
+        )
     if isinstance(min_votes, bool) or int(min_votes) != min_votes or min_votes < 0:
         raise ValueError(f"min_votes must be an integer >= 0, got {min_votes!r}")
     unknown = sorted({lab for lab in labels if lab not in names})

@@ -21,6 +21,7 @@ applyFilter`` used by the tool, same as the template in
 6. Output point = float32 mean of the leaf's points (``centroid /= count``).
    ``min_points_per_voxel`` (default 0 in PCL) drops sparser leaves.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,9 @@ __all__ = ["voxel_grid_filter"]
 _INT32_MAX = np.iinfo(np.int32).max
 
 
-def voxel_grid_filter(points, leaf_size, normals=None, min_points_per_voxel: int = 0,
-                      return_index: bool = False):
+def voxel_grid_filter(
+    points, leaf_size, normals=None, min_points_per_voxel: int = 0, return_index: bool = False
+):
     """Down-sample a point set to the centroids of the occupied voxels, like ``pcl::VoxelGrid``.
 
     Parameters
@@ -74,10 +76,15 @@ def voxel_grid_filter(points, leaf_size, normals=None, min_points_per_voxel: int
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {p.shape}")
     p = p.astype(np.float32, copy=False)
-    leaf = np.broadcast_to(np.asarray(leaf_size, dtype=np.float64), (3,)) if np.ndim(leaf_size) == 0 \
+    leaf = (
+        np.broadcast_to(np.asarray(leaf_size, dtype=np.float64), (3,))
+        if np.ndim(leaf_size) == 0
         else np.asarray(leaf_size, dtype=np.float64)
+    )
     if leaf.shape != (3,) or not np.all(np.isfinite(leaf)) or np.any(leaf <= 0):
-        raise ValueError(f"leaf_size must be a positive number or 3 positive numbers, got {leaf_size!r}")
+        raise ValueError(
+            f"leaf_size must be a positive number or 3 positive numbers, got {leaf_size!r}"
+        )
     if int(min_points_per_voxel) < 0:
         raise ValueError(f"min_points_per_voxel must be >= 0, got {min_points_per_voxel}")
     nrm = None
@@ -93,8 +100,11 @@ def voxel_grid_filter(points, leaf_size, normals=None, min_points_per_voxel: int
     rows = np.flatnonzero(finite)
     empty = np.zeros((0, 3), np.float32)
     if rows.size == 0:
-        res = [empty] + ([empty] if nrm is not None else []) + \
-              ([np.full(p.shape[0], -1, np.intp)] if return_index else [])
+        res = (
+            [empty]
+            + ([empty] if nrm is not None else [])
+            + ([np.full(p.shape[0], -1, np.intp)] if return_index else [])
+        )
         return res[0] if len(res) == 1 else tuple(res)
     q = p[rows]
 
@@ -105,8 +115,10 @@ def voxel_grid_filter(points, leaf_size, normals=None, min_points_per_voxel: int
     # Overflow check of applyFilter (int64 of the float product, + 1 per axis).
     dxyz = [int(np.float32(max_p[a] - min_p[a]) * inv[a]) + 1 for a in range(3)]
     if dxyz[0] * dxyz[1] * dxyz[2] > _INT32_MAX:
-        raise ValueError(f"leaf_size {leaf_size!r} is too small for the extent of points: PCL's int32 "
-                         "leaf indices would overflow")
+        raise ValueError(
+            f"leaf_size {leaf_size!r} is too small for the extent of points: PCL's int32 "
+            "leaf indices would overflow"
+        )
     min_b = np.floor(min_p * inv).astype(np.int64)
     max_b = np.floor(max_p * inv).astype(np.int64)
     div = max_b - min_b + 1
@@ -123,7 +135,9 @@ def voxel_grid_filter(points, leaf_size, normals=None, min_points_per_voxel: int
     def leaf_mean(values: np.ndarray) -> np.ndarray:
         # Sum per leaf in float64 then round: equal to PCL's float32 sum to ~1 ulp.
         sums = np.add.reduceat(values[order].astype(np.float64), starts, axis=0)
-        return (sums.astype(np.float32) / counts[:, None].astype(np.float32))[keep].astype(np.float32)
+        return (sums.astype(np.float32) / counts[:, None].astype(np.float32))[keep].astype(
+            np.float32
+        )
 
     out = leaf_mean(q)
     res = [out]

@@ -3,6 +3,7 @@
 Running the detector on it once loads numba's cached kernels, the model and
 the thread pools before the first real frame.
 """
+
 from __future__ import annotations
 
 import numpy as np

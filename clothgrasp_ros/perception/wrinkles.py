@@ -13,6 +13,7 @@ inside the garment and 0 outside, but uses ``cv2.dilate`` as the maximum filter
 and a greedy spacing step on the few non-maximum-suppressed peaks
 (``test/test_wrinkles.py`` checks equality with ``peak_local_max`` on random images).
 """
+
 from __future__ import annotations
 
 import math
@@ -35,14 +36,22 @@ def _check_pair(vesselness, garment_mask):
     else:
         m = np.asarray(garment_mask)
         if m.shape != v.shape:
-            raise ValueError(f"garment_mask must have the shape of vesselness {v.shape}, got {m.shape}")
+            raise ValueError(
+                f"garment_mask must have the shape of vesselness {v.shape}, got {m.shape}"
+            )
         if m.dtype != bool:
             raise TypeError(f"garment_mask must be a bool array, got dtype {m.dtype}")
     return v, m
 
 
-def wrinkle_candidates(vesselness, garment_mask, min_distance=5, max_candidates=50,
-                       threshold_rel=0.1, exclude_border=False):
+def wrinkle_candidates(
+    vesselness,
+    garment_mask,
+    min_distance=5,
+    max_candidates=50,
+    threshold_rel=0.1,
+    exclude_border=False,
+):
     """Local maxima of the vesselness on the garment (stage 9).
 
     Parameters
@@ -70,10 +79,15 @@ def wrinkle_candidates(vesselness, garment_mask, min_distance=5, max_candidates=
         Vesselness at the peaks.
     """
     v, m = _check_pair(vesselness, garment_mask)
-    if isinstance(min_distance, bool) or not isinstance(min_distance, (int, np.integer)) or min_distance < 1:
+    if (
+        isinstance(min_distance, bool)
+        or not isinstance(min_distance, (int, np.integer))
+        or min_distance < 1
+    ):
         raise ValueError(f"min_distance must be an integer >= 1, got {min_distance!r}")
-    if max_candidates is not None and (not isinstance(max_candidates, (int, np.integer))
-                                       or max_candidates < 1):
+    if max_candidates is not None and (
+        not isinstance(max_candidates, (int, np.integer)) or max_candidates < 1
+    ):
         raise ValueError(f"max_candidates must be an integer >= 1 or None, got {max_candidates!r}")
     if not (0.0 <= float(threshold_rel) <= 1.0):
         raise ValueError(f"threshold_rel must be in [0, 1], got {threshold_rel!r}")

@@ -15,6 +15,7 @@ generator
 preview
     Contact-sheet PNG of a dataset.
 """
+
 from .generator import FORMAT, SynthConfig, generate_dataset, make_sample, sample_seed
 
 __all__ = ["FORMAT", "SynthConfig", "generate_dataset", "make_sample", "sample_seed"]

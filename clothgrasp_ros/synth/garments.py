@@ -10,6 +10,7 @@ a part map, the key-part region and the two ground-truth grasp points.
 Dimensions are those of adult garments lying flat (a shirt about 0.7 m long,
 pants about 1 m), drawn at random within the class.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -75,8 +76,15 @@ class Canvas:
         if out is None:
             out = np.zeros(self.shape, np.float32)
         thick = max(1, int(round(width / self.res)))
-        cv2.polylines(out, [self._pts(xy)], False, float(value), thickness=thick, lineType=cv2.LINE_AA,
-                      shift=_SHIFT)
+        cv2.polylines(
+            out,
+            [self._pts(xy)],
+            False,
+            float(value),
+            thickness=thick,
+            lineType=cv2.LINE_AA,
+            shift=_SHIFT,
+        )
         return out
 
     def ellipse_mask(self, cx, cy, ax, ay) -> np.ndarray:
@@ -107,7 +115,8 @@ class GarmentRaster:
     part : (rows, cols) uint8
         :data:`PART_CODES`.
     keypart : (rows, cols) bool
-        Key-part region: the collar / neckline band with its opening, or the waistband with its opening.
+        Key-part region: the collar / neckline band with its opening, or the waistband with its
+        opening.
     opening : (rows, cols) bool
         The neck / waist opening (the inside of the back layer is seen there).
     limb : (rows, cols) bool
@@ -174,18 +183,19 @@ def _top_garment(rng, cls, res):
     shirt = cls == "shirt"
     hw = rng.uniform(0.25, 0.29) if shirt else rng.uniform(0.23, 0.27)
     length = rng.uniform(0.70, 0.80) if shirt else rng.uniform(0.64, 0.73)
-    na = rng.uniform(0.052, 0.062) if shirt else rng.uniform(0.060, 0.070)   # opening half width
-    nb = rng.uniform(0.042, 0.050) if shirt else rng.uniform(0.052, 0.062)   # opening half height
+    na = rng.uniform(0.052, 0.062) if shirt else rng.uniform(0.060, 0.070)  # opening half width
+    nb = rng.uniform(0.042, 0.050) if shirt else rng.uniform(0.052, 0.062)  # opening half height
     band = rng.uniform(0.030, 0.036) if shirt else rng.uniform(0.014, 0.020)  # collar / rib width
-    ncy = nb * (0.35 if shirt else 0.55)   # t-shirt neck sits lower and rounder
+    ncy = nb * (0.35 if shirt else 0.55)  # t-shirt neck sits lower and rounder
     # The shoulder seam leaves the neckline on its upper side and slopes down.
     neck_edge = np.array([-(na + band) * 0.8, ncy - (nb + band) * 0.6])
     s_pt = np.array([-hw * 0.93, neck_edge[1] + rng.uniform(0.035, 0.05)])
     a_pt = np.array([-hw, s_pt[1] + rng.uniform(0.17, 0.20)])
     hem = np.array([-hw * rng.uniform(0.93, 0.99), length])
     left = [np.array([-(na + band * 0.3), ncy - nb - band * 0.8]), neck_edge, s_pt, a_pt, hem]
-    body_poly = np.concatenate([np.array(left), [[0.0, length + (0.025 if shirt else 0.005)]],
-                                _mirror(left)[::-1]])
+    body_poly = np.concatenate(
+        [np.array(left), [[0.0, length + (0.025 if shirt else 0.005)]], _mirror(left)[::-1]]
+    )
     if shirt:
         sl_len, sl_end = rng.uniform(0.56, 0.64), rng.uniform(0.10, 0.12)
         angles = rng.uniform(10.0, 115.0, size=2)
@@ -203,9 +213,14 @@ def _top_garment(rng, cls, res):
     ring = outer & ~opening
     if shirt:  # the two collar points spread down over the front, meeting at the top button
         for sgn in (-1.0, 1.0):
-            tri = np.array([[sgn * 0.003, ncy + nb - 0.006], [sgn * na * 0.95, ncy + nb * 0.15],
-                            [sgn * rng.uniform(0.035, 0.05), ncy + nb + rng.uniform(0.035, 0.045)],
-                            [sgn * 0.004, ncy + nb + 0.012]])
+            tri = np.array(
+                [
+                    [sgn * 0.003, ncy + nb - 0.006],
+                    [sgn * na * 0.95, ncy + nb * 0.15],
+                    [sgn * rng.uniform(0.035, 0.05), ncy + nb + rng.uniform(0.035, 0.045)],
+                    [sgn * 0.004, ncy + nb + 0.012],
+                ]
+            )
             ring |= cv.polygon(tri)
         ring &= ~opening  # keep the opening open
     body |= outer
@@ -236,7 +251,7 @@ def _top_garment(rng, cls, res):
     if shirt:  # folded collar: 3-4 layers plus interlining and a rounded fold
         band_h = rng.uniform(0.005, 0.009)
         height[ring] = (2 * layer + loft) + band_h * _smooth_profile(ring_d, 0.008)[ring]
-    else:      # ribbed neckline, thinner, with ribs across the band
+    else:  # ribbed neckline, thinner, with ribs across the band
         band_h = rng.uniform(0.003, 0.005)
         ang = np.arctan2(Y - ncy, X / (na / nb))
         ribs = 0.0004 * np.cos(ang * 2.0 * np.pi * (na + nb) / 0.007)
@@ -260,11 +275,28 @@ def _top_garment(rng, cls, res):
         inward = -inward
     g = neck_edge + 0.012 * step + 0.016 * inward
     grasp = np.array([g, [-g[0], g[1]]])
-    params = {"half_width": hw, "length": length, "neck_half_width": na, "neck_half_height": nb,
-              "band_width": band, "band_height": band_h, "sleeve_length": sl_len,
-              "sleeve_angles_deg": [float(a) for a in angles]}
-    return GarmentRaster(cls, cv, cloth, height.astype(np.float32), part, keypart, opening, sleeves & ~body,
-                         grasp, params)
+    params = {
+        "half_width": hw,
+        "length": length,
+        "neck_half_width": na,
+        "neck_half_height": nb,
+        "band_width": band,
+        "band_height": band_h,
+        "sleeve_length": sl_len,
+        "sleeve_angles_deg": [float(a) for a in angles],
+    }
+    return GarmentRaster(
+        cls,
+        cv,
+        cloth,
+        height.astype(np.float32),
+        part,
+        keypart,
+        opening,
+        sleeves & ~body,
+        grasp,
+        params,
+    )
 
 
 def _pants(rng, res):
@@ -285,8 +317,19 @@ def _pants(rng, res):
     leg_r = _mirror(leg_r)
     # Widen the leg roots so the seat has no notch between hip and crotch.
     cv = _canvas_for([top, leg_l, leg_r], res)
-    seat = cv.polygon(np.array([[-hw, 0.0], [hw, 0.0], [hip, 0.2], [hip * 0.55, crotch + 0.02],
-                                [0.0, crotch], [-hip * 0.55, crotch + 0.02], [-hip, 0.2]]))
+    seat = cv.polygon(
+        np.array(
+            [
+                [-hw, 0.0],
+                [hw, 0.0],
+                [hip, 0.2],
+                [hip * 0.55, crotch + 0.02],
+                [0.0, crotch],
+                [-hip * 0.55, crotch + 0.02],
+                [-hip, 0.2],
+            ]
+        )
+    )
     legs = cv.polygon(leg_l) | cv.polygon(leg_r)
     cloth = seat | legs
     X, Y = cv.grid()
@@ -298,7 +341,7 @@ def _pants(rng, res):
 
     # Waistband: back strip (inside of the back band) | opening lens | front band.
     xr = np.clip(np.abs(X) / (hw * 0.86), 0.0, 1.0)
-    g = gap * (1.0 - xr ** 2)
+    g = gap * (1.0 - xr**2)
     top_band = cloth & (Y <= back_strip + g + wb)
     back = top_band & (Y < back_strip)
     opening = top_band & (Y >= back_strip) & (Y < back_strip + g) & (g > 0.002)
@@ -324,18 +367,39 @@ def _pants(rng, res):
     y_fb = back_strip + wb + 0.003
     cv.polyline(np.array([[0.03, y_fb], [0.03, 0.17], [0.0, 0.2]]), 0.004, 1.0, seams)
     for sgn in (-1, 1):
-        cv.polyline(np.array([[sgn * hw * 0.55, y_fb], [sgn * hw * 0.8, 0.09], [sgn * hip * 0.98, 0.13]]),
-                    0.004, 1.0, seams)
+        cv.polyline(
+            np.array([[sgn * hw * 0.55, y_fb], [sgn * hw * 0.8, 0.09], [sgn * hip * 0.98, 0.13]]),
+            0.004,
+            1.0,
+            seams,
+        )
     seams = cv2.GaussianBlur(seams, (0, 0), 1.0)
     height += np.where(cloth & ~top_band, 0.0012 * seams, 0.0).astype(np.float32)
     keypart = back | opening | front
     inset = 0.015
     grasp = np.array([[-(hw - inset), back_strip + wb * 0.5], [hw - inset, back_strip + wb * 0.5]])
-    params = {"half_width": hw, "length": length, "hip_half_width": hip, "crotch": crotch,
-              "band_width": wb, "band_height": wb_h, "opening_gap": gap,
-              "leg_angles_deg": [float(a) for a in angles]}
-    return GarmentRaster("pants", cv, cloth, height.astype(np.float32), part, keypart, opening,
-                         legs & ~seat, grasp, params)
+    params = {
+        "half_width": hw,
+        "length": length,
+        "hip_half_width": hip,
+        "crotch": crotch,
+        "band_width": wb,
+        "band_height": wb_h,
+        "opening_gap": gap,
+        "leg_angles_deg": [float(a) for a in angles],
+    }
+    return GarmentRaster(
+        "pants",
+        cv,
+        cloth,
+        height.astype(np.float32),
+        part,
+        keypart,
+        opening,
+        legs & ~seat,
+        grasp,
+        params,
+    )
 
 
 def make_garment(cls: str, rng: np.random.Generator, res: float = 0.002) -> GarmentRaster:

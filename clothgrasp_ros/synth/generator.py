@@ -7,6 +7,7 @@ model (:mod:`.sensor`). The per-sample seed comes from ``(seed, index)`` by
 :class:`numpy.random.SeedSequence`, so the output does not depend on the
 number of worker processes.
 """
+
 from __future__ import annotations
 
 import gc
@@ -24,19 +25,53 @@ from .relief import add_crumpling, add_wrinkles, fold_count, fold_over
 from .render import random_scene, render
 from .sensor import SensorModel, apply_depth_noise, projector_shadow, quantise_depth, shade_rgb
 
-__all__ = ["FORMAT", "SynthConfig", "sample_seed", "make_sample", "sample_name", "generate_dataset"]
+__all__ = [
+    "FORMAT",
+    "SynthConfig",
+    "sample_seed",
+    "make_sample",
+    "sample_name",
+    "generate_dataset",
+]
 
 FORMAT = "clothgrasp-sample/1"
 
 _PALETTE = {
-    "shirt": [(0.62, 0.72, 0.88), (0.93, 0.93, 0.92), (0.80, 0.55, 0.58), (0.35, 0.45, 0.65),
-              (0.80, 0.80, 0.62), (0.12, 0.13, 0.16), (0.55, 0.70, 0.55)],
-    "tshirt": [(0.10, 0.10, 0.11), (0.85, 0.20, 0.18), (0.20, 0.30, 0.60), (0.45, 0.45, 0.47),
-               (0.95, 0.95, 0.93), (0.30, 0.55, 0.35), (0.45, 0.12, 0.15), (0.90, 0.75, 0.25)],
-    "pants": [(0.22, 0.30, 0.48), (0.12, 0.16, 0.28), (0.70, 0.62, 0.45), (0.25, 0.25, 0.27),
-              (0.40, 0.35, 0.25), (0.55, 0.58, 0.62)],
+    "shirt": [
+        (0.62, 0.72, 0.88),
+        (0.93, 0.93, 0.92),
+        (0.80, 0.55, 0.58),
+        (0.35, 0.45, 0.65),
+        (0.80, 0.80, 0.62),
+        (0.12, 0.13, 0.16),
+        (0.55, 0.70, 0.55),
+    ],
+    "tshirt": [
+        (0.10, 0.10, 0.11),
+        (0.85, 0.20, 0.18),
+        (0.20, 0.30, 0.60),
+        (0.45, 0.45, 0.47),
+        (0.95, 0.95, 0.93),
+        (0.30, 0.55, 0.35),
+        (0.45, 0.12, 0.15),
+        (0.90, 0.75, 0.25),
+    ],
+    "pants": [
+        (0.22, 0.30, 0.48),
+        (0.12, 0.16, 0.28),
+        (0.70, 0.62, 0.45),
+        (0.25, 0.25, 0.27),
+        (0.40, 0.35, 0.25),
+        (0.55, 0.58, 0.62),
+    ],
 }
-_TABLES = [(0.86, 0.86, 0.84), (0.80, 0.80, 0.82), (0.78, 0.66, 0.50), (0.90, 0.88, 0.80), (0.62, 0.50, 0.38)]
+_TABLES = [
+    (0.86, 0.86, 0.84),
+    (0.80, 0.80, 0.82),
+    (0.78, 0.66, 0.50),
+    (0.90, 0.88, 0.80),
+    (0.62, 0.50, 0.38),
+]
 _TEXTURES = ("solid", "stripes", "checks")
 
 
@@ -60,8 +95,12 @@ class SynthConfig:
 def sample_seed(seed: int, index: int) -> int:
     """Per-sample seed (uint32) from the dataset seed and the sample index, via SeedSequence."""
     if int(seed) < 0 or int(index) < 0:
-        raise ValueError(f"seed and index must be non-negative, got seed={seed!r}, index={index!r}")
-    return int(np.random.SeedSequence(entropy=int(seed), spawn_key=(int(index),)).generate_state(1)[0])
+        raise ValueError(
+            f"seed and index must be non-negative, got seed={seed!r}, index={index!r}"
+        )
+    return int(
+        np.random.SeedSequence(entropy=int(seed), spawn_key=(int(index),)).generate_state(1)[0]
+    )
 
 
 def sample_name(index: int) -> str:
@@ -71,15 +110,19 @@ def sample_name(index: int) -> str:
 def _albedo(g, rng, cls):
     """Fabric colour with a simple texture, on the garment grid, (rows, cols, 3) float32 in [0, 1]."""
     base = np.array(_PALETTE[cls][rng.integers(len(_PALETTE[cls]))], np.float32)
-    base = np.clip(base * rng.uniform(0.9, 1.08) + rng.normal(0, 0.02, 3), 0.02, 1.0).astype(np.float32)
+    base = np.clip(base * rng.uniform(0.9, 1.08) + rng.normal(0, 0.02, 3), 0.02, 1.0).astype(
+        np.float32
+    )
     X, Y = g.canvas.grid()
     tex = _TEXTURES[rng.choice(3, p=[0.5, 0.3, 0.2] if cls != "pants" else [0.85, 0.1, 0.05])]
-    second = np.clip(base * rng.uniform(0.45, 0.75) + rng.uniform(0, 0.25, 3), 0, 1).astype(np.float32)
+    second = np.clip(base * rng.uniform(0.45, 0.75) + rng.uniform(0, 0.25, 3), 0, 1).astype(
+        np.float32
+    )
     if rng.random() < 0.5:
         second = np.clip(1.0 - base * 0.6, 0, 1).astype(np.float32)
     period = rng.uniform(0.012, 0.04)
     if tex == "stripes":
-        w = (np.mod(Y, period) < period * rng.uniform(0.3, 0.6))
+        w = np.mod(Y, period) < period * rng.uniform(0.3, 0.6)
     elif tex == "checks":
         w = (np.mod(X, period) < period / 2) ^ (np.mod(Y, period) < period / 2)
     else:
@@ -111,8 +154,14 @@ def _shading(g, rng):
 
 
 def _sample_bilinear(img, cell):
-    return cv2.remap(img, cell[..., 0], cell[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=0)
+    return cv2.remap(
+        img,
+        cell[..., 0],
+        cell[..., 1],
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
 
 
 def _r(x, nd=6):
@@ -199,7 +248,11 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
     dark = rr.garment & (lum < 0.1)
     if dark.any():
         blobs = cv2.GaussianBlur(rng.random(depth.shape).astype(np.float32), (0, 0), 2.0)
-        thr = np.quantile(blobs[dark], 1.0 - sensor.dark_dropout) if sensor.dark_dropout > 0 else np.inf
+        thr = (
+            np.quantile(blobs[dark], 1.0 - sensor.dark_dropout)
+            if sensor.dark_dropout > 0
+            else np.inf
+        )
         invalid |= dark & (blobs > thr)
     invalid[:, : sensor.nan_columns] = True
     depth[invalid] = np.nan
@@ -208,33 +261,60 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
 
     # Labels.
     mask = rr.garment
-    cnts = cv2.findContours(g.keypart.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+    cnts = cv2.findContours(g.keypart.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[
+        0
+    ]
     cnt = max(cnts, key=cv2.contourArea)
     cnt = cv2.approxPolyDP(cnt, 1.0, True).reshape(-1, 2)
     kxy = g.canvas.to_metres(cnt)
-    kh = g.height[np.clip(cnt[:, 1], 0, g.cloth.shape[0] - 1), np.clip(cnt[:, 0], 0, g.cloth.shape[1] - 1)]
+    kh = g.height[
+        np.clip(cnt[:, 1], 0, g.cloth.shape[0] - 1), np.clip(cnt[:, 0], 0, g.cloth.shape[1] - 1)
+    ]
     kuv = cam.project(scene.garment_to_camera(kxy, kh))
     kp_cov = float((covered & g.keypart).sum() / max(1, g.keypart.sum()))
     grasp = []
     for k in range(2):
         uu, vv = np.clip(np.round(guv[k]).astype(int), 0, [cam.width - 1, cam.height - 1])
-        seen = (not hid[k]) and bool(mask[vv, uu]) and abs(float(rr.depth[vv, uu]) - gxyz[k, 2]) < 0.004
+        seen = (
+            (not hid[k])
+            and bool(mask[vv, uu])
+            and abs(float(rr.depth[vv, uu]) - gxyz[k, 2]) < 0.004
+        )
         grasp.append({"uv": _r(guv[k], 2), "xyz": _r(gxyz[k], 5), "visible": bool(seen)})
     meta = {
         "format": FORMAT,
         "class": cls,
-        "keypart": {"label": LABEL_OF_GARMENT[cls], "polygon_uv": [_r(p, 2) for p in kuv],
-                    "visible": kp_cov < 0.5},
+        "keypart": {
+            "label": LABEL_OF_GARMENT[cls],
+            "polygon_uv": [_r(p, 2) for p in kuv],
+            "visible": kp_cov < 0.5,
+        },
         "grasp_points": grasp,
-        "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "width": cam.width,
-                   "height": cam.height},
+        "camera": {
+            "fx": cam.fx,
+            "fy": cam.fy,
+            "cx": cam.cx,
+            "cy": cam.cy,
+            "width": cam.width,
+            "height": cam.height,
+        },
         "table_plane": _r(scene.plane_camera(), 6),
         "generator": {
-            "seed": int(seed), "wrinkle": cfg.wrinkle, "folds": cfg.folds, "res": cfg.res,
-            "camera_height": round(float(scene.c_t[2]), 5), "tilt_deg": round(scene.tilt_deg, 4),
-            "garment": {k: (_r(v, 5) if isinstance(v, list) else round(float(v), 5)) for k, v in g.params.items()},
-            "texture": texture, "colour": _r(base_colour, 4), "crumple": round(crumple, 5),
-            "wrinkle_count": len(wrinkles), "fold_overs": folds,
+            "seed": int(seed),
+            "wrinkle": cfg.wrinkle,
+            "folds": cfg.folds,
+            "res": cfg.res,
+            "camera_height": round(float(scene.c_t[2]), 5),
+            "tilt_deg": round(scene.tilt_deg, 4),
+            "garment": {
+                k: (_r(v, 5) if isinstance(v, list) else round(float(v), 5))
+                for k, v in g.params.items()
+            },
+            "texture": texture,
+            "colour": _r(base_colour, 4),
+            "crumple": round(crumple, 5),
+            "wrinkle_count": len(wrinkles),
+            "fold_overs": folds,
             "keypart_covered_fraction": round(kp_cov, 4),
             "sensor": {k: float(v) for k, v in sensor.as_dict().items()},
         },
@@ -255,8 +335,15 @@ def _job(args):
     return name
 
 
-def generate_dataset(out, count: int, seed: int, classes=GARMENT_CLASSES, config: SynthConfig = None,
-                     jobs: int = 1, progress: bool = False):
+def generate_dataset(
+    out,
+    count: int,
+    seed: int,
+    classes=GARMENT_CLASSES,
+    config: SynthConfig = None,
+    jobs: int = 1,
+    progress: bool = False,
+):
     """Write ``count`` samples into folder ``out``; classes round-robin (balanced).
 
     Parameters
@@ -286,10 +373,14 @@ def generate_dataset(out, count: int, seed: int, classes=GARMENT_CLASSES, config
     classes = list(classes)
     bad = [c for c in classes if c not in GARMENT_CLASSES]
     if not classes or bad:
-        raise ValueError(f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}")
+        raise ValueError(
+            f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
+        )
     cfg = config or SynthConfig()
     os.makedirs(out, exist_ok=True)
-    tasks = [(os.fspath(out), i, classes[i % len(classes)], int(seed), cfg) for i in range(int(count))]
+    tasks = [
+        (os.fspath(out), i, classes[i % len(classes)], int(seed), cfg) for i in range(int(count))
+    ]
     bar = None
     if progress:
         from tqdm import tqdm

@@ -1,4 +1,5 @@
 """Contact sheet of a dataset: RGB, depth, key-part polygon and grasp points per sample."""
+
 from __future__ import annotations
 
 import os
@@ -44,8 +45,15 @@ def contact_sheet(samples, out_png, max_samples: int = 9, title: str = None) -> 
         style = "-" if s.meta["keypart"]["visible"] else "--"
         a_rgb.plot(poly[:, 0], poly[:, 1], style, color="yellow", lw=1.2)
         for gp in s.meta["grasp_points"]:
-            a_rgb.plot(*gp["uv"], "o" if gp["visible"] else "x", ms=7, mfc="none" if gp["visible"] else None,
-                       mec="red", color="red", mew=2)
+            a_rgb.plot(
+                *gp["uv"],
+                "o" if gp["visible"] else "x",
+                ms=7,
+                mfc="none" if gp["visible"] else None,
+                mec="red",
+                color="red",
+                mew=2,
+            )
         a_rgb.set_title(f"{s.name} {s.meta['class']}", fontsize=8)
         d = s.cloud.depth
         lo, hi = np.nanpercentile(d, [1, 99]) if np.isfinite(d).any() else (0, 1)
@@ -54,7 +62,10 @@ def contact_sheet(samples, out_png, max_samples: int = 9, title: str = None) -> 
         for gp in s.meta["grasp_points"]:
             a_d.plot(*gp["uv"], "+", color="red", ms=8, mew=1.5)
         gen = s.meta.get("generator", {})
-        a_d.set_title(f"depth  h={gen.get('camera_height', '?')} m tilt={gen.get('tilt_deg', '?')}", fontsize=8)
+        a_d.set_title(
+            f"depth  h={gen.get('camera_height', '?')} m tilt={gen.get('tilt_deg', '?')}",
+            fontsize=8,
+        )
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -4,6 +4,7 @@ All functions work in place on the garment's metric grid
 (:class:`~clothgrasp_ros.synth.garments.GarmentRaster`); heights are metres
 above the table.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -11,7 +12,14 @@ import numpy as np
 
 from .garments import PART_CODES, GarmentRaster
 
-__all__ = ["WRINKLE_LEVELS", "FOLD_LEVELS", "add_crumpling", "add_wrinkles", "fold_over", "fold_count"]
+__all__ = [
+    "WRINKLE_LEVELS",
+    "FOLD_LEVELS",
+    "add_crumpling",
+    "add_wrinkles",
+    "fold_over",
+    "fold_count",
+]
 
 #: Number of wrinkle ridges (min, max) per square metre of cloth, by level.
 WRINKLE_LEVELS = {"low": (8, 16), "medium": (20, 34), "high": (40, 60)}
@@ -43,7 +51,9 @@ def add_crumpling(g: GarmentRaster, rng: np.random.Generator, amplitude: float) 
         Peak lift in metres (a few millimetres).
     """
     res = g.canvas.res
-    n = _smooth_noise(rng, g.cloth.shape, 0.12 / res) + 0.5 * _smooth_noise(rng, g.cloth.shape, 0.05 / res)
+    n = _smooth_noise(rng, g.cloth.shape, 0.12 / res) + 0.5 * _smooth_noise(
+        rng, g.cloth.shape, 0.05 / res
+    )
     lift = amplitude * np.clip(0.5 + 0.35 * n, 0.0, 1.5)
     lift *= _soft_mask(g.cloth, res, 0.03)
     keep = g.part == PART_CODES["opening"]
@@ -107,8 +117,15 @@ def add_wrinkles(g: GarmentRaster, rng: np.random.Generator, level: str) -> list
         taper = np.sin(np.linspace(0, np.pi, len(cr))) ** 0.8
         pts = np.round((cr - [c0, r0]) * 16).astype(np.int32)
         for k in range(len(pts) - 1):
-            cv2.line(roi, tuple(pts[k]), tuple(pts[k + 1]), float(max(taper[k], taper[k + 1])), 1,
-                     cv2.LINE_8, 4)
+            cv2.line(
+                roi,
+                tuple(pts[k]),
+                tuple(pts[k + 1]),
+                float(max(taper[k], taper[k + 1])),
+                1,
+                cv2.LINE_8,
+                4,
+            )
         # A one-cell line blurred by a Gaussian of sigma s peaks at 1 / (sqrt(2 pi) s).
         ridge = cv2.GaussianBlur(roi, (0, 0), sigma) * np.float32(np.sqrt(2 * np.pi) * sigma)
         np.maximum(acc[r0:r1, c0:c1], h * np.clip(ridge, 0, 1.2), out=acc[r0:r1, c0:c1])
@@ -128,7 +145,9 @@ def fold_count(rng: np.random.Generator, folds) -> int:
         try:
             p1 = float(folds)
         except (TypeError, ValueError):
-            raise ValueError(f"folds must be one of {tuple(FOLD_LEVELS)} or a probability, got {folds!r}") from None
+            raise ValueError(
+                f"folds must be one of {tuple(FOLD_LEVELS)} or a probability, got {folds!r}"
+            ) from None
         if not 0.0 <= p1 <= 1.0:
             raise ValueError(f"folds probability must be in [0, 1], got {p1}")
         p2 = 0.0
@@ -186,7 +205,9 @@ def fold_over(g: GarmentRaster, rng: np.random.Generator, covered: np.ndarray, t
         dist = X * n[0] + Y * n[1] - c
         sx = (X - 2 * dist * n[0] - cv.x0) / res
         sy = (Y - 2 * dist * n[1] - cv.y0) / res
-        src_moved = cv2.remap(moved.astype(np.uint8), sx, sy, cv2.INTER_NEAREST, borderValue=0).astype(bool)
+        src_moved = cv2.remap(
+            moved.astype(np.uint8), sx, sy, cv2.INTER_NEAREST, borderValue=0
+        ).astype(bool)
         land = src_moved & ~side  # where the flipped part lies now
         if land.sum() < 0.5 * moved.sum():  # most of it must stay on the grid
             continue
@@ -194,8 +215,10 @@ def fold_over(g: GarmentRaster, rng: np.random.Generator, covered: np.ndarray, t
         part_src = cv2.remap(g.part, sx, sy, cv2.INTER_NEAREST, borderValue=0)
         under = np.where(cloth & ~side, g.height, 0.0)
         # Bend: the cloth rolls over the fold line, a rounded edge a few mm high.
-        bend = np.exp(-(dist / 0.012) ** 2) * 0.004
-        new_h = np.where(land, under + np.maximum(h_src, 0.004) + bend, np.where(side, 0.0, g.height))
+        bend = np.exp(-((dist / 0.012) ** 2)) * 0.004
+        new_h = np.where(
+            land, under + np.maximum(h_src, 0.004) + bend, np.where(side, 0.0, g.height)
+        )
         covered[:] = np.where(side, False, covered | (land & cloth))
         g.part[:] = np.where(land, part_src, np.where(side, 0, g.part))
         g.cloth[:] = (cloth & ~side) | land
@@ -204,6 +227,10 @@ def fold_over(g: GarmentRaster, rng: np.random.Generator, covered: np.ndarray, t
         if g.albedo is not None:  # the reverse side of the same fabric, a little darker
             a_src = cv2.remap(g.albedo, sx, sy, cv2.INTER_LINEAR, borderValue=(0, 0, 0))
             g.albedo[:] = np.where(land[..., None], a_src * 0.93, g.albedo)
-        return {"point": [float(v) for v in q], "normal": [float(v) for v in n], "offset": float(c),
-                "moved_fraction": float(frac)}
+        return {
+            "point": [float(v) for v in q],
+            "normal": [float(v) for v in n],
+            "offset": float(c),
+            "moved_fraction": float(frac),
+        }
     return None

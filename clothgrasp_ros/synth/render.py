@@ -6,6 +6,7 @@ of :mod:`~clothgrasp_ros.synth.garments`, placed on the table by a rotation
 and a translation; the *camera* frame is the optical frame (x right, y down,
 z forward), as in :class:`~clothgrasp_ros.types.OrganizedCloud`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,8 +77,14 @@ class Scene:
         return np.array([*n, -n @ p0])
 
 
-def random_scene(rng, g: GarmentRaster, camera: CameraIntrinsics, height_range=(0.7, 1.2), max_tilt_deg=15.0,
-                 tries: int = 30) -> Scene:
+def random_scene(
+    rng,
+    g: GarmentRaster,
+    camera: CameraIntrinsics,
+    height_range=(0.7, 1.2),
+    max_tilt_deg=15.0,
+    tries: int = 30,
+) -> Scene:
     """Draw a camera over the table and a garment pose that keeps the garment in view.
 
     The whole garment is kept inside the image (10 px margin) when one of
@@ -97,11 +104,14 @@ def random_scene(rng, g: GarmentRaster, camera: CameraIntrinsics, height_range=(
     cv = g.canvas
     rows, cols = np.nonzero(g.cloth)
     g_xy = cv.to_metres(np.stack([cols, rows], 1)).mean(0)
-    edge = cv2.findContours(g.cloth.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+    edge = cv2.findContours(g.cloth.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[
+        0
+    ]
     outline = cv.to_metres(np.concatenate([e.reshape(-1, 2) for e in edge]))
     kp_rows, kp_cols = np.nonzero(g.keypart)
-    key = np.concatenate([cv.to_metres(np.stack([kp_cols, kp_rows], 1)[:: max(1, kp_rows.size // 200)]),
-                          g.grasp_xy])
+    key = np.concatenate(
+        [cv.to_metres(np.stack([kp_cols, kp_rows], 1)[:: max(1, kp_rows.size // 200)]), g.grasp_xy]
+    )
     w, h = camera.width, camera.height
     fallback, best = None, -1.0
     for k in range(tries):
@@ -112,8 +122,12 @@ def random_scene(rng, g: GarmentRaster, camera: CameraIntrinsics, height_range=(
 
         def inside(pts, margin):
             uv = camera.project(scene.garment_to_camera(pts))
-            return ((uv[:, 0] >= margin) & (uv[:, 0] <= w - 1 - margin)
-                    & (uv[:, 1] >= margin) & (uv[:, 1] <= h - 1 - margin))
+            return (
+                (uv[:, 0] >= margin)
+                & (uv[:, 0] <= w - 1 - margin)
+                & (uv[:, 1] >= margin)
+                & (uv[:, 1] <= h - 1 - margin)
+            )
 
         seen = inside(outline, 10).mean()
         if seen == 1.0:
@@ -163,7 +177,9 @@ def render(scene: Scene, g: GarmentRaster, iterations: int = 6) -> RenderResult:
     smooths over a pixel or two).
     """
     cam = scene.camera
-    u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
+    u, v = np.meshgrid(
+        np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64)
+    )
     r = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], -1)
     d = r @ scene.R_tc.T  # table-frame direction per pixel, scaled so that camera z = 1
     cv = g.canvas
@@ -179,13 +195,21 @@ def render(scene: Scene, g: GarmentRaster, iterations: int = 6) -> RenderResult:
         gy = -s * x + c * y + scene.g_xy[1]
         mx = ((gx - cv.x0) / cv.res).astype(np.float32)
         my = ((gy - cv.y0) / cv.res).astype(np.float32)
-        h_new = cv2.remap(g.height, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        h_new = cv2.remap(
+            g.height, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+        )
         h = h_new if it < 3 else 0.5 * (h + h_new)
     t = (h - cz) / d[..., 2]
     xt = scene.c_t[0] + t * d[..., 0]
     yt = scene.c_t[1] + t * d[..., 1]
-    cloth = cv2.remap(g.cloth.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderValue=0).astype(bool)
+    cloth = cv2.remap(g.cloth.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderValue=0).astype(
+        bool
+    )
     garment = cloth & (h > 0.0005)
-    return RenderResult(depth=t.astype(np.float32), garment=garment,
-                        gxy=np.stack([gx, gy], -1).astype(np.float32), cell=np.stack([mx, my], -1),
-                        table_xy=np.stack([xt, yt], -1).astype(np.float32))
+    return RenderResult(
+        depth=t.astype(np.float32),
+        garment=garment,
+        gxy=np.stack([gx, gy], -1).astype(np.float32),
+        cell=np.stack([mx, my], -1),
+        table_xy=np.stack([xt, yt], -1).astype(np.float32),
+    )

@@ -13,12 +13,20 @@ Measured on the 29 real frames (see ``test/test_synth_realism.py``):
   dropouts, even on black cloth, except in the projector's shadow behind
   tall folds.
 """
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-__all__ = ["SensorModel", "apply_depth_noise", "quantise_depth", "projector_shadow", "shade_rgb", "frame_statistics"]
+__all__ = [
+    "SensorModel",
+    "apply_depth_noise",
+    "quantise_depth",
+    "projector_shadow",
+    "shade_rgb",
+    "frame_statistics",
+]
 
 
 class SensorModel:
@@ -43,9 +51,20 @@ class SensorModel:
         Probability that a pixel at a depth jump of more than 15 mm is lost.
     """
 
-    def __init__(self, inv_depth_step=0.0030, noise_iid=0.0006, noise_blob=0.0018, noise_band=0.0008,
-                 blob_px=2.5, band_px=64.0, nan_columns=7, baseline=0.075, dark_dropout=0.002,
-                 edge_dropout=0.3, rgb_noise=2.0):
+    def __init__(
+        self,
+        inv_depth_step=0.0030,
+        noise_iid=0.0006,
+        noise_blob=0.0018,
+        noise_band=0.0008,
+        blob_px=2.5,
+        band_px=64.0,
+        nan_columns=7,
+        baseline=0.075,
+        dark_dropout=0.002,
+        edge_dropout=0.3,
+        rgb_noise=2.0,
+    ):
         self.inv_depth_step = inv_depth_step
         self.noise_iid = noise_iid
         self.noise_blob = noise_blob
@@ -164,5 +183,9 @@ def frame_statistics(cloud, seed: int = 0) -> dict:
     r = (p - centroid) @ n
     ri = r[np.abs(r) < 0.006]
     mad = 1.4826 * float(np.median(np.abs(ri - np.median(ri))))
-    return {"inv_depth_step": step, "nan_fraction": float(1.0 - valid.mean()),
-            "table_noise_1m": mad / med ** 2, "median_depth": med}
+    return {
+        "inv_depth_step": step,
+        "nan_fraction": float(1.0 - valid.mean()),
+        "table_noise_1m": mad / med**2,
+        "median_depth": med,
+    }

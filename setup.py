@@ -70,6 +70,7 @@ setup(
             "pytest>=7.4",
             "pytest-timeout>=2.1",
             "hypothesis>=6.80",
+            "ruff>=0.5",  # the linter .ci/run runs (ruff.toml)
         ],
     },
     options=_options,

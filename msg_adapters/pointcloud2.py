@@ -41,7 +41,7 @@ def _layout(msg):
     """Validate the message's geometry; return (fields dict, byte buffer, byte order char)."""
     if not isinstance(msg, PointCloud2):
         raise TypeError(f"msg must be a sensor_msgs.msg.PointCloud2, got {type(msg).__name__}")
-    h, w, ps, rs = int(msg.height), int(msg.width), int(msg.point_step), int(msg.row_step)
+    h, w, ps = int(msg.height), int(msg.width), int(msg.point_step)
     if h == 0 or w == 0:
         raise ValueError(f"PointCloud2 is empty: height={h}, width={w}")
     if ps == 0:

@@ -1,4 +1,4 @@
-"""rosbag2 in and out: reading clouds, errors, stamps, ``detect BAG``, ``detect --bag OUT``, replay_node playing bags."""
+"""rosbag2 in and out: reading clouds, errors, stamps, ``detect BAG``, ``detect --bag OUT``, replay_node."""
 
 import json
 import pathlib

@@ -1,4 +1,4 @@
-"""Degenerate but valid scenes (issue 8): a clean "no detection" (label None + reason) or a detection, never an exception.
+"""Degenerate but valid scenes: a clean "no detection" (label None + reason) or a detection, never an exception.
 
 The scenes are rendered with the synthetic generator's ray caster
 (``clothgrasp_ros.synth.render``) so camera height, tilt and garment placement

@@ -30,7 +30,8 @@ def main(argv=None):
         f"  OrganizedCloud -> PointCloud2: median {r['to_msg_ms']['median']:.2f} ms (min {r['to_msg_ms']['min']:.2f})"
     )
     print(
-        f"  PointCloud2 -> OrganizedCloud: median {r['from_msg_ms']['median']:.2f} ms (min {r['from_msg_ms']['min']:.2f})"
+        f"  PointCloud2 -> OrganizedCloud: median {r['from_msg_ms']['median']:.2f} ms "
+        f"(min {r['from_msg_ms']['min']:.2f})"
     )
     return 0
 

@@ -59,7 +59,9 @@ def read_ascii_pcd(path):
                 raise ValueError(f"{path}: not an ascii PCD")
             body = lines[i + 1 :]
             break
-    arr = np.array([[float(t) for t in l.split()] for l in body if l.strip()], dtype=np.float32)
+    arr = np.array(
+        [[float(t) for t in row.split()] for row in body if row.strip()], dtype=np.float32
+    )
     return names, arr.reshape(-1, len(names))
 
 

@@ -240,7 +240,10 @@ def shift_stamp(data: bytes, offset_ns: int) -> bytes:
 
 
 def ros_type_name(msg) -> str:
-    """``pkg/msg/Name`` of an rclpy message object (``sensor_msgs.msg.PointCloud2`` -> ``sensor_msgs/msg/PointCloud2``)."""
+    """``pkg/msg/Name`` of an rclpy message object.
+
+    ``sensor_msgs.msg.PointCloud2`` -> ``sensor_msgs/msg/PointCloud2``.
+    """
     cls = type(msg)
     return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
 

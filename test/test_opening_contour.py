@@ -5,6 +5,7 @@ enough to reach the band around it (a t-shirt's neck seen close up is wider than
 import numpy as np
 
 from clothgrasp_ros.perception.config import GraspDetectorConfig
+from clothgrasp_ros.perception.keypart_stage import frame_openings
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.types import OrganizedCloud
 
@@ -27,7 +28,7 @@ def _scene(hole_r=50):
 def _describe(scale):
     det = GraspDetector(GraspDetectorConfig(opening_contour_scale=scale), parallel=False)
     prep = det.prepare(_scene())
-    lab, areas, _ = det._opening_map(prep)
+    lab, areas, _ = frame_openings(det.config, prep)
     assert lab[120, 160] > 0  # the hole is an opening of the garment mask
     r_eq = np.sqrt(areas[lab[120, 160] - 1] / np.pi)
     assert 48 < r_eq < 52

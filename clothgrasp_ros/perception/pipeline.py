@@ -31,25 +31,22 @@ from __future__ import annotations
 
 import os
 import time
-from contextlib import contextmanager
 from typing import Dict, List, Optional
 
 import numpy as np
 
 from ..types import OrganizedCloud
+from . import keypart_stage
 from . import labels as L
 from ._threads import thread_pool
 from .cloud_check import MAX_RANGE_M, MIN_SIDE, check_garment_mask, sanitize_cloud, unusable_reason
 from .config import GraspDetectorConfig
-from .contour import keypart_regions
-from .descriptor import ContextFeatures, frame_shape_maps, region_descriptor, region_shape_features
-from .entropy import entropy_candidates, orientation_entropy
 from .grasp import select_grasps
-from .grasp_improved import points_from_candidates
 from .keypart_geometry import region_contour
+from .keypart_stage import StageTimer
 from .model import bundled_model_path, check_model, load_model
 from .normals import estimate_normals
-from .openings import hole_candidates, neck_ring_region, opening_map, waist_band_region
+from .openings import neck_ring_region, waist_band_region
 from .results import (
     Detection,
     GraspResult,
@@ -80,27 +77,8 @@ __all__ = [
     "MIN_SIDE",
 ]
 
-# Names that lived here before they moved to the modules above, for callers that still use them.
-_empty_keypart, _empty_grasp, _check_mask = empty_keypart, empty_grasp, check_garment_mask
-_region_contour, _points_from_candidates = region_contour, points_from_candidates
-
 #: Name of the thread pool of the wrinkle stages (one worker, see :meth:`GraspDetector.detect`).
 _WRINKLE_POOL = "clothgrasp-wrinkles"
-
-
-class _Timer:
-    """``with timer("stage"):`` adds the block's wall time (ms) to ``timings[stage]``."""
-
-    def __init__(self, timings: Dict[str, float]):
-        self.timings = timings
-
-    @contextmanager
-    def __call__(self, name: str):
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.timings[name] = self.timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
 
 
 class GraspDetector:
@@ -181,7 +159,7 @@ class GraspDetector:
             garment_mask = check_garment_mask(garment_mask, cloud.shape)
         c = self.config
         timings: Dict[str, float] = {}
-        t = _Timer(timings)
+        t = StageTimer(timings)
         with t("segmentation"):
             if garment_mask is None:
                 garment = segment_garment(
@@ -203,117 +181,13 @@ class GraspDetector:
         )
 
     # -- key part (keypart_node) ---------------------------------------------
-    def _opening_map(self, prep: Prepared):
-        """The garment's openings (:func:`.openings.opening_map`), computed once per frame."""
-        if prep.openings is None:
-            prep.openings = opening_map(
-                prep.garment, crack_px=2, gap_px=self.config.opening_gap_px, min_area=30
-            )
-        return prep.openings
-
     def keypart_candidates(self, prep: Prepared):
-        """Entropy image and its maxima on the garment: ((H, W) float32, (N, 2) int rc)."""
-        c = self.config
-        t = _Timer(prep.timings_ms)
-        with t("entropy"):
-            normals = np.where(prep.garment[..., None], prep.normals, np.nan).astype(np.float32)
-            ent = orientation_entropy(
-                normals,
-                c.entropy_radius_px,
-                bins=c.entropy_bins,
-                mask=prep.garment,
-                stride=c.entropy_stride,
-            )
-        with t("candidates"):
-            cands = np.asarray(
-                entropy_candidates(
-                    ent,
-                    prep.garment,
-                    min_distance=c.candidate_min_distance_px,
-                    max_candidates=c.max_candidates,
-                ),
-                int,
-            ).reshape(-1, 2)
-            prep.n_opening_candidates = 0
-            if c.hole_candidates > 0:
-                holes = hole_candidates(
-                    prep.garment,
-                    min_area=c.hole_min_area_px,
-                    max_holes=c.hole_candidates,
-                    gap_px=c.opening_gap_px,
-                    openings=self._opening_map(prep),
-                )
-                prep.n_opening_candidates = len(holes)
-                cands = np.vstack([holes.astype(int).reshape(-1, 2), cands])
-        return ent, cands
+        """Entropy image and its maxima on the garment (:func:`.keypart_stage.keypart_candidates`)."""
+        return keypart_stage.keypart_candidates(self.config, prep)
 
     def describe_candidates(self, prep: Prepared, candidates_rc):
-        """Active contours around the candidates and the VFH of each region.
-
-        Returns a list, one ``(contour_rc (M, 2), region (H, W) bool,
-        descriptor (308,) or None)`` per candidate, in order.
-        """
-        c = self.config
-        t = _Timer(prep.timings_ms)
-        candidates_rc = np.asarray(candidates_rc, int).reshape(-1, 2)
-        if len(candidates_rc) == 0:
-            return []
-        with t("contour"):
-            radii = np.full(len(candidates_rc), int(c.contour_radius_px), np.int64)
-            if c.opening_contour_scale > 0:
-                # A candidate on a large opening (a t-shirt's neck seen close up) gets a contour
-                # large enough to reach the band around the opening.
-                lab, areas, _ = self._opening_map(prep)
-                k = lab[candidates_rc[:, 0], candidates_rc[:, 1]]
-                on = k > 0
-                if on.any():
-                    r_eq = np.sqrt(areas[k[on] - 1] / np.pi) * c.opening_contour_scale
-                    radii[on] = np.maximum(radii[on], np.ceil(r_eq).astype(np.int64))
-            regions = [None] * len(candidates_rc)
-            for radius in np.unique(radii):
-                idx = np.flatnonzero(radii == radius)
-                for i, reg in zip(
-                    idx,
-                    keypart_regions(
-                        prep.depth_filled,
-                        prep.garment,
-                        candidates_rc[idx],
-                        crop_radius=int(radius),
-                    ),
-                ):
-                    regions[i] = reg
-        out = []
-        with t("descriptor"):
-            shape_maps = context = None
-            if c.descriptor != "vfh":
-                shape_maps = frame_shape_maps(
-                    prep.garment, gap_px=c.opening_gap_px, openings=self._opening_map(prep)
-                )
-            if c.descriptor == "vfh+shape+context":
-                context = ContextFeatures(
-                    prep.garment,
-                    prep.depth_filled,
-                    self._opening_map(prep)[0],
-                    fx=prep.cloud.camera().fx,
-                )
-            for contour, region in regions:
-                contour = np.asarray(contour, float).reshape(-1, 2)
-                desc = region_descriptor(
-                    prep.cloud.xyz,
-                    region,
-                    leaf_size=c.voxel_leaf_size,
-                    normal_radius=c.descriptor_normal_radius,
-                )
-                if desc is not None and shape_maps is not None:
-                    feats = region_shape_features(
-                        prep.depth_filled, region, contour, *shape_maps, fx=prep.cloud.camera().fx
-                    )
-                    parts = [desc * c.descriptor_vfh_weight, feats]
-                    if context is not None:
-                        parts.append(context(contour))
-                    desc = np.concatenate(parts)
-                out.append((contour, region, desc))
-        return out
+        """Contours, regions and descriptors (:func:`.keypart_stage.describe_candidates`)."""
+        return keypart_stage.describe_candidates(self.config, prep, candidates_rc)
 
     def detect_keypart(self, prep: Prepared) -> KeypartResult:
         """Stages 3-7: the key part's label, region and contour, or no detection."""
@@ -321,7 +195,7 @@ class GraspDetector:
         if not prep.garment.any():
             return empty_keypart(shape)
         ent, cands = self.keypart_candidates(prep)
-        t = _Timer(prep.timings_ms)
+        t = StageTimer(prep.timings_ms)
         labels_out: List[str] = []
         # The classified candidates of every batch, in order: their (contour, region) and k-NN
         # votes.
@@ -375,7 +249,7 @@ class GraspDetector:
                     contour,
                     ring_px=self.config.neck_ring_px,
                     gap_px=self.config.opening_gap_px,
-                    openings=self._opening_map(prep),
+                    openings=keypart_stage.frame_openings(self.config, prep),
                 )
             if ring is not None:
                 region = ring
@@ -386,7 +260,7 @@ class GraspDetector:
                     prep.garment,
                     region,
                     gap_px=self.config.opening_gap_px,
-                    openings=self._opening_map(prep),
+                    openings=keypart_stage.frame_openings(self.config, prep),
                 )
             if band is not None:
                 region = band
@@ -405,7 +279,7 @@ class GraspDetector:
     def analyse_wrinkles(self, prep: Prepared) -> WrinkleResult:
         """Stages 8-10: vesselness of the depth image, its maxima on the garment, roughness."""
         c = self.config
-        t = _Timer(prep.timings_ms)
+        t = StageTimer(prep.timings_ms)
         with t("vesselness"):
             gamma = c.frangi_gamma if c.frangi_gamma > 0 else None
             ves = frangi(
@@ -498,7 +372,7 @@ class GraspDetector:
         else:
             keypart = self.detect_keypart(prep)
             wrinkles = self.analyse_wrinkles(prep)
-        t = _Timer(prep.timings_ms)
+        t = StageTimer(prep.timings_ms)
         with t("grasp"):
             grasp = select_grasps(
                 keypart.label_mask,

@@ -41,12 +41,31 @@ def test_paper_values_layout_and_status():
     values = [v for r in p["table1"].values() for v in r.values()]
     values += [v for t in ("table2", "table3") for r in p[t].values() for v in r.values()]
     # either every value was found (and the flag says so) or the missing ones are None
-    if not paper.PAPER_VALUES_FOUND:
-        assert any(v is None for v in values) and p["note"]
-    assert all(v is None or isinstance(v, float) for v in values)
+    assert paper.PAPER_VALUES_FOUND and all(isinstance(v, float) for v in values)
     assert "1706.06694" in p["citation"]
     p["table1"]["NS"]["NS"] = -1.0
     assert paper.paper_values()["table1"]["NS"]["NS"] != -1.0  # a deep copy
+
+
+def test_paper_values_are_the_published_ones():
+    """The package's copy equals the paper's figures kept in the project's shared/paper/results.json."""
+    import pathlib
+
+    src = pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper" / "results.json"
+    if not src.is_file():
+        pytest.skip(
+            f"{src} not found (it lives in the project's shared/ folder, not in a user's clone)"
+        )
+    published = json.loads(src.read_text())
+    p = paper.paper_values()
+    assert p["table1"] == {
+        r: {c: float(v) for c, v in row.items()} for r, row in published["table1_percent"].items()
+    }
+    assert p["table2"] == published["table2_iou"]
+    assert p["table3"] == {
+        g: {k: float(v) for k, v in row.items()}
+        for g, row in published["table3_recall_percent"].items()
+    }
 
 
 # ---------------------------------------------------------------- tables

@@ -160,7 +160,14 @@ def _notes(result: dict, paper: Optional[dict]) -> list:
     if counts.get("errors"):
         notes.append(f"{counts['errors']} samples failed in detection and count as no detection.")
     if paper.get("note"):
-        notes.append(f"n/a: {paper['note']}.")
+        cells = [
+            v
+            for t in ("table1", "table2", "table3")
+            for r in paper.get(t, {}).values()
+            for v in r.values()
+        ]
+        missing = any(v is None for v in cells)
+        notes.append(f"{'n/a: ' if missing else 'Paper: '}{paper['note']}.")
     if paper.get("citation"):
         notes.append(f"Paper: {paper['citation']}.")
     return notes

@@ -25,6 +25,8 @@ import os
 import sys
 import tempfile
 
+from ._common import add_config_arguments, config_from_args
+
 HELP = "the paper's Tables 1-3 on a labelled dataset"
 
 
@@ -51,19 +53,7 @@ def register(p):
     p.add_argument(
         "--seed", type=int, default=0, metavar="S", help="seed of the train/test split (default 0)"
     )
-    p.add_argument(
-        "--config",
-        metavar="PARAMS.yaml",
-        help="ROS 2 parameter file with detector parameters (e.g. config/clothgrasp.yaml)",
-    )
-    p.add_argument(
-        "-p",
-        "--param",
-        action="append",
-        default=[],
-        metavar="NAME:=VALUE",
-        help="override one detector parameter (repeatable)",
-    )
+    add_config_arguments(p, model=False)  # --model is exclusive with --train-split here
     p.add_argument(
         "--mask",
         choices=("auto", "dataset"),
@@ -84,29 +74,6 @@ def register(p):
     )
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-
-
-class _MissingPart(Exception):
-    pass
-
-
-def _need(module: str, what: str):
-    """Import ``module`` or fail with one line saying which part is missing."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise _MissingPart(f"{what} is not available ({module}: {exc})") from None
-
-
-def _config(args):
-    """The detector config from ``--config`` / ``-p`` (None: the defaults)."""
-    try:
-        common = importlib.import_module("clothgrasp_ros.commands._common")
-    except ImportError:
-        if args.config or args.param:
-            raise
-        return None
-    return common.config_from_args(args)
 
 
 def _list_dataset(folder):
@@ -172,9 +139,13 @@ def _write(path, text):
 
 
 def run(args) -> int:
-    from ..cli import CommandError
+    # imported here, not at the top: `clothgrasp --help` stays quick (the pipeline loads numba, OpenCV);
+    # through sys.modules at call time, so test/test_evaluation_report.py can stand in for the stages
     from ..evaluation import figures, tables
     from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
+
+    dataset = importlib.import_module("clothgrasp_ros.io.dataset")
+    training = importlib.import_module("clothgrasp_ros.perception.training")
 
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
@@ -183,18 +154,7 @@ def run(args) -> int:
         raise ValueError(f"--train-split must be in (0, 1), got {fraction}")
     if args.model is not None and not os.path.isfile(args.model):
         raise ValueError(f"{args.model}: model file not found")
-    try:
-        dataset = _need("clothgrasp_ros.io.dataset", "the dataset loader")
-        _need("clothgrasp_ros.perception.pipeline", "the perception pipeline (GraspDetector)")
-        training = (
-            None
-            if args.model
-            else _need("clothgrasp_ros.perception.training", "the key-part training (train_model)")
-        )
-    except _MissingPart as exc:
-        raise CommandError(str(exc)) from None
-
-    config = _config(args)
+    config = config_from_args(args)
     paths, metas = _list_dataset(args.dataset)
     names = [os.path.splitext(os.path.basename(p))[0] for p in paths]
     by_name = dict(zip(names, zip(paths, metas)))

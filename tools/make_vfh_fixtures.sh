@@ -13,7 +13,7 @@ set -euo pipefail
 HERE="$(cd "$(dirname "$0")" && pwd)"
 REAL="${1:-$HERE/../../shared/realdata}"
 OUT="${2:-$HERE/../test/fixtures/vfh}"
-PY="${PYTHON:-/work/venv/bin/python}"
+PY="${PYTHON:-$(dirname "$0")/../.venv/bin/python}"
 RADIUS=0.012      # normal radius, metres (~6 px at 1 m for the stride-2 real crops)
 KNN=16            # k of the k-NN normal fixtures
 LEAF=0.005        # voxel leaf, metres

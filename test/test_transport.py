@@ -58,6 +58,16 @@ class _Probe:
             self.diag[s.hardware_id] = {v.key: v.value for v in s.values}
 
 
+def _probe_in_own_context(frame_id):
+    """A private rclpy Context (this process's ROS_DOMAIN_ID), a :class:`_Probe` in it, its executor."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    probe = _Probe(context, frame_id)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(probe.node)
+    return context, probe, ex
+
+
 def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
     """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output).
 
@@ -69,11 +79,7 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
             f"{var} is set: this test is about running without a DDS profile"
         )
     frame_id = f"transport_{qos}_{dds_profile}_{os.getpid()}"
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    probe = _Probe(context, frame_id)
-    ex = SingleThreadedExecutor(context=context)
-    ex.add_node(probe.node)
+    context, probe, ex = _probe_in_own_context(frame_id)
     graph = GraphProcesses(
         pcd,
         rate,
@@ -236,11 +242,7 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
     bag = tmp_path / "frames"
     frame_id = f"bagproc_{os.getpid()}"
     stamps = write_bag(bag, pcds, storage="mcap", period_ns=500_000_000, frame_id=frame_id)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    probe = _Probe(context, frame_id)
-    ex = SingleThreadedExecutor(context=context)
-    ex.add_node(probe.node)
+    context, probe, ex = _probe_in_own_context(frame_id)
     graph = GraphProcesses(
         str(bag),
         2.0,

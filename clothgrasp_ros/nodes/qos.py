@@ -54,20 +54,19 @@ __all__ = [
     "LOST_MESSAGES_REMEDY",
 ]
 
-PUBLISHER_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
-DIAGNOSTICS_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
+
+def _keep_last(reliability: ReliabilityPolicy, depth: int) -> QoSProfile:
+    return QoSProfile(
+        reliability=reliability,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        durability=DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+    )
+
+
+PUBLISHER_QOS = _keep_last(ReliabilityPolicy.RELIABLE, 5)
+DIAGNOSTICS_QOS = _keep_last(ReliabilityPolicy.RELIABLE, 10)
 
 #: Values of the ``qos_overrides.<topic>.subscription.reliability`` parameter.
 RELIABILITY_CHOICES = ("auto", "reliable", "best_effort")
@@ -85,13 +84,7 @@ def subscriber_qos(
     reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE, depth: int = 1
 ) -> QoSProfile:
     """KEEP_LAST ``depth`` (1: stale frames dropped, never queued), VOLATILE, the given reliability."""
-    return QoSProfile(
-        reliability=reliability,
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        durability=DurabilityPolicy.VOLATILE,
-        liveliness=LivelinessPolicy.AUTOMATIC,
-    )
+    return _keep_last(reliability, depth)
 
 
 def reliability_parameter(topic: str) -> str:

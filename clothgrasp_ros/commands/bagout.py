@@ -38,7 +38,7 @@ class DetectionBag:
         from ..io.bag import BagWriter
 
         self.frame_id = frame_id
-        self._bag = BagWriter(path, storage=storage).__enter__()
+        self._bag = BagWriter(path, storage=storage).open()
         self._last_ns = 0
 
     def _header(self, frame):
@@ -46,9 +46,8 @@ class DetectionBag:
 
         if frame is not None:
             return Header(stamp=frame.msg.header.stamp, frame_id=frame.msg.header.frame_id)
-        t = max(
-            time.time_ns(), self._last_ns + 1
-        )  # strictly increasing even within one clock tick
+        # strictly increasing even within one clock tick
+        t = max(time.time_ns(), self._last_ns + 1)
         self._last_ns = t
         h = Header(frame_id=self.frame_id)
         h.stamp.sec, h.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
@@ -94,4 +93,4 @@ class DetectionBag:
         return f"{counts.get(N.CLOUD_TOPIC, 0)} frame(s) on {len(counts)} topics"
 
     def close(self) -> None:
-        self._bag.__exit__(None, None, None)
+        self._bag.close()

@@ -277,15 +277,23 @@ class BagWriter:
         self._connections = {}
         self.counts: Dict[str, int] = {}
 
-    def __enter__(self):
+    def open(self) -> "BagWriter":
+        """Make the bag folder (a ValueError naming it when that fails); returns self."""
         try:
             self._writer.open()
         except Exception as exc:
             raise _fail(self.path, "cannot make the bag", exc) from None
         return self
 
-    def __exit__(self, *exc):
+    def close(self) -> None:
+        """Write the metadata and close the storage file."""
         self._writer.close()
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc):
+        self.close()
         return False
 
     def write(self, topic: str, msg, t_ns: Optional[int] = None) -> None:
@@ -301,7 +309,10 @@ class BagWriter:
         elif conn.msgtype != msgtype:
             raise ValueError(f"{self.path}: topic {topic} holds {conn.msgtype}, not {msgtype}")
         if t_ns is None:
-            stamp = msg.header.stamp
-            t_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            from msg_adapters import (
+                stamp_ns,
+            )  # msg_adapters needs the ros extra, like writing does
+
+            t_ns = stamp_ns(msg.header)
         self._writer.write(conn, int(t_ns), serialize_message(msg))
         self.counts[topic] = self.counts.get(topic, 0) + 1

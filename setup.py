@@ -71,6 +71,7 @@ setup(
             "pytest-timeout>=2.1",
             "hypothesis>=6.80",
             "ruff>=0.5",  # the linter .ci/run runs (ruff.toml)
+            "selenium>=4.15",  # the annotation page in Debian's chromium (test_annotate_browser)
         ],
     },
     options=_options,

@@ -2,6 +2,7 @@
 
 import copy
 import json
+import os
 import shutil
 
 import numpy as np
@@ -11,6 +12,7 @@ from clothgrasp_ros.io.dataset import (
     iter_dataset,
     list_samples,
     load_sample,
+    save_labels,
     save_sample,
     validate_meta,
 )
@@ -98,7 +100,10 @@ def test_cloud_camera_size_mismatch(folder):
         (lambda m: m["keypart"].update({"label": "waist"}), "keypart.label"),
         (lambda m: m["keypart"].update({"polygon_uv": [[1, 2]]}), "polygon_uv"),
         (lambda m: m["keypart"].update({"visible": 1}), "keypart.visible"),
-        (lambda m: m.update({"grasp_points": m["grasp_points"][:1]}), "grasp_points"),
+        (lambda m: m.update({"grasp_points": m["grasp_points"] * 2}), "at most two"),
+        (lambda m: m.update({"grasp_points": {}}), "grasp_points"),
+        (lambda m: m.update({"class": "none"}), "keypart.label must be 'none'"),
+        (lambda m: m["keypart"].update({"polygon_uv": []}), "at least 3"),
         (lambda m: m["grasp_points"][1].update({"xyz": [0, 0]}), r"grasp_points\[1\]\.xyz"),
         (
             lambda m: m["grasp_points"][0].update({"uv": [0, float("nan")]}),
@@ -140,3 +145,55 @@ def test_save_rejects_bad_input(tmp_path):
 def test_list_samples_not_a_folder(tmp_path):
     with pytest.raises(ValueError, match="not a dataset folder"):
         list_samples(tmp_path / "nope")
+
+
+def _none_meta():
+    meta = copy.deepcopy(META)
+    meta["class"] = "none"
+    meta["keypart"] = {"label": "none", "polygon_uv": [], "visible": False}
+    meta["grasp_points"] = []
+    return meta
+
+
+def test_validate_meta_none_class_and_hidden_keypart():
+    meta = _none_meta()
+    assert validate_meta(meta, "x") is meta
+    del meta["keypart"], meta["grasp_points"]
+    validate_meta(meta, "x")  # a textile: no key part, nothing to grasp
+    with pytest.raises(ValueError, match="must be empty for class 'none'"):
+        validate_meta(dict(_none_meta(), grasp_points=copy.deepcopy(META["grasp_points"])), "x")
+    with pytest.raises(ValueError, match="visible must be false for class 'none'"):
+        m = _none_meta()
+        m["keypart"]["visible"] = True
+        validate_meta(m, "x")
+    hidden = copy.deepcopy(META)
+    hidden["keypart"].update({"polygon_uv": [], "visible": False})
+    hidden["grasp_points"] = hidden["grasp_points"][:1]
+    hidden["grasp_points"][0]["xyz"] = None  # no depth under the point
+    validate_meta(hidden, "x")
+
+
+def test_labels_apart_from_frames(tmp_path):
+    frames, labels = tmp_path / "frames", tmp_path / "labels"
+    save_sample(frames, "a", _cloud(), META)
+    save_sample(frames, "b", _cloud(), META)
+    (frames / "a.json").unlink()
+    (frames / "b.json").unlink()
+    pcd_bytes = (frames / "a.pcd").read_bytes()
+    mask = np.zeros((4, 5), bool)
+    mask[1:3, 1:4] = True
+    p = save_labels(labels, "a", _none_meta(), mask)
+    assert p["pcd"] is None and sorted(os.listdir(labels)) == ["a.json", "a_mask.png"]
+    assert (frames / "a.pcd").read_bytes() == pcd_bytes  # the frame is never written
+    assert list_samples(frames, labels) == ["a"]
+    (s,) = list(iter_dataset(frames, labels))
+    assert s.meta["class"] == "none" and (s.mask == mask).all()
+    assert s.paths["json"] == str(labels / "a.json")
+    save_labels(labels, "a", _none_meta())  # no mask now: the old one goes
+    assert sorted(os.listdir(labels)) == ["a.json"]
+    with pytest.raises(ValueError, match="mask must have shape"):
+        save_labels(labels, "a", _none_meta(), np.zeros((2, 2), bool))
+    with pytest.raises(ValueError, match="name"):
+        save_labels(labels, "../x", _none_meta())
+    with pytest.raises(ValueError, match="not a labels folder"):
+        list_samples(frames, tmp_path / "nowhere")

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Install everything clothgrasp_ros needs on a fresh Debian 12 / Ubuntu 24.04:
 # system libraries (open3d needs libusb-1.0-0; pcl-tools is the VFH reference
-# used by the parity tests) and a virtual environment .venv with
+# used by the parity tests; chromium and chromium-driver run the annotation
+# page's browser test) and a virtual environment .venv with
 # `pip install -e '.[ros,test]'`.  Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
 [ "$(id -u)" -eq 0 ] || SUDO="sudo"
 need=()
-for pkg in libusb-1.0-0 libgl1 libgomp1 pcl-tools; do
+for pkg in libusb-1.0-0 libgl1 libgomp1 pcl-tools chromium chromium-driver; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ "${#need[@]}" -gt 0 ]; then

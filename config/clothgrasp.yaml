@@ -23,6 +23,14 @@
     min_height: 0.0035
     # smallest garment area kept (pixels) [0 - 307200]
     min_garment_area_px: 1500
+    # segment by colour against the table as well as by height (false: height alone)
+    segmentation_colour: true
+    # height above the table from which a pixel seeds the garment (m) [0.0 - 0.2]
+    seed_height: 0.006
+    # colour evidence (1 = garment colour) from which a pixel is garment-like [0.0 - 10.0]
+    colour_weak: 0.7
+    # colour evidence from which a pixel seeds the garment [0.0 - 10.0]
+    colour_strong: 1.5
     # -- 2. surface normals: keypart_node, wrinkle_node
     # half-side of the NaN-aware box mean before the image-space normals (pixels) [0 - 15]
     normal_smoothing_px: 2

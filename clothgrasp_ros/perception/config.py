@@ -56,6 +56,32 @@ class GraspDetectorConfig:
     min_garment_area_px: int = param(
         1500, "smallest garment area kept (pixels)", low=0, high=307200, stage="segmentation"
     )
+    segmentation_colour: bool = param(
+        True,
+        "segment by colour against the table as well as by height (false: height alone)",
+        stage="segmentation",
+    )
+    seed_height: float = param(
+        0.006,
+        "height above the table from which a pixel seeds the garment (m)",
+        low=0.0,
+        high=0.2,
+        stage="segmentation",
+    )
+    colour_weak: float = param(
+        0.7,
+        "colour evidence (1 = garment colour) from which a pixel is garment-like",
+        low=0.0,
+        high=10.0,
+        stage="segmentation",
+    )
+    colour_strong: float = param(
+        1.5,
+        "colour evidence from which a pixel seeds the garment",
+        low=0.0,
+        high=10.0,
+        stage="segmentation",
+    )
     # -- 2. normals -------------------------------------------------------
     normal_smoothing_px: int = param(
         2,

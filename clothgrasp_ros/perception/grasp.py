@@ -19,6 +19,8 @@ part's geometry instead.  All pixel coordinates are (row, col) = ``rc``.
 
 from __future__ import annotations
 
+from typing import Optional
+
 import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -306,6 +308,66 @@ def grasp_orientations(normals):
 
 
 # ------------------------------------------------------------ grasp_node's rule
+#: Pixels from the image border within which no grasp point is placed: the
+#: depth there is least reliable and the arm's approach may leave the view.
+BORDER_PX = 10
+
+
+def _allowed_at(rc, shape, allowed, border_px):
+    """(N,) bool: pixels (row, col) inside ``allowed`` and out of the border band."""
+    rc = np.asarray(rc).reshape(-1, 2)
+    h, w = shape
+    b = int(border_px)
+    ok = (rc[:, 0] >= b) & (rc[:, 0] < h - b) & (rc[:, 1] >= b) & (rc[:, 1] < w - b)
+    if allowed is not None:
+        allowed = np.asarray(allowed, bool)
+        if allowed.shape != tuple(shape):
+            raise ValueError(f"allowed must have shape {tuple(shape)}, got {allowed.shape}")
+        inside = np.zeros(len(rc), bool)
+        inside[ok] = allowed[rc[ok, 0], rc[ok, 1]]
+        ok = inside
+    return ok
+
+
+def keep_on_garment(points_rc, candidates_rc, shape, allowed=None, border_px=BORDER_PX):
+    """Move each point outside ``allowed`` or in the border band to the nearest allowed candidate.
+
+    Parameters
+    ----------
+    points_rc : (k, 2) int ndarray
+        Grasp points, pixels (row, col).
+    candidates_rc : (N, 2) int ndarray
+        Wrinkle candidates (row, col), already filtered to the allowed pixels.
+    shape : (int, int)
+        (H, W) of the image.
+    allowed : (H, W) bool ndarray or None
+        The garment; None: only the border band is checked.
+    border_px : int
+        Width of the image's border band, pixels.
+
+    Returns
+    -------
+    (k, 2) int ndarray
+        The points, each either allowed or replaced by its nearest candidate
+        (a point whose nearest candidate is the other point's replacement
+        takes the next nearest, so the two stay apart).
+    """
+    pts = np.array(points_rc, int).reshape(-1, 2)
+    cand = np.asarray(candidates_rc, int).reshape(-1, 2)
+    ok = _allowed_at(pts, shape, allowed, border_px)
+    used = set()
+    for i in np.flatnonzero(~ok):
+        if len(cand) == 0:
+            break
+        order = np.argsort(((cand - pts[i]) ** 2).sum(1), kind="stable")
+        for j in order:
+            if int(j) not in used:
+                used.add(int(j))
+                pts[i] = cand[j]
+                break
+    return pts
+
+
 def select_grasps(
     label_mask: np.ndarray,
     rc: np.ndarray,
@@ -314,6 +376,8 @@ def select_grasps(
     normals: np.ndarray,
     ring_px: int = 20,
     method: str = "improved",
+    allowed: Optional[np.ndarray] = None,
+    border_px: int = BORDER_PX,
 ) -> GraspResult:
     """Grasp selection of grasp_node: Algorithm 2 (necks) or 3 (waist).
 
@@ -333,6 +397,13 @@ def select_grasps(
         inset), their 3D point and normal interpolated from the nearest
         candidates; where the geometry is missing (no opening inside a neck
         mask) the paper's rule.
+    allowed : (H, W) bool ndarray or None
+        Pixels a grasp point may lie on (the garment); None: any pixel.
+    border_px : int
+        No grasp point lies within this many pixels of the image border.
+        A point outside ``allowed`` or in the border band is replaced by the
+        nearest wrinkle candidate that is neither (:func:`keep_on_garment`);
+        candidates outside them are never chosen.
 
     Returns
     -------
@@ -355,6 +426,12 @@ def select_grasps(
     label = L.CODE_LABELS.get(int(codes[0]))
     mask = label_mask == codes[0]
     rc = np.asarray(rc).reshape(-1, 2)
+    ok = _allowed_at(rc, mask.shape, allowed, border_px)
+    if not ok.all():
+        rc, scores = rc[ok], np.asarray(scores)[ok] if scores is not None else None
+        xyz, normals = np.asarray(xyz)[ok], np.asarray(normals)[ok]
+        if len(rc) < 2:
+            return empty
     if method == "improved":
         targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
         if targets is not None:
@@ -362,6 +439,7 @@ def select_grasps(
             t_rc = np.rint(targets).astype(int)
             t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
             t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
+            t_rc = keep_on_garment(t_rc, rc, mask.shape, allowed, border_px)
             p, n = points_from_candidates(t_rc, rc, xyz, normals)
             return GraspResult(rc=t_rc, xyz=p, normals=n, indices=())
     if label == L.WAIST:

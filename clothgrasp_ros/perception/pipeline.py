@@ -58,6 +58,7 @@ from .results import (
     empty_wrinkles,
 )
 from .segmentation import segment_garment
+from .segmentation_rgbd import components_within, segment_garment_rgbd
 from .vesselness import fill_nan, frangi
 from .vote import choose_candidate
 from .warmup import warmup_cloud
@@ -161,6 +162,7 @@ class GraspDetector:
         timings: Dict[str, float] = {}
         t = StageTimer(timings)
         with t("segmentation"):
+            outline = None
             if garment_mask is None:
                 garment = segment_garment(
                     cloud,
@@ -168,6 +170,21 @@ class GraspDetector:
                     distance=c.table_distance,
                     min_area=c.min_garment_area_px,
                 )
+                if c.segmentation_colour and cloud.rgb is not None:
+                    outline = segment_garment_rgbd(
+                        cloud,
+                        cloud.rgb,
+                        min_height=c.min_height,
+                        seed_height=c.seed_height,
+                        colour_weak=c.colour_weak,
+                        colour_strong=c.colour_strong,
+                        distance=c.table_distance,
+                        min_area=c.min_garment_area_px,
+                    )
+                    # The stages keep the raised part (and its openings, where the key-part
+                    # candidates start, as the model was trained); of it, the patches that lie
+                    # mostly off the whole garment (the table's edge, a depth artefact) go.
+                    garment = components_within(garment, outline)
             else:
                 garment = np.asarray(garment_mask, bool) & cloud.valid
         with t("normals"):
@@ -177,7 +194,12 @@ class GraspDetector:
         with t("fill_depth"):
             depth = fill_nan(cloud.depth)
         return Prepared(
-            cloud=cloud, garment=garment, normals=normals, depth_filled=depth, timings_ms=timings
+            cloud=cloud,
+            garment=garment,
+            normals=normals,
+            depth_filled=depth,
+            timings_ms=timings,
+            outline=outline,
         )
 
     # -- key part (keypart_node) ---------------------------------------------
@@ -382,6 +404,7 @@ class GraspDetector:
                 wrinkles.normals,
                 ring_px=self.config.ring_px,
                 method=self.config.grasp_method,
+                allowed=prep.garment_outline,
             )
         prep.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(
@@ -389,7 +412,7 @@ class GraspDetector:
             keypart=keypart,
             wrinkles=wrinkles,
             grasp=grasp,
-            garment=prep.garment,
+            garment=prep.garment_outline,
             timings_ms=prep.timings_ms,
             reason=None if keypart.label else "no key part recognised",
         )
@@ -404,7 +427,7 @@ class GraspDetector:
             keypart=empty_keypart(shape),
             wrinkles=empty_wrinkles(shape),
             grasp=empty_grasp(),
-            garment=np.zeros(shape, bool),
+            garment=prep.garment_outline if prep is not None else np.zeros(shape, bool),
             timings_ms=timings,
             reason=reason,
         )

@@ -40,7 +40,10 @@ class Prepared:
     cloud : OrganizedCloud
         The frame, points beyond ``MAX_RANGE_M`` already NaN.
     garment : (H, W) bool
-        The garment's pixels.
+        The pixels the key-part and wrinkle stages work on: the raised part
+        of the garment (height above the table), whose holes are the
+        openings the key-part candidates start from.  The model was trained
+        on these regions.
     normals : (H, W, 3) float32
         Unit normals toward the camera, NaN where undefined.
     depth_filled : (H, W) float32
@@ -51,6 +54,10 @@ class Prepared:
         How many of the first key-part candidates are openings of the garment mask.
     openings : tuple or None
         The garment's ``opening_map``, made on first use.
+    outline : (H, W) bool or None
+        The whole garment (:func:`.segmentation_rgbd.segment_garment_rgbd`:
+        height and colour), which ``garment`` lies within; grasp points are
+        kept on it.  None: the same as ``garment``.
     """
 
     cloud: OrganizedCloud
@@ -60,6 +67,12 @@ class Prepared:
     timings_ms: Dict[str, float] = field(default_factory=dict)
     n_opening_candidates: int = 0
     openings: Optional[tuple] = None
+    outline: Optional[np.ndarray] = None
+
+    @property
+    def garment_outline(self) -> np.ndarray:
+        """The whole garment: ``outline``, or ``garment`` when there is none."""
+        return self.garment if self.outline is None else self.outline
 
 
 @dataclass

@@ -1,0 +1,218 @@
+"""Garment segmentation from height above the table and colour against it.
+
+The paper (Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3) removes the
+table plane and keeps what stands above it.  On real Kinect-class frames that
+loses thin single layers (2-5 mm above the table, the sensor's noise) and
+dark garments (little or no depth), and takes depth artefacts at the image
+border for garment.  :func:`segment_garment_rgbd` therefore combines two
+kinds of evidence, each a pixel mask:
+
+* **height**: the smoothed height above the RANSAC table plane
+  (:func:`.segmentation.fit_table_plane`), median 5 x 5 then mean 5 x 5;
+* **colour**: :func:`.table_colour.colour_evidence` against the table's
+  colour field (:func:`.table_colour.table_colour_model`).
+
+A pixel is a *seed* when its colour evidence is >= ``colour_strong`` or it
+stands higher than ``seed_height``; it is *garment-like* when its evidence is
+>= ``colour_weak``, or it stands higher than ``min_height`` and its colour is
+not plainly the table's (evidence >= ``colour_support``: depth and colour of
+a re-projected frame are offset by a few pixels, so height alone must not
+widen the mask beyond the cloth).  The garment is the union of the
+garment-like components (8-connected, after an opening) that hold seeds and
+at least ``min_tall_fraction`` of their area (and 100 pixels) standing
+higher than ``seed_height``, away from the image border where depth is least
+reliable: a patch of table that only *looks* different (a shading band, a
+stain) stands nowhere above the table, and is dropped.  Components smaller
+than ``min_area`` or than ``min_fraction`` of the largest are dropped.
+
+Holes of the mask are filled when they are small, hold no valid depth, are
+not table-coloured, or stand above the table on average (a shaded crease of
+a light garment); a hole that shows the table (a neck opening, the gap
+between the legs of pants) stays open, as in :func:`.segmentation.segment_garment`.
+
+All masks are (H, W), pixels (row, col).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .segmentation import _valid, _xyz_of, fit_table_plane, height_above_plane
+from .table_colour import colour_evidence, rgb_to_lab, table_colour_model
+
+__all__ = ["segment_garment_rgbd", "components_within"]
+
+#: Pixels from the image border in which no height seed is taken (depth
+#: edge artefacts of structured-light sensors).
+BORDER_PX = 16
+
+
+def _smooth_height(h, valid):
+    hz = np.where(valid, h, 0).astype(np.float32)
+    hs = cv2.blur(cv2.medianBlur(hz, 5), (5, 5))
+    support = cv2.blur(valid.astype(np.float32), (5, 5)) > 0.5
+    return hs, support
+
+
+def segment_garment_rgbd(
+    cloud,
+    rgb,
+    min_height=0.0035,
+    seed_height=0.006,
+    colour_weak=0.7,
+    colour_strong=1.5,
+    colour_support=0.6,
+    min_tall_fraction=0.01,
+    plane=None,
+    distance=0.012,
+    min_area=1500,
+    min_fraction=0.2,
+    max_hole_area=64,
+    seed=0,
+):
+    """The garment's pixels from height above the table and colour against it.
+
+    Parameters
+    ----------
+    cloud : OrganizedCloud or (H, W, 3) float ndarray
+        Metres, camera frame; NaN where invalid.
+    rgb : (H, W, 3) uint8 ndarray
+        The colour image registered to the cloud.
+    min_height : float
+        Metres above the table from which height supports a garment pixel.
+    seed_height : float
+        Metres above the table from which a pixel seeds the garment.
+    colour_weak, colour_strong, colour_support : float
+        Colour-evidence levels (:func:`.table_colour.colour_evidence`): a
+        garment-like pixel, a seed, and the least evidence under which a
+        raised pixel still counts.
+    min_tall_fraction : float
+        Fraction of a component's area that must stand above ``seed_height``.
+    plane : (4,) array_like or None
+        The table plane; None: fitted here (``distance``, ``seed``).
+    distance : float
+        RANSAC inlier distance, metres.
+    min_area : int
+        Smallest component kept, pixels.
+    min_fraction : float
+        Components smaller than this fraction of the largest are dropped.
+    max_hole_area : int
+        Holes up to this many pixels are always filled.
+    seed : int
+        RANSAC and subsampling seed.
+
+    Returns
+    -------
+    (H, W) bool ndarray
+        All False when there is no table plane or nothing on it.
+    """
+    p = _xyz_of(cloud)
+    rgb = np.asarray(rgb)
+    if rgb.shape != p.shape:
+        raise ValueError(f"rgb must have shape {p.shape} like the cloud, got {rgb.shape}")
+    for name, v in (
+        ("min_height", min_height),
+        ("seed_height", seed_height),
+        ("colour_weak", colour_weak),
+        ("colour_strong", colour_strong),
+        ("colour_support", colour_support),
+        ("min_tall_fraction", min_tall_fraction),
+        ("min_fraction", min_fraction),
+    ):
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a non-negative number, got {v!r}")
+    for name, v in (("min_area", min_area), ("max_hole_area", max_hole_area)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
+    hgt, wid, _ = p.shape
+    empty = np.zeros((hgt, wid), bool)
+    if plane is None:
+        try:
+            plane, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
+        except ValueError:
+            return empty
+    valid = _valid(p)
+    hs, support = _smooth_height(height_above_plane(p, plane), valid)
+    lab = cv2.blur(rgb_to_lab(rgb), (3, 3))
+    model = table_colour_model(lab, valid & (np.abs(hs) < 0.5 * seed_height), height=hs)
+    if model is None:
+        return empty
+    ev = colour_evidence(lab, model)
+    tall = support & (hs > seed_height)
+    b = BORDER_PX
+    tall[:b] = tall[-b:] = False
+    tall[:, :b] = tall[:, -b:] = False
+    seeds = (ev >= colour_strong) | tall
+    coloured = ev >= colour_weak
+    raised = support & (hs > min_height) & (ev >= colour_support) & ~coloured
+    # Raised pixels without garment colour are kept only in blobs at least 9 px across: the
+    # few-pixel strips along a garment's edge where a re-projected frame's depth and colour
+    # are offset, or its shadow, go.
+    k9 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))
+    raised = cv2.morphologyEx(raised.view(np.uint8), cv2.MORPH_OPEN, k9).view(bool)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    like = cv2.morphologyEx((coloured | raised).view(np.uint8), cv2.MORPH_OPEN, k)
+    n, lab_ids, stats, _ = cv2.connectedComponentsWithStats(like, connectivity=8)
+    if n <= 1:
+        return empty
+    on = like > 0
+    area = stats[:, cv2.CC_STAT_AREA]
+    keep = np.bincount(lab_ids[seeds & on], minlength=n) > 0
+    n_tall = np.bincount(lab_ids[tall & on], minlength=n)
+    keep &= n_tall >= np.maximum(100, min_tall_fraction * area)
+    keep &= area >= min_area
+    keep[0] = False
+    if not keep.any():
+        return empty
+    keep &= area >= min_fraction * area[keep].max()
+    mask = keep[lab_ids]
+    mask = cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_CLOSE, k).astype(bool)
+    # holes (4-connected background components not reaching the image border)
+    nh, hl, hstats, _ = cv2.connectedComponentsWithStats((~mask).view(np.uint8), connectivity=4)
+    if nh > 1:
+        border = np.unique(np.concatenate([hl[0], hl[-1], hl[:, 0], hl[:, -1]]))
+        bg = ~mask
+        n_valid = np.bincount(hl[valid & bg], minlength=nh)
+        ev_sum = np.bincount(hl[bg], weights=ev[bg], minlength=nh)
+        harea = hstats[:, cv2.CC_STAT_AREA]
+        table_coloured = ev_sum < colour_support * harea
+        # a hole standing above the table is cloth (a shaded crease), not an opening
+        h_sum = np.bincount(hl[valid & bg], weights=hs[valid & bg], minlength=nh)
+        raised_hole = h_sum > min_height * np.maximum(n_valid, 1)
+        fill = (harea <= max_hole_area) | (n_valid == 0) | ~table_coloured | raised_hole
+        fill[border] = False
+        fill[0] = False  # label 0 of the inverted mask is the mask itself
+        if fill.any():
+            mask |= fill[hl] & bg
+    return mask
+
+
+def components_within(mask, outline, min_inside=0.5):
+    """The 8-connected components of ``mask`` that lie mostly inside ``outline``.
+
+    Parameters
+    ----------
+    mask, outline : (H, W) bool ndarray
+    min_inside : float
+        Fraction of a component's pixels that must be in ``outline`` for it to stay.
+
+    Returns
+    -------
+    (H, W) bool ndarray
+        The kept components, whole (their pixels outside ``outline`` included).
+    """
+    mask = np.asarray(mask, bool)
+    outline = np.asarray(outline, bool)
+    if mask.shape != outline.shape:
+        raise ValueError(
+            f"mask and outline must have one shape, got {mask.shape} and {outline.shape}"
+        )
+    n, ids = cv2.connectedComponents(mask.view(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask.copy()
+    total = np.bincount(ids.ravel(), minlength=n)
+    inside = np.bincount(ids[outline], minlength=n)
+    keep = inside >= min_inside * np.maximum(total, 1)
+    keep[0] = False
+    return keep[ids]

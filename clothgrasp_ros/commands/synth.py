@@ -33,6 +33,22 @@ def register(parser) -> None:
         default="some",
         help="fold-overs: none, some, many, or a probability in [0, 1] (default some)",
     )
+    parser.add_argument(
+        "--textiles",
+        type=float,
+        default=0.15,
+        metavar="FRACTION",
+        help="share of the samples that are towels, napkins or blankets, class none "
+        "(default 0.15)",
+    )
+    parser.add_argument(
+        "--hidden",
+        type=float,
+        default=0.10,
+        metavar="FRACTION",
+        help="share of the samples that are garments with the key part hidden under a fold "
+        "or out of view (default 0.10)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
         "--preview", metavar="PNG", help="write a contact sheet of the dataset to PNG"
@@ -76,8 +92,24 @@ def run(args) -> int:
         cfg = SynthConfig(wrinkle=args.wrinkle, folds=_folds(args.folds))
         if os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"{args.out}: exists and is not a folder")
+        for name in ("textiles", "hidden"):
+            f = getattr(args, name)
+            if not 0.0 <= f < 1.0:
+                raise ValueError(f"--{name} must be a fraction in [0, 1), got {f}")
+        if args.textiles + args.hidden >= 1.0:
+            raise ValueError(
+                f"--textiles + --hidden must be below 1, got {args.textiles} + {args.hidden}"
+            )
         generate_dataset(
-            args.out, args.count, args.seed, classes, cfg, jobs=args.jobs, progress=not args.quiet
+            args.out,
+            args.count,
+            args.seed,
+            classes,
+            cfg,
+            jobs=args.jobs,
+            progress=not args.quiet,
+            textiles=args.textiles,
+            hidden=args.hidden,
         )
         if not args.quiet:
             print(f"wrote {args.count} samples to {args.out}", file=sys.stderr)

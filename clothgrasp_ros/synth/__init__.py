@@ -6,6 +6,14 @@ garments
     2D outlines and base relief of a shirt, a t-shirt and pants on a metric grid.
 relief
     Crumpling, wrinkle ridges and partial fold-overs.
+textiles
+    Towels, napkins and blankets (class ``none``: no key part), folded once or twice.
+hidden
+    Garments whose key part lies under a fold or out of view.
+appearance
+    Fabric colours and textures, shading, table colours.
+plan
+    Which sample of a dataset shows what (``--textiles``, ``--hidden``).
 render
     Camera and table pose; per-pixel ray casting of the height field.
 sensor

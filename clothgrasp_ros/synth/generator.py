@@ -20,10 +20,20 @@ import numpy as np
 
 from ..perception.labels import LABEL_OF_GARMENT
 from ..types import CameraIntrinsics, OrganizedCloud
-from .garments import GARMENT_CLASSES, PART_CODES, make_garment
+from .appearance import TABLES, garment_albedo, shading, textile_albedo
+from .garments import GARMENT_CLASSES, make_garment
+from .hidden import HIDDEN_KINDS, hidden_view_scene, hide_by_fold
+from .plan import sample_plan
 from .relief import add_crumpling, add_wrinkles, fold_count, fold_over
 from .render import random_scene, render
 from .sensor import SensorModel, apply_depth_noise, projector_shadow, quantise_depth, shade_rgb
+from .textiles import (
+    TEXTILE_KINDS,
+    fold_textile,
+    make_textile,
+    textile_fold_count,
+    textile_texture,
+)
 
 __all__ = [
     "FORMAT",
@@ -31,48 +41,14 @@ __all__ = [
     "sample_seed",
     "make_sample",
     "sample_name",
+    "sample_plan",
     "generate_dataset",
+    "SAMPLE_KINDS",
 ]
 
 FORMAT = "clothgrasp-sample/1"
-
-_PALETTE = {
-    "shirt": [
-        (0.62, 0.72, 0.88),
-        (0.93, 0.93, 0.92),
-        (0.80, 0.55, 0.58),
-        (0.35, 0.45, 0.65),
-        (0.80, 0.80, 0.62),
-        (0.12, 0.13, 0.16),
-        (0.55, 0.70, 0.55),
-    ],
-    "tshirt": [
-        (0.10, 0.10, 0.11),
-        (0.85, 0.20, 0.18),
-        (0.20, 0.30, 0.60),
-        (0.45, 0.45, 0.47),
-        (0.95, 0.95, 0.93),
-        (0.30, 0.55, 0.35),
-        (0.45, 0.12, 0.15),
-        (0.90, 0.75, 0.25),
-    ],
-    "pants": [
-        (0.22, 0.30, 0.48),
-        (0.12, 0.16, 0.28),
-        (0.70, 0.62, 0.45),
-        (0.25, 0.25, 0.27),
-        (0.40, 0.35, 0.25),
-        (0.55, 0.58, 0.62),
-    ],
-}
-_TABLES = [
-    (0.86, 0.86, 0.84),
-    (0.80, 0.80, 0.82),
-    (0.78, 0.66, 0.50),
-    (0.90, 0.88, 0.80),
-    (0.62, 0.50, 0.38),
-]
-_TEXTURES = ("solid", "stripes", "checks")
+#: What :func:`make_sample` can draw: the garments, then the textiles of class ``none``.
+SAMPLE_KINDS = GARMENT_CLASSES + TEXTILE_KINDS
 
 
 @dataclass
@@ -107,52 +83,6 @@ def sample_name(index: int) -> str:
     return f"synth_{index:06d}"
 
 
-def _albedo(g, rng, cls):
-    """Fabric colour with a simple texture, on the garment grid, (rows, cols, 3) float32 in [0, 1]."""
-    base = np.array(_PALETTE[cls][rng.integers(len(_PALETTE[cls]))], np.float32)
-    base = np.clip(base * rng.uniform(0.9, 1.08) + rng.normal(0, 0.02, 3), 0.02, 1.0).astype(
-        np.float32
-    )
-    X, Y = g.canvas.grid()
-    tex = _TEXTURES[rng.choice(3, p=[0.5, 0.3, 0.2] if cls != "pants" else [0.85, 0.1, 0.05])]
-    second = np.clip(base * rng.uniform(0.45, 0.75) + rng.uniform(0, 0.25, 3), 0, 1).astype(
-        np.float32
-    )
-    if rng.random() < 0.5:
-        second = np.clip(1.0 - base * 0.6, 0, 1).astype(np.float32)
-    period = rng.uniform(0.012, 0.04)
-    if tex == "stripes":
-        w = np.mod(Y, period) < period * rng.uniform(0.3, 0.6)
-    elif tex == "checks":
-        w = (np.mod(X, period) < period / 2) ^ (np.mod(Y, period) < period / 2)
-    else:
-        w = np.zeros(X.shape, bool)
-    alb = np.where(w[..., None], second, base)
-    part = g.part
-    alb[part == PART_CODES["band"]] *= 0.95 if cls != "tshirt" else 0.85
-    alb[part == PART_CODES["trim"]] *= 0.97
-    alb[part == PART_CODES["button"]] = rng.choice([0.92, 0.15]) * np.ones(3, np.float32)
-    alb[part == PART_CODES["opening"]] *= 0.8  # the inside
-    weave = 1.0 + 0.03 * rng.standard_normal(X.shape).astype(np.float32)
-    return (np.clip(alb * weave[..., None], 0, 1)).astype(np.float32), tex, base
-
-
-def _shading(g, rng):
-    """Lambertian shading of the height field (rows, cols) float32, light from above and a side."""
-    res = g.canvas.res
-    h = cv2.GaussianBlur(g.height, (0, 0), 1.0)
-    gy, gx = np.gradient(h, res)
-    ang = rng.uniform(0, 2 * np.pi)
-    elev = np.radians(rng.uniform(50, 75))
-    light = np.array([np.cos(ang) * np.cos(elev), np.sin(ang) * np.cos(elev), np.sin(elev)])
-    n = np.stack([-gx, -gy, np.ones_like(gx)], -1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    lam = np.clip(n @ light, 0, 1) / light[2]
-    shade = 0.25 + 0.75 * lam
-    shade[g.part == PART_CODES["opening"]] *= 0.7  # a cavity gets less light
-    return np.clip(shade, 0.15, 1.3).astype(np.float32)
-
-
 def _sample_bilinear(img, cell):
     return cv2.remap(
         img,
@@ -168,32 +98,46 @@ def _r(x, nd=6):
     return [round(float(v), nd) for v in np.asarray(x).ravel()]
 
 
-def make_sample(cls: str, seed: int, config: SynthConfig = None):
+def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
     """Generate one labelled scene.
 
     Parameters
     ----------
-    cls : {'shirt', 'tshirt', 'pants'}
+    cls : {'shirt', 'tshirt', 'pants', 'towel', 'napkin', 'blanket'}
+        A garment, or a textile without a key part (:mod:`.textiles`; class ``none``).
     seed : int
         The sample's own seed (see :func:`sample_seed`).
     config : SynthConfig, optional
+    hidden : {None, 'fold', 'view'}
+        For a garment: hide its key part under a flap folded over it, or out of the
+        view (:mod:`.hidden`); ``keypart.visible`` is then false.
 
     Returns
     -------
     cloud : OrganizedCloud
         (H, W) organized, float32 metres, NaN where the sensor has no depth, uint8 rgb.
     meta : dict
-        The sample's JSON (format ``clothgrasp-sample/1``, see INTERFACES.md).
+        The sample's JSON (format ``clothgrasp-sample/1``, see ``io/dataset.py``).
     mask : (H, W) bool
         Garment foreground.
     """
-    if cls not in GARMENT_CLASSES:
-        raise ValueError(f"cls must be one of {GARMENT_CLASSES}, got {cls!r}")
+    if cls not in SAMPLE_KINDS:
+        raise ValueError(f"cls must be one of {SAMPLE_KINDS}, got {cls!r}")
+    textile = cls in TEXTILE_KINDS
+    if hidden is not None and (hidden not in HIDDEN_KINDS or textile):
+        raise ValueError(
+            f"hidden must be None or one of {HIDDEN_KINDS} for a garment, got {hidden!r} for {cls!r}"
+        )
     cfg = config or SynthConfig()
     rng = np.random.default_rng(int(seed))
     cam = cfg.camera
-    g = make_garment(cls, rng, cfg.res)
-    albedo, texture, base_colour = _albedo(g, rng, cls)
+    if textile:
+        g = make_textile(cls, rng, cfg.res)
+        texture = textile_texture(cls, rng)
+        albedo, base_colour = textile_albedo(g, rng, texture)
+    else:
+        g = make_garment(cls, rng, cfg.res)
+        albedo, texture, base_colour = garment_albedo(g, rng, cls)
     g.albedo = albedo
     crumple = float(rng.uniform(0.003, 0.010))
     add_crumpling(g, rng, crumple)
@@ -201,14 +145,25 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
     pre_fold = g.height.copy()
     covered = np.zeros(g.cloth.shape, bool)
     folds = []
-    for _ in range(fold_count(rng, cfg.folds)):
-        f = fold_over(g, rng, covered)
+    n_folds = textile_fold_count(rng) if textile else fold_count(rng, cfg.folds)
+    for _ in range(n_folds):
+        f = fold_textile(g, rng, covered) if textile else fold_over(g, rng, covered)
         if f is not None:
             folds.append(f)
-    g.albedo = g.albedo * _shading(g, rng)[..., None]
+    if hidden == "fold":
+        f = hide_by_fold(g, rng, covered)
+        if f is not None:
+            f["hides_keypart"] = True
+            folds.append(f)
+    g.albedo = g.albedo * shading(g, rng)[..., None]
 
-    for attempt in range(5):
-        scene = random_scene(rng, g, cam, cfg.height_range, cfg.max_tilt_deg)
+    scene = None
+    if hidden == "view":
+        scene = hidden_view_scene(rng, g, cam, cfg.height_range, cfg.max_tilt_deg)
+    view_hidden = scene is not None
+    for attempt in range(1 if view_hidden else 5):
+        if not view_hidden:
+            scene = random_scene(rng, g, cam, cfg.height_range, cfg.max_tilt_deg)
         gcell = g.canvas.to_cell(g.grasp_xy)
         ci = np.clip(np.round(gcell).astype(int), 0, [g.cloth.shape[1] - 1, g.cloth.shape[0] - 1])
         hid = covered[ci[:, 1], ci[:, 0]]
@@ -223,7 +178,7 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
     # Colour: garment albedo x shading, table colour with a soft light falloff.
     sensor = cfg.sensor
     gcol = _sample_bilinear(g.albedo, rr.cell)
-    tcol = np.array(_TABLES[rng.integers(len(_TABLES))], np.float32) * rng.uniform(0.92, 1.05)
+    tcol = np.array(TABLES[rng.integers(len(TABLES))], np.float32) * rng.uniform(0.92, 1.05)
     tx, ty = rr.table_xy[..., 0], rr.table_xy[..., 1]
     grain = 1.0 + 0.02 * np.sin(tx * rng.uniform(60, 140) + 3 * np.sin(ty * 9.0))
     table = np.clip(tcol[None, None, :] * grain[..., None], 0, 1)
@@ -261,34 +216,32 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
 
     # Labels.
     mask = rr.garment
-    cnts = cv2.findContours(g.keypart.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[
-        0
-    ]
-    cnt = max(cnts, key=cv2.contourArea)
-    cnt = cv2.approxPolyDP(cnt, 1.0, True).reshape(-1, 2)
-    kxy = g.canvas.to_metres(cnt)
-    kh = g.height[
-        np.clip(cnt[:, 1], 0, g.cloth.shape[0] - 1), np.clip(cnt[:, 0], 0, g.cloth.shape[1] - 1)
-    ]
-    kuv = cam.project(scene.garment_to_camera(kxy, kh))
     kp_cov = float((covered & g.keypart).sum() / max(1, g.keypart.sum()))
+    if textile:
+        keypart = {"label": "none", "polygon_uv": [], "visible": False}
+    elif view_hidden:  # the key part lies beyond the image border
+        keypart = {"label": LABEL_OF_GARMENT[cls], "polygon_uv": [], "visible": False}
+    else:
+        keypart = {
+            "label": LABEL_OF_GARMENT[cls],
+            "polygon_uv": _keypart_polygon(g, scene, cam),
+            "visible": kp_cov < 0.5,
+        }
     grasp = []
-    for k in range(2):
+    for k in range(len(guv)):
         uu, vv = np.clip(np.round(guv[k]).astype(int), 0, [cam.width - 1, cam.height - 1])
+        in_view = bool(np.all((guv[k] >= 0) & (guv[k] <= [cam.width - 1, cam.height - 1])))
         seen = (
-            (not hid[k])
+            in_view
+            and (not hid[k])
             and bool(mask[vv, uu])
             and abs(float(rr.depth[vv, uu]) - gxyz[k, 2]) < 0.004
         )
         grasp.append({"uv": _r(guv[k], 2), "xyz": _r(gxyz[k], 5), "visible": bool(seen)})
     meta = {
         "format": FORMAT,
-        "class": cls,
-        "keypart": {
-            "label": LABEL_OF_GARMENT[cls],
-            "polygon_uv": [_r(p, 2) for p in kuv],
-            "visible": kp_cov < 0.5,
-        },
+        "class": "none" if textile else cls,
+        "keypart": keypart,
         "grasp_points": grasp,
         "camera": {
             "fx": cam.fx,
@@ -319,15 +272,34 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None):
             "sensor": {k: float(v) for k, v in sensor.as_dict().items()},
         },
     }
+    if textile:
+        meta["generator"]["textile"] = cls
+    if hidden is not None:
+        hides = view_hidden or any(f.get("hides_keypart") for f in folds)
+        meta["generator"]["hidden"] = hidden if hides and not keypart["visible"] else None
     return cloud, meta, mask
 
 
+def _keypart_polygon(g, scene, cam) -> list:
+    """The key part's outline projected into the image: [[u, v], ...] pixels (2 decimals)."""
+    cnts = cv2.findContours(g.keypart.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[
+        0
+    ]
+    cnt = max(cnts, key=cv2.contourArea)
+    cnt = cv2.approxPolyDP(cnt, 1.0, True).reshape(-1, 2)
+    kxy = g.canvas.to_metres(cnt)
+    kh = g.height[
+        np.clip(cnt[:, 1], 0, g.cloth.shape[0] - 1), np.clip(cnt[:, 0], 0, g.cloth.shape[1] - 1)
+    ]
+    return [_r(p, 2) for p in cam.project(scene.garment_to_camera(kxy, kh))]
+
+
 def _job(args):
-    out, index, cls, seed, cfg = args
+    out, index, (cls, hidden), seed, cfg = args
     from ..io.dataset import save_sample
 
     cv2.setNumThreads(1)
-    cloud, meta, mask = make_sample(cls, sample_seed(seed, index), cfg)
+    cloud, meta, mask = make_sample(cls, sample_seed(seed, index), cfg, hidden=hidden)
     meta["generator"]["index"] = index
     meta["generator"]["dataset_seed"] = int(seed)
     name = sample_name(index)
@@ -343,6 +315,8 @@ def generate_dataset(
     config: SynthConfig = None,
     jobs: int = 1,
     progress: bool = False,
+    textiles: float = 0.0,
+    hidden: float = 0.0,
 ):
     """Write ``count`` samples into folder ``out``; classes round-robin (balanced).
 
@@ -360,6 +334,10 @@ def generate_dataset(
         Worker processes (>= 1).
     progress : bool
         Show a tqdm bar on stderr.
+    textiles, hidden : float
+        Shares of the samples that are textiles of class ``none`` and garments
+        with a hidden key part (:func:`sample_plan`; default 0 here, ``clothgrasp
+        synth`` defaults to 0.15 and 0.10).
 
     Returns
     -------
@@ -376,11 +354,10 @@ def generate_dataset(
         raise ValueError(
             f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
         )
+    plan = sample_plan(count, classes, textiles, hidden)
     cfg = config or SynthConfig()
     os.makedirs(out, exist_ok=True)
-    tasks = [
-        (os.fspath(out), i, classes[i % len(classes)], int(seed), cfg) for i in range(int(count))
-    ]
+    tasks = [(os.fspath(out), i, plan[i], int(seed), cfg) for i in range(int(count))]
     bar = None
     if progress:
         from tqdm import tqdm

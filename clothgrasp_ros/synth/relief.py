@@ -19,6 +19,7 @@ __all__ = [
     "add_wrinkles",
     "fold_over",
     "fold_count",
+    "reflect_fold",
 ]
 
 #: Number of wrinkle ridges (min, max) per square metre of cloth, by level.
@@ -201,36 +202,88 @@ def fold_over(g: GarmentRaster, rng: np.random.Generator, covered: np.ndarray, t
         frac = moved.sum() / total
         if not (0.04 <= frac <= 0.35) or (moved & protect).any():
             continue
-        # Reflection across the line n.p = c: s = p - 2 (n.p - c) n (an involution).
-        dist = X * n[0] + Y * n[1] - c
-        sx = (X - 2 * dist * n[0] - cv.x0) / res
-        sy = (Y - 2 * dist * n[1] - cv.y0) / res
-        src_moved = cv2.remap(
-            moved.astype(np.uint8), sx, sy, cv2.INTER_NEAREST, borderValue=0
-        ).astype(bool)
-        land = src_moved & ~side  # where the flipped part lies now
-        if land.sum() < 0.5 * moved.sum():  # most of it must stay on the grid
+        info = reflect_fold(g, n, c, covered, side=side, moved=moved)
+        if info is None:  # most of it must stay on the grid
             continue
-        h_src = cv2.remap(g.height, sx, sy, cv2.INTER_LINEAR, borderValue=0.0)
-        part_src = cv2.remap(g.part, sx, sy, cv2.INTER_NEAREST, borderValue=0)
-        under = np.where(cloth & ~side, g.height, 0.0)
-        # Bend: the cloth rolls over the fold line, a rounded edge a few mm high.
-        bend = np.exp(-((dist / 0.012) ** 2)) * 0.004
-        new_h = np.where(
-            land, under + np.maximum(h_src, 0.004) + bend, np.where(side, 0.0, g.height)
-        )
-        covered[:] = np.where(side, False, covered | (land & cloth))
-        g.part[:] = np.where(land, part_src, np.where(side, 0, g.part))
-        g.cloth[:] = (cloth & ~side) | land
-        g.height[:] = np.where(g.cloth, new_h, 0.0).astype(np.float32)
-        g.limb[:] &= ~side
-        if g.albedo is not None:  # the reverse side of the same fabric, a little darker
-            a_src = cv2.remap(g.albedo, sx, sy, cv2.INTER_LINEAR, borderValue=(0, 0, 0))
-            g.albedo[:] = np.where(land[..., None], a_src * 0.93, g.albedo)
-        return {
-            "point": [float(v) for v in q],
-            "normal": [float(v) for v in n],
-            "offset": float(c),
-            "moved_fraction": float(frac),
-        }
+        info["point"] = [float(v) for v in q]
+        return info
     return None
+
+
+def reflect_fold(
+    g: GarmentRaster, n, c: float, covered: np.ndarray, side=None, moved=None, bridge: float = 0.0
+):
+    """Fold the cloth beyond the line ``n . p = c`` over the rest (in place).
+
+    The cloth on the side ``n . p > c`` is reflected across the line and laid
+    on top of what lies there: two layers, the flap's edge a step in height
+    (at least 4 mm), the fold line a rounded bend a few millimetres high.
+
+    Parameters
+    ----------
+    g : GarmentRaster
+        Changed in place (cloth, height, part, limb, albedo when set).
+    n : (2,) float
+        Unit normal of the fold line, garment-frame metres.
+    c : float
+        Offset of the line, metres.
+    covered : (rows, cols) bool
+        Updated in place: True where the cloth is now under the flap.
+    side, moved : (rows, cols) bool, optional
+        The half-plane beyond the line and the cloth on it, when already computed.
+    bridge : float
+        Metres: the flap rests on the highest cloth within this distance (a
+        grey dilation, then smoothed), so it bridges openings and seams below
+        it instead of following them; 0 lays it on the surface as it is.
+
+    Returns
+    -------
+    dict or None
+        ``normal``, ``offset`` (metres) and ``moved_fraction``; None (and
+        nothing changed) when less than half of the flap would land on the grid.
+    """
+    cv = g.canvas
+    res = cv.res
+    X, Y = cv.grid()
+    n = np.asarray(n)  # fold_over's float32 normal keeps its float32 arithmetic
+    cloth = g.cloth
+    if side is None:
+        side = (X * n[0] + Y * n[1]) > c
+    if moved is None:
+        moved = cloth & side
+    total = max(1, int(cloth.sum()))
+    frac = moved.sum() / total
+    # Reflection across the line n.p = c: s = p - 2 (n.p - c) n (an involution).
+    dist = X * n[0] + Y * n[1] - c
+    sx = ((X - 2 * dist * n[0] - cv.x0) / res).astype(np.float32)
+    sy = ((Y - 2 * dist * n[1] - cv.y0) / res).astype(np.float32)
+    src_moved = cv2.remap(moved.astype(np.uint8), sx, sy, cv2.INTER_NEAREST, borderValue=0).astype(
+        bool
+    )
+    land = src_moved & ~side  # where the flipped part lies now
+    if land.sum() < 0.5 * moved.sum():  # most of it must stay on the grid
+        return None
+    h_src = cv2.remap(g.height, sx, sy, cv2.INTER_LINEAR, borderValue=0.0)
+    part_src = cv2.remap(g.part, sx, sy, cv2.INTER_NEAREST, borderValue=0)
+    under = np.where(cloth & ~side, g.height, 0.0)
+    if bridge > 0:
+        k = 2 * max(1, int(round(bridge / res))) + 1
+        rest = cv2.dilate(under.astype(np.float32), np.ones((k, k), np.uint8))
+        rest = cv2.GaussianBlur(rest, (0, 0), k / 4.0)
+        under = np.where(cloth & ~side, np.maximum(under, rest), 0.0)
+    # Bend: the cloth rolls over the fold line, a rounded edge a few mm high.
+    bend = np.exp(-((dist / 0.012) ** 2)) * 0.004
+    new_h = np.where(land, under + np.maximum(h_src, 0.004) + bend, np.where(side, 0.0, g.height))
+    covered[:] = np.where(side, False, covered | (land & cloth))
+    g.part[:] = np.where(land, part_src, np.where(side, 0, g.part))
+    g.cloth[:] = (cloth & ~side) | land
+    g.height[:] = np.where(g.cloth, new_h, 0.0).astype(np.float32)
+    g.limb[:] &= ~side
+    if g.albedo is not None:  # the reverse side of the same fabric, a little darker
+        a_src = cv2.remap(g.albedo, sx, sy, cv2.INTER_LINEAR, borderValue=(0, 0, 0))
+        g.albedo[:] = np.where(land[..., None], a_src * 0.93, g.albedo)
+    return {
+        "normal": [float(v) for v in n],
+        "offset": float(c),
+        "moved_fraction": float(frac),
+    }

@@ -195,7 +195,9 @@ def test_confusion_percentages():
         "NS": {"NS": 2, "NTS": 1, "W": 0, "ND": 1},
         "NTS": {"NS": 0, "NTS": 1, "W": 0, "ND": 1},
         "W": {"NS": 1, "NTS": 0, "W": 4, "ND": 0},
+        "none": {"NS": 0, "NTS": 0, "W": 0, "ND": 0},  # no textile or hidden key part here
     }
+    assert pct["none"] == {"NS": None, "NTS": None, "W": None, "ND": None}
     assert pct["NS"] == {"NS": 50.0, "NTS": 25.0, "W": 0.0, "ND": 25.0}
     assert pct["NTS"] == {"NS": 0.0, "NTS": 50.0, "W": 0.0, "ND": 50.0}
     assert pct["W"] == {"NS": 20.0, "NTS": 0.0, "W": 80.0, "ND": 0.0}
@@ -205,6 +207,27 @@ def test_confusion_empty_row_is_none():
     _, pct = M.confusion_matrix(["waist"], ["waist"])
     assert pct["NS"] == {"NS": None, "NTS": None, "W": None, "ND": None}
     assert pct["W"]["W"] == 100.0
+
+
+def test_confusion_none_row_counts_rejections():
+    counts, pct = M.confusion_matrix(
+        ["none", "none", "none", "none", "waist"], [None, "none", "waist", "neck_shirt", None]
+    )
+    assert counts["none"] == {"NS": 1, "NTS": 0, "W": 1, "ND": 2}
+    assert pct["none"] == {"NS": 25.0, "NTS": 0.0, "W": 25.0, "ND": 50.0}
+    assert counts["W"] == {"NS": 0, "NTS": 0, "W": 0, "ND": 1}
+
+
+def test_mask_iou_exact():
+    a = np.zeros((4, 5), bool)
+    b = np.zeros((4, 5), bool)
+    a[0:2, 0:3] = True  # 6 pixels
+    b[1:3, 1:4] = True  # 6 pixels, 2 shared
+    assert M.mask_iou(a, b) == pytest.approx(2 / 10)
+    assert M.mask_iou(a, a) == 1.0
+    assert M.mask_iou(np.zeros((2, 2)), np.zeros((2, 2))) == 1.0
+    with pytest.raises(ValueError, match="shape"):
+        M.mask_iou(a, b[:3])
 
 
 def test_confusion_rejects_bad_labels():

@@ -4,6 +4,7 @@ import collections
 import pickle
 import types
 
+import numpy as np
 import pytest
 
 from clothgrasp_ros.evaluation import protocol as P
@@ -104,7 +105,7 @@ def toy_samples():
             make_meta("pants", "waist", [(50, 50), (400, 50)], visible=(False, True)),
             det("waist", [(52, 50), (400, 50)]),
         ),
-        # pants with the key part hidden: left out of Table 1 and Tables 2-3
+        # pants with the key part hidden: Table 1's none row (rejected), not in Tables 2-3
         FakeSample(
             "p2",
             make_meta("pants", "waist", [(50, 50), (400, 50)], keypart_visible=False),
@@ -207,7 +208,8 @@ def test_evaluate_end_to_end():
 
     c = out["counts"]
     assert c["samples"] == 6
-    assert c["table1"] == {"NS": 2, "NTS": 2, "W": 1}
+    assert c["table1"] == {"NS": 2, "NTS": 2, "W": 1, "none": 1}
+    assert t1["none"] == {"NS": 0.0, "NTS": 0.0, "W": 0.0, "ND": 100.0}  # p2, rejected
     assert c["table2"]["shirt"] == {"samples": 2, "points": 4}
     assert c["table3"]["shirt"] == {"one": 2, "both": 2}
     assert c["table3"]["pants"] == {"one": 1, "both": 0}
@@ -228,7 +230,7 @@ def test_evaluate_end_to_end():
 def test_evaluate_json_contract_keys():
     out = P.evaluate(toy_samples(), FakeDetector(), keep_records=False)
     assert "records" not in out
-    assert set(out["table1"]) == {"NS", "NTS", "W"}
+    assert set(out["table1"]) == {"NS", "NTS", "W", "none"}
     for row in out["table1"].values():
         assert set(row) == {"NS", "NTS", "W", "ND"}
     assert set(out["table2"]) == {"shirt", "tshirt", "pants"}
@@ -325,15 +327,20 @@ def test_pipeline_detect_fn_pickles_without_detector():
 def test_pipeline_detect_fn_passes_mask(monkeypatch):
     calls = []
 
+    mask = np.zeros((2, 3), bool)
+    mask[0] = True  # 3 pixels, 2 of them in the detection's garment
+
     class Det:
         def detect(self, cloud, garment_mask=None):
             calls.append((cloud, garment_mask))
-            return FakeDetection({"label": None, "grasp_points": []})
+            d = FakeDetection({"label": None, "grasp_points": []})
+            d.garment = np.array([[1, 1, 0], [0, 0, 0]], bool)
+            return d
 
     fn = P.PipelineDetectFn(None, use_dataset_mask=True)
     fn._detector = Det()
-    sample = types.SimpleNamespace(name="x", cloud="CLOUD", mask="MASK", meta={})
-    assert fn(sample) == {"label": None, "grasp_points": []}
-    assert calls == [("CLOUD", "MASK")]
+    sample = types.SimpleNamespace(name="x", cloud="CLOUD", mask=mask, meta={})
+    assert fn(sample) == {"label": None, "grasp_points": [], "garment_iou": 2 / 3}
+    assert len(calls) == 1 and calls[0][0] == "CLOUD" and calls[0][1] is mask
     with pytest.raises(ValueError, match="mask"):
         fn(types.SimpleNamespace(name="y", cloud="CLOUD", mask=None))

@@ -5,7 +5,8 @@ Protocol (Martínez & Ruiz-del-Solar, arXiv 1706.06694, Tables 1-3):
 * without ``--model``: a stratified split of the dataset by garment class,
   ``--train-split`` (default 0.6) for training the key-part k-NN, the rest
   for testing, seeded by ``--seed``;
-* with ``--model``: every sample of the dataset is a test sample;
+* with ``--model MODEL.npz`` or ``--model bundled`` (the package's model): no
+  training, every sample of the dataset is a test sample (a labelled real set);
 * every test sample goes through the full pipeline (``GraspDetector``),
   ``--jobs`` worker processes at a time; Table 1 is the key-part confusion
   matrix, Tables 2-3 score the grasp points (51 x 51 px box IoU, optimal
@@ -18,6 +19,7 @@ confusion-matrix and worst-failure figures (``--figures DIR``).
 
 from __future__ import annotations
 
+import functools
 import glob
 import importlib
 import json
@@ -37,11 +39,18 @@ def register(p):
         metavar="DIR",
         help="labelled dataset folder (NAME.pcd + NAME.json)",
     )
+    p.add_argument(
+        "--labels",
+        dest="labels",
+        default=None,
+        metavar="DIR",
+        help="folder of the NAME.json / NAME_mask.png labels (default: beside the frames)",
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--model",
-        metavar="MODEL.npz",
-        help="evaluate this key-part model on every sample (no training)",
+        metavar="MODEL.npz|bundled",
+        help="evaluate this key-part model, or the bundled one, on every sample (no training)",
     )
     group.add_argument(
         "--train-split",
@@ -76,15 +85,19 @@ def register(p):
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _list_dataset(folder):
-    """(pcd paths, metas) of the samples in ``folder``, sorted by name."""
+def _list_dataset(folder, labels=None):
+    """(pcd paths, metas) of the samples in ``folder`` (labels in ``labels`` when given), by name."""
     if not os.path.isdir(folder):
         raise ValueError(f"{folder}: not a directory")
+    if labels is not None and not os.path.isdir(labels):
+        raise ValueError(f"{labels}: not a labels folder")
     from ..evaluation.protocol import sample_truth
 
     paths, metas = [], []
     for pcd in sorted(glob.glob(os.path.join(folder, "*.pcd"))):
         jpath = os.path.splitext(pcd)[0] + ".json"
+        if labels is not None:
+            jpath = os.path.join(labels, os.path.basename(jpath))
         if not os.path.isfile(jpath):
             continue
         try:
@@ -152,10 +165,14 @@ def run(args) -> int:
     fraction = 0.6 if args.train_split is None else args.train_split
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"--train-split must be in (0, 1), got {fraction}")
-    if args.model is not None and not os.path.isfile(args.model):
+    bundled = args.model == "bundled"
+    if args.model is not None and not bundled and not os.path.isfile(args.model):
         raise ValueError(f"{args.model}: model file not found")
     config = config_from_args(args)
-    paths, metas = _list_dataset(args.dataset)
+    paths, metas = _list_dataset(args.dataset, args.labels)
+    loader = dataset.load_sample
+    if args.labels is not None:
+        loader = functools.partial(dataset.load_sample, labels=args.labels)
     names = [os.path.splitext(os.path.basename(p))[0] for p in paths]
     by_name = dict(zip(names, zip(paths, metas)))
     progress = not args.quiet
@@ -164,7 +181,7 @@ def run(args) -> int:
     try:
         if args.model:
             train_names, test_names = [], sorted(names)
-            model_path = args.model
+            model_path = None if bundled else args.model  # None: the config's / bundled model
         else:
             classes = [sample_truth(m)["class"] for m in metas]
             train_names, test_names = stratified_split(names, classes, fraction, args.seed)
@@ -173,7 +190,7 @@ def run(args) -> int:
                     f"{args.dataset}: {len(names)} samples are too few to split at {fraction}"
                 )
             train_samples = [
-                _LazySample(by_name[n][0], by_name[n][1], dataset.load_sample) for n in train_names
+                _LazySample(by_name[n][0], by_name[n][1], loader) for n in train_names
             ]
             trained = training.train_model(
                 train_samples, config, jobs=args.jobs, progress=progress
@@ -196,11 +213,14 @@ def run(args) -> int:
             detect_fn,
             jobs=args.jobs,
             progress=progress,
-            loader=dataset.load_sample,
+            loader=loader,
         )
         result["protocol"] = {
             "dataset": os.path.abspath(args.dataset),
-            "model": os.path.abspath(args.model) if args.model else None,
+            "model": "bundled"
+            if bundled
+            else (os.path.abspath(args.model) if args.model else None),
+            "labels": os.path.abspath(args.labels) if args.labels else None,
             "train_split": None if args.model else fraction,
             "seed": None if args.model else args.seed,
             "mask": args.mask,
@@ -214,7 +234,7 @@ def run(args) -> int:
             figures.confusion_figure(result, os.path.join(args.figures, "confusion.png"))
 
             def arrays(rec):
-                sample = dataset.load_sample(rec["path"])
+                sample = loader(rec["path"])
                 return figures.detection_arrays(sample.cloud, detect_fn.detect(sample))
 
             figures.worst_failures_figure(

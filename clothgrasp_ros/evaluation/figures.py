@@ -65,6 +65,8 @@ def confusion_figure(result: dict, path, paper: Optional[dict] = None) -> str:
     if paper is None:
         paper = result.get("paper") or paper_values()
     rows, cols = metrics.TABLE1_ROWS, metrics.TABLE1_COLUMNS
+    if (result.get("counts", {}).get("table1") or {}).get(metrics.TABLE1_NONE_ROW):
+        rows = metrics.TABLE1_TRUTH_ROWS  # textiles and hidden key parts: ND is right
     values = np.full((len(rows), len(cols)), np.nan)
     for i, r in enumerate(rows):
         for j, c in enumerate(cols):

@@ -44,6 +44,8 @@ __all__ = [
     "BOX_SIZE",
     "IOU_THRESHOLD",
     "TABLE1_ROWS",
+    "TABLE1_TRUTH_ROWS",
+    "TABLE1_NONE_ROW",
     "TABLE1_COLUMNS",
     "GARMENTS",
     "round_uv",
@@ -54,6 +56,7 @@ __all__ = [
     "normalize_label",
     "confusion_matrix",
     "aggregate_grasp_scores",
+    "mask_iou",
 ]
 
 #: Side of the square box around each grasp point, pixels (paper: 51 x 51).
@@ -64,6 +67,10 @@ IOU_THRESHOLD = 0.5
 #: Table 1 rows (true key part) and columns (prediction, ND = no detection).
 TABLE1_ROWS = tuple(ABBREVIATIONS[label] for label in KEYPART_LABELS)  # NS, NTS, W
 TABLE1_COLUMNS = TABLE1_ROWS + (ABBREVIATIONS[NONE],)  # NS, NTS, W, ND
+#: Table 1's row of the frames with no key part to see (textiles, hidden key parts): its ND
+#: column is the share correctly rejected. Not in the paper.
+TABLE1_NONE_ROW = NONE
+TABLE1_TRUTH_ROWS = TABLE1_ROWS + (TABLE1_NONE_ROW,)  # NS, NTS, W, none
 #: Table 2 / 3 rows: garment classes in the order of the key parts.
 GARMENTS = tuple(GARMENT_OF_LABEL[label] for label in KEYPART_LABELS)  # shirt, tshirt, pants
 
@@ -268,14 +275,15 @@ def confusion_matrix(true_labels: Sequence[str], pred_labels: Sequence[Optional[
     ----------
     true_labels : sequence of str
         True key part of each sample (``"neck_shirt"``, ``"neck_tshirt"``,
-        ``"waist"``).
+        ``"waist"``), or ``"none"`` for a frame with no key part to see (a
+        textile, a hidden key part).
     pred_labels : sequence of str or None
         Recognised key part, ``None`` / ``"none"`` for no detection.
 
     Returns
     -------
     counts : dict
-        ``counts[row][col]`` int, rows NS, NTS, W and columns NS, NTS, W, ND.
+        ``counts[row][col]`` int, rows NS, NTS, W, none and columns NS, NTS, W, ND.
     percent : dict
         Same layout, ``100 * count / row total``; ``None`` in a row with no
         sample.
@@ -286,18 +294,49 @@ def confusion_matrix(true_labels: Sequence[str], pred_labels: Sequence[Optional[
         raise ValueError(
             f"true_labels and pred_labels must have the same length, got {len(true_labels)} and {len(pred_labels)}"
         )
-    counts = {row: {col: 0 for col in TABLE1_COLUMNS} for row in TABLE1_ROWS}
+    counts = {row: {col: 0 for col in TABLE1_COLUMNS} for row in TABLE1_TRUTH_ROWS}
     for truth, pred in zip(true_labels, pred_labels):
-        t = normalize_label(truth)
-        if t is None:
-            raise ValueError(f"true_labels must hold key-part labels, got {truth!r}")
+        if truth == NONE:
+            row = TABLE1_NONE_ROW
+        else:
+            t = normalize_label(truth)
+            if t is None:
+                raise ValueError(f"true_labels must hold key-part labels or 'none', got {truth!r}")
+            row = ABBREVIATIONS[t]
         p = normalize_label(pred)
-        counts[ABBREVIATIONS[t]][ABBREVIATIONS[p if p is not None else NONE]] += 1
+        counts[row][ABBREVIATIONS[p if p is not None else NONE]] += 1
     percent = {}
     for row, cells in counts.items():
         total = sum(cells.values())
         percent[row] = {col: (100.0 * n / total if total else None) for col, n in cells.items()}
     return counts, percent
+
+
+def mask_iou(a, b) -> float:
+    """Intersection over union of two (H, W) masks (pixel counts).
+
+    Parameters
+    ----------
+    a, b : (H, W) array_like of bool
+        E.g. the detector's garment mask and the dataset's ``NAME_mask.png``.
+
+    Returns
+    -------
+    float
+        ``|a & b| / |a | b|`` in [0, 1]; 1.0 when both are empty.
+
+    Raises
+    ------
+    ValueError
+        The masks are not 2-D or differ in shape.
+    """
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    if a.ndim != 2 or a.shape != b.shape:
+        raise ValueError(f"masks must be 2-D of one shape, got {a.shape} and {b.shape}")
+    union = int(np.count_nonzero(a | b))
+    if union == 0:
+        return 1.0
+    return int(np.count_nonzero(a & b)) / union
 
 
 def aggregate_grasp_scores(records: Iterable[dict]):

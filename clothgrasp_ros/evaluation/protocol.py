@@ -20,13 +20,12 @@ import numbers
 import os
 import pickle
 from concurrent.futures import ProcessPoolExecutor
-from typing import Callable, Iterable, Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from ..perception.labels import GARMENT_OF_LABEL, KEYPART_LABELS, LABEL_OF_GARMENT
 from . import metrics
-from .paper import paper_values
+from .scoring import detection_dict, sample_truth, score_sample, summarize, worst_records
 
 __all__ = [
     "stratified_split",
@@ -90,203 +89,6 @@ def stratified_split(
         train.extend(members[i] for i in order[:n_train])
         test.extend(members[i] for i in order[n_train:])
     return sorted(train), sorted(test)
-
-
-# --------------------------------------------------------------------------- truth / detection
-def sample_truth(meta: dict) -> dict:
-    """Ground truth of one sample from its JSON meta (INTERFACES.md, "Synthetic data").
-
-    Parameters
-    ----------
-    meta : dict
-        ``{"class": .., "keypart": {"label": .., "visible": ..},
-        "grasp_points": [{"uv": [u, v], "visible": bool}, ..], ..}``.
-
-    Returns
-    -------
-    dict
-        ``class`` (garment), ``label`` (key part), ``keypart_visible`` (bool,
-        default True), ``gt_uv`` (list of the visible ground-truth (u, v)),
-        ``gt_visible`` (list of bool, one per ground-truth point),
-        ``polygon_uv`` (the true key-part polygon, may be empty).
-    """
-    if not isinstance(meta, dict):
-        raise TypeError(f"meta must be a dict, got {type(meta).__name__}")
-    garment = meta.get("class")
-    keypart = meta.get("keypart") or {}
-    label = keypart.get("label", LABEL_OF_GARMENT.get(garment))
-    if label not in KEYPART_LABELS:
-        raise ValueError(f"meta keypart label must be one of {KEYPART_LABELS}, got {label!r}")
-    if garment is None:
-        garment = GARMENT_OF_LABEL[label]
-    if garment not in metrics.GARMENTS:
-        raise ValueError(f"meta class must be one of {metrics.GARMENTS}, got {garment!r}")
-    points = meta.get("grasp_points") or []
-    gt_uv, gt_visible = [], []
-    for i, gp in enumerate(points):
-        uv = gp.get("uv")
-        if uv is None or len(uv) != 2:
-            raise ValueError(f"meta grasp_points[{i}].uv must be [u, v], got {uv!r}")
-        visible = bool(gp.get("visible", True))
-        gt_visible.append(visible)
-        if visible:
-            gt_uv.append([float(uv[0]), float(uv[1])])
-    return {
-        "class": garment,
-        "label": label,
-        "keypart_visible": bool(keypart.get("visible", True)),
-        "gt_uv": gt_uv,
-        "gt_visible": gt_visible,
-        "polygon_uv": [[float(p[0]), float(p[1])] for p in (keypart.get("polygon_uv") or [])],
-    }
-
-
-def detection_dict(result) -> dict:
-    """The detect-JSON fields of a detector's answer.
-
-    Parameters
-    ----------
-    result : dict or object with ``to_json_dict()``
-
-    Returns
-    -------
-    dict
-        ``label`` (str or None), ``grasp_uv`` (list of (u, v)),
-        ``contour_uv`` (list of (u, v)), ``grasp_points`` (as given).
-    """
-    if hasattr(result, "to_json_dict"):
-        result = result.to_json_dict()
-    if not isinstance(result, dict):
-        raise TypeError(
-            f"detect_fn must return a dict or an object with to_json_dict(), got {type(result).__name__}"
-        )
-    label = metrics.normalize_label(result.get("label"))
-    grasp_points = list(result.get("grasp_points") or [])
-    grasp_uv = []
-    for i, gp in enumerate(grasp_points):
-        uv = gp.get("uv") if isinstance(gp, dict) else None
-        if uv is None or len(uv) != 2:
-            raise ValueError(f"detection grasp_points[{i}].uv must be [u, v], got {uv!r}")
-        grasp_uv.append([float(uv[0]), float(uv[1])])
-    contour = result.get("contour_uv") or []
-    return {
-        "label": label,
-        "grasp_uv": grasp_uv,
-        "contour_uv": [[float(p[0]), float(p[1])] for p in contour],
-        "grasp_points": grasp_points,
-    }
-
-
-def score_sample(
-    meta: dict, detection, size: int = metrics.BOX_SIZE, threshold: float = metrics.IOU_THRESHOLD
-) -> dict:
-    """Per-sample record: truth, prediction and grasp-point scores.
-
-    Parameters
-    ----------
-    meta : dict
-        The sample's JSON meta.
-    detection : dict or Detection
-        The detector's answer (see :func:`detection_dict`).
-    size, threshold
-        Box side (pixels) and IoU threshold.
-
-    Returns
-    -------
-    dict
-        The keys of :func:`sample_truth` plus ``pred_label``, ``correct``,
-        ``det_uv``, ``contour_uv``, ``eligible`` (counts in Tables 2/3:
-        key part visible and recognised correctly, at least one visible
-        ground-truth point) and, where a ground-truth point is visible, the
-        keys of :func:`metrics.grasp_point_scores` (computed whether or not
-        the label was right, so failures can be ranked).
-    """
-    truth = sample_truth(meta)
-    det = detection_dict(detection)
-    rec = dict(truth)
-    rec["pred_label"] = det["label"]
-    rec["correct"] = det["label"] == truth["label"]
-    rec["det_uv"] = det["grasp_uv"]
-    rec["contour_uv"] = det["contour_uv"]
-    has_gt = len(truth["gt_uv"]) > 0
-    rec["eligible"] = bool(truth["keypart_visible"] and rec["correct"] and has_gt)
-    if has_gt:
-        rec.update(metrics.grasp_point_scores(det["grasp_uv"], truth["gt_uv"], size, threshold))
-    return rec
-
-
-# --------------------------------------------------------------------------- aggregate
-def summarize(
-    records: Iterable[dict],
-    size: int = metrics.BOX_SIZE,
-    threshold: float = metrics.IOU_THRESHOLD,
-    keep_records: bool = True,
-) -> dict:
-    """The evaluate JSON of ``docs/design.md`` from per-sample records.
-
-    Parameters
-    ----------
-    records : iterable of dict
-        From :func:`score_sample` (an ``error`` key marks a sample whose
-        detection failed; it counts as no detection).
-    size, threshold
-        Recorded under ``parameters``.
-    keep_records : bool, optional
-        Include the records under ``records``.
-
-    Returns
-    -------
-    dict
-        ``table1`` (percent), ``table2`` (IoU 0-1), ``table3`` (percent),
-        ``counts``, ``paper`` (the published values, ``None`` where unknown),
-        ``parameters`` and optionally ``records``.
-    """
-    records = list(records)
-    t1_records = [r for r in records if r["keypart_visible"]]
-    t1_counts, table1 = metrics.confusion_matrix(
-        [r["label"] for r in t1_records], [r["pred_label"] for r in t1_records]
-    )
-    eligible = [r for r in records if r["eligible"]]
-    table2, table3, grasp_counts = metrics.aggregate_grasp_scores(eligible)
-    counts = {
-        "samples": len(records),
-        "table1": {row: sum(cells.values()) for row, cells in t1_counts.items()},
-        "table1_matrix": t1_counts,
-        "table2": {
-            g: {"samples": c["samples"], "points": c["points"]} for g, c in grasp_counts.items()
-        },
-        "table3": {
-            g: {"one": c["samples"], "both": c["both_samples"]} for g, c in grasp_counts.items()
-        },
-        "keypart_hidden": sum(1 for r in records if not r["keypart_visible"]),
-        "correct_without_visible_grasp": sum(
-            1 for r in records if r["keypart_visible"] and r["correct"] and not r["gt_uv"]
-        ),
-        "errors": sum(1 for r in records if r.get("error")),
-    }
-    out = {
-        "table1": table1,
-        "table2": table2,
-        "table3": table3,
-        "counts": counts,
-        "paper": paper_values(),
-        "parameters": {"box_size": int(size), "iou_threshold": float(threshold)},
-    }
-    if keep_records:
-        out["records"] = records
-    return out
-
-
-def worst_records(records: Iterable[dict], n: int = 5) -> list:
-    """The ``n`` samples with the lowest mean grasp-point IoU.
-
-    Only samples with a visible key part and a visible ground-truth point
-    are ranked (whether or not their key part was recognised: a wrong label
-    usually explains a low IoU); ties go by name.
-    """
-    scored = [r for r in records if "mean_iou" in r and r.get("keypart_visible", True)]
-    scored.sort(key=lambda r: (r["mean_iou"], r["best_iou"], str(r.get("name", ""))))
-    return scored[: max(0, int(n))]
 
 
 # --------------------------------------------------------------------------- running
@@ -485,4 +287,14 @@ class PipelineDetectFn:
         return self.detector().detect(sample.cloud, garment_mask=mask)
 
     def __call__(self, sample) -> dict:
-        return self.detect(sample).to_json_dict()
+        """The detect JSON of ``sample``, with ``garment_iou`` where it has a garment mask.
+
+        ``garment_iou``: :func:`metrics.mask_iou` of the detection's garment
+        (``Detection.garment``) with the sample's ``NAME_mask.png``.
+        """
+        det = self.detect(sample)
+        out = det.to_json_dict()
+        mask = getattr(sample, "mask", None)
+        if mask is not None:
+            out["garment_iou"] = metrics.mask_iou(det.garment, mask)
+        return out

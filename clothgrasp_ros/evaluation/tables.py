@@ -14,7 +14,12 @@ from .paper import paper_values
 
 __all__ = ["table_rows", "render_markdown", "render_text"]
 
-_KEYPART_NAMES = {"NS": "NS (neck shirt)", "NTS": "NTS (neck t-shirt)", "W": "W (waist)"}
+_KEYPART_NAMES = {
+    "NS": "NS (neck shirt)",
+    "NTS": "NTS (neck t-shirt)",
+    "W": "W (waist)",
+    "none": "none (textile or hidden key part)",
+}
 _GARMENT_NAMES = {"shirt": "Shirt", "tshirt": "T-shirt", "pants": "Pants"}
 
 
@@ -68,7 +73,10 @@ def table_rows(result: dict, paper: Optional[dict] = None) -> list:
 
     t1_header = ["true \\ recognised"] + [f"{c} (%)" for c in metrics.TABLE1_COLUMNS] + ["samples"]
     t1_rows = []
-    for row in metrics.TABLE1_ROWS:
+    rows = list(metrics.TABLE1_ROWS)
+    if _get(counts, "table1", metrics.TABLE1_NONE_ROW):
+        rows.append(metrics.TABLE1_NONE_ROW)  # the paper has no such row: n/a there
+    for row in rows:
         cells = [_KEYPART_NAMES[row]]
         for col in metrics.TABLE1_COLUMNS:
             cells.append(
@@ -128,7 +136,7 @@ def table_rows(result: dict, paper: Optional[dict] = None) -> list:
     if threshold is not None and float(threshold) != 0.5:
         t3_header[1] = f"IoU > {threshold:g}, at least 1 point (%)"
         t3_header[2] = f"IoU > {threshold:g}, both points (%)"
-    return [
+    out = [
         (
             "Table 1. Key-part recognition, percent of each true key part (ours / paper)",
             t1_header,
@@ -141,6 +149,55 @@ def table_rows(result: dict, paper: Optional[dict] = None) -> list:
         ),
         ("Table 3. Grasp points, recall (ours / paper)", t3_header, t3_rows),
     ]
+    return out + _extra_tables(result)
+
+
+def _extra_tables(result: dict) -> list:
+    """Rejection and segmentation tables, when the result has samples for them (not in the paper)."""
+    out = []
+    rej = result.get("rejection") or {}
+    if _get(rej, "all", "samples"):
+        rows = []
+        for key, name in (
+            ("textiles", "textiles (class none)"),
+            ("hidden", "garments, key part hidden"),
+            ("all", "all"),
+        ):
+            r = rej.get(key) or {}
+            det = ", ".join(f"{k} {v}" for k, v in (r.get("detected_as") or {}).items())
+            rows.append(
+                [
+                    name,
+                    _fmt(r.get("percent"), "percent", "-"),
+                    f"{r.get('rejected', 0)} / {r.get('samples', 0)}",
+                    det or "-",
+                ]
+            )
+        out.append(
+            (
+                "Rejection. Samples with no key part to see that got no detection (not in the paper)",
+                ["samples", "rejected (%)", "rejected / samples", "detected as"],
+                rows,
+            )
+        )
+    seg = result.get("segmentation") or {}
+    if seg.get("samples"):
+        out.append(
+            (
+                "Segmentation. IoU of the detector's garment mask with NAME_mask.png (not in the paper)",
+                ["samples", "median", "mean", "min", "lowest"],
+                [
+                    [
+                        str(seg["samples"]),
+                        _fmt(seg.get("median"), "iou", "-"),
+                        _fmt(seg.get("mean"), "iou", "-"),
+                        _fmt(seg.get("min"), "iou", "-"),
+                        str(seg.get("min_name")),
+                    ]
+                ],
+            )
+        )
+    return out
 
 
 def _notes(result: dict, paper: Optional[dict]) -> list:
@@ -153,9 +210,11 @@ def _notes(result: dict, paper: Optional[dict]) -> list:
             f"{counts['samples']} test samples; Tables 2-3 use those whose key part was recognised correctly "
             "and that have at least one visible ground-truth grasp point."
         )
-    if counts.get("keypart_hidden"):
+    if counts.get("keypart_hidden") or counts.get("textiles"):
         notes.append(
-            f"{counts['keypart_hidden']} samples with a hidden key part are left out of Table 1."
+            f"Table 1's none row: {counts.get('textiles', 0)} textiles (class none) and "
+            f"{counts.get('keypart_hidden', 0)} garments with a hidden key part; the right "
+            "answer there is no detection (ND). Tables 2-3 leave them out."
         )
     if counts.get("errors"):
         notes.append(f"{counts['errors']} samples failed in detection and count as no detection.")

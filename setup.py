@@ -36,7 +36,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "tools", "tools.*"]),
-    package_data={package_name: ["data/*.npz", "data/*.json", "data/*.yaml"]},
+    package_data={package_name: ["data/*.npz", "data/*.json", "data/*.yaml", "annotate/static/*"]},
     include_package_data=True,
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),

@@ -1,4 +1,4 @@
-"""The ``clothgrasp`` command: ``synth``, ``train``, ``detect``, ``evaluate``, ``bench``.
+"""The ``clothgrasp`` command: ``synth``, ``train``, ``detect``, ``evaluate``, ``bench``, ``annotate``.
 
 Each verb lives in ``clothgrasp_ros.commands.<verb>`` with ``register(sub)``
 (adds its arguments to an argparse sub-parser) and ``run(args) -> int``.
@@ -18,6 +18,7 @@ VERBS = {
     "detect": "find the key part and the grasp points in PCD files",
     "evaluate": "the paper's Tables 1-3 on a labelled dataset",
     "bench": "per-stage timings of the pipeline",
+    "annotate": "label frames (mask, class, key part, grasp points) in a local web page",
 }
 
 EXIT_OK = 0

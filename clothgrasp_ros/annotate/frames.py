@@ -6,7 +6,8 @@ supported) is listed with its reason.  Frames are looked up by name in that
 listing only, never by a path built from a request.  Labels go to
 ``labels/NAME.json`` and ``labels/NAME_mask.png`` through
 :func:`clothgrasp_ros.io.dataset.save_labels`; the PCD is never written.
-Skipped frames are kept in ``labels/annotate_state.json``.
+Skipped frames are kept in ``labels/.annotate_state.json`` (hidden, so that
+``list_samples`` does not take it for a sample).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ __all__ = ["FrameStore", "KEYPART_OF", "STATE_FILE", "simplify_polygon", "decode
 #: The key-part label of each class (the dataset schema's rule).
 KEYPART_OF = {"shirt": "neck_shirt", "tshirt": "neck_tshirt", "pants": "waist", "none": "none"}
 CLASS_OF = {v: k for k, v in KEYPART_OF.items() if k != "none"}
-STATE_FILE = "annotate_state.json"
+# hidden: list_samples and iter_dataset take every other NAME.json of the folder for a sample
+STATE_FILE = ".annotate_state.json"
 MAX_VERTICES = 20
 _CLOUD_CACHE = 4
 
@@ -358,7 +360,7 @@ class FrameStore:
             raise ValueError(f"{field}: expected [u, v] numbers, got {p!r}")
         if not (0 <= p[0] <= w - 1 and 0 <= p[1] <= h - 1):
             raise ValueError(f"{field}: [u, v] = {list(p)} is outside the {w}x{h} frame")
-        return [round(float(p[0]), 1), round(float(p[1]), 1)]
+        return [round(float(p[0]), 2), round(float(p[1]), 2)]
 
     def save(self, name, body) -> dict:
         """Write the labels of ``name`` (validated); the answer of ``PUT .../labels``."""

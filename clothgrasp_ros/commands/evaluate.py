@@ -24,6 +24,7 @@ import json
 import os
 import sys
 import tempfile
+from functools import partial
 
 from ._common import add_config_arguments, config_from_args
 
@@ -36,6 +37,12 @@ def register(p):
         required=True,
         metavar="DIR",
         help="labelled dataset folder (NAME.pcd + NAME.json)",
+    )
+    p.add_argument(
+        "--labels",
+        metavar="LABELS",
+        help="folder of the NAME.json (+ NAME_mask.png) labels, when not beside the frames "
+        "(clothgrasp annotate --labels)",
     )
     group = p.add_mutually_exclusive_group()
     group.add_argument(
@@ -76,15 +83,18 @@ def register(p):
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _list_dataset(folder):
-    """(pcd paths, metas) of the samples in ``folder``, sorted by name."""
+def _list_dataset(folder, labels=None):
+    """(pcd paths, metas) of the samples in ``folder``, sorted by name; their JSON in ``labels``."""
     if not os.path.isdir(folder):
         raise ValueError(f"{folder}: not a directory")
+    if labels is not None and not os.path.isdir(labels):
+        raise ValueError(f"{labels}: not a labels folder")
     from ..evaluation.protocol import sample_truth
 
     paths, metas = [], []
     for pcd in sorted(glob.glob(os.path.join(folder, "*.pcd"))):
-        jpath = os.path.splitext(pcd)[0] + ".json"
+        jdir = os.path.dirname(pcd) if labels is None else labels
+        jpath = os.path.join(jdir, os.path.splitext(os.path.basename(pcd))[0] + ".json")
         if not os.path.isfile(jpath):
             continue
         try:
@@ -96,7 +106,7 @@ def _list_dataset(folder):
         paths.append(pcd)
         metas.append(meta)
     if not paths:
-        raise ValueError(f"{folder}: no samples (NAME.pcd + NAME.json) found")
+        raise ValueError(f"{labels or folder}: no samples (NAME.pcd + NAME.json) found")
     return paths, metas
 
 
@@ -155,7 +165,10 @@ def run(args) -> int:
     if args.model is not None and not os.path.isfile(args.model):
         raise ValueError(f"{args.model}: model file not found")
     config = config_from_args(args)
-    paths, metas = _list_dataset(args.dataset)
+    labels = getattr(args, "labels", None)
+    paths, metas = _list_dataset(args.dataset, labels)
+    # a module-level function in a partial: picklable for the worker processes
+    load = dataset.load_sample if labels is None else partial(dataset.load_sample, labels=labels)
     names = [os.path.splitext(os.path.basename(p))[0] for p in paths]
     by_name = dict(zip(names, zip(paths, metas)))
     progress = not args.quiet
@@ -172,11 +185,10 @@ def run(args) -> int:
                 raise ValueError(
                     f"{args.dataset}: {len(names)} samples are too few to split at {fraction}"
                 )
-            train_samples = [
-                _LazySample(by_name[n][0], by_name[n][1], dataset.load_sample) for n in train_names
-            ]
+            train_samples = [_LazySample(by_name[n][0], by_name[n][1], load) for n in train_names]
+            extra = {} if labels is None else {"labels": labels}  # worker processes read them
             trained = training.train_model(
-                train_samples, config, jobs=args.jobs, progress=progress
+                train_samples, config, jobs=args.jobs, progress=progress, **extra
             )
             model = trained[0] if isinstance(trained, tuple) else trained
             if args.save_model:
@@ -196,10 +208,11 @@ def run(args) -> int:
             detect_fn,
             jobs=args.jobs,
             progress=progress,
-            loader=dataset.load_sample,
+            loader=load,
         )
         result["protocol"] = {
             "dataset": os.path.abspath(args.dataset),
+            "labels": os.path.abspath(labels) if labels else None,
             "model": os.path.abspath(args.model) if args.model else None,
             "train_split": None if args.model else fraction,
             "seed": None if args.model else args.seed,
@@ -214,7 +227,7 @@ def run(args) -> int:
             figures.confusion_figure(result, os.path.join(args.figures, "confusion.png"))
 
             def arrays(rec):
-                sample = dataset.load_sample(rec["path"])
+                sample = load(rec["path"])
                 return figures.detection_arrays(sample.cloud, detect_fn.detect(sample))
 
             figures.worst_failures_figure(

@@ -1,4 +1,4 @@
-"""``clothgrasp train --dataset DIR --out MODEL.npz``: fit the key-part k-NN model."""
+"""``clothgrasp train --dataset DIR [--labels LABELS] --out MODEL.npz``: fit the key-part k-NN model."""
 
 from __future__ import annotations
 
@@ -16,6 +16,12 @@ def register(p):
         required=True,
         metavar="DIR",
         help="labelled dataset folder (clothgrasp synth)",
+    )
+    p.add_argument(
+        "--labels",
+        metavar="LABELS",
+        help="folder of the NAME.json (+ NAME_mask.png) labels, when not beside the frames "
+        "(clothgrasp annotate --labels)",
     )
     p.add_argument("--out", required=True, metavar="MODEL.npz", help="model file to write")
     add_config_arguments(p, model=False)
@@ -40,10 +46,14 @@ def run(args) -> int:
 
     check_at_least(args, jobs=1)
     config = config_from_args(args)
-    samples = [os.path.join(args.dataset, name + ".pcd") for name in list_samples(args.dataset)]
+    names = list_samples(args.dataset, args.labels)
+    samples = [os.path.join(args.dataset, name + ".pcd") for name in names]
     if not samples:
-        raise ValueError(f"{args.dataset}: no samples (NAME.pcd + NAME.json) found")
-    model, X, y = train_model(samples, config, jobs=args.jobs, progress=not args.quiet)
+        where = args.labels or args.dataset
+        raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
+    model, X, y = train_model(
+        samples, config, jobs=args.jobs, progress=not args.quiet, labels=args.labels
+    )
     out_dir = os.path.dirname(os.path.abspath(args.out))
     os.makedirs(out_dir, exist_ok=True)
     model.save(args.out)

@@ -139,14 +139,17 @@ def sample_examples(
 _WORKER = {}
 
 
-def _worker_init(config_dict, options):
+def _worker_init(config_dict, options, labels=None):
     gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
     _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
+    _WORKER["labels"] = labels
 
 
 def _worker_run(pcd_path):
-    return sample_examples(_WORKER["detector"], load_sample(pcd_path), **_WORKER["options"])
+    return sample_examples(
+        _WORKER["detector"], load_sample(pcd_path, _WORKER.get("labels")), **_WORKER["options"]
+    )
 
 
 def train_model(
@@ -156,6 +159,7 @@ def train_model(
     progress: bool = False,
     max_negatives: Optional[int] = MAX_NEGATIVES,
     jitter_px: int = JITTER_PX,
+    labels=None,
 ):
     """Fit a :class:`~clothgrasp_ros.perception.classifier.KeypartClassifier`.
 
@@ -171,6 +175,9 @@ def train_model(
         Show a progress bar on stderr.
     max_negatives, jitter_px
         See :func:`sample_examples`.
+    labels : path, optional
+        Folder of the samples' ``NAME.json`` / ``NAME_mask.png`` when not beside
+        their PCD files (``load_sample(path, labels)``).
 
     Returns
     -------
@@ -189,7 +196,7 @@ def train_model(
         if any(p is None for p in paths):
             raise ValueError("train_model with jobs > 1 needs samples read from files")
         with ProcessPoolExecutor(
-            jobs, initializer=_worker_init, initargs=(config.to_dict(), options)
+            jobs, initializer=_worker_init, initargs=(config.to_dict(), options, labels)
         ) as pool:
             for d, lab in pool.map(_worker_run, paths, chunksize=2):
                 X.extend(d)
@@ -200,7 +207,7 @@ def train_model(
         detector = GraspDetector(config)
         for s in samples:
             d, lab = sample_examples(
-                detector, load_sample(s) if isinstance(s, str) else s, **options
+                detector, load_sample(s, labels) if isinstance(s, str) else s, **options
             )
             X.extend(d)
             y.extend(lab)

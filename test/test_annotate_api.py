@@ -97,7 +97,7 @@ def test_listing_images_prefill_and_save(frames, tmp_path):
         mask = cv2.imdecode(np.frombuffer(base64.b64decode(pre["mask_png"]), np.uint8), 0)
         assert mask.shape == (120, 160) and (mask > 127).any()
 
-        assert request(base + "/api/frame/frame_0/labels")[0] == 404
+        assert request(base + "/api/frame/frame_0/labels")[::2] == (200, b"null\n")
         name, meta, gt_mask = truth[0]
         status, _, body = put_json(f"{base}/api/frame/{name}/labels", labels_body(meta, gt_mask))
         assert status == 200, body

@@ -8,6 +8,8 @@ frames
 server
     :class:`~clothgrasp_ros.annotate.server.AnnotateApp` (pure request handler) and
     :func:`~clothgrasp_ros.annotate.server.make_server` (``ThreadingHTTPServer``).
+images
+    PNG encoding, the depth colour map, mask decoding, polygon simplification.
 static/
     The page: plain HTML, CSS and JavaScript, no build step, no network.
 """

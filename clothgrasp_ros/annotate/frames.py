@@ -12,7 +12,6 @@ Skipped frames are kept in ``labels/.annotate_state.json`` (hidden, so that
 
 from __future__ import annotations
 
-import base64
 import json
 import math
 import os
@@ -25,6 +24,7 @@ import numpy as np
 from ..io.bag import is_bag
 from ..io.dataset import CLASSES, label_paths, save_labels, validate_meta
 from ..io.pcd import read_pcd
+from .images import decode_mask, depth_colour, mask_png, png, simplify_polygon
 
 __all__ = ["FrameStore", "KEYPART_OF", "STATE_FILE", "simplify_polygon", "decode_mask"]
 
@@ -33,85 +33,7 @@ KEYPART_OF = {"shirt": "neck_shirt", "tshirt": "neck_tshirt", "pants": "waist", 
 CLASS_OF = {v: k for k, v in KEYPART_OF.items() if k != "none"}
 # hidden: list_samples and iter_dataset take every other NAME.json of the folder for a sample
 STATE_FILE = ".annotate_state.json"
-MAX_VERTICES = 20
 _CLOUD_CACHE = 4
-
-
-def simplify_polygon(uv, max_vertices: int = MAX_VERTICES) -> list:
-    """A closed contour ``(M, 2)`` (u, v) simplified to at most ``max_vertices`` vertices.
-
-    Douglas-Peucker (``cv2.approxPolyDP``) with a growing tolerance; ``[]``
-    for fewer than three points.
-    """
-    pts = np.asarray(uv, dtype=np.float32).reshape(-1, 2)
-    if len(pts) < 3:
-        return []
-    eps, out = 0.5, pts
-    while len(out) > max_vertices:
-        out = cv2.approxPolyDP(pts.reshape(-1, 1, 2), eps, True).reshape(-1, 2)
-        eps *= 1.5
-    if len(out) < 3:
-        return []
-    return [[round(float(u), 1), round(float(v), 1)] for u, v in out]
-
-
-def decode_mask(data, shape, field: str = "mask_png"):
-    """The (H, W) bool mask of a base64 PNG (optionally a ``data:`` URL).
-
-    A pixel is on where its alpha (RGBA), its brightest channel (RGB) or its
-    grey value is above 127.
-
-    Raises
-    ------
-    ValueError
-        Not base64, not a PNG, or not of ``shape`` (the message names ``field``).
-    """
-    if not isinstance(data, str):
-        raise ValueError(f"{field} must be a base64 PNG string, got {type(data).__name__}")
-    if data.startswith("data:"):
-        data = data.split(",", 1)[-1]
-    try:
-        raw = base64.b64decode(data, validate=True)
-    except ValueError:
-        raise ValueError(f"{field}: not valid base64") from None
-    img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED) if raw else None
-    if img is None or not raw.startswith(b"\x89PNG"):
-        raise ValueError(f"{field}: not a PNG image")
-    if img.shape[:2] != tuple(shape):
-        raise ValueError(
-            f"{field}: mask is {img.shape[1]}x{img.shape[0]}, the frame is {shape[1]}x{shape[0]}"
-        )
-    if img.ndim == 3 and img.shape[2] == 4:
-        return img[:, :, 3] > 127
-    if img.ndim == 3:
-        return img.max(axis=2) > 127
-    return img > 127
-
-
-def _png(img) -> bytes:
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
-        raise ValueError("could not encode a PNG")
-    return buf.tobytes()
-
-
-def _mask_png(mask) -> str:
-    return base64.b64encode(_png(np.where(mask, 255, 0).astype(np.uint8))).decode("ascii")
-
-
-def depth_colour(depth) -> np.ndarray:
-    """(H, W, 3) BGR uint8: depth colour-mapped (near warm, far cool), black where NaN."""
-    d = np.asarray(depth, np.float32)
-    ok = np.isfinite(d) & (d > 0)
-    out = np.zeros(d.shape + (3,), np.uint8)
-    if ok.any():
-        lo, hi = np.percentile(d[ok], [2, 98])
-        scale = max(float(hi - lo), 1e-6)
-        g = np.clip((d - lo) / scale, 0, 1)
-        g = np.where(ok, 255 - g * 255, 0).astype(np.uint8)
-        out = cv2.applyColorMap(g, cv2.COLORMAP_TURBO)
-        out[~ok] = 0
-    return out
 
 
 class FrameStore:
@@ -231,12 +153,12 @@ class FrameStore:
         """The colour image (grey when the cloud has no colour)."""
         cloud = self.cloud(name)
         if cloud.rgb is None:
-            return _png(np.full(cloud.shape, 128, np.uint8))
-        return _png(cv2.cvtColor(cloud.rgb, cv2.COLOR_RGB2BGR))
+            return png(np.full(cloud.shape, 128, np.uint8))
+        return png(cv2.cvtColor(cloud.rgb, cv2.COLOR_RGB2BGR))
 
     def depth_png(self, name) -> bytes:
         """The depth image, colour-mapped (black where there is no depth)."""
-        return _png(depth_colour(self.cloud(name).depth))
+        return png(depth_colour(self.cloud(name).depth))
 
     # ---- detector prefill ----------------------------------------------------------------
     def _get_detector(self):
@@ -268,7 +190,7 @@ class FrameStore:
                 "polygon_uv": simplify_polygon(j["contour_uv"]) if label else [],
                 "contour_uv": j["contour_uv"],
                 "grasp_points": [{"uv": gp["uv"]} for gp in j["grasp_points"]],
-                "mask_png": _mask_png(np.asarray(det.garment, bool)),
+                "mask_png": mask_png(np.asarray(det.garment, bool)),
             }
             with self._lock:
                 self._prefill[name] = out
@@ -296,7 +218,7 @@ class FrameStore:
         }
         img = cv2.imread(p["mask"], cv2.IMREAD_GRAYSCALE) if os.path.isfile(p["mask"]) else None
         if img is not None:
-            out["mask_png"] = _mask_png(img > 127)
+            out["mask_png"] = mask_png(img > 127)
         return out
 
     def build_meta(self, name, body) -> dict:

@@ -11,7 +11,7 @@
     GET  /api/frame/NAME/rgb.png        colour image
     GET  /api/frame/NAME/depth.png      depth, colour-mapped
     GET  /api/frame/NAME/prefill        the detector's answer (computed once)
-    GET  /api/frame/NAME/labels         saved labels (404 when none)
+    GET  /api/frame/NAME/labels         saved labels (null when none)
     PUT  /api/frame/NAME/labels         save labels (JSON, mask as a base64 PNG)
     PUT  /api/frame/NAME/skip           {"skipped": true | false}
 
@@ -178,10 +178,7 @@ class AnnotateApp:
             if what == "prefill":
                 return _json(200, store.prefill(name))
             if what == "labels" and method == "GET":
-                labels = store.get_labels(name)
-                if labels is None:
-                    return error(404, f"frame {name!r} has no labels yet")
-                return _json(200, labels)
+                return _json(200, store.get_labels(name))  # null: not labelled yet
             data = self._body_json(body)
             if what == "skip":
                 if not isinstance(data, dict):

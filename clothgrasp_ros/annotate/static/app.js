@@ -230,9 +230,7 @@
     const [rgb, depth] = await Promise.all([
       loadImage(framePath(f.name, "rgb.png")), loadImage(framePath(f.name, "depth.png"))]);
     let labels = null;
-    try { labels = await api("GET", framePath(f.name, "labels")); } catch (e) {
-      if (e.status !== 404) hint("labels: " + e.message);
-    }
+    try { labels = await api("GET", framePath(f.name, "labels")); } catch (e) { hint("labels: " + e.message); }
     const pre = api("GET", framePath(f.name, "prefill"));
     if (!labels) setStatus("loading", "running the detector on " + f.name + "...");
     let p = null;

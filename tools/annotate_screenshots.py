@@ -83,12 +83,16 @@ def main(argv=None) -> int:
             wait = WebDriverWait(driver, 120)
             body = driver.find_element(By.TAG_NAME, "body")
             wait.until(lambda d: body.get_attribute("data-loaded") == "synthetic_pants")
-            save_small(driver.get_screenshot_as_png(), os.path.join(args.out, "annotate_colour.png"))
+            save_small(
+                driver.get_screenshot_as_png(), os.path.join(args.out, "annotate_colour.png")
+            )
             canvas = driver.find_element(By.ID, "view")
             ActionChains(driver).send_keys("d", "b").move_to_element_with_offset(
                 canvas, 60, 40
             ).perform()
-            save_small(driver.get_screenshot_as_png(), os.path.join(args.out, "annotate_depth.png"))
+            save_small(
+                driver.get_screenshot_as_png(), os.path.join(args.out, "annotate_depth.png")
+            )
         finally:
             driver.quit()
             server.shutdown()

@@ -239,3 +239,23 @@ def test_default_bind_and_cli_errors(frames, tmp_path, capsys):
     empty.mkdir()
     assert main(["annotate", str(empty)]) == 2
     assert "no readable PCD frame" in capsys.readouterr().err
+
+
+def test_labels_then_train_then_evaluate(tmp_path, capsys):
+    """Frames labelled through the API feed train --labels and evaluate --labels."""
+    folder = tmp_path / "frames"
+    truth = write_frames(folder, classes=("shirt", "tshirt", "pants", "shirt"), seed=20, bad=False)
+    labels = tmp_path / "labels"
+    store = FrameStore(folder, labels)
+    for name, meta, mask in truth:
+        store.save(name, labels_body(meta, mask))
+    model = tmp_path / "model.npz"
+    args = ["--dataset", str(folder), "--labels", str(labels), "--quiet"]
+    assert main(["train", *args, "--out", str(model)]) == 0
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", *args, "--model", str(model), "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["protocol"]["labels"] == str(labels.resolve())
+    assert result["protocol"]["test_samples"] == 4
+    assert "table1" in result
+    assert not list(folder.glob("*.json"))

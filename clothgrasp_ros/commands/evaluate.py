@@ -192,8 +192,9 @@ def run(args) -> int:
             train_samples = [
                 _LazySample(by_name[n][0], by_name[n][1], loader) for n in train_names
             ]
+            extra = {} if args.labels is None else {"labels": args.labels}  # for the workers
             trained = training.train_model(
-                train_samples, config, jobs=args.jobs, progress=progress
+                train_samples, config, jobs=args.jobs, progress=progress, **extra
             )
             model = trained[0] if isinstance(trained, tuple) else trained
             if args.save_model:

@@ -25,6 +25,8 @@
     min_garment_area_px: 1500
     # segment by colour against the table as well as by height (false: height alone)
     segmentation_colour: true
+    # mask the key-part and wrinkle stages work on: raised (what stands above the table, its components mostly off the outline dropped; the bundled model's) or outline (the whole garment by height and colour) [one of: outline, raised]
+    stage_mask: raised
     # height above the table from which a pixel seeds the garment (m) [0.0 - 0.2]
     seed_height: 0.006
     # colour evidence (1 = garment colour) from which a pixel is garment-like [0.0 - 10.0]
@@ -81,8 +83,8 @@
     knn_k: 10
     # key-part model (.npz); empty: the model bundled with the package
     model_path: ""
-    # when no candidate is recognised (each one's k-NN majority is none), the candidate with the most votes for one key part is taken if it has at least this many; 0: off (no detection) [0 - 100]
-    fallback_min_votes: 3
+    # when no candidate is recognised (each one's k-NN majority is none), the candidate with the most votes for one key part is taken if it has at least this many; 0: off (no detection: the bundled model, trained with textiles, rejects them only so) [0 - 100]
+    fallback_min_votes: 0
     # -- 8. multiscale Frangi vesselness of the depth image: wrinkle_node
     # Gaussian scales of the Frangi filter (pixels) [0.5 - 20.0]
     frangi_sigmas: [2.0, 3.0, 4.0, 5.0]
@@ -109,6 +111,8 @@
     grasp_method: improved
     # width of the ring around the key part where grasp candidates are taken (pixels) [1 - 200]
     ring_px: 20
+    # grasp points lie at least this far inside the garment's outer outline (pixels; more moves the neck points of a shirt lying flat off the neckline, which is on the outline) [0 - 50]
+    grasp_margin_px: 2
 
 replay_node:
   ros__parameters:

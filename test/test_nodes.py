@@ -929,7 +929,50 @@ def test_fuzzed_messages_never_escape_and_the_next_frame_is_processed(ctx, model
         grasp._pub_poses.publish = sent.append
         grasp.guarded("mask", grasp.on_mask, _mask_msg(mask, 5000))
         grasp.guarded("cand", grasp.on_candidates, _cand_msg(rc, scores, xyz, normals, 5000))
+        assert not sent  # keypart_node publishes the garment mask: the frame waits for it
+        garment = np.full(np.shape(mask), 255, np.uint8)
+        grasp.guarded("garment", grasp.on_garment, _mask_msg(garment, 5000))
         assert len(sent) == 1 and len(sent[0].poses) == 2
     finally:
         for n in (keypart, wrinkle, grasp):
             n.destroy_node()
+
+
+def test_grasp_node_keeps_the_points_on_the_garment_mask(ctx):
+    """With a clothgrasp/garment/mask of the frame, grasp_node selects as detect does with the
+    garment outline: candidates off it are never chosen; a bad garment message is dropped."""
+    node = GraspNode(
+        context=ctx,
+        clock=FakeClock(),
+        diagnostics_period_s=0.0,
+        parameter_overrides=[
+            Parameter("ring_px", value=10),
+            Parameter("grasp_margin_px", value=0),
+        ],
+    )
+    out = []
+    node._pub_poses.publish = out.append
+    try:
+        mask, rc, scores, xyz, normals = _neck_scene()
+        # one more candidate below the neck, on the garment
+        rc = np.vstack([rc, [[36, 40]]])
+        scores = np.append(scores, np.float32(0.8))
+        xyz = np.vstack([xyz, [[0.05, 0.05, 1.0]]]).astype(np.float32)
+        normals = np.vstack([normals, [[0.0, 0.0, -1.0]]]).astype(np.float32)
+        free = select_grasps(mask, rc, scores, xyz, normals, ring_px=10)
+        garment = np.zeros(mask.shape, bool)
+        garment[:, 28:] = True  # the candidate at column 24 is off the garment
+        assert any(c < 28 for _, c in free.rc)
+        want = select_grasps(mask, rc, scores, xyz, normals, ring_px=10, allowed=garment)
+        node.guarded("garment", node.on_garment, _mask_msg(garment.astype(np.uint8) * 255, 7))
+        node.guarded("mask", node.on_mask, _mask_msg(mask, 7))
+        node.guarded("cand", node.on_candidates, _cand_msg(rc, scores, xyz, normals, 7))
+        assert len(out) == 1
+        pos = np.array([[p.position.x, p.position.y, p.position.z] for p in out[0].poses])
+        np.testing.assert_array_equal(pos, want.xyz.astype(np.float64).reshape(-1, 3))
+        assert len(want.rc) == 2 and all(garment[r, c] for r, c in want.rc)
+        bad = _mask_msg(np.full(mask.shape, 7, np.uint8), 8)
+        assert node.guarded("garment", node.on_garment, bad) is False
+        assert node.counts["garments_in"] == 2
+    finally:
+        node.destroy_node()

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Per-stage diagnostics of key-part recognition and grasp selection (the paper's Tables 1-3 stage by stage).
 
-On a labelled dataset (use a development seed, not the benchmark's), reports:
+On a labelled dataset (use a development seed, not the benchmark's; --labels for labels kept
+apart from the frames, e.g. data/realdata_labels), reports:
 
 (a) candidate recall: the fraction of samples with at least one key-part
     candidate inside the ground-truth key-part polygon, and the best IoU of a
@@ -146,13 +147,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--model")
+    ap.add_argument("--labels", help="labels folder when not beside the frames")
     ap.add_argument("-p", "--param", action="append", default=[])
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     config = config_from_dict(_parse_overrides(args.param), source="-p")
     detector = GraspDetector(config, model=args.model)
-    samples = list(iter_dataset(args.dataset))
+    samples = list(iter_dataset(args.dataset, args.labels))
     if args.limit:
         samples = samples[: args.limit]
     rows = diagnose(samples, detector, with_model=args.model is not None)

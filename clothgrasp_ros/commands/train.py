@@ -24,6 +24,19 @@ def register(p):
         "(clothgrasp annotate --labels)",
     )
     p.add_argument("--out", required=True, metavar="MODEL.npz", help="model file to write")
+    p.add_argument(
+        "--base",
+        metavar="MODEL.npz|bundled",
+        help="add the dataset's regions to this model's (e.g. your own labelled frames to the "
+        "bundled synthetic model) instead of starting empty",
+    )
+    p.add_argument(
+        "--max-negatives",
+        default=None,
+        metavar="N|all",
+        help="negative (no key part) regions kept per sample: a number or all "
+        "(default 1, the bundled model's)",
+    )
     add_config_arguments(p, model=False)
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -51,9 +64,40 @@ def run(args) -> int:
     if not samples:
         where = args.labels or args.dataset
         raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
+    from ..perception.model import bundled_model_path, check_model, load_model
+    from ..perception.training import MAX_NEGATIVES, extend_model
+
+    max_neg = MAX_NEGATIVES
+    if args.max_negatives is not None:
+        if args.max_negatives == "all":
+            max_neg = None
+        else:
+            try:
+                max_neg = int(args.max_negatives)
+            except ValueError:
+                max_neg = -1
+            if max_neg < 0:
+                raise ValueError(
+                    f"--max-negatives must be a number >= 0 or all, got {args.max_negatives!r}"
+                )
+    base = None
+    if args.base is not None:
+        path = bundled_model_path() if args.base == "bundled" else args.base
+        if not os.path.isfile(path):
+            raise ValueError(f"{path}: model file not found")
+        base = load_model(path)
+        check_model(base, config)
     model, X, y = train_model(
-        samples, config, jobs=args.jobs, progress=not args.quiet, labels=args.labels
+        samples,
+        config,
+        jobs=args.jobs,
+        progress=not args.quiet,
+        labels=args.labels,
+        max_negatives=max_neg,
+        require_keypart=base is None,
     )
+    if base is not None:
+        model, X, y = extend_model(base, X, y, config)
     out_dir = os.path.dirname(os.path.abspath(args.out))
     os.makedirs(out_dir, exist_ok=True)
     model.save(args.out)

@@ -6,7 +6,12 @@ Subscribes (depth 1, reliability matching the publishers')
 * ``clothgrasp/wrinkles/candidates`` PointCloud2 ``u v x y z nx ny nz score``
   (from wrinkle_node),
 * ``clothgrasp/keypart/contour`` PolygonStamped (optional, from
-  keypart_node; only drawn).
+  keypart_node; only drawn),
+* ``clothgrasp/garment/mask`` Image mono8 (the garment's outline, from
+  keypart_node): the grasp points are kept on it, ``grasp_margin_px``
+  inside, as ``clothgrasp detect`` does.  While a node publishes it, a frame
+  waits for it as well; with no publisher (an older keypart_node) the pair
+  goes without it.
 
 and pairs the mask and the candidates of one frame by their EXACT header
 (stamp and frame_id) in a cache of at most ``cache_size`` frames.  A frame
@@ -58,6 +63,7 @@ import msg_adapters
 from ..perception import labels as L
 from ..perception.grasp import select_grasps
 from ..perception.results import GraspResult
+from ..perception.segmentation_rgbd import inner_mask
 from . import names as N
 from ._base import DetectorNode
 from .common import PUBLISHER_QOS
@@ -93,6 +99,23 @@ def decode_mask(msg: Image) -> np.ndarray:
     if np.count_nonzero(codes) > 1:
         raise ValueError(f"key-part mask holds several labels {[int(c) for c in codes if c]}")
     return mask
+
+
+def decode_garment(msg: Image) -> np.ndarray:
+    """(H, W) bool garment outline of a ``clothgrasp/garment/mask`` message (mono8, 0 / 255).
+
+    Raises
+    ------
+    ValueError
+        Not mono8, malformed, or a value other than 0 and 255.
+    """
+    if msg.encoding not in ("mono8", "8UC1"):
+        raise ValueError(f"garment mask must be mono8, got encoding {msg.encoding!r}")
+    mask = msg_adapters.image_to_array(msg)
+    bad = [int(c) for c in np.unique(mask) if int(c) not in (0, 255)]
+    if bad:
+        raise ValueError(f"garment mask holds values {bad[:5]} (expected 0 and 255)")
+    return mask > 0
 
 
 def decode_candidates(msg: PointCloud2, shape) -> dict:
@@ -185,6 +208,7 @@ class _Frame:
     mask: Optional[Image] = None
     candidates: Optional[PointCloud2] = None
     contour: Optional[PolygonStamped] = None
+    garment: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
 
 
@@ -213,6 +237,7 @@ class GraspNode(DetectorNode):
             "masks_in": 0,
             "candidates_in": 0,
             "contours_in": 0,
+            "garments_in": 0,
             "pairs": 0,
             "pairs_expired": 0,
             "pairs_evicted": 0,
@@ -231,6 +256,9 @@ class GraspNode(DetectorNode):
             PolygonStamped,
             N.CONTOUR_TOPIC,
             lambda m: self.guarded("contour PolygonStamped", self.on_contour, m),
+        )
+        self.subscribe(
+            Image, N.GARMENT_TOPIC, lambda m: self.guarded("garment Image", self.on_garment, m)
         )
         self._timer = self.create_timer(0.1, self.expire)
 
@@ -326,10 +354,25 @@ class GraspNode(DetectorNode):
             frame.contour = msg
             frame.extra["contour"] = pts
 
+    def on_garment(self, msg: Image) -> None:
+        self.counts["garments_in"] += 1
+        garment = decode_garment(msg)  # refuse a bad message before it takes a cache slot
+        frame = self._frame(msg.header, half=False)
+        if frame is None:
+            return self._late(msg.header, "garment mask")
+        frame.garment = garment
+        self._try_pair(msg_adapters.header_key(msg.header))
+
+    def _garment_expected(self) -> bool:
+        """A node publishes the garment mask (keypart_node does): wait for it."""
+        return self.count_publishers(N.GARMENT_TOPIC) > 0
+
     # ------------------------------------------------------------------ pairs
     def _try_pair(self, key) -> None:
         frame = self._cache.get(key)
         if frame is None or frame.mask is None or frame.candidates is None:
+            return
+        if frame.garment is None and self._garment_expected():
             return
         del self._cache[key]
         self._finish(key)
@@ -337,6 +380,9 @@ class GraspNode(DetectorNode):
         header = frame.mask.header
         mask = frame.extra["mask"]
         cand = decode_candidates(frame.candidates, mask.shape)
+        allowed = None
+        if frame.garment is not None and frame.garment.shape == mask.shape:
+            allowed = inner_mask(frame.garment, self.params["grasp_margin_px"])
         grasp = select_grasps(
             mask,
             cand["rc"],
@@ -345,6 +391,7 @@ class GraspNode(DetectorNode):
             cand["normals"],
             ring_px=self.params["ring_px"],
             method=self.params["grasp_method"],
+            allowed=allowed,
         )
         codes = mask[mask > 0]
         label = L.CODE_LABELS[int(codes[0])] if codes.size else None

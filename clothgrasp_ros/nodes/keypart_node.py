@@ -11,6 +11,10 @@ VFH + k-NN).  Publishes, with the cloud's header (RELIABLE):
   the median of the valid points within 3 pixels, and is left out when there
   is none); empty on no detection.  Published before the mask, so that
   grasp_node usually holds it when the mask arrives.
+* ``clothgrasp/garment/mask`` sensor_msgs/Image mono8 of the cloud's size:
+  255 on the garment's outline (height and colour,
+  ``perception/segmentation_rgbd.py``), else 0; grasp_node keeps the grasp
+  points on it.  Published before the key-part mask.
 * ``clothgrasp/keypart/mask`` sensor_msgs/Image mono8 of the cloud's size:
   0 background, 1 neck_shirt, 2 neck_tshirt, 3 waist; all zero on no
   detection (also for a cloud the method cannot use: unorganized, smaller
@@ -175,6 +179,7 @@ class KeypartNode(DetectorNode):
         self.add_on_set_parameters_callback(self._check_model)
         self.last_result = None
         self._pub_contour = self.create_publisher(PolygonStamped, N.CONTOUR_TOPIC, PUBLISHER_QOS)
+        self._pub_garment = self.create_publisher(Image, N.GARMENT_TOPIC, PUBLISHER_QOS)
         self._pub_mask = self.create_publisher(Image, N.MASK_TOPIC, PUBLISHER_QOS)
         self._pub_entropy = self.create_publisher(Image, N.ENTROPY_TOPIC, PUBLISHER_QOS)
         self._pub_overlay = self.create_publisher(Image, N.OVERLAY_TOPIC, PUBLISHER_QOS)
@@ -224,6 +229,10 @@ class KeypartNode(DetectorNode):
             contour_points_3d(result.contour_rc, cloud.xyz) if result.label else np.zeros((0, 3))
         )
         self._pub_contour.publish(msg_adapters.make_polygon_stamped(header, contour))
+        garment = (
+            prep.garment_outline if prep is not None else np.zeros(cloud.shape, bool)
+        ).astype(np.uint8) * np.uint8(255)
+        self._pub_garment.publish(msg_adapters.array_to_image(garment, "mono8", header))
         self._pub_mask.publish(msg_adapters.array_to_image(result.label_mask, "mono8", header))
         if self.params["debug"]:
             ent = (

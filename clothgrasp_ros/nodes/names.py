@@ -46,6 +46,9 @@ CAMERA_INFO_TOPIC = "/camera/rgb/camera_info"
 #: keypart_node: label-coded mask (mono8) and the key part's contour (PolygonStamped).
 MASK_TOPIC = "clothgrasp/keypart/mask"
 CONTOUR_TOPIC = "clothgrasp/keypart/contour"
+#: keypart_node: the garment's outline (mono8, 255 garment / 0 not); grasp_node keeps the grasp
+#: points on it.
+GARMENT_TOPIC = "clothgrasp/garment/mask"
 #: keypart_node with ``debug:=true``: the orientation entropy (32FC1) and the candidates overlay
 #: (rgb8).
 ENTROPY_TOPIC = "clothgrasp/debug/entropy"

@@ -98,6 +98,12 @@ class KeypartClassifier:
     def n_features(self):
         return None if self._X is None else int(self._X.shape[1])
 
+    def training_set(self):
+        """``(X (N, D) float64, y list of N str)``: the stored descriptors and labels (copies)."""
+        if self._X is None:
+            raise ValueError("the model is not fitted")
+        return self._X.copy(), [self.labels[i] for i in self._y]
+
     def fit(self, X, y):
         """Store the training descriptors.
 

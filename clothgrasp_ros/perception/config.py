@@ -61,6 +61,14 @@ class GraspDetectorConfig:
         "segment by colour against the table as well as by height (false: height alone)",
         stage="segmentation",
     )
+    stage_mask: str = param(
+        "raised",
+        "mask the key-part and wrinkle stages work on: raised (what stands above the table, "
+        "its components mostly off the outline dropped; the bundled model's) or outline "
+        "(the whole garment by height and colour)",
+        choices=("outline", "raised"),
+        stage="segmentation",
+    )
     seed_height: float = param(
         0.006,
         "height above the table from which a pixel seeds the garment (m)",
@@ -241,10 +249,11 @@ class GraspDetectorConfig:
         "", "key-part model (.npz); empty: the model bundled with the package", stage="classifier"
     )
     fallback_min_votes: int = param(
-        3,
+        0,
         "when no candidate is recognised (each one's k-NN majority is none), the "
         "candidate with the most votes for one key part is taken if it has at least "
-        "this many; 0: off (no detection)",
+        "this many; 0: off (no detection: the bundled model, trained with textiles, "
+        "rejects them only so)",
         low=0,
         high=100,
         stage="classifier",
@@ -318,6 +327,16 @@ class GraspDetectorConfig:
         "width of the ring around the key part where grasp candidates are taken (pixels)",
         low=1,
         high=200,
+        stage="grasp",
+    )
+
+    grasp_margin_px: int = param(
+        2,
+        "grasp points lie at least this far inside the garment's outer outline (pixels; "
+        "more moves the neck points of a shirt lying flat off the neckline, which is on the "
+        "outline)",
+        low=0,
+        high=50,
         stage="grasp",
     )
 

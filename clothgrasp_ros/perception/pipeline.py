@@ -58,7 +58,12 @@ from .results import (
     empty_wrinkles,
 )
 from .segmentation import segment_garment
-from .segmentation_rgbd import components_within, segment_garment_rgbd
+from .segmentation_rgbd import (
+    components_within,
+    inner_mask,
+    segment_garment_rgbd,
+    table_plane,
+)
 from .vesselness import fill_nan, frangi
 from .vote import choose_candidate
 from .warmup import warmup_cloud
@@ -164,16 +169,17 @@ class GraspDetector:
         with t("segmentation"):
             outline = None
             if garment_mask is None:
-                garment = segment_garment(
-                    cloud,
-                    min_height=c.min_height,
-                    distance=c.table_distance,
-                    min_area=c.min_garment_area_px,
-                )
+                plane = None
                 if c.segmentation_colour and cloud.rgb is not None:
+                    try:
+                        plane = table_plane(cloud, distance=c.table_distance)
+                    except ValueError:
+                        plane = None  # too few points: segment_garment says "nothing"
+                if plane is not None:
                     outline = segment_garment_rgbd(
                         cloud,
                         cloud.rgb,
+                        plane=plane,
                         min_height=c.min_height,
                         seed_height=c.seed_height,
                         colour_weak=c.colour_weak,
@@ -181,10 +187,23 @@ class GraspDetector:
                         distance=c.table_distance,
                         min_area=c.min_garment_area_px,
                     )
-                    # The stages keep the raised part (and its openings, where the key-part
-                    # candidates start, as the model was trained); of it, the patches that lie
-                    # mostly off the whole garment (the table's edge, a depth artefact) go.
-                    garment = components_within(garment, outline)
+                if outline is not None and c.stage_mask == "outline":
+                    garment = outline
+                else:
+                    # The RANSAC plane as fitted (its inlier band takes a thin garment in and
+                    # sits a few mm above the table): the raised mask, its thresholds and the
+                    # bundled model were all made with it.
+                    garment = segment_garment(
+                        cloud,
+                        min_height=c.min_height,
+                        distance=c.table_distance,
+                        min_area=c.min_garment_area_px,
+                    )
+                    if outline is not None:
+                        # "raised": what stands above the table (its openings are where the
+                        # key-part candidates start), less the patches that lie mostly off the
+                        # whole garment (the table's edge, a depth artefact).
+                        garment = components_within(garment, outline)
             else:
                 garment = np.asarray(garment_mask, bool) & cloud.valid
         with t("normals"):
@@ -230,6 +249,7 @@ class GraspDetector:
         batches = (
             [(0, n_open), (n_open, len(cands))] if 0 < n_open < len(cands) else [(0, len(cands))]
         )
+        n_open_regions = 0  # classified regions that started in an opening
         for start, stop in batches:
             if any(lab != L.NONE for lab in labs):
                 break  # an opening was recognised (first batch)
@@ -247,6 +267,8 @@ class GraspDetector:
                 labs.extend(b_labs)
                 dsums.append(b_dsum)
                 votes.append(b_votes)
+                if start < n_open:
+                    n_open_regions += len(keep)
             labels_out.extend(batch_labels)
         won = None
         if labs:
@@ -295,6 +317,7 @@ class GraspDetector:
             candidate_labels=labels_out,
             score=score,
             entropy=ent,
+            from_opening=row < n_open_regions,
         )
 
     # -- wrinkles (wrinkle_node) --------------------------------------------
@@ -404,7 +427,7 @@ class GraspDetector:
                 wrinkles.normals,
                 ring_px=self.config.ring_px,
                 method=self.config.grasp_method,
-                allowed=prep.garment_outline,
+                allowed=inner_mask(prep.garment_outline, self.config.grasp_margin_px),
             )
         prep.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(

@@ -17,7 +17,9 @@ stands higher than ``seed_height``; it is *garment-like* when its evidence is
 >= ``colour_weak``, or it stands higher than ``min_height`` and its colour is
 not plainly the table's (evidence >= ``colour_support``: depth and colour of
 a re-projected frame are offset by a few pixels, so height alone must not
-widen the mask beyond the cloth).  The garment is the union of the
+widen the mask beyond the cloth; unless most raised pixels lack garment
+colour, ``LOW_CONTRAST``: then colour cannot tell the garment from the table
+and height alone decides).  The garment is the union of the
 garment-like components (8-connected, after an opening) that hold seeds and
 at least ``min_tall_fraction`` of their area (and 100 pixels) standing
 higher than ``seed_height``, away from the image border where depth is least
@@ -41,11 +43,64 @@ import numpy as np
 from .segmentation import _valid, _xyz_of, fit_table_plane, height_above_plane
 from .table_colour import colour_evidence, rgb_to_lab, table_colour_model
 
-__all__ = ["segment_garment_rgbd", "components_within"]
+__all__ = ["table_plane", "segment_garment_rgbd", "components_within", "inner_mask"]
 
 #: Pixels from the image border in which no height seed is taken (depth
 #: edge artefacts of structured-light sensors).
 BORDER_PX = 16
+
+#: When more than this fraction of the pixels standing above ``seed_height``
+#: are not garment-coloured, the garment has the table's colour and height
+#: alone decides (``colour_support`` 0).  Real frames: at most 0.49 (a
+#: re-projected frame's depth lies 5-25 px beside its colour); synthetic
+#: grey-on-grey scenes: 0.6-0.97.
+LOW_CONTRAST = 0.55
+
+
+def table_plane(cloud, distance=0.012, seed=0, below=0.004, reach=0.03, min_fraction=0.1):
+    """The table plane: the RANSAC plane, moved down onto the table when it lies on the garment.
+
+    A flat garment covering most of the view is itself the dominant plane:
+    RANSAC then returns the garment's top and the table lies a few
+    millimetres *below* it.  When at least ``min_fraction`` of the valid
+    points lie between ``below`` and ``reach`` metres under the plane (the
+    floor, a metre down, is out of reach), the plane is fitted again to those
+    points alone (twice at most).
+
+    Parameters
+    ----------
+    cloud : OrganizedCloud or (H, W, 3) float ndarray
+    distance : float
+        RANSAC inlier distance, metres.
+    seed : int
+    below, reach : float
+        Metres under the plane between which points count as a lower table.
+    min_fraction : float
+        Fraction of the valid points that must lie there.
+
+    Returns
+    -------
+    (4,) float64 ndarray
+        ``[a, b, c, d]``, unit normal towards the camera.
+
+    Raises
+    ------
+    ValueError
+        As :func:`.segmentation.fit_table_plane` (too few points, no plane).
+    """
+    p = _xyz_of(cloud)
+    plane, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
+    valid = _valid(p)
+    n_valid = int(valid.sum())
+    for _ in range(2):
+        h = height_above_plane(p, plane)
+        with np.errstate(invalid="ignore"):
+            low = (h < -below) & (h > -reach)
+        if np.count_nonzero(low) < max(min_fraction * n_valid, 100):
+            break
+        sub = np.where(low[..., None], p, np.nan)
+        plane, _ = fit_table_plane(sub, distance=distance, seed=seed, _inliers=False)
+    return plane
 
 
 def _smooth_height(h, valid):
@@ -90,7 +145,7 @@ def segment_garment_rgbd(
     min_tall_fraction : float
         Fraction of a component's area that must stand above ``seed_height``.
     plane : (4,) array_like or None
-        The table plane; None: fitted here (``distance``, ``seed``).
+        The table plane; None: :func:`table_plane` (``distance``, ``seed``).
     distance : float
         RANSAC inlier distance, metres.
     min_area : int
@@ -129,7 +184,7 @@ def segment_garment_rgbd(
     empty = np.zeros((hgt, wid), bool)
     if plane is None:
         try:
-            plane, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
+            plane = table_plane(p, distance=distance, seed=seed)
         except ValueError:
             return empty
     valid = _valid(p)
@@ -145,6 +200,11 @@ def segment_garment_rgbd(
     tall[:, :b] = tall[:, -b:] = False
     seeds = (ev >= colour_strong) | tall
     coloured = ev >= colour_weak
+    n_tall = np.count_nonzero(tall)
+    if n_tall and np.count_nonzero(tall & ~coloured) > LOW_CONTRAST * n_tall:
+        # Most of what stands clearly above the table has the table's colour: colour cannot
+        # tell this garment from the table (grey on grey), and height alone decides.
+        colour_support = 0.0
     raised = support & (hs > min_height) & (ev >= colour_support) & ~coloured
     # Raised pixels without garment colour are kept only in blobs at least 9 px across: the
     # few-pixel strips along a garment's edge where a re-projected frame's depth and colour
@@ -216,3 +276,36 @@ def components_within(mask, outline, min_inside=0.5):
     keep = inside >= min_inside * np.maximum(total, 1)
     keep[0] = False
     return keep[ids]
+
+
+def inner_mask(mask, margin_px):
+    """The pixels of ``mask`` at least ``margin_px`` pixels inside its outer boundary.
+
+    Distances are taken from the outside of the mask with its holes filled: a
+    hole (a neck opening) keeps its rim, where a neck's grasp points belong.
+
+    Parameters
+    ----------
+    mask : (H, W) bool ndarray
+    margin_px : int
+        0 returns ``mask`` itself.
+
+    Returns
+    -------
+    (H, W) bool ndarray
+        A subset of ``mask``.
+    """
+    if (
+        isinstance(margin_px, bool)
+        or not isinstance(margin_px, (int, np.integer))
+        or margin_px < 0
+    ):
+        raise ValueError(f"margin_px must be a non-negative integer, got {margin_px!r}")
+    mask = np.asarray(mask, bool)
+    if margin_px == 0 or not mask.any():
+        return mask
+    filled = np.zeros(mask.shape, np.uint8)
+    contours, _ = cv2.findContours(mask.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+    return cv2.erode(filled, k, borderType=cv2.BORDER_REPLICATE).view(bool) & mask

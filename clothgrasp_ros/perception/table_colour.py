@@ -62,7 +62,8 @@ def _reference(colours, heights, tolerance):
     """The table's colour among candidate pixels: of two colour clusters (2-means), the lower one.
 
     A textile lying flat can pass for table by height and cover much of the
-    border ring; it still lies higher than the table on average.
+    border ring; it still lies higher than the table on average (by 1 mm or
+    more: else the larger cluster is the table).
     """
     if heights is None or len(colours) < 40:
         return np.median(colours, axis=0)
@@ -76,7 +77,12 @@ def _reference(colours, heights, tolerance):
         np.bincount(lab_idx, minlength=2)
     ) < 0.1 * len(colours):
         return np.median(colours, axis=0)
-    low = int(np.argmin([np.mean(heights[lab_idx == k]) for k in (0, 1)]))
+    mean_h = [float(np.mean(heights[lab_idx == k])) for k in (0, 1)]
+    if abs(mean_h[0] - mean_h[1]) < 0.001:
+        # both at table height (a stain, a shading band): the table is the larger cluster
+        low = int(np.argmax(np.bincount(lab_idx, minlength=2)))
+    else:
+        low = int(np.argmin(mean_h))
     return np.median(colours[lab_idx == low], axis=0)
 
 

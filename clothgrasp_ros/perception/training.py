@@ -160,6 +160,7 @@ def train_model(
     max_negatives: Optional[int] = MAX_NEGATIVES,
     jitter_px: int = JITTER_PX,
     labels=None,
+    require_keypart: bool = True,
 ):
     """Fit a :class:`~clothgrasp_ros.perception.classifier.KeypartClassifier`.
 
@@ -178,6 +179,9 @@ def train_model(
     labels : path, optional
         Folder of the samples' ``NAME.json`` / ``NAME_mask.png`` when not beside
         their PCD files (``load_sample(path, labels)``).
+    require_keypart : bool
+        Refuse a dataset that gives no key-part region (False: its regions are
+        to be added to another model's, :func:`extend_model`).
 
     Returns
     -------
@@ -218,7 +222,7 @@ def train_model(
     if not X:
         raise ValueError("the dataset gave no training region (no garment found in any sample)")
     present = set(y) - {L.NONE}
-    if not present:
+    if not present and require_keypart:
         raise ValueError(
             "the dataset gave no key-part region: check the samples' keypart polygons"
         )
@@ -226,3 +230,47 @@ def train_model(
     model = KeypartClassifier(k=config.knn_k, meta={"config": config.to_dict()})
     model.fit(Xa, y)
     return model, Xa, y
+
+
+def extend_model(base, X, y, config: Optional[GraspDetectorConfig] = None):
+    """A model holding ``base``'s training regions and the new ones ``X``, ``y``.
+
+    The k-NN model is its training descriptors, so adding a robot's own
+    labelled frames to the bundled synthetic model is a concatenation.
+
+    Parameters
+    ----------
+    base : KeypartClassifier
+        A fitted model (e.g. the bundled one).
+    X : (N, D) float ndarray
+        New descriptors, of ``base``'s length D.
+    y : sequence of N str
+    config : GraspDetectorConfig, optional
+        Written to the new model's ``meta``; default ``base``'s.
+
+    Returns
+    -------
+    (KeypartClassifier, X (N_base + N, D) float64, y list of str)
+
+    Raises
+    ------
+    ValueError
+        ``base`` is not fitted, or ``X`` has another descriptor length.
+    """
+    if not base.is_fitted:
+        raise ValueError("base model is not fitted")
+    X = np.asarray(X, np.float64)
+    if X.size and (X.ndim != 2 or X.shape[1] != base.n_features):
+        raise ValueError(
+            f"X must have {base.n_features} columns like the base model, got shape {X.shape}"
+        )
+    base_X, base_y = base.training_set()
+    Xa = np.vstack([base_X, X.reshape(-1, base.n_features)])
+    ya = base_y + [str(v) for v in y]
+    meta = dict(base.meta)
+    if config is not None:
+        meta["config"] = config.to_dict()
+    meta["extended"] = {"base_regions": len(base_y), "added_regions": len(y)}
+    model = KeypartClassifier(k=base.k, meta=meta)
+    model.fit(Xa, ya)
+    return model, Xa, ya

@@ -1,0 +1,89 @@
+"""The table's colour field and the colour evidence (perception/table_colour.py)."""
+
+import numpy as np
+import pytest
+
+from clothgrasp_ros.perception.table_colour import (
+    colour_evidence,
+    rgb_to_lab,
+    table_colour_model,
+)
+
+H, W = 120, 160
+
+
+def _lab(l_star, a=0.0, b=0.0):
+    out = np.zeros((H, W, 3), np.float32)
+    out[..., 0], out[..., 1], out[..., 2] = l_star, a, b
+    return out
+
+
+def test_rgb_to_lab_reference_colours():
+    rgb = np.array([[[255, 255, 255], [0, 0, 0], [128, 128, 128], [255, 0, 0]]], np.uint8)
+    lab = rgb_to_lab(rgb)
+    np.testing.assert_allclose(lab[0, 0], [100, 0, 0], atol=0.5)
+    np.testing.assert_allclose(lab[0, 1], [0, 0, 0], atol=0.5)
+    np.testing.assert_allclose(lab[0, 2], [53.6, 0, 0], atol=0.6)  # CIE L* of sRGB 128
+    assert lab[0, 3, 1] > 60 and lab[0, 3, 2] > 50  # red: large a*, b*
+    with pytest.raises(TypeError, match="uint8"):
+        rgb_to_lab(rgb.astype(np.float32))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        rgb_to_lab(np.zeros((4, 4), np.uint8))
+
+
+def test_colour_evidence_exact():
+    model = _lab(70.0)
+    lab = _lab(70.0)
+    lab[0, 0] = [70.0, 12.0, 0.0]  # chroma 12 -> 1
+    lab[0, 1] = [70.0, 6.0, 8.0]  # chroma 10 -> 10/12
+    lab[0, 2] = [52.0, 0.0, 0.0]  # 18 darker -> 1
+    lab[0, 3] = [85.0, 0.0, 0.0]  # 15 lighter -> 1
+    ev = colour_evidence(lab, model)
+    np.testing.assert_allclose(ev[0, :5], [1.0, 10 / 12, 1.0, 1.0, 0.0], atol=1e-6)
+    # an over-exposed table (L* 95 > 100 - 15) gives no "lighter" evidence
+    bright = _lab(95.0)
+    lab2 = _lab(95.0)
+    lab2[0, 0] = [100.0, 0.0, 0.0]
+    assert colour_evidence(lab2, bright)[0, 0] == 0
+    with pytest.raises(ValueError, match="dark_scale"):
+        colour_evidence(lab, model, dark_scale=0)
+
+
+def _shaded_table():
+    rr, cc = np.mgrid[0:H, 0:W].astype(np.float32)
+    lab = _lab(60.0)
+    lab[..., 0] = 60 + 10 * cc / W + 5 * (rr / H) ** 2  # smooth shading, 15 L* units
+    return lab
+
+
+def test_model_follows_the_shading_under_a_garment():
+    truth = _shaded_table()
+    lab = truth.copy()
+    lab[30:90, 40:120] = [30.0, 40.0, 20.0]  # a red garment in the middle
+    table = np.ones((H, W), bool)
+    model = table_colour_model(lab, table, step=1)
+    np.testing.assert_allclose(model, truth, atol=0.3)
+    coarse = table_colour_model(lab, table, step=4)
+    np.testing.assert_allclose(coarse, truth, atol=0.6)  # the field on a 4-px grid, resized
+
+
+def test_flat_textile_covering_the_middle_is_not_the_table():
+    # A blanket at table height covers 70 % of the frame and part of the border ring; its
+    # colour is 20 L* darker.  The model stays the table's (the border's lower cluster).
+    lab = _lab(62.0, 0.0, 0.0)
+    lab[10:115, 0:140] = [40.0, 1.0, 12.0]
+    height = np.zeros((H, W), np.float32)
+    height[10:115, 0:140] = 0.002  # the blanket is higher than the table by 2 mm
+    model = table_colour_model(lab, np.ones((H, W), bool), height=height)
+    assert np.abs(model[..., 0] - 62.0).max() < 1.0
+    ev = colour_evidence(lab, model)
+    assert (ev[20:100, 20:120] >= 1.0).all() and (ev[:, 145:] < 0.2).all()
+
+
+def test_model_needs_table_pixels_and_checks_input():
+    lab = _lab(50.0)
+    assert table_colour_model(lab, np.zeros((H, W), bool)) is None
+    with pytest.raises(ValueError, match="table"):
+        table_colour_model(lab, np.ones((H, W + 1), bool))
+    with pytest.raises(ValueError, match="step"):
+        table_colour_model(lab, np.ones((H, W), bool), step=0)

@@ -29,6 +29,7 @@ re-exported here.
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from typing import Dict, List, Optional
@@ -57,7 +58,7 @@ from .results import (
     empty_keypart,
     empty_wrinkles,
 )
-from .segmentation import segment_garment
+from .segmentation import fit_table_plane, segment_garment
 from .segmentation_rgbd import (
     components_within,
     inner_mask,
@@ -85,6 +86,7 @@ __all__ = [
 
 #: Name of the thread pool of the wrinkle stages (one worker, see :meth:`GraspDetector.detect`).
 _WRINKLE_POOL = "clothgrasp-wrinkles"
+_SEGMENT_POOL = "clothgrasp-outline"
 
 
 class GraspDetector:
@@ -166,52 +168,62 @@ class GraspDetector:
         c = self.config
         timings: Dict[str, float] = {}
         t = StageTimer(timings)
-        with t("segmentation"):
-            outline = None
-            if garment_mask is None:
-                plane = None
-                if c.segmentation_colour and cloud.rgb is not None:
-                    try:
-                        plane = table_plane(cloud, distance=c.table_distance)
-                    except ValueError:
-                        plane = None  # too few points: segment_garment says "nothing"
-                if plane is not None:
-                    outline = segment_garment_rgbd(
-                        cloud,
-                        cloud.rgb,
-                        plane=plane,
-                        min_height=c.min_height,
-                        seed_height=c.seed_height,
-                        colour_weak=c.colour_weak,
-                        colour_strong=c.colour_strong,
-                        distance=c.table_distance,
-                        min_area=c.min_garment_area_px,
-                    )
-                if outline is not None and c.stage_mask == "outline":
-                    garment = outline
-                else:
-                    # The RANSAC plane as fitted (its inlier band takes a thin garment in and
-                    # sits a few mm above the table): the raised mask, its thresholds and the
-                    # bundled model were all made with it.
-                    garment = segment_garment(
-                        cloud,
-                        min_height=c.min_height,
-                        distance=c.table_distance,
-                        min_area=c.min_garment_area_px,
-                    )
-                    if outline is not None:
-                        # "raised": what stands above the table (its openings are where the
-                        # key-part candidates start), less the patches that lie mostly off the
-                        # whole garment (the table's edge, a depth artefact).
-                        garment = components_within(garment, outline)
-            else:
+        outline = None
+        if garment_mask is not None:
+            with t("segmentation"):
                 garment = np.asarray(garment_mask, bool) & cloud.valid
+        else:
+            with t("segmentation"):
+                ransac = None
+                try:
+                    ransac, _ = fit_table_plane(cloud, distance=c.table_distance, _inliers=False)
+                except ValueError:
+                    pass  # too few points: segment_garment says "nothing"
+                colour = c.segmentation_colour and cloud.rgb is not None and ransac is not None
+                future = None
+                if colour:
+                    # The outline on a second thread, beside the raised mask, the normals and
+                    # the depth fill (OpenCV and numpy release the GIL; pure functions, so the
+                    # same answer either way).
+                    run = functools.partial(self._outline, cloud, ransac)
+                    future = (
+                        thread_pool(_SEGMENT_POOL, workers=1).submit(run)
+                        if self.parallel
+                        else None
+                    )
+                    if future is None:
+                        outline = run()
+                # The RANSAC plane as fitted (its inlier band takes a thin garment in and sits
+                # a few mm above the table): the raised mask, its thresholds and the bundled
+                # model were all made with it.
+                garment = (
+                    segment_garment(
+                        cloud,
+                        min_height=c.min_height,
+                        plane=ransac,
+                        distance=c.table_distance,
+                        min_area=c.min_garment_area_px,
+                    )
+                    if ransac is not None
+                    else np.zeros(cloud.shape, bool)
+                )
         with t("normals"):
             normals = estimate_normals(
                 cloud.xyz, smoothing=c.normal_smoothing_px, step=c.normal_step_px
             )
         with t("fill_depth"):
             depth = fill_nan(cloud.depth)
+        if garment_mask is None and colour:
+            with t("outline"):  # the part of it that did not overlap the stages above
+                if future is not None:
+                    outline = future.result()
+                if c.stage_mask == "outline":
+                    garment = outline
+                else:
+                    # "raised": what stands above the table (its openings are where the
+                    # key-part candidates start), less the patches that lie mostly off the
+                    # whole garment (the table's edge, a depth artefact).
+                    garment = components_within(garment, outline)
         return Prepared(
             cloud=cloud,
             garment=garment,
@@ -219,6 +231,22 @@ class GraspDetector:
             depth_filled=depth,
             timings_ms=timings,
             outline=outline,
+        )
+
+    def _outline(self, cloud, ransac) -> np.ndarray:
+        """The garment's outline (:func:`.segmentation_rgbd.segment_garment_rgbd`) on the table
+        plane of :func:`.segmentation_rgbd.table_plane` (``ransac`` moved down when needed)."""
+        c = self.config
+        return segment_garment_rgbd(
+            cloud,
+            cloud.rgb,
+            plane=table_plane(cloud, ransac=ransac),
+            min_height=c.min_height,
+            seed_height=c.seed_height,
+            colour_weak=c.colour_weak,
+            colour_strong=c.colour_strong,
+            distance=c.table_distance,
+            min_area=c.min_garment_area_px,
         )
 
     # -- key part (keypart_node) ---------------------------------------------

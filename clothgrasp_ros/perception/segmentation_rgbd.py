@@ -57,15 +57,18 @@ BORDER_PX = 16
 LOW_CONTRAST = 0.55
 
 
-def table_plane(cloud, distance=0.012, seed=0, below=0.004, reach=0.03, min_fraction=0.1):
+def table_plane(
+    cloud, distance=0.012, seed=0, below=0.004, reach=0.03, min_fraction=0.1, ransac=None
+):
     """The table plane: the RANSAC plane, moved down onto the table when it lies on the garment.
 
-    A flat garment covering most of the view is itself the dominant plane:
-    RANSAC then returns the garment's top and the table lies a few
-    millimetres *below* it.  When at least ``min_fraction`` of the valid
-    points lie between ``below`` and ``reach`` metres under the plane (the
-    floor, a metre down, is out of reach), the plane is fitted again to those
-    points alone (twice at most).
+    A flat garment covering most of the view is itself the dominant plane, and
+    RANSAC's inlier band (``distance``) takes a thin garment in: the plane then
+    lies on the garment's top or a few millimetres above the table.  When at
+    least ``min_fraction`` of the valid points lie between ``below`` and
+    ``reach`` metres under it (the floor, a metre down, is out of reach), the
+    plane is refitted by least squares (PCA) to those points alone, twice at
+    most.
 
     Parameters
     ----------
@@ -77,6 +80,9 @@ def table_plane(cloud, distance=0.012, seed=0, below=0.004, reach=0.03, min_frac
         Metres under the plane between which points count as a lower table.
     min_fraction : float
         Fraction of the valid points that must lie there.
+    ransac : (4,) array_like or None
+        The RANSAC plane when already fitted (:func:`.segmentation.fit_table_plane`
+        with ``distance`` and ``seed``); None: fitted here.
 
     Returns
     -------
@@ -89,24 +95,32 @@ def table_plane(cloud, distance=0.012, seed=0, below=0.004, reach=0.03, min_frac
         As :func:`.segmentation.fit_table_plane` (too few points, no plane).
     """
     p = _xyz_of(cloud)
-    plane, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
-    valid = _valid(p)
-    n_valid = int(valid.sum())
+    if ransac is None:
+        ransac, _ = fit_table_plane(p, distance=distance, seed=seed, _inliers=False)
+    plane = np.asarray(ransac, np.float64)
+    # a regular subsample is plenty for a least-squares plane (and 16x cheaper)
+    sub = p[::4, ::4].reshape(-1, 3)
+    sub = sub[_valid(p[::4, ::4]).ravel()].astype(np.float64)
     for _ in range(2):
-        h = height_above_plane(p, plane)
-        with np.errstate(invalid="ignore"):
-            low = (h < -below) & (h > -reach)
-        if np.count_nonzero(low) < max(min_fraction * n_valid, 100):
+        h = sub @ plane[:3] + plane[3]
+        if plane[3] < 0:
+            h = -h
+        low = sub[(h < -below) & (h > -reach)]
+        if len(low) < max(min_fraction * len(sub), 3):
             break
-        sub = np.where(low[..., None], p, np.nan)
-        plane, _ = fit_table_plane(sub, distance=distance, seed=seed, _inliers=False)
+        c = low.mean(axis=0)
+        _, vec = np.linalg.eigh((low - c).T @ (low - c))
+        n = vec[:, 0]
+        plane = np.concatenate([n, [-n @ c]])
+        if plane[3] < 0:
+            plane = -plane
     return plane
 
 
-def _smooth_height(h, valid):
+def _smooth_height(h, valid, k=5):
     hz = np.where(valid, h, 0).astype(np.float32)
-    hs = cv2.blur(cv2.medianBlur(hz, 5), (5, 5))
-    support = cv2.blur(valid.astype(np.float32), (5, 5)) > 0.5
+    hs = cv2.blur(cv2.medianBlur(hz, k), (k, k))
+    support = cv2.blur(valid.astype(np.float32), (k, k)) > 0.5
     return hs, support
 
 
@@ -125,6 +139,7 @@ def segment_garment_rgbd(
     min_fraction=0.2,
     max_hole_area=64,
     seed=0,
+    scale=2,
 ):
     """The garment's pixels from height above the table and colour against it.
 
@@ -156,6 +171,14 @@ def segment_garment_rgbd(
         Holes up to this many pixels are always filled.
     seed : int
         RANSAC and subsampling seed.
+    scale : int
+        The colour and mask work runs on an image this many times smaller
+        (every ``scale``-th point; the colour averaged), the mask is then
+        resized back: 4x fewer pixels at 2 (33 -> 11 ms per 640 x 480
+        frame), the outline within a pixel (IoU with the labels 0.981 at full
+        resolution, 0.982 at 2).
+        1: full resolution.  Frames smaller than 32 x ``scale`` a side run
+        at full resolution.
 
     Returns
     -------
@@ -182,20 +205,91 @@ def segment_garment_rgbd(
             raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
     hgt, wid, _ = p.shape
     empty = np.zeros((hgt, wid), bool)
+    if isinstance(scale, bool) or not isinstance(scale, (int, np.integer)) or scale < 1:
+        raise ValueError(f"scale must be a positive integer, got {scale!r}")
     if plane is None:
         try:
             plane = table_plane(p, distance=distance, seed=seed)
         except ValueError:
             return empty
+    if scale > 1 and min(hgt, wid) >= 32 * scale:
+        ps = p[::scale, ::scale]
+        rgbs = cv2.resize(
+            np.ascontiguousarray(rgb), (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_AREA
+        )
+        small = _segment(
+            ps,
+            rgbs,
+            plane,
+            min_height,
+            seed_height,
+            colour_weak,
+            colour_strong,
+            colour_support,
+            min_tall_fraction,
+            min_area // scale**2,
+            min_fraction,
+            max_hole_area // scale**2,
+            scale,
+        )
+        if not small.any():
+            return empty
+        up = cv2.resize(
+            small.view(np.uint8) * np.uint8(255), (wid, hgt), interpolation=cv2.INTER_LINEAR
+        )
+        # 210 / 255: the area-averaged colour of the small image widens its mask by about half
+        # a (small) pixel; the higher cut takes it back (synthetic IoU 0.978 -> 0.988 at 127)
+        return up > 210
+    return _segment(
+        p,
+        rgb,
+        plane,
+        min_height,
+        seed_height,
+        colour_weak,
+        colour_strong,
+        colour_support,
+        min_tall_fraction,
+        min_area,
+        min_fraction,
+        max_hole_area,
+        1,
+    )
+
+
+def _odd(n):
+    n = max(1, int(round(n)))
+    return n if n % 2 else n + 1
+
+
+def _segment(
+    p,
+    rgb,
+    plane,
+    min_height,
+    seed_height,
+    colour_weak,
+    colour_strong,
+    colour_support,
+    min_tall_fraction,
+    min_area,
+    min_fraction,
+    max_hole_area,
+    scale,
+):
+    """:func:`segment_garment_rgbd` on an image ``scale`` times smaller than the original
+    (its pixel sizes divided by ``scale``)."""
+    hgt, wid, _ = p.shape
+    empty = np.zeros((hgt, wid), bool)
     valid = _valid(p)
-    hs, support = _smooth_height(height_above_plane(p, plane), valid)
+    hs, support = _smooth_height(height_above_plane(p, plane), valid, _odd(5 / scale))
     lab = cv2.blur(rgb_to_lab(rgb), (3, 3))
     model = table_colour_model(lab, valid & (np.abs(hs) < 0.5 * seed_height), height=hs)
     if model is None:
         return empty
     ev = colour_evidence(lab, model)
     tall = support & (hs > seed_height)
-    b = BORDER_PX
+    b = max(1, BORDER_PX // scale)
     tall[:b] = tall[-b:] = False
     tall[:, :b] = tall[:, -b:] = False
     seeds = (ev >= colour_strong) | tall
@@ -209,9 +303,9 @@ def segment_garment_rgbd(
     # Raised pixels without garment colour are kept only in blobs at least 9 px across: the
     # few-pixel strips along a garment's edge where a re-projected frame's depth and colour
     # are offset, or its shadow, go.
-    k9 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))
+    k9 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(9 / scale),) * 2)
     raised = cv2.morphologyEx(raised.view(np.uint8), cv2.MORPH_OPEN, k9).view(bool)
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(5 / scale),) * 2)
     like = cv2.morphologyEx((coloured | raised).view(np.uint8), cv2.MORPH_OPEN, k)
     n, lab_ids, stats, _ = cv2.connectedComponentsWithStats(like, connectivity=8)
     if n <= 1:

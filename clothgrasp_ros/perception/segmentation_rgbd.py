@@ -212,25 +212,22 @@ def segment_garment_rgbd(
             plane = table_plane(p, distance=distance, seed=seed)
         except ValueError:
             return empty
+    opts = dict(
+        min_height=min_height,
+        seed_height=seed_height,
+        colour_weak=colour_weak,
+        colour_strong=colour_strong,
+        colour_support=colour_support,
+        min_tall_fraction=min_tall_fraction,
+        min_fraction=min_fraction,
+    )
     if scale > 1 and min(hgt, wid) >= 32 * scale:
         ps = p[::scale, ::scale]
         rgbs = cv2.resize(
             np.ascontiguousarray(rgb), (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_AREA
         )
         small = _segment(
-            ps,
-            rgbs,
-            plane,
-            min_height,
-            seed_height,
-            colour_weak,
-            colour_strong,
-            colour_support,
-            min_tall_fraction,
-            min_area // scale**2,
-            min_fraction,
-            max_hole_area // scale**2,
-            scale,
+            ps, rgbs, plane, min_area // scale**2, max_hole_area // scale**2, scale, **opts
         )
         if not small.any():
             return empty
@@ -240,21 +237,7 @@ def segment_garment_rgbd(
         # 210 / 255: the area-averaged colour of the small image widens its mask by about half
         # a (small) pixel; the higher cut takes it back (synthetic IoU 0.978 -> 0.988 at 127)
         return up > 210
-    return _segment(
-        p,
-        rgb,
-        plane,
-        min_height,
-        seed_height,
-        colour_weak,
-        colour_strong,
-        colour_support,
-        min_tall_fraction,
-        min_area,
-        min_fraction,
-        max_hole_area,
-        1,
-    )
+    return _segment(p, rgb, plane, min_area, max_hole_area, 1, **opts)
 
 
 def _odd(n):
@@ -266,16 +249,17 @@ def _segment(
     p,
     rgb,
     plane,
+    min_area,
+    max_hole_area,
+    scale,
+    *,
     min_height,
     seed_height,
     colour_weak,
     colour_strong,
     colour_support,
     min_tall_fraction,
-    min_area,
     min_fraction,
-    max_hole_area,
-    scale,
 ):
     """:func:`segment_garment_rgbd` on an image ``scale`` times smaller than the original
     (its pixel sizes divided by ``scale``)."""

@@ -18,7 +18,7 @@ import numpy as np
 from ..types import CameraIntrinsics
 from .garments import GarmentRaster
 from .relief import reflect_fold
-from .render import Scene, _rot_axis
+from .render import Scene, draw_camera
 
 __all__ = ["HIDDEN_KINDS", "MIN_COVERED", "hide_by_fold", "hidden_view_scene"]
 
@@ -120,14 +120,7 @@ def hidden_view_scene(
         The first pose with at most :data:`MAX_IN_VIEW` of the key part and at
         least 35 % of the cloth inside the image; None when none of ``tries`` had it.
     """
-    hc = rng.uniform(*height_range)
-    tilt = np.radians(rng.uniform(0.0, max_tilt_deg))
-    az = rng.uniform(0, 2 * np.pi)
-    R_base = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])
-    R_tc = _rot_axis([np.cos(az), np.sin(az), 0.0], tilt) @ R_base
-    c_t = np.array([0.0, 0.0, hc])
-    axis = R_tc @ np.array([0.0, 0.0, 1.0])
-    hit = c_t + axis * (-hc / axis[2])
+    hc, tilt, R_tc, c_t, hit = draw_camera(rng, height_range, max_tilt_deg)
     cv = g.canvas
     rows, cols = np.nonzero(g.cloth)
     cloth_xy = cv.to_metres(np.stack([cols, rows], 1)[:: max(1, rows.size // 600)])

@@ -77,6 +77,33 @@ class Scene:
         return np.array([*n, -n @ p0])
 
 
+def draw_camera(rng: np.random.Generator, height_range, max_tilt_deg: float):
+    """A camera over the table: its height, tilt, rotation and where its axis meets the table.
+
+    Returns
+    -------
+    hc : float
+        Camera height above the table, metres.
+    tilt : float
+        Angle between the optical axis and the table normal, radians.
+    R_tc : (3, 3) ndarray
+        Rotation camera -> table.
+    c_t : (3,) ndarray
+        Camera centre in the table frame.
+    hit : (3,) ndarray
+        Where the optical axis meets the table (table frame).
+    """
+    hc = rng.uniform(*height_range)
+    tilt = np.radians(rng.uniform(0.0, max_tilt_deg))
+    az = rng.uniform(0, 2 * np.pi)
+    R_base = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # looking straight down
+    R_tc = _rot_axis([np.cos(az), np.sin(az), 0.0], tilt) @ R_base
+    c_t = np.array([0.0, 0.0, hc])
+    axis = R_tc @ np.array([0.0, 0.0, 1.0])
+    hit = c_t + axis * (-hc / axis[2])
+    return hc, tilt, R_tc, c_t, hit
+
+
 def random_scene(
     rng,
     g: GarmentRaster,
@@ -93,14 +120,7 @@ def random_scene(
     the image is taken (a shirt with spread sleeves seen from 0.7 m does not
     fit in the view).
     """
-    hc = rng.uniform(*height_range)
-    tilt = np.radians(rng.uniform(0.0, max_tilt_deg))
-    az = rng.uniform(0, 2 * np.pi)
-    R_base = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # looking straight down
-    R_tc = _rot_axis([np.cos(az), np.sin(az), 0.0], tilt) @ R_base
-    c_t = np.array([0.0, 0.0, hc])
-    axis = R_tc @ np.array([0.0, 0.0, 1.0])
-    hit = c_t + axis * (-hc / axis[2])
+    hc, tilt, R_tc, c_t, hit = draw_camera(rng, height_range, max_tilt_deg)
     cv = g.canvas
     rows, cols = np.nonzero(g.cloth)
     g_xy = cv.to_metres(np.stack([cols, rows], 1)).mean(0)

@@ -225,3 +225,15 @@ def test_cli_bad_arguments_exit_2(tmp_path, capsys, argv, word):
     assert main(["synth", *argv, "--quiet"]) == 2
     err = capsys.readouterr().err
     assert word in err and len(err.strip().splitlines()) == 1
+
+
+def test_preview_draws_textiles_and_hidden_key_parts(tmp_path):
+    """A textile (class none, no polygon, no grasp point) and a hidden key part on one sheet:
+    the demo's `synth --preview` with the default textiles and hidden views."""
+    out, png = tmp_path / "mix", tmp_path / "mix.png"
+    argv = ["synth", "--out", str(out), "--count", "6", "--seed", "3", "--textiles", "0.4"]
+    assert main([*argv, "--hidden", "0.4", "--quiet", "--preview", str(png)]) == 0
+    metas = [json.loads((out / f"{n}.json").read_text()) for n in list_samples(out)]
+    assert any(m["class"] == "none" for m in metas)
+    assert any(m["class"] != "none" and not m["keypart"]["visible"] for m in metas)
+    assert cv2.imread(str(png)) is not None

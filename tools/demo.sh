@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 bin=.venv/bin
 out=${1:-demo}
 mkdir -p "$out"
-echo "== clothgrasp synth: 12 labelled scenes (4 shirts, 4 t-shirts, 4 pants)"
+echo "== clothgrasp synth: 12 labelled scenes (shirts, t-shirts, pants; 15 % textiles, 10 % hidden key parts)"
 "$bin/clothgrasp" synth --out "$out/data" --count 12 --seed 2026 --wrinkle medium --preview "$out/preview.png"
 echo "== clothgrasp detect (bundled model)"
 "$bin/clothgrasp" detect "$out"/data/*.pcd --json --figure "$out/figures/detect.png" > "$out/detections.jsonl"

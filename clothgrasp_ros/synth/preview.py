@@ -41,10 +41,13 @@ def contact_sheet(samples, out_png, max_samples: int = 9, title: str = None) -> 
         a_rgb, a_d = axes[r, 2 * c], axes[r, 2 * c + 1]
         rgb = s.cloud.rgb if s.cloud.rgb is not None else np.zeros(s.cloud.shape + (3,), np.uint8)
         a_rgb.imshow(rgb)
-        poly = np.asarray(s.meta["keypart"]["polygon_uv"] + s.meta["keypart"]["polygon_uv"][:1])
-        style = "-" if s.meta["keypart"]["visible"] else "--"
+        kp = s.meta.get("keypart") or {}
+        ring = list(kp.get("polygon_uv") or [])
+        # a textile (class none) or a hidden key part may have no polygon: nothing to draw
+        poly = np.asarray(ring + ring[:1], float).reshape(-1, 2)
+        style = "-" if kp.get("visible") else "--"
         a_rgb.plot(poly[:, 0], poly[:, 1], style, color="yellow", lw=1.2)
-        for gp in s.meta["grasp_points"]:
+        for gp in s.meta.get("grasp_points", []):
             a_rgb.plot(
                 *gp["uv"],
                 "o" if gp["visible"] else "x",
@@ -59,7 +62,7 @@ def contact_sheet(samples, out_png, max_samples: int = 9, title: str = None) -> 
         lo, hi = np.nanpercentile(d, [1, 99]) if np.isfinite(d).any() else (0, 1)
         a_d.imshow(d, cmap="viridis_r", vmin=lo - 0.01, vmax=hi)
         a_d.plot(poly[:, 0], poly[:, 1], style, color="white", lw=0.8)
-        for gp in s.meta["grasp_points"]:
+        for gp in s.meta.get("grasp_points", []):
             a_d.plot(*gp["uv"], "+", color="red", ms=8, mew=1.5)
         gen = s.meta.get("generator", {})
         a_d.set_title(

@@ -68,16 +68,19 @@ def test_model_follows_the_shading_under_a_garment():
 
 
 def test_flat_textile_covering_the_middle_is_not_the_table():
-    # A blanket at table height covers 70 % of the frame and part of the border ring; its
-    # colour is 20 L* darker.  The model stays the table's (the border's lower cluster).
+    # A blanket at table height covers most of the frame and most of the border ring; its
+    # colour is 20 L* darker.  The border's median is the blanket's colour; the model stays the
+    # table's because the blanket lies higher (the lower of the border's two colour clusters).
     lab = _lab(62.0, 0.0, 0.0)
-    lab[10:115, 0:140] = [40.0, 1.0, 12.0]
+    lab[0:115, 0:145] = [40.0, 1.0, 12.0]
     height = np.zeros((H, W), np.float32)
-    height[10:115, 0:140] = 0.002  # the blanket is higher than the table by 2 mm
+    height[0:115, 0:145] = 0.002  # the blanket is higher than the table by 2 mm
+    by_median = table_colour_model(lab, np.ones((H, W), bool))
+    assert np.abs(by_median[..., 0] - 62.0).max() > 10  # without heights: taken for the table
     model = table_colour_model(lab, np.ones((H, W), bool), height=height)
     assert np.abs(model[..., 0] - 62.0).max() < 1.0
     ev = colour_evidence(lab, model)
-    assert (ev[20:100, 20:120] >= 1.0).all() and (ev[:, 145:] < 0.2).all()
+    assert (ev[20:100, 20:120] >= 1.0).all() and (ev[:, 150:] < 0.2).all()
 
 
 def test_model_needs_table_pixels_and_checks_input():

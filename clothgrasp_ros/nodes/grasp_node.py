@@ -63,7 +63,6 @@ import msg_adapters
 from ..perception import labels as L
 from ..perception.grasp import select_grasps
 from ..perception.results import GraspResult
-from ..perception.segmentation_rgbd import inner_mask
 from . import names as N
 from ._base import DetectorNode
 from .common import PUBLISHER_QOS
@@ -81,6 +80,13 @@ LABEL_RGBA = {
 APPROACH_M = 0.08  # length of the approach arrows (m)
 
 
+def _mono8(msg: Image, what: str) -> np.ndarray:
+    """The (H, W) uint8 array of a mono8 Image; ValueError naming ``what`` otherwise."""
+    if msg.encoding not in ("mono8", "8UC1"):
+        raise ValueError(f"{what} must be mono8, got encoding {msg.encoding!r}")
+    return msg_adapters.image_to_array(msg)
+
+
 def decode_mask(msg: Image) -> np.ndarray:
     """(H, W) uint8 label-coded mask of a ``clothgrasp/keypart/mask`` message.
 
@@ -89,9 +95,7 @@ def decode_mask(msg: Image) -> np.ndarray:
     ValueError
         Not mono8, malformed, or a value that is no label code (or two codes).
     """
-    if msg.encoding not in ("mono8", "8UC1"):
-        raise ValueError(f"key-part mask must be mono8, got encoding {msg.encoding!r}")
-    mask = msg_adapters.image_to_array(msg)
+    mask = _mono8(msg, "key-part mask")
     codes = np.unique(mask)
     bad = [int(c) for c in codes if int(c) not in L.CODE_LABELS]
     if bad:
@@ -109,9 +113,7 @@ def decode_garment(msg: Image) -> np.ndarray:
     ValueError
         Not mono8, malformed, or a value other than 0 and 255.
     """
-    if msg.encoding not in ("mono8", "8UC1"):
-        raise ValueError(f"garment mask must be mono8, got encoding {msg.encoding!r}")
-    mask = msg_adapters.image_to_array(msg)
+    mask = _mono8(msg, "garment mask")
     bad = [int(c) for c in np.unique(mask) if int(c) not in (0, 255)]
     if bad:
         raise ValueError(f"garment mask holds values {bad[:5]} (expected 0 and 255)")
@@ -380,9 +382,9 @@ class GraspNode(DetectorNode):
         header = frame.mask.header
         mask = frame.extra["mask"]
         cand = decode_candidates(frame.candidates, mask.shape)
-        allowed = None
-        if frame.garment is not None and frame.garment.shape == mask.shape:
-            allowed = inner_mask(frame.garment, self.params["grasp_margin_px"])
+        garment = frame.garment
+        if garment is not None and garment.shape != mask.shape:
+            garment = None  # not this frame's size: kept on nothing rather than refused
         grasp = select_grasps(
             mask,
             cand["rc"],
@@ -391,7 +393,8 @@ class GraspNode(DetectorNode):
             cand["normals"],
             ring_px=self.params["ring_px"],
             method=self.params["grasp_method"],
-            allowed=allowed,
+            allowed=garment,
+            margin_px=self.params["grasp_margin_px"],
         )
         codes = mask[mask > 0]
         label = L.CODE_LABELS[int(codes[0])] if codes.size else None

@@ -37,6 +37,7 @@ from .grasp_improved import (
 )
 from .keypart_geometry import as_bool_mask, contour_extremes, neck_geometry
 from .results import GraspResult, empty_grasp
+from .segmentation_rgbd import inner_mask
 
 __all__ = [
     "select_grasps",
@@ -378,6 +379,7 @@ def select_grasps(
     method: str = "improved",
     allowed: Optional[np.ndarray] = None,
     border_px: int = BORDER_PX,
+    margin_px: int = 0,
 ) -> GraspResult:
     """Grasp selection of grasp_node: Algorithm 2 (necks) or 3 (waist).
 
@@ -404,6 +406,9 @@ def select_grasps(
         A point outside ``allowed`` or in the border band is replaced by the
         nearest wrinkle candidate that is neither (:func:`keep_on_garment`);
         candidates outside them are never chosen.
+    margin_px : int
+        The points lie at least this many pixels inside ``allowed``'s outer
+        boundary (:func:`.segmentation_rgbd.inner_mask`; its holes keep their rim).
 
     Returns
     -------
@@ -426,6 +431,8 @@ def select_grasps(
     label = L.CODE_LABELS.get(int(codes[0]))
     mask = label_mask == codes[0]
     rc = np.asarray(rc).reshape(-1, 2)
+    if allowed is not None and margin_px:
+        allowed = inner_mask(allowed, margin_px)
     ok = _allowed_at(rc, mask.shape, allowed, border_px)
     if not ok.all():
         rc, scores = rc[ok], np.asarray(scores)[ok] if scores is not None else None

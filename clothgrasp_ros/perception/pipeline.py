@@ -59,12 +59,7 @@ from .results import (
     empty_wrinkles,
 )
 from .segmentation import fit_table_plane, segment_garment
-from .segmentation_rgbd import (
-    components_within,
-    inner_mask,
-    segment_garment_rgbd,
-    table_plane,
-)
+from .segmentation_rgbd import components_within, segment_garment_rgbd, table_plane
 from .vesselness import fill_nan, frangi
 from .vote import choose_candidate
 from .warmup import warmup_cloud
@@ -169,6 +164,7 @@ class GraspDetector:
         timings: Dict[str, float] = {}
         t = StageTimer(timings)
         outline = None
+        colour = False  # the outline is made (colour segmentation on, a colour image, a plane)
         if garment_mask is not None:
             with t("segmentation"):
                 garment = np.asarray(garment_mask, bool) & cloud.valid
@@ -213,7 +209,7 @@ class GraspDetector:
             )
         with t("fill_depth"):
             depth = fill_nan(cloud.depth)
-        if garment_mask is None and colour:
+        if colour:
             with t("outline"):  # the part of it that did not overlap the stages above
                 if future is not None:
                     outline = future.result()
@@ -277,7 +273,6 @@ class GraspDetector:
         batches = (
             [(0, n_open), (n_open, len(cands))] if 0 < n_open < len(cands) else [(0, len(cands))]
         )
-        n_open_regions = 0  # classified regions that started in an opening
         for start, stop in batches:
             if any(lab != L.NONE for lab in labs):
                 break  # an opening was recognised (first batch)
@@ -295,8 +290,6 @@ class GraspDetector:
                 labs.extend(b_labs)
                 dsums.append(b_dsum)
                 votes.append(b_votes)
-                if start < n_open:
-                    n_open_regions += len(keep)
             labels_out.extend(batch_labels)
         won = None
         if labs:
@@ -345,7 +338,6 @@ class GraspDetector:
             candidate_labels=labels_out,
             score=score,
             entropy=ent,
-            from_opening=row < n_open_regions,
         )
 
     # -- wrinkles (wrinkle_node) --------------------------------------------
@@ -455,7 +447,8 @@ class GraspDetector:
                 wrinkles.normals,
                 ring_px=self.config.ring_px,
                 method=self.config.grasp_method,
-                allowed=inner_mask(prep.garment_outline, self.config.grasp_margin_px),
+                allowed=prep.garment_outline,
+                margin_px=self.config.grasp_margin_px,
             )
         prep.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(

@@ -96,9 +96,6 @@ class KeypartResult:
         better); inf with no detection.
     entropy : (H, W) float32 or None
         The orientation-entropy image, for debugging and figures.
-    from_opening : bool
-        The winning candidate started in an opening of the garment mask (a
-        neck or waist opening showing the table), not at an entropy maximum.
     """
 
     label: Optional[str]
@@ -108,7 +105,6 @@ class KeypartResult:
     candidate_labels: List[str]
     score: float
     entropy: Optional[np.ndarray] = None
-    from_opening: bool = False
 
     @property
     def label_mask(self) -> np.ndarray:

@@ -50,6 +50,7 @@ setup(
         "scipy>=1.10",
         "scikit-image>=0.22",
         "scikit-learn>=1.3",
+        "threadpoolctl>=3.1",
         "opencv-python-headless>=4.8",
         "open3d-cpu>=0.18; platform_machine == 'x86_64'",
         "open3d>=0.18; platform_machine != 'x86_64'",

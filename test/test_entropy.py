@@ -249,3 +249,19 @@ def test_candidates_equal_skimage_peak_local_max(min_distance):
             ref = ref[ok[ref[:, 0], ref[:, 1]]]
             ours = entropy_candidates(e, mask, min_distance=min_distance, max_candidates=cap)
             assert ours.tolist() == ref.tolist()
+
+
+def test_only_equals_the_other_normals_set_to_nan():
+    rng = np.random.default_rng(11)
+    n = random_normals(rng, 60, 50, nan_fraction=0.2)
+    only = rng.random((60, 50)) < 0.6
+    only[20:40, 10:30] = True
+    masked = np.where(only[..., None], n, np.nan).astype(np.float32)
+    for mask, stride in ((None, 1), (only, 2), (only, 1)):
+        ours = orientation_entropy(n, 3, bins=64, mask=mask, stride=stride, only=only)
+        ref = orientation_entropy(masked, 3, bins=64, mask=mask, stride=stride)
+        np.testing.assert_array_equal(ours.view(np.uint32), ref.view(np.uint32))
+    # every normal outside ``only``: no window holds one
+    assert np.isnan(orientation_entropy(n, 2, only=np.zeros((60, 50), bool))).all()
+    with pytest.raises(ValueError, match="only must have shape"):
+        orientation_entropy(n, 2, only=np.ones((5, 5), bool))

@@ -145,3 +145,53 @@ def test_real_frame_against_open3d(realdata):
     ang = np.degrees(np.arccos(np.clip((n[ok] * ref[ok]).sum(1), -1, 1)))
     assert np.median(ang) < 6.0  # measured 4.6
     assert ((n[ok] * pts[ok]).sum(1) < 0).all()
+
+
+def _box(mask):
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+
+
+@pytest.mark.parametrize("smoothing, step", [(2, 2), (0, 1), (3, 1)])
+def test_within_equals_the_full_frame_in_the_box(smoothing, step):
+    rng = np.random.default_rng(smoothing * 10 + step)
+    xyz = render_sphere((0.01, -0.02, 0.5), 0.2)
+    xyz = xyz + rng.normal(scale=1e-3, size=xyz.shape).astype(np.float32)
+    xyz[rng.random(xyz.shape[:2]) < 0.1] = np.nan
+    full = estimate_normals(xyz, smoothing=smoothing, step=step)
+    for box in [
+        (10, 30, 15, 40),
+        (0, 12, 0, 9),
+        (40, 48, 50, 64),
+        (0, 48, 0, 64),
+        (20, 21, 33, 34),
+    ]:
+        within = np.zeros(xyz.shape[:2], bool)
+        r0, r1, c0, c1 = box
+        within[r0:r1, c0:c1] = rng.random((r1 - r0, c1 - c0)) < 0.5
+        within[r0, c0] = within[r1 - 1, c1 - 1] = True  # the box is exactly this one
+        out = estimate_normals(xyz, smoothing=smoothing, step=step, within=within)
+        b0, b1, a0, a1 = _box(within)
+        inside = np.zeros_like(within)
+        inside[b0:b1, a0:a1] = True
+        np.testing.assert_array_equal(out[inside].view(np.uint32), full[inside].view(np.uint32))
+        assert np.isnan(out[~inside]).all()
+    assert np.isnan(estimate_normals(xyz, within=np.zeros(xyz.shape[:2], bool))).all()
+    with pytest.raises(ValueError, match="within must have shape"):
+        estimate_normals(xyz, within=np.ones((3, 3), bool))
+
+
+@pytest.mark.realdata
+def test_within_the_garment_box_on_real_frames(realdata):
+    from clothgrasp_ros.perception.segmentation import segment_garment
+
+    for path in realdata[::4]:
+        cloud = read_pcd(path)
+        garment = segment_garment(cloud)
+        if not garment.any():
+            continue
+        full = estimate_normals(cloud.xyz)
+        out = estimate_normals(cloud.xyz, within=garment)
+        np.testing.assert_array_equal(
+            out[garment].view(np.uint32), full[garment].view(np.uint32), err_msg=str(path)
+        )

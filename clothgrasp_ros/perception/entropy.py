@@ -171,7 +171,7 @@ def _pool():
     return thread_pool("entropy")
 
 
-def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
+def orientation_entropy(normals, radius, bins=64, mask=None, stride=1, *, only=None):
     """Local entropy of the normals' (inclination, azimuth) histogram (contract of ``docs/design.md``).
 
     Parameters
@@ -190,6 +190,11 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
     stride : int
         Optional speed-up: compute only at rows and columns that are multiples
         of ``stride`` (NaN elsewhere).  1: every pixel.
+    only : (H, W) bool ndarray or None
+        The normals that count: the result is that of ``normals`` set to NaN
+        where ``only`` is False, without making that (H, W, 3) copy (the
+        key-part stage counts the garment's normals only).  None: every
+        valid normal.
 
     Returns
     -------
@@ -213,6 +218,11 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
     want = np.zeros((h, w), bool)
     want[::stride, ::stride] = True
     need = None
+    if only is not None:
+        only = np.asarray(only)
+        if only.shape != (h, w):
+            raise ValueError(f"only must have shape {(h, w)}, got {only.shape}")
+        need = only.astype(bool)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != (h, w):
@@ -220,9 +230,10 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1):
         want &= mask.astype(bool)
         # bins are needed only within the windows of the wanted pixels
         k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-        need = cv2.dilate(
+        near = cv2.dilate(
             want.view(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0
         ).view(bool)
+        need = near if need is None else near & need
     ids = orientation_bins(n, bins, need=need)
     out = np.full((h, w), np.nan, np.float32)
     side = min(2 * radius + 1, h) * min(2 * radius + 1, w)

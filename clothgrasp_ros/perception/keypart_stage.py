@@ -19,7 +19,13 @@ from .entropy import entropy_candidates, orientation_entropy
 from .openings import hole_candidates, opening_map
 from .results import Prepared
 
-__all__ = ["StageTimer", "frame_openings", "keypart_candidates", "describe_candidates"]
+__all__ = [
+    "StageTimer",
+    "frame_openings",
+    "frame_opening_map",
+    "keypart_candidates",
+    "describe_candidates",
+]
 
 
 class StageTimer:
@@ -38,12 +44,19 @@ class StageTimer:
 
 
 def frame_openings(config, prep: Prepared):
-    """The garment's openings (:func:`.openings.opening_map`), computed once per frame."""
+    """The garment's openings (:func:`.openings.opening_map`), computed once per frame (or
+    awaited, when another thread makes them: ``prep.openings_pending``)."""
     if prep.openings is None:
-        prep.openings = opening_map(
-            prep.garment, crack_px=2, gap_px=config.opening_gap_px, min_area=30
-        )
+        if prep.openings_pending is not None:
+            prep.openings = prep.openings_pending.result()
+        else:
+            prep.openings = frame_opening_map(config, prep.garment)
     return prep.openings
+
+
+def frame_opening_map(config, garment):
+    """:func:`.openings.opening_map` of the garment mask with the stages' settings."""
+    return opening_map(garment, crack_px=2, gap_px=config.opening_gap_px, min_area=30)
 
 
 def keypart_candidates(config, prep: Prepared):
@@ -51,13 +64,14 @@ def keypart_candidates(config, prep: Prepared):
     c = config
     t = StageTimer(prep.timings_ms)
     with t("entropy"):
-        normals = np.where(prep.garment[..., None], prep.normals, np.nan).astype(np.float32)
+        # The garment's normals only (``only``: as if the others were NaN, without the copy).
         ent = orientation_entropy(
-            normals,
+            prep.normals,
             c.entropy_radius_px,
             bins=c.entropy_bins,
             mask=prep.garment,
             stride=c.entropy_stride,
+            only=prep.garment,
         )
     with t("candidates"):
         cands = np.asarray(

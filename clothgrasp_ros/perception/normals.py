@@ -116,7 +116,9 @@ def _cross_normals(num, cnt, xyz, step, min_count, max_dz, out, row0, row1):
             out[i, j, 2] = nz / norm
 
 
-def estimate_normals(xyz, smoothing=2, step=2, max_depth_step=0.01, min_valid_fraction=0.5):
+def estimate_normals(
+    xyz, smoothing=2, step=2, max_depth_step=0.01, min_valid_fraction=0.5, *, within=None
+):
     """Unit normals of an organized cloud, oriented towards the camera.
 
     Parameters
@@ -134,6 +136,13 @@ def estimate_normals(xyz, smoothing=2, step=2, max_depth_step=0.01, min_valid_fr
     min_valid_fraction : float
         A difference point needs at least this fraction of valid points in
         its smoothing box (in (0, 1]).
+    within : (H, W) bool ndarray or None
+        Optional speed-up: the normals are needed only there.  They are
+        computed on its bounding box grown by ``step + smoothing`` pixels
+        (what a normal inside the box depends on) and are NaN outside the
+        bounding box; inside it they are the full frame's, bit for bit (the box sums
+        of float32 coordinates are exact in OpenCV's float64 accumulators,
+        whatever the crop).  None: the whole frame.
 
     Returns
     -------
@@ -156,6 +165,25 @@ def estimate_normals(xyz, smoothing=2, step=2, max_depth_step=0.01, min_valid_fr
         raise ValueError(f"max_depth_step must be a positive number, got {max_depth_step!r}")
     if not (0 < min_valid_fraction <= 1):
         raise ValueError(f"min_valid_fraction must be in (0, 1], got {min_valid_fraction!r}")
+    if within is not None:
+        within = np.asarray(within)
+        if within.shape != p.shape[:2]:
+            raise ValueError(f"within must have shape {p.shape[:2]}, got {within.shape}")
+        rows = np.flatnonzero(within.any(axis=1))
+        out = np.full(p.shape, np.nan, np.float32)
+        if rows.size == 0:
+            return out
+        cols = np.flatnonzero(within[rows[0] : rows[-1] + 1].any(axis=0))
+        b0, b1, a0, a1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        m = int(step) + int(smoothing)
+        r0, r1 = max(b0 - m, 0), min(b1 + m, p.shape[0])
+        c0, c1 = max(a0 - m, 0), min(a1 + m, p.shape[1])
+        crop = estimate_normals(
+            p[r0:r1, c0:c1], smoothing, step, max_depth_step, min_valid_fraction
+        )
+        # the margin's own normals would see the crop's edge: only the box is kept
+        out[b0:b1, a0:a1] = crop[b0 - r0 : b1 - r0, a0 - c0 : a1 - c0]
+        return out
     p = np.ascontiguousarray(p, dtype=np.float32)
     h, w, _ = p.shape
     k = 2 * int(smoothing) + 1

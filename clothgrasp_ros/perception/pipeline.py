@@ -29,7 +29,6 @@ re-exported here.
 
 from __future__ import annotations
 
-import functools
 import os
 import time
 from typing import Dict, List, Optional
@@ -39,7 +38,7 @@ import numpy as np
 from ..types import OrganizedCloud
 from . import keypart_stage
 from . import labels as L
-from ._threads import thread_pool
+from ._threads import one_blas_thread, thread_pool
 from .cloud_check import MAX_RANGE_M, MIN_SIDE, check_garment_mask, sanitize_cloud, unusable_reason
 from .config import GraspDetectorConfig
 from .grasp import select_grasps
@@ -79,9 +78,37 @@ __all__ = [
     "MIN_SIDE",
 ]
 
-#: Name of the thread pool of the wrinkle stages (one worker, see :meth:`GraspDetector.detect`).
-_WRINKLE_POOL = "clothgrasp-wrinkles"
-_SEGMENT_POOL = "clothgrasp-outline"
+#: The thread pool of the stages that run beside the calling thread (two workers: the depth
+#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
+#: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
+#: workers cannot deadlock.
+_STAGE_POOL = "clothgrasp-stages"
+
+
+class _Done:
+    """The already computed result of a stage run without a pool (a Future's ``result``)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def _submit(pool, timings, name, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` on ``pool`` (now, in this thread, when None), its wall time added
+    to ``timings[name]`` in ms (each name is written by one thread only)."""
+
+    def job():
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+
+    return _Done(job()) if pool is None else pool.submit(job)
 
 
 class GraspDetector:
@@ -146,6 +173,7 @@ class GraspDetector:
         return self._model
 
     # -- shared preparation -------------------------------------------------
+    @one_blas_thread
     def prepare(
         self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None
     ) -> Prepared:
@@ -154,6 +182,12 @@ class GraspDetector:
         ``garment_mask`` (H, W) bool, when given, replaces the segmentation.
         Raises TypeError for a cloud that is not an OrganizedCloud and
         ValueError for a mask of another shape (see :meth:`detect`).
+
+        With ``parallel`` the depth fill and the normals, which need no
+        segmentation, run on the stage pool from the start, and the garment's
+        outline as soon as the table plane is known, while this thread
+        segments what stands above the table (the answers are the same: every
+        stage is a pure function of the cloud).
         """
         if not isinstance(cloud, OrganizedCloud):
             raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
@@ -163,32 +197,39 @@ class GraspDetector:
         c = self.config
         timings: Dict[str, float] = {}
         t = StageTimer(timings)
-        outline = None
-        colour = False  # the outline is made (colour segmentation on, a colour image, a plane)
+        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
+        depth_f = _submit(pool, timings, "fill_depth", fill_nan, cloud.depth)
+
+        def normals_within(mask):
+            # The stages use the normals on the garment only (the entropy's windows count the
+            # garment's normals, the wrinkles are on it): its bounding box is enough.
+            return _submit(
+                pool,
+                timings,
+                "normals",
+                estimate_normals,
+                cloud.xyz,
+                smoothing=c.normal_smoothing_px,
+                step=c.normal_step_px,
+                within=mask,
+            )
+
+        outline_f = normals_f = None
         if garment_mask is not None:
             with t("segmentation"):
                 garment = np.asarray(garment_mask, bool) & cloud.valid
+            normals_f = normals_within(garment)
         else:
+            if c.stage_mask != "raised":
+                normals_f = normals_within(None)  # the stage mask is known only at the end
             with t("segmentation"):
                 ransac = None
                 try:
                     ransac, _ = fit_table_plane(cloud, distance=c.table_distance, _inliers=False)
                 except ValueError:
                     pass  # too few points: segment_garment says "nothing"
-                colour = c.segmentation_colour and cloud.rgb is not None and ransac is not None
-                future = None
-                if colour:
-                    # The outline on a second thread, beside the raised mask, the normals and
-                    # the depth fill (OpenCV and numpy release the GIL; pure functions, so the
-                    # same answer either way).
-                    run = functools.partial(self._outline, cloud, ransac)
-                    future = (
-                        thread_pool(_SEGMENT_POOL, workers=1).submit(run)
-                        if self.parallel
-                        else None
-                    )
-                    if future is None:
-                        outline = run()
+                if c.segmentation_colour and cloud.rgb is not None and ransac is not None:
+                    outline_f = _submit(pool, timings, "outline", self._outline, cloud, ransac)
                 # The RANSAC plane as fitted (its inlier band takes a thin garment in and sits
                 # a few mm above the table): the raised mask, its thresholds and the bundled
                 # model were all made with it.
@@ -203,23 +244,23 @@ class GraspDetector:
                     if ransac is not None
                     else np.zeros(cloud.shape, bool)
                 )
-        with t("normals"):
-            normals = estimate_normals(
-                cloud.xyz, smoothing=c.normal_smoothing_px, step=c.normal_step_px
-            )
-        with t("fill_depth"):
-            depth = fill_nan(cloud.depth)
-        if colour:
-            with t("outline"):  # the part of it that did not overlap the stages above
-                if future is not None:
-                    outline = future.result()
-                if c.stage_mask == "outline":
-                    garment = outline
-                else:
-                    # "raised": what stands above the table (its openings are where the
-                    # key-part candidates start), less the patches that lie mostly off the
-                    # whole garment (the table's edge, a depth artefact).
+            if normals_f is None:
+                normals_f = normals_within(garment)  # the stage mask lies within the raised one
+        outline = None
+        if outline_f is not None:
+            with t("outline_wait"):  # what of the outline did not overlap the stages above
+                outline = outline_f.result()
+            if c.stage_mask == "outline":
+                garment = outline
+            else:
+                # "raised": what stands above the table (its openings are where the key-part
+                # candidates start), less the patches that lie mostly off the whole garment
+                # (the table's edge, a depth artefact).
+                with t("components"):
                     garment = components_within(garment, outline)
+        with t("prepare_wait"):
+            normals = normals_f.result()
+            depth = depth_f.result()
         return Prepared(
             cloud=cloud,
             garment=garment,
@@ -254,6 +295,7 @@ class GraspDetector:
         """Contours, regions and descriptors (:func:`.keypart_stage.describe_candidates`)."""
         return keypart_stage.describe_candidates(self.config, prep, candidates_rc)
 
+    @one_blas_thread
     def detect_keypart(self, prep: Prepared) -> KeypartResult:
         """Stages 3-7: the key part's label, region and contour, or no detection."""
         shape = prep.cloud.shape
@@ -341,6 +383,7 @@ class GraspDetector:
         )
 
     # -- wrinkles (wrinkle_node) --------------------------------------------
+    @one_blas_thread
     def analyse_wrinkles(self, prep: Prepared) -> WrinkleResult:
         """Stages 8-10: vesselness of the depth image, its maxima on the garment, roughness."""
         c = self.config
@@ -380,6 +423,7 @@ class GraspDetector:
         )
 
     # -- everything -----------------------------------------------------------
+    @one_blas_thread
     def detect(
         self, cloud: OrganizedCloud, garment_mask: Optional[np.ndarray] = None
     ) -> Detection:
@@ -424,12 +468,27 @@ class GraspDetector:
         prep = self.prepare(cloud, garment_mask)
         if not prep.garment.any():
             return self._nothing(cloud, "no garment above the table", t0, prep)
-        if self.parallel:
-            # The wrinkle stages on a second thread while the key-part stages run: numba, OpenCV
-            # and
-            # numpy release the GIL, and both read only ``prep``.
-            self.model  # noqa: B018 - loaded here, not in the thread
-            future = thread_pool(_WRINKLE_POOL, workers=1).submit(self.analyse_wrinkles, prep)
+        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
+        if pool is not None:
+            self.model  # noqa: B018 - loaded here, not in a worker
+        if prep.openings is None and self._needs_openings():
+            # The garment's openings beside the entropy (both need only the garment).
+            openings = _submit(
+                pool,
+                prep.timings_ms,
+                "openings",
+                keypart_stage.frame_opening_map,
+                self.config,
+                prep.garment,
+            )
+            if pool is None:
+                prep.openings = openings.result()
+            else:
+                prep.openings_pending = openings
+        if pool is not None:
+            # The wrinkle stages on the stage pool while the key-part stages run here: numba,
+            # OpenCV and numpy release the GIL, and both read only ``prep``.
+            future = pool.submit(self.analyse_wrinkles, prep)
             try:
                 keypart = self.detect_keypart(prep)
             finally:
@@ -459,6 +518,17 @@ class GraspDetector:
             garment=prep.garment_outline,
             timings_ms=prep.timings_ms,
             reason=None if keypart.label else "no key part recognised",
+        )
+
+    def _needs_openings(self) -> bool:
+        """Whether the key-part stages use the garment's openings with this config."""
+        c = self.config
+        return bool(
+            c.hole_candidates > 0
+            or c.opening_contour_scale > 0
+            or c.descriptor != "vfh"
+            or c.neck_ring_px > 0
+            or c.waist_band_extend
         )
 
     @staticmethod

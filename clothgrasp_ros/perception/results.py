@@ -11,6 +11,7 @@ camera frame.
 
 from __future__ import annotations
 
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
@@ -53,7 +54,11 @@ class Prepared:
     n_opening_candidates : int
         How many of the first key-part candidates are openings of the garment mask.
     openings : tuple or None
-        The garment's ``opening_map``, made on first use.
+        The garment's ``opening_map``, made on first use
+        (:func:`.keypart_stage.frame_openings`).
+    openings_pending : concurrent.futures.Future or None
+        ``openings`` being made on another thread (:meth:`.pipeline.GraspDetector.detect`
+        starts it beside the entropy); :func:`.keypart_stage.frame_openings` waits for it.
     outline : (H, W) bool or None
         The whole garment (:func:`.segmentation_rgbd.segment_garment_rgbd`:
         height and colour), which ``garment`` lies within; grasp points are
@@ -67,6 +72,7 @@ class Prepared:
     timings_ms: Dict[str, float] = field(default_factory=dict)
     n_opening_candidates: int = 0
     openings: Optional[tuple] = None
+    openings_pending: Optional[Future] = field(default=None, repr=False)
     outline: Optional[np.ndarray] = None
 
     @property

@@ -307,7 +307,23 @@ def test_detect_pcd_bag_out_stamps_increase(pcds, tmp_path, capsys):
 def test_bench_takes_a_bag(bag, tmp_path, capsys):
     path, _ = bag
     out = tmp_path / "bench.json"
-    assert cli.main(["bench", path, "--frames", "2", "--warmup", "0", "--json", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "bench",
+                path,
+                "--frames",
+                "2",
+                "--warmup",
+                "0",
+                "--startup-runs",
+                "0",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     report = json.loads(out.read_text())
     assert report["files"] == [f"{path}#{i}" for i in range(4)] and report["frames"] == 2
 

@@ -44,6 +44,8 @@ def test_bench_json_keys(tmp_path, capsys):
                 "--naive",
                 "--naive-frames",
                 "1",
+                "--startup-runs",
+                "1",
                 "--json",
                 str(out),
             ]
@@ -66,6 +68,13 @@ def test_bench_json_keys(tmp_path, capsys):
     assert r["frames"] == 2 and r["files"] == files
     assert {"cpu", "cores", "load_average"} <= set(r["machine"])
     assert {"model_load", "warmup_call", "first_frame"} <= set(r["startup_ms"])
+    # one fresh process timed to its first result, its phases within that time
+    s = r["startup_ms"]
+    assert len(s["process_runs"]) == 1 and s["process_to_first_result"] == s["process_runs"][0]
+    phases = s["process_phases"]
+    assert {"import", "detector", "read", "first_detect", "label"} <= set(phases)
+    inside = sum(phases[k] for k in ("import", "detector", "read", "first_detect"))
+    assert 0 < inside < s["process_to_first_result"]
     assert {"median", "p95", "mean", "max"} == set(r["total_ms"])
     assert all({"median", "p95"} <= set(v) for v in r["stages_ms"].values())
     assert {
@@ -86,4 +95,6 @@ def test_bench_json_keys(tmp_path, capsys):
 def test_bench_bad_arguments(capsys):
     assert cli.main(["bench", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
+    assert cli.main(["bench", "--startup-runs", "-1"]) == 2
+    assert "--startup-runs" in capsys.readouterr().err
     assert cli.main(["bench", "/nonexistent/x.pcd", "--frames", "1"]) == 2

@@ -65,6 +65,15 @@ def register(p):
         help="run the key-part and wrinkle stages one after the other (GraspDetector parallel=False)",
     )
     p.add_argument(
+        "--startup-runs",
+        type=int,
+        default=3,
+        metavar="N",
+        help="fresh processes timed from start to their first result on the first frame "
+        "(default 3, the median reported; 0: none; the bundled or --model model, default "
+        "parameters)",
+    )
+    p.add_argument(
         "--cold",
         action="store_true",
         help="do not call GraspDetector.warmup() first: the first frame pays the start-up",
@@ -205,6 +214,13 @@ def _print_table(report):
         f"{report['fps']:.1f} frames/s over {report['frames']} frames of {len(report['files'])} file(s); "
         f"start-up: model load {s['model_load']:.0f} ms, warmup() {warm}, first frame {s['first_frame']:.0f} ms"
     )
+    if s.get("process_to_first_result") is not None:
+        ph = s["process_phases"]
+        print(
+            f"fresh process to first result: {s['process_to_first_result']:.0f} ms (median of "
+            f"{len(s['process_runs'])}; import {ph['import']:.0f}, detector {ph['detector']:.0f}, "
+            f"read {ph['read']:.0f}, first detect {ph['first_detect']:.0f} ms)"
+        )
     print(
         f"memory: peak RSS {m['peak_rss']:.0f} MiB (before the first frame {m['before_first_frame']:.0f}); "
         f"RSS after warm-up {m['after_warmup']:.1f}, at the end {m['end']:.1f} "
@@ -305,7 +321,7 @@ def run(args) -> int:
             return _run_graph(args)
         except RuntimeError as exc:
             raise ValueError(f"bench --graph: {exc}") from None
-    check_at_least(args, frames=1, warmup=0, naive_frames=1)
+    check_at_least(args, frames=1, warmup=0, naive_frames=1, startup_runs=0)
     load_start = _load()
     t0 = time.perf_counter()
     detector = detector_from_args(args)  # loads the model
@@ -331,6 +347,14 @@ def run(args) -> int:
             files = [f"synthetic:{os.path.basename(f)}" for f in files]
         if not clouds:
             raise ValueError(f"{', '.join(paths)}: no frame to time")
+        startup = None
+        if args.startup_runs > 0:
+            from ..benchmark.startup import measure_startup
+            from ..io.pcd import write_pcd
+
+            first_pcd = os.path.join(tmp, "startup_frame.pcd")
+            write_pcd(first_pcd, clouds[0], encoding="binary")
+            startup = measure_startup(first_pcd, model=args.model, runs=args.startup_runs)
     rss_before = _rss_mib()
     warmup_ms = None
     if not args.cold and hasattr(detector, "warmup"):
@@ -373,6 +397,11 @@ def run(args) -> int:
         "warmup": args.warmup,
         "parallel_stages": bool(getattr(detector, "parallel", False)),
         "startup_ms": {
+            "process_to_first_result": None
+            if startup is None
+            else startup["process_to_first_result_ms"],
+            "process_runs": None if startup is None else startup["runs_ms"],
+            "process_phases": None if startup is None else startup["phases_ms"],
             "model_load": model_ms,
             "warmup_call": warmup_ms,
             "first_frame": first_ms,

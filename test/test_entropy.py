@@ -265,3 +265,29 @@ def test_only_equals_the_other_normals_set_to_nan():
     assert np.isnan(orientation_entropy(n, 2, only=np.zeros((60, 50), bool))).all()
     with pytest.raises(ValueError, match="only must have shape"):
         orientation_entropy(n, 2, only=np.ones((5, 5), bool))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_candidates_of_a_small_mask_equal_skimage_on_the_whole_image(dtype):
+    """The maxima are searched in the mask's box only: the same peaks, order and ties as
+    scikit-image's over the whole image, for masks away from and against the border."""
+    from skimage.feature import peak_local_max
+
+    rng = np.random.default_rng(5)
+    boxes = [(10, 30, 15, 40), (0, 12, 0, 9), (35, 40, 44, 50), (20, 21, 25, 26), (0, 40, 30, 50)]
+    for r0, r1, c0, c1 in boxes:
+        e = (np.round(rng.random((40, 50)) * 6) / 2).astype(dtype)
+        e[rng.random(e.shape) < 0.1] = np.nan
+        mask = np.zeros(e.shape, bool)
+        mask[r0:r1, c0:c1] = rng.random((r1 - r0, c1 - c0)) < 0.8
+        ok = mask & np.isfinite(e)
+        if not ok.any():
+            continue
+        img = np.where(ok, e.astype(np.float64), np.nanmin(e[ok]) - 1.0)
+        for md in (1, 3):
+            ref = peak_local_max(
+                img, min_distance=md, threshold_abs=0.0, exclude_border=False, num_peaks=8
+            )
+            ref = ref[ok[ref[:, 0], ref[:, 1]]]
+            ours = entropy_candidates(e, mask, min_distance=md, max_candidates=8)
+            assert ours.tolist() == ref.tolist(), (r0, r1, c0, c1, md)

@@ -118,3 +118,26 @@ def test_real_frames_against_their_labels(realdata):
     assert len(ious) == 29
     assert np.median(list(ious.values())) >= 0.9
     assert min(ious.values()) >= 0.75, min(ious.items(), key=lambda kv: kv[1])
+
+
+def test_components_within_equals_labelling_the_whole_frame():
+    """Only the mask's box is labelled: the same components kept as by labelling every pixel."""
+    import cv2
+
+    def reference(mask, outline, min_inside=0.5):
+        n, ids = cv2.connectedComponents(mask.view(np.uint8), connectivity=8)
+        total = np.bincount(ids.ravel(), minlength=n)
+        inside = np.bincount(ids[outline], minlength=n)
+        keep = inside >= min_inside * np.maximum(total, 1)
+        keep[0] = False
+        return keep[ids]
+
+    rng = np.random.default_rng(4)
+    for r0, r1, c0, c1 in [(5, 30, 8, 40), (0, 48, 0, 64), (40, 48, 0, 10), (20, 21, 30, 31)]:
+        mask = np.zeros((48, 64), bool)
+        mask[r0:r1, c0:c1] = rng.random((r1 - r0, c1 - c0)) < 0.55  # many small components
+        outline = rng.random((48, 64)) < 0.5
+        for frac in (0.0, 0.5, 0.9):
+            np.testing.assert_array_equal(
+                components_within(mask, outline, frac), reference(mask, outline, frac)
+            )

@@ -90,3 +90,19 @@ def test_model_needs_table_pixels_and_checks_input():
         table_colour_model(lab, np.ones((H, W + 1), bool))
     with pytest.raises(ValueError, match="step"):
         table_colour_model(lab, np.ones((H, W), bool), step=0)
+
+
+def test_rgb_to_lab_is_opencv_8bit_lab_rescaled_for_every_colour():
+    """All 2**24 colours would be slow; a seeded sample of 200 000 and every grey, against the
+    direct float32 arithmetic, bit for bit."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, size=(400, 500, 3), dtype=np.uint8)
+    rgb[0, :256] = np.arange(256, dtype=np.uint8)[:, None]
+    ref = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    ref[..., 0] *= np.float32(100.0 / 255.0)
+    ref[..., 1:] -= np.float32(128.0)
+    out = rgb_to_lab(rgb)
+    assert out.dtype == np.float32 and out.shape == rgb.shape
+    np.testing.assert_array_equal(out.view(np.uint32), ref.view(np.uint32))

@@ -134,3 +134,20 @@ def test_roughness_input_checks():
         roughness(np.zeros((3, 3)), None, bins=0)
     with pytest.raises(ValueError, match="value_range"):
         roughness(np.zeros((3, 3)), None, value_range=(1.0, 1.0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_small_masks_equal_peak_local_max_on_the_whole_image(seed):
+    """The peaks are searched in the mask's box only (exclude_border False): the same as
+    scikit-image's over the whole image, for masks against the border and away from it, and
+    with negative values (a threshold below 0 makes the zeros outside the mask peaks)."""
+    rng = np.random.default_rng(seed)
+    for r0, r1, c0, c1 in [(5, 20, 10, 30), (0, 10, 0, 12), (50, 60, 70, 80), (30, 31, 40, 41)]:
+        v = np.round(rng.random((60, 80)) * 4) / 4
+        if seed == 3:
+            v = v - 2.0  # every value negative
+        mask = np.zeros(v.shape, bool)
+        mask[r0:r1, c0:c1] = rng.random((r1 - r0, c1 - c0)) < 0.8
+        for md, cap, rel in ((1, None, 0.0), (3, 5, 0.2)):
+            rc, _ = wrinkle_candidates(v, mask, md, cap, rel)
+            np.testing.assert_array_equal(rc, _reference(v, mask, md, cap, rel))

@@ -296,8 +296,20 @@ def entropy_candidates(entropy, mask, min_distance=5, max_candidates=20, thresho
     min_distance = _check_int(min_distance, "min_distance", 1)
     max_candidates = _check_int(max_candidates, "max_candidates", 0)
     thr = 0.0 if threshold_abs is None else float(threshold_abs)
-    ok = m.astype(bool) & np.isfinite(e)
-    if max_candidates == 0 or not ok.any():
+    m = m.astype(bool, copy=False)
+    rows = np.flatnonzero(m.any(axis=1))
+    if max_candidates == 0 or rows.size == 0:
+        return np.zeros((0, 2), np.int64)
+    # The mask's bounding box grown by one pixel: outside it every pixel is at the floor, below
+    # every value, so the maxima, their order and ties are those of the whole image (the box's
+    # rim is floor too, so the replicated border adds nothing).
+    cols = np.flatnonzero(m[rows[0] : rows[-1] + 1].any(axis=0))
+    h, w = m.shape
+    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
+    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
+    e, m = e[r0:r1, c0:c1], m[r0:r1, c0:c1]
+    ok = m & np.isfinite(e)
+    if not ok.any():
         return np.zeros((0, 2), np.int64)
     floor_ = min(thr, float(e[ok].min())) - 1.0
     if e.dtype == np.float32:
@@ -312,7 +324,7 @@ def entropy_candidates(entropy, mask, min_distance=5, max_candidates=20, thresho
     else:
         img = np.where(ok, e, floor_).astype(np.float64)
     rc = peak_local_max(img, min_distance, thr, max_candidates)
-    return rc[ok[rc[:, 0], rc[:, 1]]]
+    return rc[ok[rc[:, 0], rc[:, 1]]] + np.array([r0, c0], np.int64)
 
 
 def _check_normals(normals):

@@ -27,6 +27,8 @@ import cv2
 import numpy as np
 from numba import njit
 
+from ..types import OrganizedCloud
+
 __all__ = ["fit_table_plane", "height_above_plane", "segment_garment"]
 
 
@@ -70,6 +72,14 @@ def _valid(p):
     when one is (metres never overflow), one pass instead of ``isfinite(p).all(axis=2)``."""
     with np.errstate(invalid="ignore", over="ignore"):
         return np.isfinite(p[..., 0] + p[..., 1] + p[..., 2])
+
+
+def _valid_of(cloud_or_xyz, p):
+    """:func:`_valid` of ``p``, or the cloud's own cached ``valid`` mask when given a cloud
+    (the pipeline has computed it already; the same mask for coordinates below 1e38 m)."""
+    if isinstance(cloud_or_xyz, OrganizedCloud):
+        return cloud_or_xyz.valid
+    return _valid(p)
 
 
 def _check_plane(plane):
@@ -165,7 +175,7 @@ def fit_table_plane(
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
     hgt, wid, _ = p.shape
-    valid = _valid(p)
+    valid = _valid_of(cloud_or_xyz, p)
     nvalid = int(valid.sum())
     if nvalid < max(3, min_points):
         raise ValueError(f"too few valid points for a plane: {nvalid} (need {max(3, min_points)})")
@@ -309,7 +319,11 @@ def segment_garment(
     box = mask[r0:r1, c0:c1]
     nh, hl, hstats, _ = cv2.connectedComponentsWithStats((~box).view(np.uint8), connectivity=4)
     if nh > 1:
-        valid = _valid(p[r0:r1, c0:c1])
+        valid = (
+            cloud.valid[r0:r1, c0:c1]
+            if isinstance(cloud, OrganizedCloud)
+            else _valid(p[r0:r1, c0:c1])
+        )
         border = np.unique(np.concatenate([hl[0], hl[-1], hl[:, 0], hl[:, -1]]))
         has_valid = np.bincount(hl[valid & ~box].ravel(), minlength=nh) > 0
         fill = (hstats[:, cv2.CC_STAT_AREA] <= max_hole_area) | ~has_valid

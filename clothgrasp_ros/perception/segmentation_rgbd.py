@@ -346,14 +346,22 @@ def components_within(mask, outline, min_inside=0.5):
         raise ValueError(
             f"mask and outline must have one shape, got {mask.shape} and {outline.shape}"
         )
-    n, ids = cv2.connectedComponents(mask.view(np.uint8), connectivity=8)
-    if n <= 1:
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
         return mask.copy()
-    total = np.bincount(ids.ravel(), minlength=n)
-    inside = np.bincount(ids[outline], minlength=n)
+    # Every component lies in the mask's bounding box: label that box only.
+    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
+    box = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+    n, ids, stats, _ = cv2.connectedComponentsWithStats(
+        np.ascontiguousarray(mask[box]).view(np.uint8), connectivity=8
+    )
+    total = stats[:, cv2.CC_STAT_AREA]
+    inside = np.bincount(ids[outline[box]], minlength=n)
     keep = inside >= min_inside * np.maximum(total, 1)
     keep[0] = False
-    return keep[ids]
+    out = np.zeros_like(mask)
+    out[box] = keep[ids]
+    return out
 
 
 def inner_mask(mask, margin_px):

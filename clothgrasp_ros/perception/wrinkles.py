@@ -104,10 +104,22 @@ def wrinkle_candidates(
         bw = 0
     else:
         bw = int(exclude_border)
+    off = np.zeros(2, np.int64)
+    if bw == 0 and threshold >= 0:
+        # The peaks lie on the mask (outside it the image is 0, never above a threshold >= 0):
+        # its bounding box grown by one pixel (whose rim is 0 too, so the replicated border adds
+        # nothing) has the same peaks, order and ties as the whole image.
+        rows = np.flatnonzero(m.any(axis=1))
+        if rows.size == 0:
+            return empty
+        cols = np.flatnonzero(m[rows[0] : rows[-1] + 1].any(axis=0))
+        r0, c0 = max(int(rows[0]) - 1, 0), max(int(cols[0]) - 1, 0)
+        img = img[r0 : int(rows[-1]) + 2, c0 : int(cols[-1]) + 2]
+        off[:] = (r0, c0)
     coords = peak_local_max(img, int(min_distance), threshold, max_candidates, exclude_border=bw)
     if len(coords) == 0:
         return empty
-    return coords, img[coords[:, 0], coords[:, 1]].astype(np.float64)
+    return coords + off, img[coords[:, 0], coords[:, 1]].astype(np.float64)
 
 
 def roughness(vesselness, garment_mask, bins=64, value_range=(0.0, 1.0)):

@@ -202,3 +202,39 @@ def test_waist_band_region_reaches_the_ends_when_the_opening_axis_is_tilted():
     assert cols.min() == 40 and cols.max() == 359
     narrow = waist_band_region(g, region, gap_px=0, half_width_px=6, side_px=3)
     assert np.nonzero(narrow.any(axis=0))[0].min() > 55
+
+
+def test_march_equals_the_array_loop():
+    """The numba march is the former numpy loop, step for step (random masks, axes, gaps)."""
+    from clothgrasp_ros.perception.openings import _march
+
+    def reference(solid, centre, axis, sign, side_px, max_gap_px):
+        H, W = solid.shape
+        perp = np.array([-axis[1], axis[0]])
+        offsets = np.arange(-side_px, side_px + 1, dtype=np.float64)
+        t, last, miss = 0.0, 0.0, 0
+        while miss <= max_gap_px and t < H + W:
+            t += 1.0
+            p = centre + sign * t * axis
+            q = np.rint(p[None, :] + offsets[:, None] * perp[None, :]).astype(int)
+            ok = (q[:, 0] >= 0) & (q[:, 0] < H) & (q[:, 1] >= 0) & (q[:, 1] < W)
+            if ok.any() and solid[q[ok, 0], q[ok, 1]].any():
+                miss, last = 0, t
+            else:
+                miss += 1
+        return last
+
+    rng = np.random.default_rng(2)
+    for trial in range(40):
+        solid = np.zeros((60, 90), bool)
+        r0, c0 = rng.integers(0, 40), rng.integers(0, 60)
+        solid[r0 : r0 + rng.integers(3, 20), c0 : c0 + rng.integers(10, 30)] = True
+        solid &= rng.random(solid.shape) < 0.8  # gaps
+        ang = rng.uniform(0, 2 * np.pi)
+        axis = np.array([np.sin(ang), np.cos(ang)])
+        centre = np.array([rng.uniform(0, 60), rng.uniform(0, 90)])
+        for sign in (-1.0, 1.0):
+            for side, gap in ((0, 0), (3, 2), (10, 8)):
+                assert _march(solid, centre, axis, sign, side, gap) == reference(
+                    solid, centre, axis, sign, side, gap
+                )

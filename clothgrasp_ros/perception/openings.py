@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 __all__ = ["mask_holes", "opening_map", "hole_candidates", "waist_band_region", "neck_ring_region"]
 
@@ -326,22 +327,13 @@ def waist_band_region(
     else:
         return None
 
-    perp = np.array([-axis[1], axis[0]])
-    offsets = np.arange(-side_px, side_px + 1, dtype=np.float64)
+    centre = np.asarray(centre, np.float64)
+    axis = np.asarray(axis, np.float64)
 
     def march(sign):
-        # Follow the axis while some pixel across it (within side_px) is on
-        # the garment; gaps of missing depth up to max_gap_px are crossed.
-        t, last, miss = 0.0, 0.0, 0
-        while miss <= max_gap_px and t < H + W:
-            t += 1.0
-            p = centre + sign * t * axis
-            q = np.rint(p[None, :] + offsets[:, None] * perp[None, :]).astype(int)
-            ok = (q[:, 0] >= 0) & (q[:, 0] < H) & (q[:, 1] >= 0) & (q[:, 1] < W)
-            if ok.any() and solid[q[ok, 0], q[ok, 1]].any():
-                miss, last = 0, t
-            else:
-                miss += 1
+        last = _march(
+            np.ascontiguousarray(solid), centre, axis, float(sign), int(side_px), int(max_gap_px)
+        )
         return centre + sign * last * axis
 
     e0, e1 = march(-1.0), march(1.0)
@@ -355,6 +347,34 @@ def waist_band_region(
     )
     out = band.view(bool) & g
     return out if out.any() else None
+
+
+@njit(cache=True, nogil=True)
+def _march(solid, centre, axis, sign, side_px, max_gap_px):
+    """How far (pixels) the axis can be followed from ``centre``: while some pixel across it
+    (within ``side_px``, rounded to the nearest pixel) is ``solid``; gaps up to ``max_gap_px``
+    steps are crossed.  The arithmetic of the former numpy loop, one scalar at a time (a Python
+    loop of small array operations took 3.5 ms per waist)."""
+    h, w = solid.shape
+    perp0, perp1 = -axis[1], axis[0]
+    t, last, miss = 0.0, 0.0, 0
+    while miss <= max_gap_px and t < h + w:
+        t += 1.0
+        p0 = centre[0] + sign * t * axis[0]
+        p1 = centre[1] + sign * t * axis[1]
+        hit = False
+        for k in range(-side_px, side_px + 1):
+            o = np.float64(k)
+            r = int(np.rint(p0 + o * perp0))
+            c = int(np.rint(p1 + o * perp1))
+            if r >= 0 and r < h and c >= 0 and c < w and solid[r, c]:
+                hit = True
+                break
+        if hit:
+            miss, last = 0, t
+        else:
+            miss += 1
+    return last
 
 
 def neck_ring_region(

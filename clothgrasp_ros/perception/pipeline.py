@@ -301,6 +301,7 @@ class GraspDetector:
         shape = prep.cloud.shape
         if not prep.garment.any():
             return empty_keypart(shape)
+        self._start_openings(prep)
         ent, cands = self.keypart_candidates(prep)
         t = StageTimer(prep.timings_ms)
         labels_out: List[str] = []
@@ -468,27 +469,11 @@ class GraspDetector:
         prep = self.prepare(cloud, garment_mask)
         if not prep.garment.any():
             return self._nothing(cloud, "no garment above the table", t0, prep)
-        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
-        if pool is not None:
-            self.model  # noqa: B018 - loaded here, not in a worker
-        if prep.openings is None and self._needs_openings():
-            # The garment's openings beside the entropy (both need only the garment).
-            openings = _submit(
-                pool,
-                prep.timings_ms,
-                "openings",
-                keypart_stage.frame_opening_map,
-                self.config,
-                prep.garment,
-            )
-            if pool is None:
-                prep.openings = openings.result()
-            else:
-                prep.openings_pending = openings
-        if pool is not None:
+        if self.parallel:
             # The wrinkle stages on the stage pool while the key-part stages run here: numba,
             # OpenCV and numpy release the GIL, and both read only ``prep``.
-            future = pool.submit(self.analyse_wrinkles, prep)
+            self.model  # noqa: B018 - loaded here, not in a worker
+            future = thread_pool(_STAGE_POOL, workers=2).submit(self.analyse_wrinkles, prep)
             try:
                 keypart = self.detect_keypart(prep)
             finally:
@@ -519,6 +504,27 @@ class GraspDetector:
             timings_ms=prep.timings_ms,
             reason=None if keypart.label else "no key part recognised",
         )
+
+    def _start_openings(self, prep: Prepared) -> None:
+        """The garment's openings (``prep.openings``), made beside the entropy on the stage pool
+        when ``parallel`` (both need only the garment), else here, timed as "openings"."""
+        if prep.openings is not None or prep.openings_pending is not None:
+            return
+        if not self._needs_openings():
+            return
+        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
+        openings = _submit(
+            pool,
+            prep.timings_ms,
+            "openings",
+            keypart_stage.frame_opening_map,
+            self.config,
+            prep.garment,
+        )
+        if pool is None:
+            prep.openings = openings.result()
+        else:
+            prep.openings_pending = openings
 
     def _needs_openings(self) -> bool:
         """Whether the key-part stages use the garment's openings with this config."""

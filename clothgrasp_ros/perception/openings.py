@@ -131,6 +131,21 @@ def _openings(garment_mask, crack_px, gap_px, min_area, openings=None):
     return lut[lab], areas[keep], cen[keep]
 
 
+def _opening_subset(garment_mask, crack_px, gap_px, min_area, openings=None):
+    """The openings of at least ``min_area`` pixels without relabelling the frame.
+
+    Returns ``(labels, ids, areas, centroids)``: ``labels`` as :func:`opening_map` (a
+    precomputed map unchanged), ``ids`` the labels (>= 1) of the kept openings in their order,
+    and their areas and centroids.  The k-th kept opening is ``labels == ids[k]``, the k-th
+    opening of :func:`_openings` with the same arguments (a full-frame relabelling less).
+    """
+    if openings is None:
+        openings = opening_map(garment_mask, crack_px=crack_px, gap_px=gap_px, min_area=min_area)
+    lab, areas, cen = openings
+    keep = np.flatnonzero(np.asarray(areas) >= int(min_area))
+    return lab, keep + 1, areas[keep], cen[keep]
+
+
 def hole_candidates(
     garment_mask: np.ndarray,
     min_area: int = 300,
@@ -172,15 +187,15 @@ def hole_candidates(
         or max_holes < 0
     ):
         raise ValueError(f"max_holes must be an integer >= 0, got {max_holes!r}")
-    lab, areas, cen = _openings(garment_mask, close_px, gap_px, min_area, openings)
+    lab, ids, areas, cen = _opening_subset(garment_mask, close_px, gap_px, min_area, openings)
     if len(areas) == 0 or max_holes == 0:
         return np.zeros((0, 2), np.int64)
     order = np.lexsort((cen[:, 1], cen[:, 0], -areas))[: int(max_holes)]
     out = []
     for k in order:
         r, c = np.rint(cen[k]).astype(np.int64)
-        if lab[r, c] != k + 1:
-            rr, cc = np.nonzero(lab == k + 1)
+        if lab[r, c] != ids[k]:
+            rr, cc = np.nonzero(lab == ids[k])
             j = np.argmin((rr - cen[k, 0]) ** 2 + (cc - cen[k, 1]) ** 2)
             r, c = rr[j], cc[j]
         out.append((int(r), int(c)))
@@ -406,7 +421,7 @@ def neck_ring_region(
     """
     g = np.asarray(garment_mask, bool)
     r = np.asarray(region, bool)
-    lab, areas, _ = _openings(g, crack_px, gap_px, min_area, openings)
+    lab, ids, areas, _ = _opening_subset(g, crack_px, gap_px, min_area, openings)
     poly = np.zeros(g.shape, np.uint8)
     c = np.asarray(contour_rc, np.float64).reshape(-1, 2)
     if len(c) < 3:
@@ -414,11 +429,11 @@ def neck_ring_region(
     cv2.fillPoly(poly, [np.rint(c[:, ::-1]).astype(np.int32).reshape(-1, 1, 2)], 1)
     opening = None
     if len(areas):
-        inside = np.bincount(lab[poly.view(bool)].ravel(), minlength=len(areas) + 1)[1:]
+        inside = np.bincount(lab[poly.view(bool)].ravel(), minlength=int(ids[-1]) + 1)[ids]
         frac = inside / np.maximum(areas, 1)
         k = int(np.argmax(inside))
         if inside[k] > 0 and frac[k] >= 0.5:
-            opening = lab == k + 1
+            opening = lab == ids[k]
     if opening is None:
         # The opening is joined to the outside (a broken band): take what of
         # it the contour encloses, the largest off-garment part inside it.

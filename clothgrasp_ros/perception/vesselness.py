@@ -57,6 +57,7 @@ import numpy as np
 from numba import njit
 
 from ._threads import thread_pool
+from .depth_fill import fill_nan
 
 __all__ = ["frangi", "fill_nan", "gaussian_kernel1d"]
 
@@ -292,70 +293,3 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
     for v in responses:
         np.maximum(out, v, out=out)
     return out
-
-
-def fill_nan(depth, mask=None, max_iterations=64):
-    """NaN-free copy of a depth image for filtering (normalized-convolution fill).
-
-    Holes are filled from the valid neighbourhood by repeated normalized 3 x 3
-    box averages on a pyramid (downscale until holes vanish, upsample the
-    coarse fill back): a cheap inpainting that keeps valid pixels unchanged.
-
-    Parameters
-    ----------
-    depth : (H, W) float ndarray
-        Depth (any unit); NaN / inf where missing.
-    mask : (H, W) bool ndarray or None
-        Optional: pixels where the depth must be treated as missing as well
-        (e.g. outside the garment).  None: only non-finite pixels are missing.
-    max_iterations : int
-        Cap of pyramid levels.
-
-    Returns
-    -------
-    (H, W) float32 ndarray
-        Equal to ``depth`` at valid pixels; holes hold a smooth blend of the
-        nearby valid depth.  All-missing input gives all zeros.
-    """
-    d = np.asarray(depth)
-    if d.ndim != 2:
-        raise ValueError(f"depth must be 2-D (H, W), got shape {d.shape}")
-    if not np.issubdtype(d.dtype, np.floating):
-        raise TypeError(f"depth must be floating point, got {d.dtype}")
-    d = d.astype(np.float32)
-    valid = np.isfinite(d)
-    if mask is not None:
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != d.shape:
-            raise ValueError(f"mask must have shape {d.shape}, got {mask.shape}")
-        valid &= ~mask
-    if valid.all():
-        return d
-    if not valid.any():
-        return np.zeros(d.shape, np.float32)
-    filled = _fill_level(
-        np.where(valid, d, 0).astype(np.float32), valid.astype(np.float32), max_iterations
-    )
-    out = d.copy()
-    out[~valid] = filled[~valid]
-    return out
-
-
-def _fill_level(value, weight, levels):
-    """Normalized convolution on a pyramid: value*weight and weight are smoothed, ratio fills holes."""
-    num = cv2.blur(value * weight, (3, 3), borderType=cv2.BORDER_REFLECT)
-    den = cv2.blur(weight, (3, 3), borderType=cv2.BORDER_REFLECT)
-    h, w = value.shape
-    est = np.where(den > 0, num / np.maximum(den, 1e-12), 0).astype(np.float32)
-    have = den > 0
-    if have.all() or levels <= 0 or min(h, w) < 2:
-        return np.where(weight > 0, value, est).astype(np.float32)
-    # coarse level: average of valid values (area-weighted)
-    sh, sw = (h + 1) // 2, (w + 1) // 2
-    cnum = cv2.resize(value * weight, (sw, sh), interpolation=cv2.INTER_AREA)
-    cden = cv2.resize(weight, (sw, sh), interpolation=cv2.INTER_AREA)
-    cval = np.where(cden > 0, cnum / np.maximum(cden, 1e-12), 0).astype(np.float32)
-    coarse = _fill_level(cval, (cden > 0).astype(np.float32), levels - 1)
-    up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
-    est = np.where(have, est, up)
-    return np.where(weight > 0, value, est).astype(np.float32)

@@ -2,7 +2,9 @@
 
 Measured (real 640 x 480 frame robe01_1_fold, NaN-filled float32 depth in
 metres, sigmas (2, 3, 4, 5, 6), 2-core machine, median of 20): ours 19.4 ms,
-skimage 310 ms (x16); float64: 111 ms against 423 ms.
+skimage 310 ms (x16); float64: 111 ms against 423 ms.  With ``where`` = the
+garment (29 real frames, sigmas (2, 3, 4, 5), depth in mm, one thread,
+median): 23 ms CPU against 33 ms for the whole frame.
 """
 
 import numpy as np
@@ -175,3 +177,114 @@ def test_thread_pool_survives_fork():
     finally:
         pool.close()
         pool.join()
+
+
+# -- where: only the pixels asked for, bit for bit --------------------------------------
+
+
+def _where_cases():
+    """(image, where) pairs, seeded: odd sizes, boxes touching each border, widths that are
+    and are not multiples of 64 (OpenCV's SIMD tail), float32 and float64."""
+    rng = np.random.default_rng(11)
+    shapes = [(37, 53), (64, 128), (90, 200), (120, 192), (33, 257), (200, 64)]
+    for k in range(24):
+        h, w = shapes[k % len(shapes)]
+        dtype = np.float32 if k % 3 else np.float64
+        img = rng.normal(size=(h, w)).astype(dtype)
+        where = np.zeros((h, w), bool)
+        if k % 4 == 0:  # a box touching the right and bottom borders
+            r0, c0 = rng.integers(0, h), rng.integers(0, w)
+            where[r0:, c0:] = True
+        elif k % 4 == 1:  # touching the left and top borders
+            where[: rng.integers(1, h + 1), : rng.integers(1, w + 1)] = True
+        else:  # an interior box
+            r0, c0 = rng.integers(0, h - 1), rng.integers(0, w - 1)
+            where[r0 : rng.integers(r0 + 1, h), c0 : rng.integers(c0 + 1, w)] = True
+        where &= rng.random((h, w)) < 0.8
+        yield img, where
+
+
+@pytest.mark.parametrize("gamma", [None, 0.7])
+@pytest.mark.parametrize("black_ridges", [True, False])
+def test_where_bit_identical(gamma, black_ridges):
+    for img, where in _where_cases():
+        sigmas = (2, 3, 4, 5) if img.dtype == np.float32 else (1, 2.5)
+        full = frangi(img, sigmas, gamma=gamma, black_ridges=black_ridges)
+        part = frangi(img, sigmas, gamma=gamma, black_ridges=black_ridges, where=where)
+        assert part.dtype == full.dtype and part.shape == full.shape
+        np.testing.assert_array_equal(part[where], full[where])
+        assert not part[~where].any()
+
+
+def test_where_edge_cases():
+    rng = np.random.default_rng(5)
+    img = rng.normal(size=(40, 70)).astype(np.float32)
+    none = frangi(img, (1, 2), where=np.zeros(img.shape, bool))
+    assert none.dtype == np.float32 and not none.any()
+    np.testing.assert_array_equal(
+        frangi(img, (1, 2), where=np.ones(img.shape, bool)), frangi(img, (1, 2))
+    )
+    for shape in [(1, 1), (1, 6), (5, 1), (3, 5)]:  # smaller than the kernels
+        tiny = rng.normal(size=shape)
+        where = np.zeros(shape, bool)
+        where.flat[-1] = True
+        np.testing.assert_array_equal(
+            frangi(tiny, (1, 2), where=where)[where], frangi(tiny, (1, 2))[where]
+        )
+    # a single pixel in the middle of a wide frame; a 57-tap float64 kernel (whole-frame path)
+    big = rng.normal(size=(96, 320))
+    where = np.zeros(big.shape, bool)
+    where[50, 150] = True
+    np.testing.assert_array_equal(
+        frangi(big, (2, 5), where=where)[where], frangi(big, (2, 5))[where]
+    )
+
+
+def test_where_crop_columns():
+    from clothgrasp_ros.perception.vesselness import _LANES, _crop_columns
+
+    for width in (64, 640, 100, 257):
+        for b0, b1 in [(0, 1), (5, 70), (60, width), (width - 1, width), (0, width)]:
+            n0, n1 = _crop_columns(b0, min(b1, width), width)
+            assert 0 <= n0 <= b0 and min(b1, width) <= n1 <= width
+            if width % _LANES:
+                assert n1 == width and n0 % _LANES == 0  # the same SIMD tail as the full width
+            else:
+                assert (n1 - n0) % _LANES == 0  # no SIMD tail
+
+
+def test_where_input_checks():
+    img = np.zeros((8, 8))
+    with pytest.raises(ValueError, match="where"):
+        frangi(img, (1,), where=np.zeros((8, 7), bool))
+    with pytest.raises(TypeError, match="where"):
+        frangi(img, (1,), where=np.zeros((8, 8), int))
+
+
+@pytest.mark.realdata
+def test_where_real_frames(realdata):
+    """What the pipeline does: where = the garment mask, depth in mm, sigmas (2, 3, 4, 5)."""
+    from clothgrasp_ros.perception.pipeline import GraspDetector
+
+    det = GraspDetector(parallel=False)
+    for path in realdata[::7]:
+        prep = det.prepare(read_pcd(path))
+        img = prep.depth_filled * np.float32(1000)
+        full = frangi(img, (2, 3, 4, 5))
+        part = frangi(img, (2, 3, 4, 5), where=prep.garment)
+        np.testing.assert_array_equal(part[prep.garment], full[prep.garment])
+
+
+def test_workers_same_values():
+    rng = np.random.default_rng(8)
+    img = rng.normal(size=(120, 150)).astype(np.float32)
+    where = rng.random(img.shape) < 0.3
+    ref = frangi(img, (2, 3, 4))
+    for workers in (1, 3):
+        np.testing.assert_array_equal(frangi(img, (2, 3, 4), workers=workers), ref)
+        part = frangi(img, (2, 3, 4), where=where, workers=workers)
+        np.testing.assert_array_equal(part[where], ref[where])
+    with pytest.raises(ValueError, match="workers"):
+        frangi(img, (1,), workers=0)
+    with pytest.raises(TypeError, match="workers"):
+        frangi(img, (1,), workers=1.5)

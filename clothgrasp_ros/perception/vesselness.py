@@ -36,7 +36,29 @@ path drops taps under 1e-7 of the kernel's peak (scipy keeps 8 standard
 deviations) and subtracts the median depth first (derivatives ignore
 constants; float32 keeps its precision for the small depth variations); the
 per-pixel eigenvalue stage is one branch-free numba loop plus numpy's SIMD
-``exp``; the scales run in a 2-thread pool (cv2 and numba release the GIL).
+``exp``; the scales can run in a thread pool (``workers``; cv2 and numba
+release the GIL).
+
+Only part of the image (``where=``, the garment in the pipeline): each scale
+is filtered over the bounding box of ``where`` grown by the support of two
+successive separable passes (2 x the trimmed kernel radius per axis) and
+clipped to the image, and each pass after the first skips the rows the next
+one does not need; the result at the ``where`` pixels is bit for bit the
+whole-image one (tested on random crops and real frames).  Three things make
+that hold: a crop's reflected border never reaches a pixel that is used;
+OpenCV computes the last ``width % lanes`` columns of a row in a scalar loop
+whose rounding differs from its SIMD body's (by an ulp or so), so the crop's
+width is a multiple of 64 (or, for a full width that is not, the crop runs to the
+right border from a 64-aligned column); kernels of 50 taps or more, where
+OpenCV may switch to a DFT, are not cropped.  ``gamma=None`` takes the
+maximum over the whole image at the first sigma, so that scale is filtered
+in full.  On the 29 real frames (640 x 480, sigmas (2, 3, 4, 5), the
+garment's box ~60 % of the frame; shared 2-core machine, median) the CPU
+time goes from 33 ms (whole frame) to 23 ms per frame.  More is not possible
+with the same values: the 1-D passes already run near the SIMD and memory
+limits, and the first scale's whole frame (for gamma) is a fifth of the
+work.  Large sigmas on a half-size image were tried and dropped: |dV| up to
+0.012 on the garment, the roughness of all 29 frames changes.
 Parity on real frames: float32 against skimage's float64 result, max 2.0e-3
 and 99.9th percentile < 1e-6 (skimage's own float32 result is off by up to
 0.026); float64 against skimage float64: max 3.3e-10.
@@ -135,19 +157,38 @@ def _kernels(sigma, trim):
     return g, d
 
 
-def _hessian(image, sigma):
-    """Hrr, Hrc, Hcc as skimage's ``_hessian_matrix_with_gaussian`` (2D, mode reflect)."""
+def _hessian(image, sigma, top=0, bottom=0):
+    """Hrr, Hrc, Hcc as skimage's ``_hessian_matrix_with_gaussian`` (2D, mode reflect).
+
+    ``top`` / ``bottom``: rows of ``image`` whose Hessian is not wanted; the
+    result is rows ``[top, H - bottom)`` (H - top - bottom, W), and each pass
+    after the first skips the rows it does not need.  The passes along axis 1
+    mix no rows, and a pass along axis 0 on a slice of rows is exact at the
+    rows more than the kernel radius away from the slice's ends, or up to an
+    end that is the image's own.  Within :func:`_hessian_box` the crop has
+    2 x radius rows above the box unless it starts at the image's first row
+    (the same below), so every row returned is exact.
+    """
     g, d = _kernels(float(sigma), _TRIM32 if image.dtype == np.float32 else 0.0)
-    grad_r = _reflect_filter(image, d, g)
-    grad_c = _reflect_filter(image, g, d)
-    hrr = _reflect_filter(grad_r, d, g)
-    hrc = _reflect_filter(grad_r, g, d)
-    hcc = _reflect_filter(grad_c, g, d)
-    return hrr, hrc, hcc
+    h = image.shape[0]
+    if len(g) >= _MAX_CROP_TAPS and top + bottom > 0:
+        # OpenCV's DFT path: its rounding depends on the size of what it filters
+        return tuple(p[top : h - bottom] for p in _hessian(image, sigma))
+    r = len(g) // 2
+    n = h - top - bottom
+    # rows of the first derivatives needed by the second pair of passes
+    s0, s1 = max(top - r, 0), min(h - bottom + r, h)
+    grad_r = _pass(_pass(image, d, 0)[s0:s1], g, 1)
+    grad_c = _pass(_pass(image, g, 0)[s0:s1], d, 1)
+
+    def second(grad, k0, k1):
+        return _pass(_pass(grad, k0, 0)[top - s0 : top - s0 + n], k1, 1)
+
+    return second(grad_r, d, g), second(grad_r, g, d), second(grad_c, g, d)
 
 
-def _pool():
-    return thread_pool("frangi")
+def _pool(workers=2):
+    return thread_pool("frangi" if workers == 2 else f"frangi{workers}", workers)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -172,22 +213,27 @@ def _eig_norm_max(hrr, hrc, hcc):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _exponents(hrr, hrc, hcc, den_b, den_g, arg_b, arg_g):
+def _exponents(hrr, hrc, hcc, i0, j0, den_b, den_g, arg_b, arg_g):
     """The two exponents of Frangi's 2-D response, skimage's arithmetic in the input dtype.
 
     ``arg_b = -rb**2 / (2 beta**2)`` with ``rb = |l1| / max(l2, 1e-10)`` and
     ``arg_g = -s**2 / (2 gamma**2)``, eigenvalues sorted by absolute value
-    (stable: on a tie the larger one is l1).  Branch-free so that LLVM
-    vectorises it; the exponentials are left to numpy's SIMD ``exp``.
+    (stable: on a tie the larger one is l1), for the Hessian's pixels
+    ``[i0 : i0 + h, j0 : j0 + w]``, (h, w) the shape of ``arg_b``.  Branch-free
+    so that LLVM vectorises it (an offset into C-contiguous arrays rather
+    than a strided view, which it does not vectorise: 3x slower); the
+    exponentials are left to numpy's SIMD ``exp``.  Same operations at every
+    pixel (no FMA contraction), so a pixel's value does not depend on the
+    crop it is computed in.
     """
-    h, w = hrr.shape
+    h, w = arg_b.shape
     two = hrr.dtype.type(2.0)
     clip = hrr.dtype.type(1e-10)
     for i in range(h):
         for j in range(w):
-            a = hrr[i, j]
-            b = hrc[i, j]
-            c = hcc[i, j]
+            a = hrr[i0 + i, j0 + j]
+            b = hrc[i0 + i, j0 + j]
+            c = hcc[i0 + i, j0 + j]
             half = (a + c) / two
             hs = np.sqrt(b**2 + ((a - c) / two) ** 2)
             e0 = half + hs
@@ -201,12 +247,16 @@ def _exponents(hrr, hrc, hcc, den_b, den_g, arg_b, arg_g):
 
 
 def _response(hessian, beta, gamma):
-    """Frangi response of one scale (H, W): exp(arg_b) * (1 - exp(arg_g)), eq. (13)/(15)."""
-    hrr, hrc, hcc = hessian
+    """Frangi response of one scale, exp(arg_b) * (1 - exp(arg_g)), eq. (13)/(15).
+
+    ``hessian`` = ((Hrr, Hrc, Hcc), (i0, j0), (h, w)): the response of the
+    pixels ``[i0 : i0 + h, j0 : j0 + w]`` of the Hessian arrays, (h, w).
+    """
+    (hrr, hrc, hcc), (i0, j0), shape = hessian
     dt = hrr.dtype.type
-    arg_b = np.empty_like(hrr)
-    arg_g = np.empty_like(hrr)
-    _exponents(hrr, hrc, hcc, dt(2.0 * beta**2), dt(2.0) * gamma**2, arg_b, arg_g)
+    arg_b = np.empty(shape, hrr.dtype)
+    arg_g = np.empty(shape, hrr.dtype)
+    _exponents(hrr, hrc, hcc, i0, j0, dt(2.0 * beta**2), dt(2.0) * gamma**2, arg_b, arg_g)
     np.exp(arg_b, out=arg_b)
     np.exp(arg_g, out=arg_g)
     np.subtract(dt(1.0), arg_g, out=arg_g)
@@ -214,7 +264,79 @@ def _response(hessian, beta, gamma):
     return arg_b
 
 
-def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black_ridges=True):
+def _where_box(where):
+    """Bounding box (r0, r1, c0, c1) of the True pixels of ``where``; None when there are none."""
+    rows = np.flatnonzero(where.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(where.any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+def _crop_columns(b0, b1, width):
+    """Widen the columns [b0, b1) of a crop so that OpenCV computes each one as on the full width.
+
+    ``cv2.filter2D`` runs SIMD over the columns of a row and a scalar loop on
+    the last ``width % lanes`` ones, whose rounding differs slightly.  A crop
+    whose width is a multiple of 64 (every SIMD width) has no such tail, so
+    it matches a full width that is itself a multiple of 64 (640); for any
+    other full width the crop runs to the right border from a 64-aligned
+    start, which leaves the same tail columns as the full width.
+    """
+    if width % _LANES:
+        return b0 - b0 % _LANES, width
+    grow = -(b1 - b0) % _LANES
+    b1n = min(b1 + grow, width)
+    return b0 - (grow - (b1n - b1)), b1n
+
+
+def _hessian_box(image, sigma, box):
+    """The Hessian of :func:`_hessian` on ``box`` = (r0, r1, c0, c1) only, bit for bit.
+
+    Filtered over the box grown by the support of two successive separable
+    passes (2 x the kernel radius, per axis), clipped to the image, then
+    widened by :func:`_crop_columns`: a pixel of the box then never sees the
+    crop's own reflected border, and where the crop touches the image's
+    border that border is the image's.  Kernels of ``_MAX_CROP_TAPS`` taps
+    or more filter the whole frame (OpenCV may switch to a DFT there, whose
+    rounding depends on the image size).
+
+    Returns
+    -------
+    ((Hrr, Hrc, Hcc), (0, j0), (r1 - r0, c1 - c0))
+        The Hessian on the box's rows and the crop's columns, C-contiguous;
+        the box starts at its column ``j0`` (see :func:`_response`).
+    """
+    h, w = image.shape
+    r0, r1, c0, c1 = box
+    g, _ = _kernels(float(sigma), _TRIM32 if image.dtype == np.float32 else 0.0)
+    m = 2 * (len(g) // 2)
+    if len(g) >= _MAX_CROP_TAPS:
+        return _hessian(image, sigma), (r0, c0), (r1 - r0, c1 - c0)
+    a0, a1 = max(r0 - m, 0), min(r1 + m, h)
+    b0, b1 = _crop_columns(max(c0 - m, 0), min(c1 + m, w), w)
+    parts = _hessian(image[a0:a1, b0:b1], sigma, r0 - a0, a1 - r1)
+    return parts, (0, c0 - b0), (r1 - r0, c1 - c0)
+
+
+# OpenCV's filter2D may use a DFT for kernels of 50 taps and more (its threshold
+# depends on the type and the CPU); its result then depends on the image size.
+_MAX_CROP_TAPS = 50
+# a multiple of every SIMD width (in float32 lanes) that OpenCV may use
+_LANES = 64
+
+
+def frangi(
+    image,
+    sigmas=range(1, 10, 2),
+    alpha=0.5,
+    beta=0.5,
+    gamma=None,
+    black_ridges=True,
+    *,
+    where=None,
+    workers=2,
+):
     """Multiscale Frangi vesselness, equal to ``skimage.filters.frangi`` (2D, mode 'reflect').
 
     Parameters
@@ -229,10 +351,22 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         Blobness sensitivity (> 0).
     gamma : float or None
         Structuredness sensitivity; None: half the maximum Hessian norm at the
-        first sigma (scikit-image's rule).
+        first sigma over the whole image (scikit-image's rule), whatever ``where``.
     black_ridges : bool
         True detects dark ridges (local minima: wrinkles raised towards the
         camera in a depth image); False bright ridges.
+    where : (H, W) bool array_like or None, keyword-only
+        Pixels whose response is wanted (e.g. the garment mask).  The result
+        there is bit for bit the one without ``where``; elsewhere it is 0.  Only
+        the bounding box of ``where`` grown by the filters' support is
+        filtered (and the whole image at the first sigma when ``gamma`` is
+        None, for its maximum).  None: every pixel.
+    workers : int, keyword-only
+        Threads over which the scales are spread (at most the CPU count);
+        1 computes in the calling thread.  The values do not depend on it.
+        Two threads cut the wall time on an idle 2-core machine but cost
+        more CPU time (measured 0-15 % on the real frames), which matters
+        when the other core is busy (the pipeline's key-part stages).
 
     Returns
     -------
@@ -264,6 +398,21 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         raise ValueError(f"beta must be > 0, got {beta!r}")
     if gamma is not None and not gamma > 0:
         raise ValueError(f"gamma must be > 0 or None, got {gamma!r}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)):
+        raise TypeError(f"workers must be an int, got {type(workers).__name__}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    h, w = img.shape
+    box = (0, h, 0, w)
+    if where is not None:
+        where = np.asarray(where)
+        if where.dtype != bool:
+            raise TypeError(f"where must be a bool array, got {where.dtype}")
+        if where.shape != img.shape:
+            raise ValueError(f"where must have the shape of image {img.shape}, got {where.shape}")
+        box = _where_box(where)
+        if box is None:
+            return np.zeros_like(img)
     if not black_ridges:
         img = -img
     if img.dtype == np.float32:
@@ -271,25 +420,38 @@ def frangi(image, sigmas=range(1, 10, 2), alpha=0.5, beta=0.5, gamma=None, black
         # for the small depth variations (max error against float64 skimage
         # 1e-4 -> see tests); float64 is left untouched (exact parity).
         img = img - np.float32(np.median(img[::8, ::8]))
-    out = np.zeros_like(img)
+    r0, r1, c0, c1 = box
     g = None if gamma is None else dtype(gamma)
+
+    def hessian(i, sigma):
+        if i == 0 and g is None:
+            # gamma needs the maximum over the whole image at the first sigma
+            return _hessian(img, sigma), (r0, c0), (r1 - r0, c1 - c0)
+        return _hessian_box(img, sigma, box)
+
     # cv2.filter2D is single-threaded and releases the GIL, so do numba (nogil) and numpy's exp:
-    # the scales run in a 2-thread pool.
-    parallel = len(sigmas) > 1 and img.size >= 4096
+    # the scales can run in a pool of threads.
+    parallel = workers > 1 and len(sigmas) > 1 and (r1 - r0) * (c1 - c0) >= 4096
+    idx = range(len(sigmas))
     if parallel:
-        hessians = list(_pool().map(_hessian, [img] * len(sigmas), sigmas))
+        hessians = list(_pool(int(workers)).map(hessian, idx, sigmas))
     else:
-        hessians = [_hessian(img, s) for s in sigmas]
+        hessians = [hessian(i, s) for i, s in zip(idx, sigmas)]
     if g is None:
-        g = _eig_norm_max(*hessians[0]) / dtype(2)
+        g = _eig_norm_max(*hessians[0][0]) / dtype(2)
         if g == 0:
             g = dtype(1)
     if parallel:
-        responses = _pool().map(
+        responses = _pool(int(workers)).map(
             _response, hessians, [float(beta)] * len(sigmas), [dtype(g)] * len(sigmas)
         )
     else:
-        responses = (_response(h, float(beta), dtype(g)) for h in hessians)
+        responses = (_response(hs, float(beta), dtype(g)) for hs in hessians)
+    best = np.zeros((r1 - r0, c1 - c0), img.dtype)
     for v in responses:
-        np.maximum(out, v, out=out)
+        np.maximum(best, v, out=best)
+    if where is None:
+        return best
+    out = np.zeros_like(img)
+    out[r0:r1, c0:c1] = np.where(where[r0:r1, c0:c1], best, 0)
     return out

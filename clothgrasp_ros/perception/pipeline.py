@@ -398,6 +398,7 @@ class GraspDetector:
                 beta=c.frangi_beta,
                 gamma=gamma,
                 black_ridges=True,
+                where=prep.garment,  # only the garment's values are used: the same bits there
             )
             ves = np.where(prep.garment, ves, 0).astype(np.float32)
         with t("wrinkles"):

@@ -183,22 +183,27 @@ class GraspDetector:
         Raises TypeError for a cloud that is not an OrganizedCloud and
         ValueError for a mask of another shape (see :meth:`detect`).
 
-        With ``parallel`` the depth fill and the normals, which need no
-        segmentation, run on the stage pool from the start, and the garment's
-        outline as soon as the table plane is known, while this thread
-        segments what stands above the table (the answers are the same: every
-        stage is a pure function of the cloud).
+        With ``parallel`` the depth fill runs on the stage pool from the
+        start, the garment's outline as soon as the table plane is known and
+        the normals (on the raised mask's bounding box) as soon as that mask
+        is, while this thread fits the plane and segments what stands above
+        the table (the answers are the same: every stage is a pure function
+        of the cloud).
         """
         if not isinstance(cloud, OrganizedCloud):
             raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
-        cloud = sanitize_cloud(cloud)
         if garment_mask is not None:
             garment_mask = check_garment_mask(garment_mask, cloud.shape)
+        return self._prepare(sanitize_cloud(cloud), garment_mask)
+
+    def _prepare(self, cloud: OrganizedCloud, garment_mask) -> Prepared:
+        """:meth:`prepare` of a sanitized cloud and a checked mask."""
         c = self.config
         timings: Dict[str, float] = {}
         t = StageTimer(timings)
         pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
-        depth_f = _submit(pool, timings, "fill_depth", fill_nan, cloud.depth)
+        cloud.valid  # noqa: B018 - cached here, before the threads read it
+        depth_f = _submit(pool, timings, "fill_depth", lambda: fill_nan(cloud.depth))
 
         def normals_within(mask):
             # The stages use the normals on the garment only (the entropy's windows count the
@@ -467,7 +472,7 @@ class GraspDetector:
                 reason = f"no valid point within {MAX_RANGE_M:g} m of the camera (a cloud in millimetres?)"
         if reason is not None:
             return self._nothing(cloud, reason, t0)
-        prep = self.prepare(cloud, garment_mask)
+        prep = self._prepare(cloud, garment_mask)  # sanitized and checked above
         if not prep.garment.any():
             return self._nothing(cloud, "no garment above the table", t0, prep)
         if self.parallel:

@@ -1,0 +1,196 @@
+"""The fast paths of the key-part description equal the formulations they replaced, bit for bit.
+
+Each reference below is the previous implementation, kept here verbatim (full-frame masks,
+``np.nonzero`` gathers): the detector's answers must not change with the speed-ups.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from clothgrasp_ros.perception.descriptor import (
+    PROFILE_BINS_MM,
+    ContextFeatures,
+    garment_features,
+    opening_features,
+    region_opening_id,
+)
+from clothgrasp_ros.perception.openings import opening_map
+from clothgrasp_ros.types import CameraIntrinsics, OrganizedCloud, estimate_intrinsics
+
+# -- references (the code before the speed-ups) ----------------------------------------------
+
+
+def _ref_opening_features(opening, garment, depth, fx=525.0, base_mm=(55.0, 75.0)):
+    opening = np.asarray(opening, bool)
+    out = np.zeros(2 + len(PROFILE_BINS_MM))
+    rows = np.flatnonzero(opening.any(axis=1))
+    if rows.size == 0:
+        return out
+    cols = np.flatnonzero(opening.any(axis=0))
+    H, W = opening.shape
+    depth = np.asarray(depth)
+    n = int(np.count_nonzero(opening))
+    px_mm = float(np.median(depth[opening])) / float(fx) * 1000.0
+    o8 = np.ascontiguousarray(opening[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]).view(
+        np.uint8
+    )
+    m = cv2.moments(o8, binaryImage=True)
+    cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    out[0] = 4.0 * np.sqrt(max(float(np.linalg.eigvalsh(cov)[1]), 0.0)) * px_mm / 10.0
+    cs, _ = cv2.findContours(np.pad(o8, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    per = sum(cv2.arcLength(c, True) for c in cs)
+    out[1] = 4.0 * np.pi * n / max(per * per, 1.0)
+    margin = int(base_mm[1] / px_mm) + 2
+    r0, r1 = max(0, rows[0] - margin), min(H, rows[-1] + margin + 1)
+    c0, c1 = max(0, cols[0] - margin), min(W, cols[-1] + margin + 1)
+    oc = opening[r0:r1, c0:c1]
+    gc = np.asarray(garment, bool)[r0:r1, c0:c1]
+    d = cv2.distanceTransform((~oc).view(np.uint8), cv2.DIST_L2, 3) * np.float32(px_mm)
+    h = -depth[r0:r1, c0:c1].astype(np.float64) * 1000.0
+    base = gc & (d > base_mm[0]) & (d < base_mm[1])
+    if np.count_nonzero(base) < 10:
+        return out
+    rr, cc = np.nonzero(base)
+    A = np.column_stack([rr, cc, np.ones(len(rr))]).astype(np.float64)
+    coef, *_ = np.linalg.lstsq(A, h[base], rcond=None)
+    R, C = np.mgrid[0 : h.shape[0], 0 : h.shape[1]]
+    hr = h - (coef[0] * R + coef[1] * C + coef[2])
+    lo = 0.0
+    for i, hi in enumerate(PROFILE_BINS_MM):
+        sel = gc & (d >= lo) & (d < hi)
+        if np.count_nonzero(sel) > 3:
+            out[2 + i] = float(np.mean(hr[sel]))
+        lo = hi
+    return out
+
+
+def _ref_context(garment, depth, labels, contour, fx, weights):
+    k = region_opening_id(contour, labels)
+    op = _ref_opening_features(labels == k, garment, depth, fx=fx) if k else np.zeros(12)
+    return np.concatenate([op, garment_features(garment, depth, fx=fx)]) * weights
+
+
+def _ref_estimate_intrinsics(cloud):
+    h, w = cloud.shape
+    default = CameraIntrinsics(
+        fx=525.0 * w / 640.0,
+        fy=525.0 * h / 480.0 if h > 1 else 525.0,
+        cx=(w - 1) / 2.0,
+        cy=(h - 1) / 2.0,
+        width=w,
+        height=max(h, 1),
+    )
+    if not cloud.is_organized:
+        return default
+    valid = np.isfinite(cloud.xyz).all(axis=2) & (cloud.xyz[:, :, 2] > 0)
+    if valid.sum() < 10:
+        return default
+    rows, cols = np.nonzero(valid)
+    if rows.size > 20000:
+        step = rows.size // 20000 + 1
+        rows, cols = rows[::step], cols[::step]
+    p = cloud.xyz[rows, cols].astype(np.float64)
+    a = p[:, 0] / p[:, 2]
+    b = p[:, 1] / p[:, 2]
+    (fx, cx), *_ = np.linalg.lstsq(
+        np.stack([a, np.ones_like(a)], 1), cols.astype(np.float64), rcond=None
+    )
+    (fy, cy), *_ = np.linalg.lstsq(
+        np.stack([b, np.ones_like(b)], 1), rows.astype(np.float64), rcond=None
+    )
+    if not (np.isfinite([fx, fy, cx, cy]).all() and fx > 1 and fy > 1):
+        return default
+    if np.abs(fx * a + cx - cols).max() > 2.0:
+        return default
+    return CameraIntrinsics(
+        fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=w, height=h
+    )
+
+
+# -- scenes -------------------------------------------------------------------------------
+
+
+def _garment_scene(seed, H=120, W=160):
+    """A blobby garment mask with holes and gaps touching the frame's border, a rough depth."""
+    rng = np.random.default_rng(seed)
+    g = np.zeros((H, W), np.uint8)
+    for _ in range(6):
+        c = (int(rng.integers(0, W)), int(rng.integers(0, H)))
+        cv2.ellipse(g, c, (int(rng.integers(15, 60)), int(rng.integers(10, 40))),
+                    float(rng.uniform(0, 180)), 0, 360, 1, -1)  # fmt: skip
+    for _ in range(int(rng.integers(1, 5))):
+        c = (int(rng.integers(0, W)), int(rng.integers(0, H)))
+        cv2.ellipse(g, c, (int(rng.integers(3, 15)), int(rng.integers(2, 10))),
+                    float(rng.uniform(0, 180)), 0, 360, 0, -1)  # fmt: skip
+    g = g.astype(bool)
+    yy, xx = np.mgrid[0:H, 0:W]
+    depth = 0.6 + 1e-4 * (xx - yy) + rng.normal(0, 2e-3, (H, W))
+    depth[g] -= 0.01 + rng.uniform(0, 5e-3, int(g.sum()))
+    return g, depth.astype(np.float32)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_opening_features_equal_the_full_frame_reference(seed):
+    g, depth = _garment_scene(seed)
+    lab, _, _ = opening_map(g, crack_px=2, gap_px=4, min_area=5)
+    fx = 150.0 + 20 * seed  # a few mm per pixel: the band crop reaches the frame's border
+    ks = range(1, int(lab.max()) + 1)
+    for k in ks:
+        o = lab == k
+        np.testing.assert_array_equal(
+            opening_features(o, g, depth, fx=fx), _ref_opening_features(o, g, depth, fx=fx)
+        )
+    # hand-built: an opening in a corner, one pixel, none
+    for o in (np.pad(np.ones((5, 7), bool), ((0, 115), (0, 153))), np.eye(120, 160, 40, bool)):
+        np.testing.assert_array_equal(
+            opening_features(o, g, depth, fx=fx), _ref_opening_features(o, g, depth, fx=fx)
+        )
+    assert not opening_features(np.zeros_like(g), g, depth).any()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_context_features_equal_the_full_frame_reference(seed):
+    g, depth = _garment_scene(seed)
+    lab, _, cen = opening_map(g, crack_px=2, gap_px=4, min_area=5)
+    ctx = ContextFeatures(g, depth, lab, fx=200.0)
+    rng = np.random.default_rng(seed)
+    centres = list(cen) + [rng.uniform(0, 120, 2) for _ in range(3)]
+    for r, c in centres:
+        t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+        contour = np.column_stack([r + 12 * np.sin(t), c + 15 * np.cos(t)])
+        np.testing.assert_array_equal(
+            ctx(contour), _ref_context(g, depth, lab, contour, 200.0, ctx.weights)
+        )
+
+
+def _cloud(seed, H=480, W=640, nan_frac=0.2, K=(525.0, 525.0, 319.5, 239.5)):
+    rng = np.random.default_rng(seed)
+    fx, fy, cx, cy = K
+    z = rng.uniform(0.5, 1.5, (H, W)).astype(np.float32)
+    v, u = np.mgrid[0:H, 0:W]
+    xyz = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], -1).astype(np.float32)
+    bad = rng.random((H, W)) < nan_frac
+    comp = rng.integers(0, 3, (H, W))
+    xyz[bad, comp[bad]] = np.nan  # one coordinate missing: the point is invalid
+    xyz[rng.random((H, W)) < 0.01, 2] = -0.1  # behind the camera: left out of the fit
+    xyz[rng.random((H, W)) < 0.005, 0] = np.inf
+    return OrganizedCloud(xyz)
+
+
+@pytest.mark.parametrize(
+    "seed, shape, nan_frac",
+    [(0, (480, 640), 0.2), (1, (480, 640), 0.0), (2, (60, 80), 0.5), (3, (40, 50), 0.999)],
+)
+def test_valid_and_estimate_intrinsics_equal_the_reference(seed, shape, nan_frac):
+    cloud = _cloud(seed, *shape, nan_frac=nan_frac)
+    np.testing.assert_array_equal(cloud.valid, np.isfinite(cloud.xyz).all(axis=2))
+    assert estimate_intrinsics(cloud) == _ref_estimate_intrinsics(cloud)
+    # a resampled (not pinhole) cloud falls back to the defaults in both
+    xyz = cloud.xyz.copy()
+    xyz[:, :, 0] *= 1.5 + np.random.default_rng(seed).random(shape).astype(np.float32)
+    bent = OrganizedCloud(xyz)
+    assert estimate_intrinsics(bent) == _ref_estimate_intrinsics(bent)
+    assert estimate_intrinsics(_cloud(seed, 1, 50)) == _ref_estimate_intrinsics(
+        _cloud(seed, 1, 50)
+    )

@@ -306,18 +306,33 @@ def opening_features(
     (12,) float64, zeros for an empty opening.
     """
     opening = np.asarray(opening, bool)
-    out = np.zeros(2 + len(PROFILE_BINS_MM))
     rows = np.flatnonzero(opening.any(axis=1))
     if rows.size == 0:
-        return out
-    cols = np.flatnonzero(opening.any(axis=0))
-    H, W = opening.shape
+        return np.zeros(2 + len(PROFILE_BINS_MM))
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    cols = np.flatnonzero(opening[r0:r1].any(axis=0))
+    c0, c1 = int(cols[0]), int(cols[-1]) + 1
+    return _opening_features_box(opening[r0:r1, c0:c1], (r0, c0), garment, depth, fx, base_mm)
+
+
+def _opening_features_box(box, origin, garment, depth, fx, base_mm) -> np.ndarray:
+    """:func:`opening_features` of the opening whose bounding box is ``box`` ((h, w) bool,
+    a pixel on each of its four edges) placed at ``origin`` (row, col) of the frame.
+
+    Every value is computed from the same pixels, in the same (row-major) order and with
+    the same arithmetic as on the whole frame, so the features are bit for bit those of
+    the full-frame formulation (``test/test_descriptor_shape.py``); only the work is
+    restricted to the box and to the pixels of the profile (5.9 -> 2.4 ms per real frame).
+    """
+    out = np.zeros(2 + len(PROFILE_BINS_MM))
+    oy, ox = int(origin[0]), int(origin[1])
+    hb, wb = box.shape
+    garment = np.asarray(garment, bool)
+    H, W = garment.shape
     depth = np.asarray(depth)
-    n = int(np.count_nonzero(opening))
-    px_mm = float(np.median(depth[opening])) / float(fx) * 1000.0
-    o8 = np.ascontiguousarray(opening[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]).view(
-        np.uint8
-    )
+    n = int(np.count_nonzero(box))
+    px_mm = float(np.median(depth[oy : oy + hb, ox : ox + wb][box])) / float(fx) * 1000.0
+    o8 = np.ascontiguousarray(box).view(np.uint8)
     m = cv2.moments(o8, binaryImage=True)
     cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     out[0] = 4.0 * np.sqrt(max(float(np.linalg.eigvalsh(cov)[1]), 0.0)) * px_mm / 10.0
@@ -326,10 +341,11 @@ def opening_features(
     out[1] = 4.0 * np.pi * n / max(per * per, 1.0)
     # The band around it, on a crop reaching past the base ring.
     margin = int(base_mm[1] / px_mm) + 2
-    r0, r1 = max(0, rows[0] - margin), min(H, rows[-1] + margin + 1)
-    c0, c1 = max(0, cols[0] - margin), min(W, cols[-1] + margin + 1)
-    oc = opening[r0:r1, c0:c1]
-    gc = np.asarray(garment, bool)[r0:r1, c0:c1]
+    r0, r1 = max(0, oy - margin), min(H, oy + hb + margin)
+    c0, c1 = max(0, ox - margin), min(W, ox + wb + margin)
+    oc = np.zeros((r1 - r0, c1 - c0), bool)
+    oc[oy - r0 : oy - r0 + hb, ox - c0 : ox - c0 + wb] = box
+    gc = garment[r0:r1, c0:c1]
     d = cv2.distanceTransform((~oc).view(np.uint8), cv2.DIST_L2, 3) * np.float32(px_mm)
     h = -depth[r0:r1, c0:c1].astype(np.float64) * 1000.0
     base = gc & (d > base_mm[0]) & (d < base_mm[1])
@@ -338,11 +354,15 @@ def opening_features(
     rr, cc = np.nonzero(base)
     A = np.column_stack([rr, cc, np.ones(len(rr))]).astype(np.float64)
     coef, *_ = np.linalg.lstsq(A, h[base], rcond=None)
-    R, C = np.mgrid[0 : h.shape[0], 0 : h.shape[1]]
-    hr = h - (coef[0] * R + coef[1] * C + coef[2])
+    # Only the garment pixels nearer than the last bin's edge enter the profile: their height
+    # above the plane, in row-major order (the order of hr[sel] on the whole crop).
+    near = np.flatnonzero((gc & (d < PROFILE_BINS_MM[-1])).ravel())
+    R, C = np.divmod(near, gc.shape[1])
+    dn = d.ravel()[near]
+    hr = h.ravel()[near] - (coef[0] * R + coef[1] * C + coef[2])
     lo = 0.0
     for i, hi in enumerate(PROFILE_BINS_MM):
-        sel = gc & (d >= lo) & (d < hi)
+        sel = (dn >= lo) & (dn < hi)
         if np.count_nonzero(sel) > 3:
             out[2 + i] = float(np.mean(hr[sel]))
         lo = hi
@@ -402,10 +422,16 @@ class ContextFeatures:
                 if self._slices is None:
                     self._slices = ndimage.find_objects(self.labels)
                 sl = self._slices[k - 1]
-                # The opening on the full frame, but built from its bounding box only.
-                mask = np.zeros(self.labels.shape, bool)
-                mask[sl] = self.labels[sl] == k
-                self._openings[k] = opening_features(mask, self.garment, self.depth, fx=self.fx)
+                # find_objects gives the opening's bounding box: its features from the box
+                # alone, without a full-frame mask.
+                self._openings[k] = _opening_features_box(
+                    self.labels[sl] == k,
+                    (sl[0].start, sl[1].start),
+                    self.garment,
+                    self.depth,
+                    self.fx,
+                    (55.0, 75.0),
+                )
         return self._openings[k]
 
     def __call__(self, contour_rc) -> np.ndarray:

@@ -7,7 +7,9 @@ Each reference below is the previous implementation, kept here verbatim (full-fr
 import cv2
 import numpy as np
 import pytest
+from numba import njit
 
+from clothgrasp_ros.perception.contour import _evolve, snake_matrix
 from clothgrasp_ros.perception.descriptor import (
     PROFILE_BINS_MM,
     ContextFeatures,
@@ -194,3 +196,118 @@ def test_valid_and_estimate_intrinsics_equal_the_reference(seed, shape, nan_frac
     assert estimate_intrinsics(_cloud(seed, 1, 50)) == _ref_estimate_intrinsics(
         _cloud(seed, 1, 50)
     )
+
+
+# -- the snakes' kernel ------------------------------------------------------------------------
+
+
+@njit(cache=False)
+def _evolve_row_by_row(fgx, fgy, K, h, w, inv, x, y, gamma, max_px_move, max_iter, convergence):
+    """The numba kernel before the matrix product was blocked (one row's sum at a time), verbatim."""
+    n = x.shape[0]
+    order = 10
+    xsave = np.empty((order, n, K))
+    ysave = np.empty((order, n, K))
+    fx = np.empty((n, K))
+    fy = np.empty((n, K))
+    mx = np.empty((n, K))
+    my = np.empty((n, K))
+    active = np.ones(K, np.bool_)
+    hw = h * w
+    it = 0
+    for it in range(max_iter):
+        for i in range(n):
+            for k in range(K):
+                xc = min(max(x[i, k], 0.0), w - 1.000001)
+                yc = min(max(y[i, k], 0.0), h - 1.000001)
+                x0 = int(xc)
+                y0 = int(yc)
+                fx_ = xc - x0
+                fy_ = yc - y0
+                i00 = k * hw + y0 * w + x0
+                w00 = (1 - fx_) * (1 - fy_)
+                w01 = fx_ * (1 - fy_)
+                w10 = (1 - fx_) * fy_
+                w11 = fx_ * fy_
+                fx[i, k] = (
+                    fgx[i00] * w00
+                    + fgx[i00 + 1] * w01
+                    + fgx[i00 + w] * w10
+                    + fgx[i00 + w + 1] * w11
+                )
+                fy[i, k] = (
+                    fgy[i00] * w00
+                    + fgy[i00 + 1] * w01
+                    + fgy[i00 + w] * w10
+                    + fgy[i00 + w + 1] * w11
+                )
+        for i in range(n):
+            for k in range(K):
+                fx[i, k] += gamma * x[i, k]
+                fy[i, k] += gamma * y[i, k]
+        for k in range(K):
+            if not active[k]:
+                continue
+            for i in range(n):
+                sx = 0.0
+                sy = 0.0
+                for j in range(n):
+                    sx += inv[i, j] * fx[j, k]
+                    sy += inv[i, j] * fy[j, k]
+                mx[i, k] = max_px_move * np.tanh(sx - x[i, k])
+                my[i, k] = max_px_move * np.tanh(sy - y[i, k])
+        for k in range(K):
+            if not active[k]:
+                continue
+            for i in range(n):
+                x[i, k] += mx[i, k]
+                y[i, k] += my[i, k]
+        j = it % (order + 1)
+        if j < order:
+            xsave[j] = x
+            ysave[j] = y
+        else:
+            anyactive = False
+            for k in range(K):
+                if not active[k]:
+                    continue
+                best = np.inf
+                for s in range(order):
+                    mv = 0.0
+                    for i in range(n):
+                        d = abs(xsave[s, i, k] - x[i, k]) + abs(ysave[s, i, k] - y[i, k])
+                        if d > mv:
+                            mv = d
+                    if mv < best:
+                        best = mv
+                if best < convergence:
+                    active[k] = False
+                else:
+                    anyactive = True
+            if not anyactive:
+                break
+    return it + 1
+
+
+@pytest.mark.parametrize("seed, K, n", [(0, 6, 40), (1, 1, 13), (2, 9, 41), (3, 3, 8)])
+def test_snake_kernel_equals_the_row_by_row_kernel(seed, K, n):
+    rng = np.random.default_rng(seed)
+    h, w = 61, 75
+    E = np.stack(
+        [cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 2) for _ in range(K)]
+    )
+    gy = np.gradient(E, axis=1)
+    gx = np.gradient(E, axis=2)
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    x0 = np.repeat((37 + 33 * np.cos(t))[:, None], K, axis=1) + rng.normal(0, 1, (n, K))
+    y0 = np.repeat((30 + 27 * np.sin(t))[:, None], K, axis=1) + rng.normal(0, 1, (n, K))
+    inv = snake_matrix(n, 0.01, 0.1, 0.01)
+    for conv, max_iter in ((0.1, 200), (0.0, 60), (5.0, 300)):  # converging, running out, early
+        xa, ya = x0.copy(), y0.copy()
+        xb, yb = x0.copy(), y0.copy()
+        fgx, fgy = gx.reshape(-1), gy.reshape(-1)
+        ia = _evolve(fgx, fgy, K, h, w, inv, xa, ya, 0.01, 1.0, max_iter, conv)
+        ib = _evolve_row_by_row(fgx, fgy, K, h, w, inv, xb, yb, 0.01, 1.0, max_iter, conv)
+        assert ia == ib
+        np.testing.assert_array_equal(xa, xb)
+        np.testing.assert_array_equal(ya, yb)

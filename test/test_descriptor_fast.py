@@ -311,3 +311,40 @@ def test_snake_kernel_equals_the_row_by_row_kernel(seed, K, n):
         assert ia == ib
         np.testing.assert_array_equal(xa, xb)
         np.testing.assert_array_equal(ya, yb)
+
+
+# -- voxel grid kernels --------------------------------------------------------------------
+
+
+def _points(seed, n=3000):
+    rng = np.random.default_rng(seed)
+    p = rng.normal(0, 0.05, (n, 3)).astype(np.float32) + np.float32([0.1, -0.2, 0.9])
+    # points exactly on leaf boundaries and signed zeros: the float32 floor decides
+    p[:50] = np.round(p[:50] / 0.005) * np.float32(0.005)
+    p[50:60] = np.float32([-0.0, 0.0, 0.0])
+    return p
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_voxel_kernels_equal_the_numpy_expressions(seed):
+    from clothgrasp_ros.perception.voxel import _column_min_max, _leaf_index, _runs
+
+    q = _points(seed)
+    lo, hi = _column_min_max(q)
+    np.testing.assert_array_equal(lo, q.min(axis=0))
+    np.testing.assert_array_equal(hi, q.max(axis=0))
+    for leaf in (0.005, 0.0031, 0.02):
+        inv = (np.float32(1.0) / np.full(3, leaf, np.float32)).astype(np.float32)
+        min_b = np.floor(q.min(axis=0) * inv).astype(np.int64)
+        div = np.floor(q.max(axis=0) * inv).astype(np.int64) - min_b + 1
+        ijk = (np.floor(q * inv) - min_b.astype(np.float32)).astype(np.int64)
+        ref = ijk[:, 0] + ijk[:, 1] * div[0] + ijk[:, 2] * (div[0] * div[1])
+        lin = _leaf_index(q, inv, min_b.astype(np.float32), div)
+        np.testing.assert_array_equal(lin, ref)
+        s = np.sort(lin)
+        starts = np.flatnonzero(np.r_[True, s[1:] != s[:-1]])
+        st, cnt = _runs(s)
+        np.testing.assert_array_equal(st, starts)
+        np.testing.assert_array_equal(cnt, np.diff(np.r_[starts, s.size]))
+    st, cnt = _runs(np.array([7], np.int64))
+    assert st.tolist() == [0] and cnt.tolist() == [1]

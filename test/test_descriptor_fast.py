@@ -348,3 +348,21 @@ def test_voxel_kernels_equal_the_numpy_expressions(seed):
         np.testing.assert_array_equal(cnt, np.diff(np.r_[starts, s.size]))
     st, cnt = _runs(np.array([7], np.int64))
     assert st.tolist() == [0] and cnt.tolist() == [1]
+
+
+def test_label_boxes_equal_find_objects():
+    from scipy import ndimage
+
+    from clothgrasp_ros.perception.descriptor import _label_boxes
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        lab = rng.integers(0, 6, (50, 70)) * (rng.random((50, 70)) < 0.05)
+        assert _label_boxes(lab) == ndimage.find_objects(lab)  # missing labels: None
+    lab = np.zeros((48, 64), np.int32)
+    lab[0, 0] = 2
+    lab[47, 63] = 2
+    assert _label_boxes(lab) == ndimage.find_objects(lab)
+    assert _label_boxes(np.zeros((4, 4), np.int32)) == []
+    with pytest.raises(ValueError, match="labels"):
+        _label_boxes(np.zeros((4, 4)))

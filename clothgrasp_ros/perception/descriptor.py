@@ -349,24 +349,30 @@ def _opening_features_box(box, origin, garment, depth, fx, base_mm) -> np.ndarra
     oc[oy - r0 : oy - r0 + hb, ox - c0 : ox - c0 + wb] = box
     gc = garment[r0:r1, c0:c1]
     d = cv2.distanceTransform((~oc).view(np.uint8), cv2.DIST_L2, 3) * np.float32(px_mm)
-    h = -depth[r0:r1, c0:c1].astype(np.float64) * 1000.0
-    base = gc & (d > base_mm[0]) & (d < base_mm[1])
-    if np.count_nonzero(base) < 10:
+    # The height (mm, float64) only where it is used: the base ring and the profile's pixels.
+    dc = depth[r0:r1, c0:c1].ravel()
+    base = np.flatnonzero((gc & (d > base_mm[0]) & (d < base_mm[1])).ravel())
+    if base.size < 10:
         return out
-    rr, cc = np.nonzero(base)
-    A = np.column_stack([rr, cc, np.ones(len(rr))]).astype(np.float64)
-    coef, *_ = np.linalg.lstsq(A, h[base], rcond=None)
+    rr, cc = np.divmod(base, gc.shape[1])
+    A = np.empty((base.size, 3))
+    A[:, 0] = rr
+    A[:, 1] = cc
+    A[:, 2] = 1.0
+    coef, *_ = np.linalg.lstsq(A, -dc[base].astype(np.float64) * 1000.0, rcond=None)
     # Only the garment pixels nearer than the last bin's edge enter the profile: their height
     # above the plane, in row-major order (the order of hr[sel] on the whole crop).
     near = np.flatnonzero((gc & (d < PROFILE_BINS_MM[-1])).ravel())
     R, C = np.divmod(near, gc.shape[1])
     dn = d.ravel()[near]
-    hr = h.ravel()[near] - (coef[0] * R + coef[1] * C + coef[2])
+    hr = -dc[near].astype(np.float64) * 1000.0 - (coef[0] * R + coef[1] * C + coef[2])
     lo = 0.0
     for i, hi in enumerate(PROFILE_BINS_MM):
-        sel = (dn >= lo) & (dn < hi)
-        if np.count_nonzero(sel) > 3:
-            out[2 + i] = float(np.mean(hr[sel]))
+        x = hr[(dn >= lo) & (dn < hi)]
+        if x.size > 3:
+            # np.mean's own arithmetic (a pairwise sum, then one division), without its
+            # overhead: ten bins per opening.
+            out[2 + i] = float(np.add.reduce(x) / x.size)
         lo = hi
     return out
 

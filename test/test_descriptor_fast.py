@@ -366,3 +366,31 @@ def test_label_boxes_equal_find_objects():
     assert _label_boxes(np.zeros((4, 4), np.int32)) == []
     with pytest.raises(ValueError, match="labels"):
         _label_boxes(np.zeros((4, 4)))
+
+
+# -- describe_candidates' per-frame cache ----------------------------------------------------
+
+
+def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
+    import dataclasses
+
+    from clothgrasp_ros.io.pcd import read_pcd
+    from clothgrasp_ros.perception.keypart_stage import describe_candidates
+    from clothgrasp_ros.perception.pipeline import GraspDetector
+
+    det = GraspDetector(parallel=False)
+    for path in realdata[:2]:
+        prep = det.prepare(read_pcd(path))
+        _, cands = det.keypart_candidates(prep)
+        assert len(cands) >= 2
+        whole = describe_candidates(det.config, dataclasses.replace(prep), cands)
+        split = describe_candidates(det.config, prep, cands[:1])
+        assert prep.frame_features  # made by the first call, used by the second
+        split += describe_candidates(det.config, prep, cands[1:])
+        assert len(whole) == len(split)
+        for (ca, ra, da), (cb, rb, db) in zip(whole, split):
+            np.testing.assert_array_equal(ca, cb)
+            np.testing.assert_array_equal(ra, rb)
+            assert (da is None) == (db is None)
+            if da is not None:
+                np.testing.assert_array_equal(da, db)

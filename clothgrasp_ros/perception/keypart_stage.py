@@ -121,17 +121,26 @@ def describe_candidates(config, prep: Prepared, candidates_rc):
     out = []
     with t("descriptor"):
         shape_maps = context = None
+        # The per-frame maps once per frame: a frame whose openings are recognised as nothing
+        # has its entropy maxima described in a second call.
+        if prep.frame_features is None:
+            prep.frame_features = {}
+        cache = prep.frame_features
+        fx = prep.cloud.camera().fx
         if c.descriptor != "vfh":
-            shape_maps = frame_shape_maps(
-                prep.garment, gap_px=c.opening_gap_px, openings=frame_openings(config, prep)
-            )
+            key = ("shape_maps", c.opening_gap_px)
+            if key not in cache:
+                cache[key] = frame_shape_maps(
+                    prep.garment, gap_px=c.opening_gap_px, openings=frame_openings(config, prep)
+                )
+            shape_maps = cache[key]
         if c.descriptor == "vfh+shape+context":
-            context = ContextFeatures(
-                prep.garment,
-                prep.depth_filled,
-                frame_openings(config, prep)[0],
-                fx=prep.cloud.camera().fx,
-            )
+            key = ("context", fx)
+            if key not in cache:
+                cache[key] = ContextFeatures(
+                    prep.garment, prep.depth_filled, frame_openings(config, prep)[0], fx=fx
+                )
+            context = cache[key]
         for contour, region in regions:
             contour = np.asarray(contour, float).reshape(-1, 2)
             desc = region_descriptor(
@@ -142,7 +151,7 @@ def describe_candidates(config, prep: Prepared, candidates_rc):
             )
             if desc is not None and shape_maps is not None:
                 feats = region_shape_features(
-                    prep.depth_filled, region, contour, *shape_maps, fx=prep.cloud.camera().fx
+                    prep.depth_filled, region, contour, *shape_maps, fx=fx
                 )
                 parts = [desc * c.descriptor_vfh_weight, feats]
                 if context is not None:

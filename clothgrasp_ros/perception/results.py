@@ -58,6 +58,9 @@ class Prepared:
         The whole garment (:func:`.segmentation_rgbd.segment_garment_rgbd`:
         height and colour), which ``garment`` lies within; grasp points are
         kept on it.  None: the same as ``garment``.
+    frame_features : dict or None
+        Per-frame maps of :func:`.keypart_stage.describe_candidates` (the shape maps,
+        the context features), made on first use and shared by its calls on the frame.
     """
 
     cloud: OrganizedCloud
@@ -68,6 +71,7 @@ class Prepared:
     n_opening_candidates: int = 0
     openings: Optional[tuple] = None
     outline: Optional[np.ndarray] = None
+    frame_features: Optional[dict] = None
 
     @property
     def garment_outline(self) -> np.ndarray:

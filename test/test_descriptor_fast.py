@@ -394,3 +394,54 @@ def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
             assert (da is None) == (db is None)
             if da is not None:
                 np.testing.assert_array_equal(da, db)
+
+
+# -- keypart_regions' crops ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_keypart_regions_equal_full_frame_padding_and_filling(seed):
+    """The crops and regions of keypart_regions equal those of the previous code, which padded
+    the whole frame with NaN and filled each polygon on a full-frame image."""
+    from clothgrasp_ros.perception.contour import keypart_regions
+
+    rng = np.random.default_rng(seed)
+    H, W, R = 70, 90, 20
+    depth = (0.8 + 0.02 * rng.random((H, W))).astype(np.float32)
+    depth[rng.random((H, W)) < 0.1] = np.nan
+    depth = cv2.GaussianBlur(np.nan_to_num(depth, nan=0.8), (0, 0), 1.5)
+    depth[rng.random((H, W)) < 0.05] = np.nan
+    mask = rng.random((H, W)) < 0.8
+    cands = np.array([[0, 0], [H - 1, W - 1], [3, W - 2], [35.4, 44.6], [H - 5, 10]])
+    out = keypart_regions(depth, mask, cands, crop_radius=R, max_iter=50)
+    dp = cv2.copyMakeBorder(depth, R, R, R, R, cv2.BORDER_CONSTANT, value=float("nan"))
+    for (r0, c0), (contour, region) in zip(np.rint(cands).astype(int), out):
+        crop = np.full((2 * R + 1, 2 * R + 1), np.nan, np.float32)
+        a0, a1 = max(r0 - R, 0), min(r0 + R + 1, H)
+        b0, b1 = max(c0 - R, 0), min(c0 + R + 1, W)
+        crop[a0 - (r0 - R) : a1 - (r0 - R), b0 - (c0 - R) : b1 - (c0 - R)] = depth[a0:a1, b0:b1]
+        np.testing.assert_array_equal(crop, dp[r0 : r0 + 2 * R + 1, c0 : c0 + 2 * R + 1])
+        full = np.zeros((H, W), np.uint8)
+        cv2.fillPoly(full, [np.rint(contour[:, ::-1]).astype(np.int32).reshape(-1, 1, 2)], 1)
+        np.testing.assert_array_equal(region, full.view(bool) & mask)
+
+
+def test_polygon_fill_is_invariant_to_whole_pixel_shifts():
+    # what keypart_regions relies on: self-intersecting snake-like polygons, clipped to a box
+    rng = np.random.default_rng(0)
+    H, W = 80, 100
+    for _ in range(300):
+        n = int(rng.integers(3, 40))
+        t = np.sort(rng.uniform(0, 2 * np.pi, n))
+        rad = rng.uniform(1, 30, n)
+        cr, cc = rng.uniform(0, H), rng.uniform(0, W)
+        pts = np.column_stack([cc + rad * np.cos(t), cr + rad * np.sin(t)])
+        pts = np.rint(np.clip(pts, 0, [W - 1, H - 1])).astype(np.int32)
+        full = np.zeros((H, W), np.uint8)
+        cv2.fillPoly(full, [pts.reshape(-1, 1, 2)], 1)
+        b0, a0 = pts.min(axis=0)
+        b1, a1 = pts.max(axis=0) + 1
+        crop = np.zeros((a1 - a0, b1 - b0), np.uint8)
+        cv2.fillPoly(crop, [(pts - np.int32([b0, a0])).reshape(-1, 1, 2)], 1)
+        assert full.sum() == crop.sum()
+        np.testing.assert_array_equal(full[a0:a1, b0:b1], crop)

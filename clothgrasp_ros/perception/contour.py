@@ -361,12 +361,15 @@ def keypart_regions(
     s = int(downsample)
     side = 2 * R + 1
     small = (side + s - 1) // s  # crop side after downsampling
-    # Pad once so that every crop has the same size (outside: no depth, no garment).
-    dp = cv2.copyMakeBorder(d, R, R, R, R, cv2.BORDER_CONSTANT, value=float("nan"))
     centres = np.rint(c).astype(np.int64)
     energies, valid = [], []
     for r0, c0 in centres:
-        crop = dp[r0 : r0 + side, c0 : c0 + side]
+        # The crop of side 2R + 1 around the candidate, NaN outside the image (what a NaN
+        # border of R pixels around the whole frame gives, without padding the frame).
+        crop = np.full((side, side), np.nan, np.float32)
+        a0, a1 = max(r0 - R, 0), min(r0 + R + 1, H)
+        b0, b1 = max(c0 - R, 0), min(c0 + R + 1, W)
+        crop[a0 - (r0 - R) : a1 - (r0 - R), b0 - (c0 - R) : b1 - (c0 - R)] = d[a0:a1, b0:b1]
         if s > 1:
             # Area average ignoring NaN: sum of values / count of valid.
             ok = np.isfinite(crop)
@@ -425,9 +428,17 @@ def keypart_regions(
         rows = np.clip(rows, max(r0 - R, 0), min(r0 + R, H - 1))
         cols = np.clip(cols, max(c0 - R, 0), min(c0 + R, W - 1))
         contour = np.stack([rows, cols], axis=1)
-        region = np.zeros((H, W), np.uint8)
-        cv2.fillPoly(region, [np.rint(contour[:, ::-1]).astype(np.int32).reshape(-1, 1, 2)], 1)
-        out.append((contour, region.view(bool) & m))
+        # The polygon lies in the crop (clipped above): filled on the crop, with the
+        # vertices shifted by whole pixels (the same pixels), and and-ed with the mask
+        # there; the rest of the frame stays False.
+        pts = np.rint(contour[:, ::-1]).astype(np.int32)
+        a0, a1 = max(r0 - R, 0), min(r0 + R, H - 1) + 1
+        b0, b1 = max(c0 - R, 0), min(c0 + R, W - 1) + 1
+        fill = np.zeros((a1 - a0, b1 - b0), np.uint8)
+        cv2.fillPoly(fill, [(pts - np.int32([b0, a0])).reshape(-1, 1, 2)], 1)
+        region = np.zeros((H, W), bool)
+        region[a0:a1, b0:b1] = fill.view(bool) & m[a0:a1, b0:b1]
+        out.append((contour, region))
     return out
 
 

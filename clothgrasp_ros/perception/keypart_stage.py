@@ -143,9 +143,18 @@ def describe_candidates(config, prep: Prepared, candidates_rc):
             context = cache[key]
         for contour, region in regions:
             contour = np.asarray(contour, float).reshape(-1, 2)
+            # keypart_regions fills the rounded contour (and-ed with the mask): the region lies
+            # in the contour's bounding box, so the descriptor of the box's crop is the
+            # descriptor of the region (the same points in the same order).
+            box = (slice(None), slice(None))
+            if len(contour):
+                cr = np.rint(contour).astype(np.int64)
+                lo = np.maximum(cr.min(axis=0), 0)
+                hi = cr.max(axis=0) + 1
+                box = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
             desc = region_descriptor(
-                prep.cloud.xyz,
-                region,
+                prep.cloud.xyz[box],
+                region[box],
                 leaf_size=c.voxel_leaf_size,
                 normal_radius=c.descriptor_normal_radius,
             )

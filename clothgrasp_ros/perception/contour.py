@@ -32,6 +32,10 @@ image (``w_line=1, w_edge=0``, so both see the same ``E``): the reference.  On t
 synthetic collar of ``test/test_contour.py`` both reach the same IoU (0.95 at
 ``sigma`` 2, full resolution, the defaults); with more noise skimage can stop
 at its initial circle while the snake does not.
+
+Each crop is cut from the frame (NaN outside it) and each region filled on its crop, not
+on padded or full-frame images; the kernel sums the matrix product of a row in order, four
+rows at a time.  Both are bit for bit the previous code (``test/test_descriptor_fast.py``).
 """
 
 from __future__ import annotations

@@ -2,6 +2,11 @@
 
 Step 6 of the method: "the points inside [the contour] (voxel-grid filtered)
 get normals and a VFH descriptor" (Martinez & Ruiz-del-Solar, Sec. 3.1).
+
+The region, shape and context features work on bounding-box crops (of the region, of an
+opening and the band around it) rather than on full (H, W) masks, visiting the same pixels
+in the same order with the same arithmetic, so they are bit for bit the full-frame
+formulation (``test/test_descriptor_fast.py`` keeps that formulation as the reference).
 """
 
 from __future__ import annotations
@@ -323,8 +328,9 @@ def _opening_features_box(box, origin, garment, depth, fx, base_mm) -> np.ndarra
 
     Every value is computed from the same pixels, in the same (row-major) order and with
     the same arithmetic as on the whole frame, so the features are bit for bit those of
-    the full-frame formulation (``test/test_descriptor_shape.py``); only the work is
-    restricted to the box and to the pixels of the profile (5.9 -> 2.4 ms per real frame).
+    the full-frame formulation (``test/test_descriptor_fast.py``); only the work is
+    restricted to the box and to the pixels of the profile (with :func:`_label_boxes`, the
+    openings' features of the 29 real frames 3.5 -> 2.0 ms per describe call, median).
     """
     out = np.zeros(2 + len(PROFILE_BINS_MM))
     oy, ox = int(origin[0]), int(origin[1])

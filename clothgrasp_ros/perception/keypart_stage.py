@@ -2,7 +2,10 @@
 
 :class:`~.pipeline.GraspDetector` calls these (its ``keypart_candidates`` and
 ``describe_candidates`` methods are these functions with its config); they are
-pure functions of the config and the frame's :class:`~.results.Prepared`.
+pure functions of the config and the frame's :class:`~.results.Prepared`, which
+caches what a frame's calls share (``openings``, ``frame_features``: the shape maps and
+the context features) so that a second ``describe_candidates`` call on the frame does not
+rebuild them.
 """
 
 from __future__ import annotations

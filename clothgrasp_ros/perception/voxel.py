@@ -20,6 +20,10 @@ applyFilter`` used by the tool, same as the template in
    increasing linear index order (x fastest, then y, then z).
 6. Output point = float32 mean of the leaf's points (``centroid /= count``).
    ``min_points_per_voxel`` (default 0 in PCL) drops sparser leaves.
+
+The leaf indices, the points' bounds and the leaves' runs come from small numba
+kernels that evaluate the same float32 expressions as the numpy code they replaced
+(``test/test_descriptor_fast.py``); the per-leaf sums stay ``np.add.reduceat``.
 """
 
 from __future__ import annotations

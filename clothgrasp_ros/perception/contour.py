@@ -32,6 +32,10 @@ image (``w_line=1, w_edge=0``, so both see the same ``E``): the reference.  On t
 synthetic collar of ``test/test_contour.py`` both reach the same IoU (0.95 at
 ``sigma`` 2, full resolution, the defaults); with more noise skimage can stop
 at its initial circle while the snake does not.
+
+Each crop is cut from the frame (NaN outside it) and each region filled on its crop, not
+on padded or full-frame images; the kernel sums the matrix product of a row in order, four
+rows at a time.  Both are bit for bit the previous code (``test/test_descriptor_fast.py``).
 """
 
 from __future__ import annotations
@@ -136,6 +140,11 @@ def _evolve(fgx, fgy, K, h, w, inv, x, y, gamma, max_px_move, max_iter, converge
     mx = np.empty((n, K))
     my = np.empty((n, K))
     active = np.ones(K, np.bool_)
+    invt = np.ascontiguousarray(inv.T)
+    sx = np.empty(n)
+    sy = np.empty(n)
+    fk = np.empty(n)
+    gk = np.empty(n)
     hw = h * w
     it = 0
     for it in range(max_iter):
@@ -171,14 +180,55 @@ def _evolve(fgx, fgy, K, h, w, inv, x, y, gamma, max_px_move, max_iter, converge
         for k in range(K):
             if not active[k]:
                 continue
-            for i in range(n):
-                sx = 0.0
-                sy = 0.0
+            # (inv @ f)[i] = sum over j of inv[i, j] f[j], each summed in order j = 0 .. n-1
+            # (the bits of the previous one-row-at-a-time loop), but four rows at once in
+            # registers: four independent addition chains instead of one long dependent one.
+            # 6 snakes x 40 points x 200 iterations: 3.2 -> 1.9 ms (np.tanh is ~0.7 ms of it).
+            for j in range(n):
+                fk[j] = fx[j, k]
+                gk[j] = fy[j, k]
+            i0 = 0
+            while i0 + 4 <= n:
+                # four rows' sums in registers (no store per step)
+                a0 = 0.0
+                a1 = 0.0
+                a2 = 0.0
+                a3 = 0.0
+                b0 = 0.0
+                b1 = 0.0
+                b2 = 0.0
+                b3 = 0.0
                 for j in range(n):
-                    sx += inv[i, j] * fx[j, k]
-                    sy += inv[i, j] * fy[j, k]
-                mx[i, k] = max_px_move * np.tanh(sx - x[i, k])
-                my[i, k] = max_px_move * np.tanh(sy - y[i, k])
+                    u = fk[j]
+                    v = gk[j]
+                    a0 += invt[j, i0] * u
+                    a1 += invt[j, i0 + 1] * u
+                    a2 += invt[j, i0 + 2] * u
+                    a3 += invt[j, i0 + 3] * u
+                    b0 += invt[j, i0] * v
+                    b1 += invt[j, i0 + 1] * v
+                    b2 += invt[j, i0 + 2] * v
+                    b3 += invt[j, i0 + 3] * v
+                sx[i0] = a0
+                sx[i0 + 1] = a1
+                sx[i0 + 2] = a2
+                sx[i0 + 3] = a3
+                sy[i0] = b0
+                sy[i0 + 1] = b1
+                sy[i0 + 2] = b2
+                sy[i0 + 3] = b3
+                i0 += 4
+            for i in range(i0, n):
+                a0 = 0.0
+                b0 = 0.0
+                for j in range(n):
+                    a0 += invt[j, i] * fk[j]
+                    b0 += invt[j, i] * gk[j]
+                sx[i] = a0
+                sy[i] = b0
+            for i in range(n):
+                mx[i, k] = max_px_move * np.tanh(sx[i] - x[i, k])
+                my[i, k] = max_px_move * np.tanh(sy[i] - y[i, k])
         for k in range(K):
             if not active[k]:
                 continue
@@ -315,12 +365,15 @@ def keypart_regions(
     s = int(downsample)
     side = 2 * R + 1
     small = (side + s - 1) // s  # crop side after downsampling
-    # Pad once so that every crop has the same size (outside: no depth, no garment).
-    dp = cv2.copyMakeBorder(d, R, R, R, R, cv2.BORDER_CONSTANT, value=float("nan"))
     centres = np.rint(c).astype(np.int64)
     energies, valid = [], []
     for r0, c0 in centres:
-        crop = dp[r0 : r0 + side, c0 : c0 + side]
+        # The crop of side 2R + 1 around the candidate, NaN outside the image (what a NaN
+        # border of R pixels around the whole frame gives, without padding the frame).
+        crop = np.full((side, side), np.nan, np.float32)
+        a0, a1 = max(r0 - R, 0), min(r0 + R + 1, H)
+        b0, b1 = max(c0 - R, 0), min(c0 + R + 1, W)
+        crop[a0 - (r0 - R) : a1 - (r0 - R), b0 - (c0 - R) : b1 - (c0 - R)] = d[a0:a1, b0:b1]
         if s > 1:
             # Area average ignoring NaN: sum of values / count of valid.
             ok = np.isfinite(crop)
@@ -379,9 +432,17 @@ def keypart_regions(
         rows = np.clip(rows, max(r0 - R, 0), min(r0 + R, H - 1))
         cols = np.clip(cols, max(c0 - R, 0), min(c0 + R, W - 1))
         contour = np.stack([rows, cols], axis=1)
-        region = np.zeros((H, W), np.uint8)
-        cv2.fillPoly(region, [np.rint(contour[:, ::-1]).astype(np.int32).reshape(-1, 1, 2)], 1)
-        out.append((contour, region.view(bool) & m))
+        # The polygon lies in the crop (clipped above): filled on the crop, with the
+        # vertices shifted by whole pixels (the same pixels), and and-ed with the mask
+        # there; the rest of the frame stays False.
+        pts = np.rint(contour[:, ::-1]).astype(np.int32)
+        a0, a1 = max(r0 - R, 0), min(r0 + R, H - 1) + 1
+        b0, b1 = max(c0 - R, 0), min(c0 + R, W - 1) + 1
+        fill = np.zeros((a1 - a0, b1 - b0), np.uint8)
+        cv2.fillPoly(fill, [(pts - np.int32([b0, a0])).reshape(-1, 1, 2)], 1)
+        region = np.zeros((H, W), bool)
+        region[a0:a1, b0:b1] = fill.view(bool) & m[a0:a1, b0:b1]
+        out.append((contour, region))
     return out
 
 

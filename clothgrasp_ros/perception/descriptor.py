@@ -2,6 +2,11 @@
 
 Step 6 of the method: "the points inside [the contour] (voxel-grid filtered)
 get normals and a VFH descriptor" (Martinez & Ruiz-del-Solar, Sec. 3.1).
+
+The region, shape and context features work on bounding-box crops (of the region, of an
+opening and the band around it) rather than on full (H, W) masks, visiting the same pixels
+in the same order with the same arithmetic, so they are bit for bit the full-frame
+formulation (``test/test_descriptor_fast.py`` keeps that formulation as the reference).
 """
 
 from __future__ import annotations
@@ -10,6 +15,7 @@ from typing import Optional
 
 import cv2
 import numpy as np
+from numba import njit
 
 from .openings import opening_map
 from .patch_normals import estimate_patch_normals
@@ -183,7 +189,8 @@ def region_shape_features(
     # Everything below on the bounding box of the region and the contour (the same pixels as on the
     # whole frame).
     H, W = region.shape
-    cols = np.flatnonzero(region.any(axis=0))
+    # The columns on the region's rows only (the same columns, not another full-frame pass).
+    cols = np.flatnonzero(region[rows[0] : rows[-1] + 1].any(axis=0))
     c = np.asarray(contour_rc, np.float64).reshape(-1, 2)
     cr = np.rint(c).astype(np.int64) if len(c) else np.zeros((0, 2), np.int64)
     r0 = max(0, min(int(rows[0]), int(cr[:, 0].min()) if len(cr) else H))
@@ -306,18 +313,34 @@ def opening_features(
     (12,) float64, zeros for an empty opening.
     """
     opening = np.asarray(opening, bool)
-    out = np.zeros(2 + len(PROFILE_BINS_MM))
     rows = np.flatnonzero(opening.any(axis=1))
     if rows.size == 0:
-        return out
-    cols = np.flatnonzero(opening.any(axis=0))
-    H, W = opening.shape
+        return np.zeros(2 + len(PROFILE_BINS_MM))
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    cols = np.flatnonzero(opening[r0:r1].any(axis=0))
+    c0, c1 = int(cols[0]), int(cols[-1]) + 1
+    return _opening_features_box(opening[r0:r1, c0:c1], (r0, c0), garment, depth, fx, base_mm)
+
+
+def _opening_features_box(box, origin, garment, depth, fx, base_mm) -> np.ndarray:
+    """:func:`opening_features` of the opening whose bounding box is ``box`` ((h, w) bool,
+    a pixel on each of its four edges) placed at ``origin`` (row, col) of the frame.
+
+    Every value is computed from the same pixels, in the same (row-major) order and with
+    the same arithmetic as on the whole frame, so the features are bit for bit those of
+    the full-frame formulation (``test/test_descriptor_fast.py``); only the work is
+    restricted to the box and to the pixels of the profile (with :func:`_label_boxes`, the
+    openings' features of the 29 real frames 3.5 -> 2.0 ms per describe call, median).
+    """
+    out = np.zeros(2 + len(PROFILE_BINS_MM))
+    oy, ox = int(origin[0]), int(origin[1])
+    hb, wb = box.shape
+    garment = np.asarray(garment, bool)
+    H, W = garment.shape
     depth = np.asarray(depth)
-    n = int(np.count_nonzero(opening))
-    px_mm = float(np.median(depth[opening])) / float(fx) * 1000.0
-    o8 = np.ascontiguousarray(opening[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]).view(
-        np.uint8
-    )
+    n = int(np.count_nonzero(box))
+    px_mm = float(np.median(depth[oy : oy + hb, ox : ox + wb][box])) / float(fx) * 1000.0
+    o8 = np.ascontiguousarray(box).view(np.uint8)
     m = cv2.moments(o8, binaryImage=True)
     cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     out[0] = 4.0 * np.sqrt(max(float(np.linalg.eigvalsh(cov)[1]), 0.0)) * px_mm / 10.0
@@ -326,25 +349,36 @@ def opening_features(
     out[1] = 4.0 * np.pi * n / max(per * per, 1.0)
     # The band around it, on a crop reaching past the base ring.
     margin = int(base_mm[1] / px_mm) + 2
-    r0, r1 = max(0, rows[0] - margin), min(H, rows[-1] + margin + 1)
-    c0, c1 = max(0, cols[0] - margin), min(W, cols[-1] + margin + 1)
-    oc = opening[r0:r1, c0:c1]
-    gc = np.asarray(garment, bool)[r0:r1, c0:c1]
+    r0, r1 = max(0, oy - margin), min(H, oy + hb + margin)
+    c0, c1 = max(0, ox - margin), min(W, ox + wb + margin)
+    oc = np.zeros((r1 - r0, c1 - c0), bool)
+    oc[oy - r0 : oy - r0 + hb, ox - c0 : ox - c0 + wb] = box
+    gc = garment[r0:r1, c0:c1]
     d = cv2.distanceTransform((~oc).view(np.uint8), cv2.DIST_L2, 3) * np.float32(px_mm)
-    h = -depth[r0:r1, c0:c1].astype(np.float64) * 1000.0
-    base = gc & (d > base_mm[0]) & (d < base_mm[1])
-    if np.count_nonzero(base) < 10:
+    # The height (mm, float64) only where it is used: the base ring and the profile's pixels.
+    dc = depth[r0:r1, c0:c1].ravel()
+    base = np.flatnonzero((gc & (d > base_mm[0]) & (d < base_mm[1])).ravel())
+    if base.size < 10:
         return out
-    rr, cc = np.nonzero(base)
-    A = np.column_stack([rr, cc, np.ones(len(rr))]).astype(np.float64)
-    coef, *_ = np.linalg.lstsq(A, h[base], rcond=None)
-    R, C = np.mgrid[0 : h.shape[0], 0 : h.shape[1]]
-    hr = h - (coef[0] * R + coef[1] * C + coef[2])
+    rr, cc = np.divmod(base, gc.shape[1])
+    A = np.empty((base.size, 3))
+    A[:, 0] = rr
+    A[:, 1] = cc
+    A[:, 2] = 1.0
+    coef, *_ = np.linalg.lstsq(A, -dc[base].astype(np.float64) * 1000.0, rcond=None)
+    # Only the garment pixels nearer than the last bin's edge enter the profile: their height
+    # above the plane, in row-major order (the order of hr[sel] on the whole crop).
+    near = np.flatnonzero((gc & (d < PROFILE_BINS_MM[-1])).ravel())
+    R, C = np.divmod(near, gc.shape[1])
+    dn = d.ravel()[near]
+    hr = -dc[near].astype(np.float64) * 1000.0 - (coef[0] * R + coef[1] * C + coef[2])
     lo = 0.0
     for i, hi in enumerate(PROFILE_BINS_MM):
-        sel = gc & (d >= lo) & (d < hi)
-        if np.count_nonzero(sel) > 3:
-            out[2 + i] = float(np.mean(hr[sel]))
+        x = hr[(dn >= lo) & (dn < hi)]
+        if x.size > 3:
+            # np.mean's own arithmetic (a pairwise sum, then one division), without its
+            # overhead: ten bins per opening.
+            out[2 + i] = float(np.add.reduce(x) / x.size)
         lo = hi
     return out
 
@@ -366,6 +400,46 @@ def region_opening_id(contour_rc: np.ndarray, opening_labels: np.ndarray) -> int
     ids = lab[r0:r1, c0:c1][poly.view(bool)]
     ids = ids[ids > 0]
     return int(np.bincount(ids).argmax()) if ids.size else 0
+
+
+def _label_boxes(labels: np.ndarray):
+    """``scipy.ndimage.find_objects(labels)`` for labels >= 0: per label 1 .. max, the
+    (row slice, col slice) of its bounding box, None for a label with no pixel.
+
+    One numba pass over the image (0.1 ms on 640x480, find_objects 0.7 ms).
+    """
+    lab = np.ascontiguousarray(labels)
+    if lab.ndim != 2 or lab.dtype.kind not in "iu":
+        raise ValueError(f"labels must be a 2-D integer array, got {lab.dtype} {lab.shape}")
+    n = int(lab.max(initial=0))
+    box = _label_boxes_kernel(lab, n)
+    return [
+        (slice(int(b[0]), int(b[1]) + 1), slice(int(b[2]), int(b[3]) + 1)) if b[1] >= 0 else None
+        for b in box
+    ]
+
+
+@njit(cache=True, nogil=True)
+def _label_boxes_kernel(lab, n):
+    box = np.empty((n, 4), np.int64)  # rmin, rmax, cmin, cmax; rmax -1: no pixel
+    for k in range(n):
+        box[k, 0] = lab.shape[0]
+        box[k, 1] = -1
+        box[k, 2] = lab.shape[1]
+        box[k, 3] = -1
+    for r in range(lab.shape[0]):
+        for c in range(lab.shape[1]):
+            k = lab[r, c] - 1
+            if k >= 0:
+                if r < box[k, 0]:
+                    box[k, 0] = r
+                if r > box[k, 1]:
+                    box[k, 1] = r
+                if c < box[k, 2]:
+                    box[k, 2] = c
+                if c > box[k, 3]:
+                    box[k, 3] = c
+    return box
 
 
 class ContextFeatures:
@@ -397,15 +471,19 @@ class ContextFeatures:
             if k == 0:
                 self._openings[k] = np.zeros(2 + len(PROFILE_BINS_MM))
             else:
-                from scipy import ndimage
-
                 if self._slices is None:
-                    self._slices = ndimage.find_objects(self.labels)
+                    self._slices = _label_boxes(self.labels)
                 sl = self._slices[k - 1]
-                # The opening on the full frame, but built from its bounding box only.
-                mask = np.zeros(self.labels.shape, bool)
-                mask[sl] = self.labels[sl] == k
-                self._openings[k] = opening_features(mask, self.garment, self.depth, fx=self.fx)
+                # find_objects gives the opening's bounding box: its features from the box
+                # alone, without a full-frame mask.
+                self._openings[k] = _opening_features_box(
+                    self.labels[sl] == k,
+                    (sl[0].start, sl[1].start),
+                    self.garment,
+                    self.depth,
+                    self.fx,
+                    (55.0, 75.0),
+                )
         return self._openings[k]
 
     def __call__(self, contour_rc) -> np.ndarray:

@@ -2,7 +2,10 @@
 
 :class:`~.pipeline.GraspDetector` calls these (its ``keypart_candidates`` and
 ``describe_candidates`` methods are these functions with its config); they are
-pure functions of the config and the frame's :class:`~.results.Prepared`.
+pure functions of the config and the frame's :class:`~.results.Prepared`, which
+caches what a frame's calls share (``openings``, ``frame_features``: the shape maps and
+the context features) so that a second ``describe_candidates`` call on the frame does not
+rebuild them.
 """
 
 from __future__ import annotations
@@ -135,28 +138,46 @@ def describe_candidates(config, prep: Prepared, candidates_rc):
     out = []
     with t("descriptor"):
         shape_maps = context = None
+        # The per-frame maps once per frame: a frame whose openings are recognised as nothing
+        # has its entropy maxima described in a second call.
+        if prep.frame_features is None:
+            prep.frame_features = {}
+        cache = prep.frame_features
+        fx = prep.cloud.camera().fx
         if c.descriptor != "vfh":
-            shape_maps = frame_shape_maps(
-                prep.garment, gap_px=c.opening_gap_px, openings=frame_openings(config, prep)
-            )
+            key = ("shape_maps", c.opening_gap_px)
+            if key not in cache:
+                cache[key] = frame_shape_maps(
+                    prep.garment, gap_px=c.opening_gap_px, openings=frame_openings(config, prep)
+                )
+            shape_maps = cache[key]
         if c.descriptor == "vfh+shape+context":
-            context = ContextFeatures(
-                prep.garment,
-                prep.depth_filled,
-                frame_openings(config, prep)[0],
-                fx=prep.cloud.camera().fx,
-            )
+            key = ("context", fx)
+            if key not in cache:
+                cache[key] = ContextFeatures(
+                    prep.garment, prep.depth_filled, frame_openings(config, prep)[0], fx=fx
+                )
+            context = cache[key]
         for contour, region in regions:
             contour = np.asarray(contour, float).reshape(-1, 2)
+            # keypart_regions fills the rounded contour (and-ed with the mask): the region lies
+            # in the contour's bounding box, so the descriptor of the box's crop is the
+            # descriptor of the region (the same points in the same order).
+            box = (slice(None), slice(None))
+            if len(contour):
+                cr = np.rint(contour).astype(np.int64)
+                lo = np.maximum(cr.min(axis=0), 0)
+                hi = cr.max(axis=0) + 1
+                box = (slice(int(lo[0]), int(hi[0])), slice(int(lo[1]), int(hi[1])))
             desc = region_descriptor(
-                prep.cloud.xyz,
-                region,
+                prep.cloud.xyz[box],
+                region[box],
                 leaf_size=c.voxel_leaf_size,
                 normal_radius=c.descriptor_normal_radius,
             )
             if desc is not None and shape_maps is not None:
                 feats = region_shape_features(
-                    prep.depth_filled, region, contour, *shape_maps, fx=prep.cloud.camera().fx
+                    prep.depth_filled, region, contour, *shape_maps, fx=fx
                 )
                 parts = [desc * c.descriptor_vfh_weight, feats]
                 if context is not None:

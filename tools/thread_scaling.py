@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     from clothgrasp_ros.perception import keypart_stage as K
     from clothgrasp_ros.perception import segmentation as S
     from clothgrasp_ros.perception.pipeline import GraspDetector
+    from clothgrasp_ros.perception.prepare import outline_of
 
     threadpool_limits(1, user_api="blas")
     clouds = [read_pcd(f) for f in files]
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
             plane=S.fit_table_plane(clouds[i], distance=c.table_distance, _inliers=False)[0],
             min_area=c.min_garment_area_px,
         ),
-        "outline": lambda i: det._outline(clouds[i], planes[i]),
+        "outline": lambda i: outline_of(c, clouds[i], planes[i]),
         "entropy + candidates": lambda i: K.keypart_candidates(c, preps[i]),
         "contours + descriptors": lambda i: K.describe_candidates(c, preps[i], cands[i]),
         "wrinkle stages": lambda i: det.analyse_wrinkles(preps[i]),

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Dict, List, Optional
+from typing import List, Optional
 
 import numpy as np
 
@@ -45,8 +45,8 @@ from .grasp import select_grasps
 from .keypart_geometry import region_contour
 from .keypart_stage import StageTimer
 from .model import bundled_model_path, check_model, load_model
-from .normals import estimate_normals
 from .openings import neck_ring_region, waist_band_region
+from .prepare import STAGE_POOL, prepare_frame, submit
 from .results import (
     Detection,
     GraspResult,
@@ -57,9 +57,7 @@ from .results import (
     empty_keypart,
     empty_wrinkles,
 )
-from .segmentation import fit_table_plane, segment_garment
-from .segmentation_rgbd import components_within, segment_garment_rgbd, table_plane
-from .vesselness import fill_nan, frangi
+from .vesselness import frangi
 from .vote import choose_candidate
 from .warmup import warmup_cloud
 from .wrinkles import roughness, wrinkle_candidates
@@ -77,38 +75,6 @@ __all__ = [
     "MAX_RANGE_M",
     "MIN_SIDE",
 ]
-
-#: The thread pool of the stages that run beside the calling thread (two workers: the depth
-#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
-#: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
-#: workers cannot deadlock.
-_STAGE_POOL = "clothgrasp-stages"
-
-
-class _Done:
-    """The already computed result of a stage run without a pool (a Future's ``result``)."""
-
-    __slots__ = ("value",)
-
-    def __init__(self, value):
-        self.value = value
-
-    def result(self):
-        return self.value
-
-
-def _submit(pool, timings, name, fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` on ``pool`` (now, in this thread, when None), its wall time added
-    to ``timings[name]`` in ms (each name is written by one thread only)."""
-
-    def job():
-        t0 = time.perf_counter()
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
-
-    return _Done(job()) if pool is None else pool.submit(job)
 
 
 class GraspDetector:
@@ -197,99 +163,9 @@ class GraspDetector:
         return self._prepare(sanitize_cloud(cloud), garment_mask)
 
     def _prepare(self, cloud: OrganizedCloud, garment_mask) -> Prepared:
-        """:meth:`prepare` of a sanitized cloud and a checked mask."""
-        c = self.config
-        timings: Dict[str, float] = {}
-        t = StageTimer(timings)
-        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
-        cloud.valid  # noqa: B018 - cached here, before the threads read it
-        depth_f = _submit(pool, timings, "fill_depth", lambda: fill_nan(cloud.depth))
-
-        def normals_within(mask):
-            # The stages use the normals on the garment only (the entropy's windows count the
-            # garment's normals, the wrinkles are on it): its bounding box is enough.
-            return _submit(
-                pool,
-                timings,
-                "normals",
-                estimate_normals,
-                cloud.xyz,
-                smoothing=c.normal_smoothing_px,
-                step=c.normal_step_px,
-                within=mask,
-            )
-
-        outline_f = normals_f = None
-        if garment_mask is not None:
-            with t("segmentation"):
-                garment = np.asarray(garment_mask, bool) & cloud.valid
-            normals_f = normals_within(garment)
-        else:
-            if c.stage_mask != "raised":
-                normals_f = normals_within(None)  # the stage mask is known only at the end
-            with t("segmentation"):
-                ransac = None
-                try:
-                    ransac, _ = fit_table_plane(cloud, distance=c.table_distance, _inliers=False)
-                except ValueError:
-                    pass  # too few points: segment_garment says "nothing"
-                if c.segmentation_colour and cloud.rgb is not None and ransac is not None:
-                    outline_f = _submit(pool, timings, "outline", self._outline, cloud, ransac)
-                # The RANSAC plane as fitted (its inlier band takes a thin garment in and sits
-                # a few mm above the table): the raised mask, its thresholds and the bundled
-                # model were all made with it.
-                garment = (
-                    segment_garment(
-                        cloud,
-                        min_height=c.min_height,
-                        plane=ransac,
-                        distance=c.table_distance,
-                        min_area=c.min_garment_area_px,
-                    )
-                    if ransac is not None
-                    else np.zeros(cloud.shape, bool)
-                )
-            if normals_f is None:
-                normals_f = normals_within(garment)  # the stage mask lies within the raised one
-        outline = None
-        if outline_f is not None:
-            with t("outline_wait"):  # what of the outline did not overlap the stages above
-                outline = outline_f.result()
-            if c.stage_mask == "outline":
-                garment = outline
-            else:
-                # "raised": what stands above the table (its openings are where the key-part
-                # candidates start), less the patches that lie mostly off the whole garment
-                # (the table's edge, a depth artefact).
-                with t("components"):
-                    garment = components_within(garment, outline)
-        with t("prepare_wait"):
-            normals = normals_f.result()
-            depth = depth_f.result()
-        return Prepared(
-            cloud=cloud,
-            garment=garment,
-            normals=normals,
-            depth_filled=depth,
-            timings_ms=timings,
-            outline=outline,
-        )
-
-    def _outline(self, cloud, ransac) -> np.ndarray:
-        """The garment's outline (:func:`.segmentation_rgbd.segment_garment_rgbd`) on the table
-        plane of :func:`.segmentation_rgbd.table_plane` (``ransac`` moved down when needed)."""
-        c = self.config
-        return segment_garment_rgbd(
-            cloud,
-            cloud.rgb,
-            plane=table_plane(cloud, ransac=ransac),
-            min_height=c.min_height,
-            seed_height=c.seed_height,
-            colour_weak=c.colour_weak,
-            colour_strong=c.colour_strong,
-            distance=c.table_distance,
-            min_area=c.min_garment_area_px,
-        )
+        """:meth:`prepare` of a sanitized cloud and a checked mask (:func:`.prepare.prepare_frame`)."""
+        pool = thread_pool(STAGE_POOL, workers=2) if self.parallel else None
+        return prepare_frame(self.config, cloud, garment_mask, pool)
 
     # -- key part (keypart_node) ---------------------------------------------
     def keypart_candidates(self, prep: Prepared):
@@ -479,7 +355,7 @@ class GraspDetector:
             # The wrinkle stages on the stage pool while the key-part stages run here: numba,
             # OpenCV and numpy release the GIL, and both read only ``prep``.
             self.model  # noqa: B018 - loaded here, not in a worker
-            future = thread_pool(_STAGE_POOL, workers=2).submit(self.analyse_wrinkles, prep)
+            future = thread_pool(STAGE_POOL, workers=2).submit(self.analyse_wrinkles, prep)
             try:
                 keypart = self.detect_keypart(prep)
             finally:
@@ -518,8 +394,8 @@ class GraspDetector:
             return
         if not self._needs_openings():
             return
-        pool = thread_pool(_STAGE_POOL, workers=2) if self.parallel else None
-        openings = _submit(
+        pool = thread_pool(STAGE_POOL, workers=2) if self.parallel else None
+        openings = submit(
             pool,
             prep.timings_ms,
             "openings",

@@ -1,0 +1,172 @@
+"""Stages 1-2 of one frame: the garment's pixels, the normals and the NaN-free depth.
+
+:func:`prepare_frame` runs them as a small task graph when given a pool (the
+two-worker pool of :class:`~.pipeline.GraspDetector` with ``parallel``): the
+depth fill from the start; the table plane and the raised mask on the calling
+thread; the outline (:mod:`.segmentation_rgbd`) as soon as the plane is known;
+the normals, on the raised mask's bounding box, as soon as that mask is.
+Every stage is a pure function of the cloud, so the answer does not depend on
+the schedule.  No task of the pool waits for another task of it (only the
+calling thread waits), so two workers cannot deadlock.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Dict
+
+import numpy as np
+
+from ..types import OrganizedCloud
+from .depth_fill import fill_nan
+from .keypart_stage import StageTimer
+from .normals import estimate_normals
+from .results import Prepared
+from .segmentation import fit_table_plane, segment_garment
+from .segmentation_rgbd import components_within, segment_garment_rgbd, table_plane
+
+__all__ = ["STAGE_POOL", "Done", "submit", "prepare_frame", "outline_of"]
+
+#: The thread pool of the stages that run beside the calling thread (two workers: the depth
+#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
+#: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
+#: workers cannot deadlock.
+STAGE_POOL = "clothgrasp-stages"
+
+
+class Done:
+    """The already computed result of a stage run without a pool (a Future's ``result``)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def submit(pool, timings, name, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` on ``pool`` (now, in this thread, when None), its wall time added
+    to ``timings[name]`` in ms (each name is written by one thread only)."""
+
+    def job():
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+
+    return Done(job()) if pool is None else pool.submit(job)
+
+
+def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -> Prepared:
+    """Stages 1-2 of a sanitized cloud (:func:`.cloud_check.sanitize_cloud`) and a checked mask.
+
+    Parameters
+    ----------
+    config : GraspDetectorConfig
+    cloud : OrganizedCloud
+        Points beyond ``MAX_RANGE_M`` already NaN.
+    garment_mask : (H, W) bool ndarray or None
+        Replaces the segmentation when given.
+    pool : concurrent.futures.Executor or None
+        Where the depth fill, the outline and the normals run beside this
+        thread (module docstring); None: all here, one after the other.
+
+    Returns
+    -------
+    Prepared
+    """
+    c = config
+    timings: Dict[str, float] = {}
+    t = StageTimer(timings)
+    cloud.valid  # noqa: B018 - cached here, before the threads read it
+    depth_f = submit(pool, timings, "fill_depth", lambda: fill_nan(cloud.depth))
+
+    def normals_within(mask):
+        # The stages use the normals on the garment only (the entropy's windows count the
+        # garment's normals, the wrinkles are on it): its bounding box is enough.
+        return submit(
+            pool,
+            timings,
+            "normals",
+            estimate_normals,
+            cloud.xyz,
+            smoothing=c.normal_smoothing_px,
+            step=c.normal_step_px,
+            within=mask,
+        )
+
+    outline_f = normals_f = None
+    if garment_mask is not None:
+        with t("segmentation"):
+            garment = np.asarray(garment_mask, bool) & cloud.valid
+        normals_f = normals_within(garment)
+    else:
+        if c.stage_mask != "raised":
+            normals_f = normals_within(None)  # the stage mask is known only at the end
+        with t("segmentation"):
+            ransac = None
+            try:
+                ransac, _ = fit_table_plane(cloud, distance=c.table_distance, _inliers=False)
+            except ValueError:
+                pass  # too few points: segment_garment says "nothing"
+            if c.segmentation_colour and cloud.rgb is not None and ransac is not None:
+                outline_f = submit(pool, timings, "outline", outline_of, config, cloud, ransac)
+            # The RANSAC plane as fitted (its inlier band takes a thin garment in and sits
+            # a few mm above the table): the raised mask, its thresholds and the bundled
+            # model were all made with it.
+            garment = (
+                segment_garment(
+                    cloud,
+                    min_height=c.min_height,
+                    plane=ransac,
+                    distance=c.table_distance,
+                    min_area=c.min_garment_area_px,
+                )
+                if ransac is not None
+                else np.zeros(cloud.shape, bool)
+            )
+        if normals_f is None:
+            normals_f = normals_within(garment)  # the stage mask lies within the raised one
+    outline = None
+    if outline_f is not None:
+        with t("outline_wait"):  # what of the outline did not overlap the stages above
+            outline = outline_f.result()
+        if c.stage_mask == "outline":
+            garment = outline
+        else:
+            # "raised": what stands above the table (its openings are where the key-part
+            # candidates start), less the patches that lie mostly off the whole garment
+            # (the table's edge, a depth artefact).
+            with t("components"):
+                garment = components_within(garment, outline)
+    with t("prepare_wait"):
+        normals = normals_f.result()
+        depth = depth_f.result()
+    return Prepared(
+        cloud=cloud,
+        garment=garment,
+        normals=normals,
+        depth_filled=depth,
+        timings_ms=timings,
+        outline=outline,
+    )
+
+
+def outline_of(config, cloud, ransac) -> np.ndarray:
+    """The garment's outline (:func:`.segmentation_rgbd.segment_garment_rgbd`) on the table
+    plane of :func:`.segmentation_rgbd.table_plane` (``ransac`` moved down when needed)."""
+    c = config
+    return segment_garment_rgbd(
+        cloud,
+        cloud.rgb,
+        plane=table_plane(cloud, ransac=ransac),
+        min_height=c.min_height,
+        seed_height=c.seed_height,
+        colour_weak=c.colour_weak,
+        colour_strong=c.colour_strong,
+        distance=c.table_distance,
+        min_area=c.min_garment_area_px,
+    )

@@ -74,6 +74,8 @@ setup(
             "ruff>=0.5",  # the linter .ci/run runs (ruff.toml)
             "selenium>=4.15",  # the annotation page in Debian's chromium (test_annotate_browser)
         ],
+        # `clothgrasp synth --engine physics` (issue 15): MuJoCo's flex cloth, CPU only.
+        "physics": ["mujoco>=4.0"],
     },
     options=_options,
     zip_safe=True,

@@ -3,7 +3,8 @@
 # system libraries (open3d needs libusb-1.0-0; pcl-tools is the VFH reference
 # used by the parity tests; chromium and chromium-driver run the annotation
 # page's browser test) and a virtual environment .venv with
-# `pip install -e '.[ros,test]'`.  Safe to run again.
+# `pip install -e '.[ros,test,physics]'` (physics: MuJoCo, for `synth --engine physics`
+# and its tests).  Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -19,4 +20,4 @@ fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[ros,test]'
+.venv/bin/python -m pip install -q -e '.[ros,test,physics]'

@@ -51,6 +51,28 @@ def register(parser) -> None:
     )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
+        "--engine",
+        default="procedural",
+        choices=("procedural", "physics"),
+        help="procedural: height-field garments, fast (default); physics: MuJoCo cloth "
+        "simulation, dropped, dragged or folded (needs the 'physics' extra; resumable: "
+        "complete scenes already in --out are kept)",
+    )
+    parser.add_argument(
+        "--spacing",
+        type=float,
+        default=0.025,
+        metavar="METRES",
+        help="physics: mesh edge length of the simulated cloth (default 0.025)",
+    )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=1.2,
+        metavar="SECONDS",
+        help="physics: simulated time after the cloth is let go (default 1.2)",
+    )
+    parser.add_argument(
         "--preview", metavar="PNG", help="write a contact sheet of the dataset to PNG"
     )
     parser.add_argument(
@@ -78,6 +100,38 @@ def _folds(value):
     return p
 
 
+def _physics(args, classes) -> None:
+    """``--engine physics``: the MuJoCo dataset (:mod:`clothgrasp_ros.synth.physics`)."""
+    from ..synth.physics.sim import SimSettings, require_mujoco
+
+    try:
+        require_mujoco()
+    except ImportError as exc:  # one line naming the extra, not a traceback
+        raise ValueError(str(exc)) from None
+    from ..synth.physics.dataset import generate_physics_dataset
+    from ..synth.physics.scene import PhysicsConfig
+
+    if not 0.008 <= args.spacing <= 0.1:
+        raise ValueError(f"--spacing must be in [0.008, 0.1] metres, got {args.spacing}")
+    if not 0.0 <= args.settle <= 10.0:
+        raise ValueError(f"--settle must be in [0, 10] seconds, got {args.settle}")
+    cfg = PhysicsConfig(spacing=args.spacing, sim=SimSettings(duration=args.settle))
+    _, made = generate_physics_dataset(
+        args.out,
+        args.count,
+        args.seed,
+        classes,
+        cfg,
+        jobs=args.jobs,
+        progress=not args.quiet,
+        textiles=args.textiles,
+        hidden=args.hidden,
+    )
+    if not args.quiet and made < args.count:
+        print(f"kept {args.count - made} complete samples already in {args.out}", file=sys.stderr)
+    return made
+
+
 def run(args) -> int:
     """Generate (``--out``) and/or preview (``--preview``); returns the exit status."""
     from ..io.dataset import iter_dataset
@@ -100,19 +154,23 @@ def run(args) -> int:
             raise ValueError(
                 f"--textiles + --hidden must be below 1, got {args.textiles} + {args.hidden}"
             )
-        generate_dataset(
-            args.out,
-            args.count,
-            args.seed,
-            classes,
-            cfg,
-            jobs=args.jobs,
-            progress=not args.quiet,
-            textiles=args.textiles,
-            hidden=args.hidden,
-        )
+        written = args.count
+        if getattr(args, "engine", "procedural") == "physics":
+            written = _physics(args, classes)
+        else:
+            generate_dataset(
+                args.out,
+                args.count,
+                args.seed,
+                classes,
+                cfg,
+                jobs=args.jobs,
+                progress=not args.quiet,
+                textiles=args.textiles,
+                hidden=args.hidden,
+            )
         if not args.quiet:
-            print(f"wrote {args.count} samples to {args.out}", file=sys.stderr)
+            print(f"wrote {written} samples to {args.out}", file=sys.stderr)
     if args.preview:
         folder = args.dataset or args.out
         path = contact_sheet(

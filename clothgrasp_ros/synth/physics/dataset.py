@@ -1,0 +1,154 @@
+"""A physics dataset folder: resumable, atomic per sample, the same plan and seeds as procedural.
+
+Sample ``i`` of a dataset shows what :func:`clothgrasp_ros.synth.plan.sample_plan`
+gives (garment classes round-robin, textiles and hidden key parts spread
+evenly) and is drawn from :func:`clothgrasp_ros.synth.generator.sample_seed`
+``(seed, i)``, so the output does not depend on ``jobs`` or on interruptions.
+
+A sample is written into a hidden temporary folder, then moved into place
+with its JSON last: a sample whose JSON is there is complete, and a run
+that finds one (with the same seed and settings) skips it.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import os
+import shutil
+from concurrent.futures import ProcessPoolExecutor
+
+from ..garments import GARMENT_CLASSES
+from ..generator import sample_name, sample_seed
+from ..plan import sample_plan
+from .scene import PhysicsConfig, make_physics_sample
+from .sim import require_mujoco
+
+__all__ = ["generate_physics_dataset", "is_complete"]
+
+
+def is_complete(out, name: str, seed: int, config: PhysicsConfig) -> bool:
+    """Whether sample ``name`` is already in ``out``, whole, from this seed and these settings."""
+    base = os.path.join(os.fspath(out), name)
+    if not all(os.path.isfile(base + ext) for ext in (".pcd", "_mask.png", ".json")):
+        return False
+    try:
+        with open(base + ".json", encoding="utf-8") as f:
+            gen = json.load(f).get("generator", {})
+    except (OSError, ValueError):
+        return False
+    return (
+        gen.get("engine") == "physics"
+        and gen.get("seed") == seed
+        and gen.get("physics") == json.loads(json.dumps(config.as_dict()))
+    )
+
+
+def _job(args):
+    out, index, (kind, hidden), seed, cfg = args
+    import cv2
+
+    from ...io.dataset import save_sample
+
+    cv2.setNumThreads(1)
+    name = sample_name(index)
+    s = sample_seed(seed, index)
+    if is_complete(out, name, s, cfg):
+        return name, False
+    cloud, meta, mask = make_physics_sample(kind, s, cfg, hidden=hidden)
+    meta["generator"]["index"] = index
+    meta["generator"]["dataset_seed"] = int(seed)
+    tmp = os.path.join(out, f".partial-{name}-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    paths = save_sample(tmp, name, cloud, meta, mask)
+    for key in ("pcd", "mask", "json"):  # the JSON last: it marks the sample complete
+        os.replace(paths[key], os.path.join(out, os.path.basename(paths[key])))
+    os.rmdir(tmp)
+    return name, True
+
+
+def generate_physics_dataset(
+    out,
+    count: int,
+    seed: int,
+    classes=GARMENT_CLASSES,
+    config: PhysicsConfig = None,
+    jobs: int = 1,
+    progress: bool = False,
+    textiles: float = 0.0,
+    hidden: float = 0.0,
+):
+    """Write ``count`` simulated samples into ``out``, skipping those already complete.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        Output folder (created).
+    count : int
+        Number of samples (>= 1).
+    seed : int
+        Dataset seed (>= 0): same seed and settings, same bytes, whatever ``jobs``.
+    classes : sequence of str
+        Garment classes, round-robin.
+    config : PhysicsConfig, optional
+    jobs : int
+        Worker processes (>= 1), each simulating one scene at a time.
+    progress : bool
+        A tqdm bar on stderr.
+    textiles, hidden : float
+        Shares of textiles (class ``none``) and of garments with the key part
+        hidden (:func:`clothgrasp_ros.synth.plan.sample_plan`).
+
+    Returns
+    -------
+    names : list of str
+        Sample names, in index order.
+    made : int
+        How many were simulated (the others were already there).
+    """
+    require_mujoco()
+    if int(count) < 1:
+        raise ValueError(f"count must be >= 1, got {count!r}")
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs!r}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed!r}")
+    classes = list(classes)
+    bad = [c for c in classes if c not in GARMENT_CLASSES]
+    if not classes or bad:
+        raise ValueError(
+            f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
+        )
+    cfg = config or PhysicsConfig()
+    if not isinstance(cfg, PhysicsConfig):
+        raise TypeError(f"config must be a PhysicsConfig, got {type(cfg).__name__}")
+    plan = sample_plan(count, classes, textiles, hidden)
+    out = os.fspath(out)
+    os.makedirs(out, exist_ok=True)
+    tasks = [(out, i, plan[i], int(seed), cfg) for i in range(int(count))]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), unit="scene", desc="synth physics")
+    names, made = [], 0
+    try:
+        if jobs == 1:
+            results = map(_job, tasks)
+            for name, new in results:
+                names.append(name)
+                made += new
+                if bar:
+                    bar.update(1)
+        else:
+            # As the procedural engine: sentinel-ended workers, the parent's objects frozen.
+            with ProcessPoolExecutor(int(jobs), initializer=gc.freeze) as pool:
+                for name, new in pool.map(_job, tasks, chunksize=1):
+                    names.append(name)
+                    made += new
+                    if bar:
+                        bar.update(1)
+    finally:
+        if bar:
+            bar.close()
+    return names, made

@@ -1,0 +1,123 @@
+"""Ground truth of a ray-cast cloth: garment mask, visible key part, grasp points.
+
+Every label is read from the triangle a pixel's ray hits (issue 15): a key
+part under a fold or a flap drops out because the ray meets the cloth on
+top, and a grasp point is visible when the ray through its pixel meets the
+cloth around that point, not some other layer lying over it. (A depth
+tolerance marked a towel's corner lying on the table as visible in the
+issue's probe.)
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .raycast import CLOTH, Hits, cast, project
+
+__all__ = ["MIN_KEY_PIXELS", "MIN_KEY_SHARE", "keypart_labels", "grasp_labels"]
+
+#: Least number of key-part pixels in view for the key part to count as visible.
+MIN_KEY_PIXELS = 150
+#: Least share of the key part's unoccluded image area in view for it to count as visible.
+MIN_KEY_SHARE = 0.4
+
+
+def keypart_labels(mesh, verts, hits: Hits, scene):
+    """The visible key part: its pixels, outline polygon and whether it counts as visible.
+
+    Parameters
+    ----------
+    mesh : ClothMesh
+        The rendered (smoothed, subdivided) mesh.
+    verts : (N, 3) float64
+        Its placed vertices, table frame.
+    hits : Hits
+    scene : Scene
+
+    Returns
+    -------
+    pixels : (H, W) bool
+        Pixels whose ray hits a key-part triangle first.
+    polygon : list of [u, v]
+        Outline of the largest connected patch of ``pixels`` (2 decimals), [] when
+        it has fewer than 3 points.
+    visible : bool
+        At least :data:`MIN_KEY_PIXELS` pixels and :data:`MIN_KEY_SHARE` of the
+        area the key part would cover with nothing over it.
+    share : float
+        Visible pixels over that unoccluded area (0 when it is empty).
+    """
+    cloth = hits.geometry == CLOTH
+    tri = np.where(cloth, hits.triangle, 0)
+    pixels = cloth & mesh.tri_key[tri]
+    if not mesh.tri_key.any():
+        return pixels, [], False, 0.0
+    alone = cast(verts, mesh.tris[mesh.tri_key], scene, table=False)
+    area = int((alone.geometry == CLOTH).sum())
+    n = int(pixels.sum())
+    share = n / area if area else 0.0
+    visible = n >= MIN_KEY_PIXELS and share >= MIN_KEY_SHARE
+    return pixels, _polygon(pixels), bool(visible), float(share)
+
+
+def _polygon(pixels) -> list:
+    img = cv2.morphologyEx(pixels.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    img &= pixels.astype(np.uint8) | cv2.dilate(pixels.astype(np.uint8), np.ones((3, 3)))
+    cnts = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+    if not cnts:
+        return []
+    cnt = max(cnts, key=cv2.contourArea)
+    cnt = cv2.approxPolyDP(cnt, 1.0, True).reshape(-1, 2)
+    if len(cnt) < 3:
+        return []
+    return [[round(float(u), 2), round(float(v), 2)] for u, v in cnt]
+
+
+def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = None) -> list:
+    """The ground-truth grasp points with their visibility.
+
+    A point is visible when it projects inside the image and the triangle hit
+    at its pixel has a vertex within ``reach`` of it on the pattern (rest
+    coordinates), so a fold lying over it hides it whatever the depth gap.
+
+    Parameters
+    ----------
+    mesh : ClothMesh
+    verts : (N, 3) float64
+        Placed vertices, table frame.
+    hits : Hits
+    scene : Scene
+    reach : float, optional
+        Metres on the pattern; default 1.5 x the mesh spacing.
+
+    Returns
+    -------
+    list of dict
+        ``{"uv": [u, v], "xyz": [x, y, z], "visible": bool}`` per grasp vertex
+        (camera frame, metres; pixels 2 decimals, metres 5).
+    """
+    cam = scene.camera
+    reach = 1.5 * mesh.spacing if reach is None else float(reach)
+    out = []
+    if len(mesh.grasp) == 0:
+        return out
+    pc, uv = project(scene, verts[mesh.grasp])
+    for k, g in enumerate(mesh.grasp):
+        u, v = uv[k]
+        in_view = 0 <= u <= cam.width - 1 and 0 <= v <= cam.height - 1
+        seen = False
+        if in_view:
+            ui, vi = int(round(u)), int(round(v))
+            if hits.geometry[vi, ui] == CLOTH:
+                t = mesh.tris[hits.triangle[vi, ui]]
+                d = np.linalg.norm(mesh.rest_xy[t] - mesh.rest_xy[g], axis=1).min()
+                seen = bool(d <= reach)
+        out.append(
+            {
+                "uv": [round(float(u), 2), round(float(v), 2)],
+                "xyz": [round(float(x), 5) for x in pc[k]],
+                "visible": seen,
+            }
+        )
+    return out

@@ -1,0 +1,328 @@
+"""Two-layer triangle meshes of a pattern, their labels, and smoothing of the settled mesh.
+
+A garment's front and back panels (:mod:`.patterns`) are triangulated apart
+(Delaunay of a hexagonal grid and of the outline sampled every ``spacing``
+metres) and joined where they are sewn: the points sampled on a seam edge
+are the same in both panels and become one vertex, so the garment is a
+closed bag open at its neck, hem, cuffs or waist, as a real one (issue 15,
+"Measured here"). A shirt's collar is a third strip of cloth along the neck
+opening, lying folded over it.
+
+Labels are per vertex (part, key part) and per triangle (layer, key part:
+the majority of its vertices), so that a pixel gets the label of the
+triangle its ray hits: a band hidden under a fold drops out of the view.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.path import Path
+from scipy.spatial import Delaunay, cKDTree
+
+from .patterns import KEY_OPENING, Pattern
+
+__all__ = ["ClothMesh", "build_mesh", "subdivide", "taubin_smooth", "LAYER_CODES"]
+
+#: Codes of :attr:`ClothMesh.tri_layer`.
+LAYER_CODES = {"front": 0, "back": 1, "collar": 2}
+
+
+@dataclass
+class ClothMesh:
+    """A cloth as a triangle mesh with labels.
+
+    Attributes
+    ----------
+    verts : (N, 3) float64
+        Positions, metres (at rest: the flat layers stacked ``gap`` apart, z up).
+    rest_xy : (N, 2) float64
+        Each vertex's position on its pattern, metres (textures are drawn there).
+    tris : (T, 3) int64
+        Vertex indices; a front triangle's normal points up at rest (outside of
+        the garment), a back triangle's down.
+    tri_layer : (T,) int8
+        :data:`LAYER_CODES`.
+    tri_key : (T,) bool
+        The triangle belongs to the key part (band, opening or collar).
+    vert_key : (N,) bool
+        The vertex belongs to the key part.
+    grasp : (G,) int64
+        Vertices of the ground-truth grasp points.
+    spacing : float
+        Edge length the mesh was built with, metres.
+    """
+
+    verts: np.ndarray
+    rest_xy: np.ndarray
+    tris: np.ndarray
+    tri_layer: np.ndarray
+    tri_key: np.ndarray
+    vert_key: np.ndarray
+    grasp: np.ndarray
+    spacing: float
+
+
+def _seg_dist(p, a, b):
+    """(N,) distance of points ``p`` (N, 2) to the segments ``a -> b`` (E, 2), the nearest."""
+    ab = b - a
+    t = ((p[:, None, :] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
+    t = np.clip(t, 0.0, 1.0)
+    q = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(p[:, None, :] - q, axis=-1).min(1)
+
+
+def _triangulate(xy, tags, spacing):
+    """Triangulate one panel: points (P, 2), their seam flags (P,), opening tags, triangles."""
+    k = len(xy)
+    pts, seam, tag = [], [], []
+    for i in range(k):
+        a, b = xy[i], xy[(i + 1) % k]
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        for j in range(n):
+            pts.append(a + (b - a) * j / n)
+            # An outline corner lies on two edges: a seam's end is sewn too.
+            seam.append(tags[i] == "seam" or (j == 0 and tags[i - 1] == "seam"))
+            tag.append(tags[i])
+    boundary = np.array(pts)
+    lo, hi = xy.min(0), xy.max(0)
+    dy = spacing * np.sqrt(3.0) / 2.0
+    rows = np.arange(lo[1], hi[1] + dy, dy)
+    grid = np.concatenate(
+        [
+            np.stack([xs, np.full_like(xs, y)], 1)
+            for r, y in enumerate(rows)
+            for xs in [np.arange(lo[0] + (r % 2) * spacing / 2, hi[0], spacing)]
+        ]
+    )
+    path = Path(xy)
+    inside = path.contains_points(grid)
+    grid = grid[inside]
+    a, b = xy, np.roll(xy, -1, 0)
+    grid = grid[_seg_dist(grid, a, b) > 0.55 * spacing]
+    allp = np.concatenate([boundary, grid], 0)
+    tri = Delaunay(allp).simplices
+    keep = path.contains_points(allp[tri].mean(1))
+    tri = tri[keep]
+    nb = len(boundary)
+    seam = np.concatenate([np.array(seam), np.zeros(len(grid), bool)])
+    tag = np.array(tag + [""] * len(grid), dtype=object)
+    return allp, seam, tag, tri, nb
+
+
+def _orient(tri, xy, up: bool):
+    """Triangles ordered so that their 2D signed area is positive (``up``) or negative."""
+    p = xy[tri]
+    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    flip = (area < 0) if up else (area > 0)
+    tri = tri.copy()
+    tri[flip] = tri[flip][:, ::-1]
+    return tri
+
+
+def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMesh:
+    """Mesh a pattern: front and back layers joined at the seams, labelled.
+
+    Parameters
+    ----------
+    pattern : Pattern
+    spacing : float
+        Target edge length, metres (> 0.005).
+    gap : float
+        Height of the front layer over the back one at rest, metres (at least the
+        cloth's contact thickness, so the layers start apart).
+
+    Returns
+    -------
+    ClothMesh
+    """
+    if not isinstance(pattern, Pattern):
+        raise TypeError(f"pattern must be a Pattern, got {type(pattern).__name__}")
+    if not np.isfinite(spacing) or spacing <= 0.005:
+        raise ValueError(f"spacing must be above 0.005 m, got {spacing!r}")
+    key_tag = KEY_OPENING.get(pattern.kind)
+    panels = pattern.panels
+    fp, fseam, ftag, ftri, _ = _triangulate(panels[0].xy, panels[0].tags, spacing)
+    verts = [np.c_[fp, np.full(len(fp), gap if len(panels) > 1 else 0.0)]]
+    rest = [fp]
+    layer_of_vert = [np.zeros(len(fp), np.int8)]
+    tris = [_orient(ftri, fp, True)]
+    layers = [np.zeros(len(ftri), np.int8)]
+    key_dist = [np.full(len(fp), np.inf)]
+    if key_tag is not None:
+        key_dist[0] = _dist_to_tag(fp, ftag, key_tag)
+    n = len(fp)
+    if len(panels) > 1:
+        bp, bseam, btag, btri, _ = _triangulate(panels[1].xy, panels[1].tags, spacing)
+        # Sew: a back seam point is the front's point at the same place.
+        tree = cKDTree(fp[fseam])
+        d, j = tree.query(bp)
+        shared = bseam & (d < 1e-9)
+        index = np.empty(len(bp), np.int64)
+        index[shared] = np.flatnonzero(fseam)[j[shared]]
+        own = ~shared
+        index[own] = n + np.arange(own.sum())
+        verts[0][index[shared], 2] = gap / 2.0
+        verts.append(np.c_[bp[own], np.zeros(own.sum())])
+        rest.append(bp[own])
+        layer_of_vert.append(np.ones(own.sum(), np.int8))
+        tris.append(index[_orient(btri, bp, False)])
+        layers.append(np.ones(len(btri), np.int8))
+        bd = _dist_to_tag(bp, btag, key_tag)
+        key_dist[0][index[shared]] = np.minimum(key_dist[0][index[shared]], bd[shared])
+        # Back cloth seen through the front's neck cut-out: the key part's opening.
+        through = ~Path(panels[0].xy).contains_points(bp[own])
+        key_dist.append(np.where(through, 0.0, bd[own]))
+        n += own.sum()
+        back_neck = [index[np.flatnonzero(btag == key_tag)]]
+    verts = np.concatenate(verts)
+    rest = np.concatenate(rest)
+    tris = np.concatenate(tris)
+    layers = np.concatenate(layers)
+    vert_key = np.concatenate(key_dist) < pattern.band
+    if pattern.collar > 0:
+        front_neck = np.flatnonzero(ftag == key_tag)
+        verts, rest, tris, layers, vert_key = _collar(
+            verts, rest, tris, layers, vert_key, [front_neck] + back_neck, pattern.collar, gap
+        )
+    tri_key = vert_key[tris].sum(1) >= 2
+    tri_key |= layers == LAYER_CODES["collar"]
+    grasp = np.array(
+        [int(np.argmin(np.linalg.norm(rest - g, axis=1))) for g in pattern.grasp_xy], np.int64
+    )
+    return ClothMesh(
+        verts=verts,
+        rest_xy=rest,
+        tris=tris.astype(np.int64),
+        tri_layer=layers,
+        tri_key=tri_key,
+        vert_key=vert_key,
+        grasp=grasp,
+        spacing=float(spacing),
+    )
+
+
+def _dist_to_tag(p, tags, key_tag):
+    """(P,) distance of each point to the outline points tagged ``key_tag`` (inf when none)."""
+    if key_tag is None or not np.any(tags == key_tag):
+        return np.full(len(p), np.inf)
+    pts = p[tags == key_tag]
+    return cKDTree(pts).query(p)[0]
+
+
+def _collar(verts, rest, tris, layers, vert_key, paths, width, gap):
+    """Add a collar: a strip ``width`` wide along each neck path, lying folded toward +y."""
+    n0 = len(verts)
+    new_v, new_r, new_t = [], [], []
+    outer_of = {}
+    for path in paths:
+        # Order the path's points along x (a neckline runs from one shoulder to the other),
+        # with the shared corners at its ends.
+        path = path[np.argsort(rest[path, 0])]
+        outer = []
+        for v in path:
+            key = tuple(np.round(rest[v], 9))
+            if key not in outer_of:
+                outer_of[key] = n0 + len(new_v)
+                new_v.append([rest[v, 0], rest[v, 1] + width, 2.0 * gap])
+                new_r.append([rest[v, 0], rest[v, 1] + width])
+            outer.append(outer_of[key])
+        for i in range(len(path) - 1):
+            a, b, c, d = path[i], path[i + 1], outer[i + 1], outer[i]
+            new_t += [[a, b, c], [a, c, d]]
+    verts = np.concatenate([verts, np.array(new_v)])
+    rest = np.concatenate([rest, np.array(new_r)])
+    tris = np.concatenate([tris, np.array(new_t, np.int64)])
+    layers = np.concatenate([layers, np.full(len(new_t), LAYER_CODES["collar"], np.int8)])
+    vert_key = np.concatenate([vert_key, np.ones(len(new_v), bool)])
+    return verts, rest, tris, layers, vert_key
+
+
+def _edges(tris):
+    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    return np.unique(e, axis=0, return_inverse=True)
+
+
+def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
+    """Split every triangle into four at its edge midpoints (labels kept, vertices first).
+
+    Parameters
+    ----------
+    mesh : ClothMesh
+    verts : (N, 3) ndarray, optional
+        Positions to use instead of ``mesh.verts`` (the settled ones).
+
+    Returns
+    -------
+    ClothMesh
+        With ``N + E`` vertices (E edges) and ``4 T`` triangles; the original
+        vertices keep their indices, so ``grasp`` is unchanged.
+    """
+    v = mesh.verts if verts is None else np.asarray(verts, np.float64)
+    edges, inv = _edges(mesh.tris)
+    n, t = len(v), len(mesh.tris)
+    mid = n + inv.reshape(3, t).T  # (T, 3) midpoints of edges 01, 12, 20
+    a, b, c = mesh.tris.T
+    m01, m12, m20 = mid.T
+    tris = np.concatenate(
+        [
+            np.stack([a, m01, m20], 1),
+            np.stack([m01, b, m12], 1),
+            np.stack([m20, m12, c], 1),
+            np.stack([m01, m12, m20], 1),
+        ]
+    )
+    ev = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])
+    er = 0.5 * (mesh.rest_xy[edges[:, 0]] + mesh.rest_xy[edges[:, 1]])
+    ek = mesh.vert_key[edges[:, 0]] & mesh.vert_key[edges[:, 1]]
+    return ClothMesh(
+        verts=np.concatenate([v, ev]),
+        rest_xy=np.concatenate([mesh.rest_xy, er]),
+        tris=tris,
+        tri_layer=np.tile(mesh.tri_layer, 4),
+        tri_key=np.tile(mesh.tri_key, 4),
+        vert_key=np.concatenate([mesh.vert_key, ek]),
+        grasp=mesh.grasp,
+        spacing=mesh.spacing / 2.0,
+    )
+
+
+def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float = -0.53):
+    """Taubin's low-pass smoothing of a mesh (Laplacian steps ``lam`` then ``mu``).
+
+    Removes the faceting and the too-sharp creases of the simulated cloth (issue 15:
+    no bending stiffness is affordable) without the shrinking of plain Laplacian
+    smoothing.
+
+    Parameters
+    ----------
+    verts : (N, 3) float64
+        Metres.
+    tris : (T, 3) int
+    iterations : int
+        Pairs of steps (>= 0).
+    lam, mu : float
+        Step sizes, ``0 < lam < -mu``.
+
+    Returns
+    -------
+    (N, 3) float64
+    """
+    from scipy.sparse import coo_matrix
+
+    if int(iterations) < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations!r}")
+    v = np.array(verts, np.float64)
+    edges, _ = _edges(np.asarray(tris))
+    n = len(v)
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    adj = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
+    deg = np.asarray(adj.sum(1)).ravel()
+    deg[deg == 0] = 1.0
+    for _ in range(int(iterations)):
+        for step in (lam, mu):
+            v = v + step * (adj @ v / deg[:, None] - v)
+    return v

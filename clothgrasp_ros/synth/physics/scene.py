@@ -1,0 +1,188 @@
+"""One physically simulated, labelled sample: pattern -> mesh -> MuJoCo -> smoothing -> ray cast.
+
+The sample has the procedural engine's format (:func:`clothgrasp_ros.synth.generator.make_sample`,
+``io/dataset.py``): an organized cloud, the JSON labels and the garment mask.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...perception.labels import LABEL_OF_GARMENT
+from ...types import CameraIntrinsics, OrganizedCloud
+from ..generator import FORMAT
+from ..hidden import HIDDEN_KINDS
+from ..sensor import SensorModel
+from .labels import grasp_labels, keypart_labels
+from .look import cloth_colours, render_rgb, sensor_depth
+from .mesh import build_mesh, subdivide, taubin_smooth
+from .patterns import PHYSICS_KINDS, make_pattern
+from .raycast import CLOTH, cast, place_cloth
+from .sim import SimSettings, simulate, start_pose
+
+__all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES"]
+
+TEXTILES = ("towel", "napkin", "blanket")
+#: Starting poses and their odds for garments and for textiles.
+POSE_ODDS = {
+    "garment": (("drop", "drag", "fold1", "fold2"), (0.4, 0.25, 0.2, 0.15)),
+    "textile": (("drop", "drag", "fold1", "fold2"), (0.3, 0.2, 0.3, 0.2)),
+}
+
+
+@dataclass
+class PhysicsConfig:
+    """Settings shared by every sample of a physics dataset.
+
+    Attributes
+    ----------
+    spacing : float
+        Mesh edge length for the simulation, metres (2.5 cm: about 1,500
+        vertices for a t-shirt, issue 15's probe).
+    sim : SimSettings
+    smooth : int
+        Taubin iterations on the settled mesh before and after subdivision.
+    camera : CameraIntrinsics
+    height_range : (float, float)
+        Camera height above the table, metres.
+    max_tilt_deg : float
+    sensor : SensorModel
+    """
+
+    spacing: float = 0.025
+    sim: SimSettings = field(default_factory=SimSettings)
+    smooth: int = 4
+    camera: CameraIntrinsics = CameraIntrinsics()
+    height_range: tuple = (0.8, 1.2)
+    max_tilt_deg: float = 15.0
+    sensor: SensorModel = field(default_factory=SensorModel)
+
+    def as_dict(self) -> dict:
+        return {
+            "spacing": self.spacing,
+            "timestep": self.sim.timestep,
+            "fold_timestep": self.sim.fold_timestep,
+            "settle_s": self.sim.duration,
+            "radius": self.sim.radius,
+            "smooth": self.smooth,
+            "height_range": list(self.height_range),
+            "max_tilt_deg": self.max_tilt_deg,
+        }
+
+
+def _r(x, nd=5):
+    return [round(float(v), nd) for v in np.asarray(x).ravel()]
+
+
+def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidden=None):
+    """Simulate and render one labelled scene.
+
+    Parameters
+    ----------
+    kind : {'shirt', 'tshirt', 'pants', 'towel', 'napkin', 'blanket'}
+    seed : int
+        The sample's own seed (:func:`clothgrasp_ros.synth.generator.sample_seed`).
+    config : PhysicsConfig, optional
+    hidden : {None, 'fold', 'view'}
+        For a garment: fold its far part over the key part, or keep the key
+        part out of view. The labels say what the rendering shows: a key part
+        that still shows has ``keypart.visible`` true.
+
+    Returns
+    -------
+    cloud : OrganizedCloud
+        (480, 640) float32 metres, NaN without depth, uint8 rgb.
+    meta : dict
+        The sample's JSON (``clothgrasp-sample/1``).
+    mask : (H, W) bool
+        Garment foreground (pixels whose ray hits the cloth).
+    """
+    if kind not in PHYSICS_KINDS:
+        raise ValueError(f"kind must be one of {PHYSICS_KINDS}, got {kind!r}")
+    textile = kind in TEXTILES
+    if hidden is not None and (hidden not in HIDDEN_KINDS or textile):
+        raise ValueError(
+            f"hidden must be None or one of {HIDDEN_KINDS} for a garment, got {hidden!r} for {kind!r}"
+        )
+    cfg = config or PhysicsConfig()
+    rng = np.random.default_rng(int(seed))
+    cam = cfg.camera
+    pattern = make_pattern(kind, rng)
+    mesh = build_mesh(pattern, cfg.spacing, gap=2.0 * cfg.sim.radius + 0.0015)
+    if hidden == "fold":
+        pose = "hide"
+    else:
+        poses, odds = POSE_ODDS["textile" if textile else "garment"]
+        pose = poses[rng.choice(len(poses), p=odds)]
+    start, vel, grip, pose_info = start_pose(mesh, pose, rng, cfg.sim)
+    settled, sim_info = simulate(mesh, kind, start, vel, grip, cfg.sim, pose)
+
+    # Smooth the settled mesh (faceting, too-sharp creases: issue 15), split it, smooth again.
+    v = taubin_smooth(settled, mesh.tris, cfg.smooth)
+    fine = subdivide(mesh, v)
+    fine.verts = taubin_smooth(fine.verts, fine.tris, max(1, cfg.smooth // 2))
+    fine.verts[:, 2] = np.maximum(fine.verts[:, 2], 0.5 * cfg.sim.radius)
+
+    key_v = np.flatnonzero(fine.vert_key)
+    keep = np.concatenate([fine.grasp, key_v[:: max(1, len(key_v) // 200)]])
+    placed, scene, placed_ok = place_cloth(
+        fine.verts,
+        rng,
+        cam,
+        cfg.height_range,
+        cfg.max_tilt_deg,
+        keep=None if hidden == "view" else keep,
+        hide=key_v if hidden == "view" else None,
+    )
+    hits = cast(placed, fine.tris, scene)
+    mask = hits.geometry == CLOTH
+    colours = cloth_colours(kind, rng, textile)
+    rgb, lin = render_rgb(kind, colours, fine, placed, hits, scene, rng, cfg.sensor, pattern)
+    depth = sensor_depth(hits.depth, lin, mask, rng, cfg.sensor, cam.fx)
+    u, vv = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    cloud = OrganizedCloud(xyz=cam.backproject(u, vv, depth), rgb=rgb, intrinsics=cam)
+
+    if textile:
+        keypart = {"label": "none", "polygon_uv": [], "visible": False}
+        grasp, share = [], 0.0
+    else:
+        _, polygon, visible, share = keypart_labels(fine, placed, hits, scene)
+        keypart = {"label": LABEL_OF_GARMENT[kind], "polygon_uv": polygon, "visible": visible}
+        grasp = grasp_labels(fine, placed, hits, scene)
+    meta = {
+        "format": FORMAT,
+        "class": "none" if textile else kind,
+        "keypart": keypart,
+        "grasp_points": grasp,
+        "camera": {
+            "fx": cam.fx,
+            "fy": cam.fy,
+            "cx": cam.cx,
+            "cy": cam.cy,
+            "width": cam.width,
+            "height": cam.height,
+        },
+        "table_plane": _r(scene.plane_camera(), 6),
+        "generator": {
+            "engine": "physics",
+            "seed": int(seed),
+            "kind": kind,
+            "camera_height": round(float(scene.c_t[2]), 5),
+            "tilt_deg": round(scene.tilt_deg, 4),
+            "garment": {k: round(float(x), 5) for k, x in pattern.params.items()},
+            "texture": colours["texture"],
+            "colour": _r(colours["base"], 4),
+            "pose": pose_info,
+            "sim": {**sim_info, "vertices": int(len(mesh.verts)), "placed_ok": bool(placed_ok)},
+            "physics": cfg.as_dict(),
+            "keypart_visible_share": round(float(share), 4),
+            "sensor": {k: float(x) for k, x in cfg.sensor.as_dict().items()},
+        },
+    }
+    if textile:
+        meta["generator"]["textile"] = kind
+    if hidden is not None:
+        meta["generator"]["hidden"] = hidden if not keypart["visible"] else None
+    return cloud, meta, mask

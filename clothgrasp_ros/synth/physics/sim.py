@@ -1,0 +1,297 @@
+"""Drop, drag or fold a cloth mesh onto a table with MuJoCo and let it settle.
+
+The cloth is one ``flexcomp`` of ``type="direct"``, ``dim="2"``, with
+self-collision, edge equality constraints (``solref`` 0.008 1), the
+``implicitfast`` integrator and the CG solver, a 0.004 s step (0.002 s for
+folded starting poses, where the layers start pressed together): the
+settings of issue 15's feasibility probe, but for the cloth's contact
+``condim``: 3 (with friction) instead of 1. Measured here on pants lying flat
+for 0.4 s at 3.5 cm spacing, frictionless self-contact let the front layer
+slip through the back one on 10 % of the garment's pixels (``selfcollide``
+``bvh``, ``narrow``, a margin or a stiffer ``solref`` did not help); with
+friction, 0 %, for about 1.5 times the cost per step. The flex's rest
+lengths are those of the flat pattern, and every starting pose is an
+isometry of it (rigid motions, cylindrical bends, folds around a rod), so
+the simulation starts without stretched edges.
+
+Starting poses (:data:`POSES`):
+
+* ``"drop"``: held up by a random point, hanging (bent around a vertical
+  axis), released a little above the table;
+* ``"drag"``: lying flat, one point taken, lifted a few centimetres and
+  dragged across the table, then let go;
+* ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
+  nudged by a short drag.
+* ``"hide"``: a garment's far part folded over its key part (for hidden
+  key parts, :mod:`clothgrasp_ros.synth.hidden`).
+
+MuJoCo runs single-threaded here: the same model and the same starting
+state give the same bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["POSES", "SimSettings", "start_pose", "simulate", "require_mujoco"]
+
+POSES = ("drop", "drag", "fold1", "fold2", "hide")
+#: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
+MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
+
+
+def require_mujoco():
+    """Import MuJoCo, or raise ImportError naming the ``physics`` extra."""
+    try:
+        import mujoco
+    except ImportError:
+        raise ImportError(
+            "the physics engine needs MuJoCo: pip install 'clothgrasp_ros[physics]' "
+            "(or pip install mujoco)"
+        ) from None
+    return mujoco
+
+
+@dataclass
+class SimSettings:
+    """Simulation settings.
+
+    Attributes
+    ----------
+    timestep : float
+        Seconds; folded starting poses use at most ``fold_timestep``.
+    fold_timestep : float
+    duration : float
+        Simulated seconds after the last grip is let go.
+    radius : float
+        Contact half-thickness of the cloth, metres.
+    """
+
+    timestep: float = 0.004
+    fold_timestep: float = 0.002
+    duration: float = 1.2
+    radius: float = 0.0025
+
+
+def _rod_fold(p, n, c, rod):
+    """Fold the points ``p`` (N, 3) beyond the line ``n . xy = c`` back over it, around a rod.
+
+    A point at in-plane distance ``s`` beyond the line and height ``z`` turns on
+    a circle of radius ``zc - z`` around a rod at height ``zc`` (above the
+    highest point by ``rod``) for an arc length ``s``, then lies flat on the
+    other side: an isometry of each layer.
+    """
+    p = p.copy()
+    zc = p[:, 2].max() + rod
+    s = p[:, :2] @ n - c
+    moving = s > 0
+    rho = zc - p[moving, 2]
+    sm = s[moving]
+    ang = np.minimum(sm / rho, np.pi)
+    rest = np.maximum(sm - np.pi * rho, 0.0)
+    base = p[moving, :2] - sm[:, None] * n  # the foot on the fold line
+    along = rho * np.sin(ang) - rest
+    p[moving, :2] = base + along[:, None] * n
+    p[moving, 2] = zc - rho * np.cos(ang)
+    return p
+
+
+def _rotz(p, theta, centre):
+    c, s = np.cos(theta), np.sin(theta)
+    q = p.copy()
+    d = p[:, :2] - centre
+    q[:, 0] = centre[0] + c * d[:, 0] - s * d[:, 1]
+    q[:, 1] = centre[1] + s * d[:, 0] + c * d[:, 1]
+    return q
+
+
+def _fold_line(rest_xy, rng, hide_key=None):
+    """A random fold line ``(n, c)`` through the cloth (or one folding the hem over the key part)."""
+    if hide_key is not None:
+        # Fold the far part (hem, legs) up over the neck or waist: the line across the
+        # garment between the key part's band and half-way to the hem.
+        ang = np.radians(90.0 + rng.normal(0.0, 6.0))
+        n = np.array([np.cos(ang), np.sin(ang)])
+        proj = rest_xy @ n
+        key = rest_xy[hide_key] @ n
+        lo, hi = key.max() + 0.02, 0.5 * (proj.max() + key.min()) - 0.01
+        return n, rng.uniform(lo, max(lo, hi))
+    ang = rng.uniform(-np.pi, np.pi)
+    n = np.array([np.cos(ang), np.sin(ang)])
+    proj = rest_xy @ n
+    return n, rng.uniform(np.quantile(proj, 0.35), np.quantile(proj, 0.75))
+
+
+def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None):
+    """Where the cloth starts, and how a gripper moves it.
+
+    Parameters
+    ----------
+    mesh : ClothMesh
+        At rest (flat, stacked layers).
+    pose : str
+        One of :data:`POSES`.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    start : (N, 3) float64
+        Starting positions, metres, table at z = 0.
+    velocity : (N, 3) float64
+        Starting velocities, m/s.
+    grip : dict or None
+        ``{"vertex": i, "path": callable(t) -> (3,) position, "until": t_release}``.
+    info : dict
+        What was drawn (for the sample's JSON).
+    """
+    if pose not in POSES:
+        raise ValueError(f"pose must be one of {POSES}, got {pose!r}")
+    st = settings or SimSettings()
+    v = mesh.verts.copy()
+    v[:, 2] += st.radius + 0.0005 - v[:, 2].min()
+    centre = v[:, :2].mean(0)
+    vel = np.zeros_like(v)
+    info = {"pose": pose}
+    grip = None
+    if pose == "drop":
+        k = int(rng.integers(len(v)))
+        d = centre - v[k, :2]
+        d = d / max(np.linalg.norm(d), 1e-9)
+        e = np.array([-d[1], d[0]])
+        rel = v[:, :2] - v[k, :2]
+        down, across = rel @ d, rel @ e
+        normal_off = v[:, 2] - v[k, 2]
+        # A bend of at most 160 degrees each side, so the cloth never wraps onto itself.
+        radius = np.abs(across).max() / rng.uniform(0.8, 2.8) * rng.choice([-1.0, 1.0])
+        az = rng.uniform(-np.pi, np.pi)
+        h = np.array([np.cos(az), np.sin(az), 0.0])
+        w = np.array([-h[1], h[0], 0.0])
+        ang = across / radius
+        # Bent around a vertical axis (isometric), the layers' offsets along the bend's normal;
+        # the cloth on the far side of the held point hangs down too, folded at the hand,
+        # 1.2 cm behind the rest (a short jump at the fold, so the halves start apart).
+        behind = down < 0
+        down = np.abs(down)
+        r_eff = radius - normal_off - np.where(behind, 0.012 * np.sign(radius), 0.0)
+        x_h = r_eff * np.sin(ang)
+        x_w = radius - r_eff * np.cos(ang)
+        clearance = rng.uniform(0.03, 0.15)
+        top = down.max() + clearance + st.radius
+        v = x_h[:, None] * h + x_w[:, None] * w
+        v[:, 2] = top - down
+        v[:, :2] += centre
+        vel[:] = rng.normal(0.0, 0.15, 3) * [1.0, 1.0, 0.0]
+        info.update({"held_vertex": k, "bend_radius": float(radius), "release_height": float(top)})
+    elif pose == "drag":
+        k = int(rng.integers(len(v)))
+        v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
+        grip = _drag_grip(v, k, rng, (0.15, 0.4))
+        info.update({"held_vertex": k, "drag": grip["length"]})
+    else:
+        folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
+        lines = []
+        for i in range(folds):
+            hide = np.flatnonzero(mesh.vert_key) if pose == "hide" else None
+            n, c = _fold_line(mesh.rest_xy, rng, hide)
+            if i == 1:  # the second fold's line through what lies on the table now
+                n, c = _fold_line(v[:, :2], rng)
+            v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
+            lines.append([round(float(x), 5) for x in (*n, c)])
+        v = _rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
+        top = np.flatnonzero(v[:, 2] >= np.quantile(v[:, 2], 0.7))
+        k = int(top[rng.integers(len(top))])
+        grip = _drag_grip(v, k, rng, (0.03, 0.12))
+        info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
+    return v, vel, grip, info
+
+
+def _drag_grip(v, k, rng, length_range):
+    """A gripper that takes vertex ``k``, lifts it, drags it along the table and lets go."""
+    p0 = v[k].copy()
+    ang = rng.uniform(-np.pi, np.pi)
+    length = float(rng.uniform(*length_range))
+    lift = float(rng.uniform(0.03, 0.1))
+    t_up, t_move = 0.15, float(length / rng.uniform(0.4, 0.8))
+    d = np.array([np.cos(ang), np.sin(ang), 0.0]) * length
+
+    def path(t):
+        if t < t_up:
+            return p0 + np.array([0.0, 0.0, lift * t / t_up])
+        f = min(1.0, (t - t_up) / t_move)
+        f = 0.5 - 0.5 * np.cos(np.pi * f)  # smooth start and stop
+        return p0 + np.array([0.0, 0.0, lift]) + d * f
+
+    return {"vertex": int(k), "path": path, "until": t_up + t_move, "length": length}
+
+
+def _mjcf(mesh, settings, timestep, mass):
+    pts = " ".join(f"{x:.6f}" for x in mesh.verts.ravel())
+    elems = " ".join(str(int(i)) for i in mesh.tris.ravel())
+    return f"""<mujoco model="cloth">
+  <option timestep="{timestep}" integrator="implicitfast" solver="CG" iterations="30"
+          tolerance="1e-6"/>
+  <size memory="200M"/>
+  <worldbody>
+    <geom name="table" type="plane" size="3 3 0.1" condim="3" friction="0.9 0.005 0.0001"/>
+    <flexcomp name="cloth" type="direct" dim="2" radius="{settings.radius}" mass="{mass}"
+              point="{pts}" element="{elems}">
+      <contact condim="3" selfcollide="auto" solref="0.004 1"/>
+      <edge equality="true" solref="0.008 1" damping="0.002"/>
+    </flexcomp>
+  </worldbody>
+</mujoco>"""
+
+
+def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = None, pose="drop"):
+    """Run the cloth from its starting pose until it has settled on the table.
+
+    Parameters
+    ----------
+    mesh : ClothMesh
+        At rest (its positions define the rest lengths).
+    kind : str
+        Garment or textile kind (its mass, :data:`MASS`).
+    start, velocity : (N, 3) float64
+        From :func:`start_pose`.
+    grip : dict or None
+    settings : SimSettings, optional
+    pose : str
+        Folded poses use the smaller time step.
+
+    Returns
+    -------
+    verts : (N, 3) float64
+        Settled positions, metres, table at z = 0.
+    info : dict
+        ``steps``, ``timestep``, ``max_speed`` at the end (m/s).
+    """
+    mujoco = require_mujoco()
+    st = settings or SimSettings()
+    start = np.asarray(start, np.float64)
+    if start.shape != mesh.verts.shape:
+        raise ValueError(f"start must have shape {mesh.verts.shape}, got {start.shape}")
+    dt = st.fold_timestep if pose in ("fold1", "fold2", "hide") else st.timestep
+    model = mujoco.MjModel.from_xml_string(_mjcf(mesh, st, dt, MASS.get(kind, 0.2)))
+    data = mujoco.MjData(model)
+    n = len(mesh.verts)
+    data.qpos[:] = (start - mesh.verts).ravel()
+    data.qvel[:] = np.asarray(velocity, np.float64).ravel()
+    until = grip["until"] if grip else 0.0
+    steps = int(np.ceil((until + st.duration) / dt))
+    qpos = data.qpos.reshape(n, 3)
+    qvel = data.qvel.reshape(n, 3)
+    for i in range(steps):
+        t = i * dt
+        if grip and t < until:
+            k = grip["vertex"]
+            target = grip["path"](t + dt)
+            qvel[k] = (target - grip["path"](t)) / dt
+            qpos[k] = grip["path"](t) - mesh.verts[k]
+        mujoco.mj_step(model, data)
+    verts = mesh.verts + data.qpos.reshape(n, 3)
+    speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
+    if not np.all(np.isfinite(verts)):
+        raise RuntimeError("the cloth simulation diverged (non-finite positions)")
+    return verts, {"steps": steps, "timestep": dt, "max_speed": round(speed, 4)}

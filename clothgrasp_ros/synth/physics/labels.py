@@ -13,6 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .mesh import pixel_key
 from .raycast import CLOTH, Hits, cast, project
 
 __all__ = ["MIN_KEY_PIXELS", "MIN_KEY_SHARE", "keypart_labels", "grasp_labels"]
@@ -48,13 +49,14 @@ def keypart_labels(mesh, verts, hits: Hits, scene):
     share : float
         Visible pixels over that unoccluded area (0 when it is empty).
     """
-    cloth = hits.geometry == CLOTH
-    tri = np.where(cloth, hits.triangle, 0)
-    pixels = cloth & mesh.tri_key[tri]
+    pixels = pixel_key(mesh, hits.triangle, hits.bary)
     if not mesh.tri_key.any():
         return pixels, [], False, 0.0
-    alone = cast(verts, mesh.tris[mesh.tri_key], scene, table=False)
-    area = int((alone.geometry == CLOTH).sum())
+    # The area the key part would cover with nothing over it: its triangles alone.
+    sel = np.flatnonzero(mesh.tri_key)
+    alone = cast(verts, mesh.tris[sel], scene, table=False)
+    t = np.where(alone.triangle >= 0, sel[np.maximum(alone.triangle, 0)], -1)
+    area = int(pixel_key(mesh, t, alone.bary).sum())
     n = int(pixels.sum())
     share = n / area if area else 0.0
     visible = n >= MIN_KEY_PIXELS and share >= MIN_KEY_SHARE

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..appearance import PALETTE, TABLES, TEXTILE_PALETTE, TEXTURES
 from ..sensor import SensorModel, apply_depth_noise, projector_shadow, quantise_depth, shade_rgb
-from .mesh import LAYER_CODES
+from .mesh import LAYER_CODES, pixel_key
 from .raycast import CLOTH, Hits, occluded
 
 __all__ = ["cloth_colours", "render_rgb", "sensor_depth", "vertex_normals"]
@@ -79,7 +79,7 @@ def _albedo(kind, colours, mesh, hits: Hits, outward, pattern):
     if tex == "checks" and kind in ("towel", "napkin", "blanket"):
         alb = np.where(w[..., None], 0.5 * colours["base"] + 0.5 * colours["second"], alb)
     layer = mesh.tri_layer[tri]
-    key = mesh.tri_key[tri] & (layer != LAYER_CODES["collar"])
+    key = pixel_key(mesh, hits.triangle, hits.bary) & (layer != LAYER_CODES["collar"])
     alb[key] *= 0.85 if kind == "tshirt" else 0.95  # ribbed neckline / waistband
     alb[layer == LAYER_CODES["collar"]] *= 0.95
     if pattern.placket is not None:

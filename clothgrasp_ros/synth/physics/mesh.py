@@ -23,7 +23,7 @@ from scipy.spatial import Delaunay, cKDTree
 
 from .patterns import KEY_OPENING, Pattern
 
-__all__ = ["ClothMesh", "build_mesh", "subdivide", "taubin_smooth", "LAYER_CODES"]
+__all__ = ["ClothMesh", "pixel_key", "build_mesh", "subdivide", "taubin_smooth", "LAYER_CODES"]
 
 #: Codes of :attr:`ClothMesh.tri_layer`.
 LAYER_CODES = {"front": 0, "back": 1, "collar": 2}
@@ -44,10 +44,13 @@ class ClothMesh:
         the garment), a back triangle's down.
     tri_layer : (T,) int8
         :data:`LAYER_CODES`.
-    tri_key : (T,) bool
-        The triangle belongs to the key part (band, opening or collar).
-    vert_key : (N,) bool
-        The vertex belongs to the key part.
+    key_dist : (N,) float64
+        Distance on the pattern from each vertex to the key part's opening, metres
+        (0 for the opening seen through the neck and for the collar, capped at 1).
+        The key part is where it is below ``band``: a pixel's value interpolates
+        its hit triangle's vertices (:func:`pixel_key`).
+    band : float
+        Width of the key part's band, metres (0: no key part).
     grasp : (G,) int64
         Vertices of the ground-truth grasp points.
     spacing : float
@@ -58,10 +61,27 @@ class ClothMesh:
     rest_xy: np.ndarray
     tris: np.ndarray
     tri_layer: np.ndarray
-    tri_key: np.ndarray
-    vert_key: np.ndarray
+    key_dist: np.ndarray
+    band: float
     grasp: np.ndarray
     spacing: float
+
+    @property
+    def vert_key(self) -> np.ndarray:
+        """(N,) bool: vertices of the key part."""
+        return self.key_dist < self.band
+
+    @property
+    def tri_key(self) -> np.ndarray:
+        """(T,) bool: triangles that reach into the key part (one vertex in it)."""
+        return self.key_dist[self.tris].min(1) < self.band
+
+
+def pixel_key(mesh: ClothMesh, triangle, bary) -> np.ndarray:
+    """Whether each hit (triangle (...,) int, barycentric weights (..., 3)) lies on the key part."""
+    t = mesh.tris[np.maximum(triangle, 0)]
+    d = (mesh.key_dist[t] * bary).sum(-1)
+    return (triangle >= 0) & (d < mesh.band)
 
 
 def _seg_dist(p, a, b):
@@ -114,7 +134,8 @@ def _triangulate(xy, tags, spacing):
 def _orient(tri, xy, up: bool):
     """Triangles ordered so that their 2D signed area is positive (``up``) or negative."""
     p = xy[tri]
-    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    a, b = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
     flip = (area < 0) if up else (area > 0)
     tri = tri.copy()
     tri[flip] = tri[flip][:, ::-1]
@@ -180,14 +201,12 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     rest = np.concatenate(rest)
     tris = np.concatenate(tris)
     layers = np.concatenate(layers)
-    vert_key = np.concatenate(key_dist) < pattern.band
+    key_dist = np.minimum(np.concatenate(key_dist), 1.0)
     if pattern.collar > 0:
         front_neck = np.flatnonzero(ftag == key_tag)
-        verts, rest, tris, layers, vert_key = _collar(
-            verts, rest, tris, layers, vert_key, [front_neck] + back_neck, pattern.collar, gap
+        verts, rest, tris, layers, key_dist = _collar(
+            verts, rest, tris, layers, key_dist, [front_neck] + back_neck, pattern.collar, gap
         )
-    tri_key = vert_key[tris].sum(1) >= 2
-    tri_key |= layers == LAYER_CODES["collar"]
     grasp = np.array(
         [int(np.argmin(np.linalg.norm(rest - g, axis=1))) for g in pattern.grasp_xy], np.int64
     )
@@ -196,8 +215,8 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         rest_xy=rest,
         tris=tris.astype(np.int64),
         tri_layer=layers,
-        tri_key=tri_key,
-        vert_key=vert_key,
+        key_dist=key_dist,
+        band=float(pattern.band),
         grasp=grasp,
         spacing=float(spacing),
     )
@@ -211,7 +230,7 @@ def _dist_to_tag(p, tags, key_tag):
     return cKDTree(pts).query(p)[0]
 
 
-def _collar(verts, rest, tris, layers, vert_key, paths, width, gap):
+def _collar(verts, rest, tris, layers, key_dist, paths, width, gap):
     """Add a collar: a strip ``width`` wide along each neck path, lying folded toward +y."""
     n0 = len(verts)
     new_v, new_r, new_t = [], [], []
@@ -235,8 +254,10 @@ def _collar(verts, rest, tris, layers, vert_key, paths, width, gap):
     rest = np.concatenate([rest, np.array(new_r)])
     tris = np.concatenate([tris, np.array(new_t, np.int64)])
     layers = np.concatenate([layers, np.full(len(new_t), LAYER_CODES["collar"], np.int8)])
-    vert_key = np.concatenate([vert_key, np.ones(len(new_v), bool)])
-    return verts, rest, tris, layers, vert_key
+    key_dist = np.concatenate([key_dist, np.zeros(len(new_v))])
+    # The collar's inner edge (the neckline) is key part too, whatever its band distance.
+    key_dist[np.concatenate(paths)] = 0.0
+    return verts, rest, tris, layers, key_dist
 
 
 def _edges(tris):
@@ -276,14 +297,14 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
     )
     ev = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])
     er = 0.5 * (mesh.rest_xy[edges[:, 0]] + mesh.rest_xy[edges[:, 1]])
-    ek = mesh.vert_key[edges[:, 0]] & mesh.vert_key[edges[:, 1]]
+    ek = 0.5 * (mesh.key_dist[edges[:, 0]] + mesh.key_dist[edges[:, 1]])
     return ClothMesh(
         verts=np.concatenate([v, ev]),
         rest_xy=np.concatenate([mesh.rest_xy, er]),
         tris=tris,
         tri_layer=np.tile(mesh.tri_layer, 4),
-        tri_key=np.tile(mesh.tri_key, 4),
-        vert_key=np.concatenate([mesh.vert_key, ek]),
+        key_dist=np.concatenate([mesh.key_dist, ek]),
+        band=mesh.band,
         grasp=mesh.grasp,
         spacing=mesh.spacing / 2.0,
     )

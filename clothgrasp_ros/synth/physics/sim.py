@@ -212,7 +212,7 @@ def _drag_grip(v, k, rng, length_range):
     p0 = v[k].copy()
     ang = rng.uniform(-np.pi, np.pi)
     length = float(rng.uniform(*length_range))
-    lift = float(rng.uniform(0.03, 0.1))
+    lift = float(rng.uniform(0.03, 0.25))  # lifted higher, the cloth bunches as it is dragged
     t_up, t_move = 0.15, float(length / rng.uniform(0.4, 0.8))
     d = np.array([np.cos(ang), np.sin(ang), 0.0]) * length
 

@@ -1,0 +1,190 @@
+"""``clothgrasp synth --engine physics``: format, determinism, labels, resuming (issue 15).
+
+Two small, coarse scenes (6 cm mesh, 0.6 s settling: seconds each), never the
+full generation. Skipped where MuJoCo (the ``physics`` extra) is missing,
+but for the checks that need no simulation.
+"""
+
+import filecmp
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from clothgrasp_ros.cli import main
+from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample, validate_meta
+
+try:
+    import mujoco  # noqa: F401
+
+    HAVE_MUJOCO = True
+except ImportError:
+    HAVE_MUJOCO = False
+
+needs_mujoco = pytest.mark.skipif(
+    not HAVE_MUJOCO,
+    reason="MuJoCo is not installed (pip install -e '.[physics]'; tools/setup.sh installs it)",
+)
+
+# Coarse and short: the labels and the files are what is tested here, not the cloth's look.
+COARSE = ["--spacing", "0.06", "--settle", "0.6"]
+# Sample 0 a shirt (dropped; seed 4 chosen so that its collar and one grasp point show),
+# sample 1 a towel (sample_plan with textiles 0.5).
+ARGS = ["--count", "2", "--seed", "4", "--textiles", "0.5", "--hidden", "0", "--quiet"]
+
+
+def _synth(out, *extra):
+    return main(["synth", "--engine", "physics", "--out", str(out), *ARGS, *COARSE, *extra])
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    if not HAVE_MUJOCO:
+        pytest.skip("MuJoCo is not installed (pip install -e '.[physics]')")
+    out = tmp_path_factory.mktemp("physics") / "ds"
+    assert _synth(out) == 0
+    return out
+
+
+@needs_mujoco
+def test_files_in_the_dataset_format(dataset):
+    names = list_samples(dataset)
+    assert names == ["synth_000000", "synth_000001"]
+    assert sorted(os.listdir(dataset)) == sorted(
+        n + ext for n in names for ext in (".pcd", ".json", "_mask.png")
+    )  # no temporary folder left behind
+    samples = [load_sample(dataset / (n + ".pcd")) for n in names]
+    assert [s.meta["class"] for s in samples] == ["shirt", "none"]
+    for s in samples:
+        validate_meta(s.meta, s.name)
+        assert s.cloud.shape == (480, 640) and s.cloud.rgb is not None
+        assert s.meta["camera"]["fx"] == 525.0 and s.meta["camera"]["fy"] == 525.0
+        assert s.mask is not None and s.mask.sum() > 2000
+        gen = s.meta["generator"]
+        assert gen["engine"] == "physics" and 0.8 <= gen["camera_height"] <= 1.2
+        assert gen["tilt_deg"] <= 15.0
+        # the sensor model: disparity steps and the invalid band at the left border
+        assert np.isnan(s.cloud.depth[:, :7]).all()
+        assert np.isfinite(s.cloud.depth[:, 20:]).mean() > 0.9
+    towel = samples[1]
+    assert towel.meta["keypart"] == {"label": "none", "polygon_uv": [], "visible": False}
+    assert towel.meta["grasp_points"] == []
+
+
+def _check_labels(s):
+    """Key part within the garment, visible grasp points on visible cloth with depth."""
+    cam = s.camera
+    kp = s.meta["keypart"]
+    if kp["polygon_uv"]:
+        poly = np.round(np.array(kp["polygon_uv"]) * 16).astype(np.int32)
+        img = np.zeros(s.mask.shape, np.uint8)
+        cv2.fillPoly(img, [poly.reshape(-1, 1, 2)], 1, shift=4)
+        assert (img.astype(bool) & s.mask).sum() >= 0.85 * max(1, img.sum()), s.name
+    if kp["visible"]:
+        assert len(kp["polygon_uv"]) >= 3
+    for gp in s.meta["grasp_points"]:
+        np.testing.assert_allclose(cam.project(np.array(gp["xyz"])), gp["uv"], atol=0.02)
+        if not gp["visible"]:
+            continue
+        ui, vi = int(round(gp["uv"][0])), int(round(gp["uv"][1]))
+        assert 0 <= ui < 640 and 0 <= vi < 480
+        assert s.mask[vi, ui], (s.name, gp)
+        z = s.cloud.depth[max(vi - 1, 0) : vi + 2, max(ui - 1, 0) : ui + 2]
+        assert np.isfinite(z).any(), (s.name, gp)
+        # the cloth seen there is the cloth at the point (sensor noise, 1.25 cm mesh)
+        assert abs(float(np.nanmedian(z)) - gp["xyz"][2]) < 0.02, (s.name, gp)
+
+
+@needs_mujoco
+def test_labels_consistent(dataset):
+    for s in iter_dataset(dataset):
+        _check_labels(s)
+    shirt = load_sample(dataset / "synth_000000.pcd")
+    assert len(shirt.meta["grasp_points"]) == 2
+    # the visible branch is exercised: the collar and one of the points show (seed 4)
+    assert shirt.meta["keypart"]["visible"]
+    assert [gp["visible"] for gp in shirt.meta["grasp_points"]].count(True) == 1
+
+
+@needs_mujoco
+def test_hidden_key_part_is_not_visible():
+    from clothgrasp_ros.synth.physics import PhysicsConfig, make_physics_sample
+    from clothgrasp_ros.synth.physics.sim import SimSettings
+
+    cfg = PhysicsConfig(spacing=0.06, sim=SimSettings(duration=0.6))
+    cloud, meta, mask = make_physics_sample("pants", 4, cfg, hidden="view")
+    validate_meta(meta)
+    assert meta["class"] == "pants" and meta["keypart"]["label"] == "waist"
+    assert meta["keypart"]["visible"] is False and meta["generator"]["hidden"] == "view"
+    assert not any(gp["visible"] for gp in meta["grasp_points"])
+    assert mask.sum() > 2000  # the garment is in view, its waist is not
+
+
+@needs_mujoco
+def test_same_seed_same_bytes_whatever_jobs(dataset, tmp_path):
+    again = tmp_path / "again"
+    assert _synth(again, "--jobs", "2") == 0
+    for f in sorted(os.listdir(dataset)):
+        assert filecmp.cmp(dataset / f, again / f, shallow=False), f
+
+
+@needs_mujoco
+def test_resumes_complete_scenes_and_redoes_interrupted_ones(dataset, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(dataset, copy)
+    before = {f: os.stat(copy / f).st_mtime_ns for f in os.listdir(copy)}
+    # An interrupted scene: its PCD written, its JSON (written last) missing, a temporary folder.
+    os.remove(copy / "synth_000001.json")
+    os.makedirs(copy / ".partial-synth_000001-1")
+    assert main(["synth", "--engine", "physics", "--out", str(copy), *ARGS[:-1], *COARSE]) == 0
+    err = capsys.readouterr().err
+    assert "kept 1 complete samples" in err and "wrote 1 samples" in err
+    for f in ("synth_000000.pcd", "synth_000000.json", "synth_000000_mask.png"):
+        assert os.stat(copy / f).st_mtime_ns == before[f], f  # skipped, not rewritten
+    for f in before:
+        assert filecmp.cmp(dataset / f, copy / f, shallow=False), f
+
+
+@needs_mujoco
+def test_preview_sheet_of_a_physics_dataset(dataset, tmp_path):
+    png = tmp_path / "sheet.png"
+    assert main(["synth", "--preview", str(png), "--dataset", str(dataset), "--quiet"]) == 0
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape[0] > 100
+
+
+def test_physics_without_mujoco_names_the_extra(tmp_path, monkeypatch, capsys):
+    from clothgrasp_ros.synth.physics import sim
+
+    def missing():
+        raise ImportError(
+            "the physics engine needs MuJoCo: pip install 'clothgrasp_ros[physics]' "
+            "(or pip install mujoco)"
+        )
+
+    monkeypatch.setattr(sim, "require_mujoco", missing)
+    assert _synth(tmp_path / "x") == 2
+    err = capsys.readouterr().err
+    assert "clothgrasp_ros[physics]" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_procedural_stays_the_default(tmp_path):
+    from clothgrasp_ros.synth.generator import generate_dataset
+
+    a, b = tmp_path / "cli", tmp_path / "api"
+    assert main(["synth", "--out", str(a), "--count", "2", "--seed", "11", "--quiet"]) == 0
+    generate_dataset(b, 2, 11, textiles=0.15, hidden=0.10)
+    assert sorted(os.listdir(a)) == sorted(os.listdir(b))
+    for f in os.listdir(a):
+        assert filecmp.cmp(a / f, b / f, shallow=False), f
+
+
+def test_physics_options_checked(tmp_path, capsys):
+    if not HAVE_MUJOCO:
+        pytest.skip("MuJoCo is not installed (the options are checked after the import)")
+    assert _synth(tmp_path / "y", "--spacing", "0.001") == 2
+    assert "--spacing" in capsys.readouterr().err

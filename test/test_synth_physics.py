@@ -29,9 +29,9 @@ needs_mujoco = pytest.mark.skipif(
 
 # Coarse and short: the labels and the files are what is tested here, not the cloth's look.
 COARSE = ["--spacing", "0.06", "--settle", "0.6"]
-# Sample 0 a shirt (dropped; seed 4 chosen so that its collar and one grasp point show),
+# Sample 0 a shirt (folded twice; seed 9 chosen so that its collar and one grasp point show),
 # sample 1 a towel (sample_plan with textiles 0.5).
-ARGS = ["--count", "2", "--seed", "4", "--textiles", "0.5", "--hidden", "0", "--quiet"]
+ARGS = ["--count", "2", "--seed", "9", "--textiles", "0.5", "--hidden", "0", "--quiet"]
 
 
 def _synth(out, *extra):
@@ -90,9 +90,10 @@ def _check_labels(s):
         ui, vi = int(round(gp["uv"][0])), int(round(gp["uv"][1]))
         assert 0 <= ui < 640 and 0 <= vi < 480
         assert s.mask[vi, ui], (s.name, gp)
-        z = s.cloud.depth[max(vi - 1, 0) : vi + 2, max(ui - 1, 0) : ui + 2]
+        win = np.s_[max(vi - 1, 0) : vi + 2, max(ui - 1, 0) : ui + 2]
+        z = s.cloud.depth[win][s.mask[win]]  # the cloth's pixels (a neck's end is on its edge)
         assert np.isfinite(z).any(), (s.name, gp)
-        # the cloth seen there is the cloth at the point (sensor noise, 1.25 cm mesh)
+        # the cloth seen there is the cloth at the point (sensor noise, a 3 cm mesh here)
         assert abs(float(np.nanmedian(z)) - gp["xyz"][2]) < 0.02, (s.name, gp)
 
 
@@ -102,7 +103,7 @@ def test_labels_consistent(dataset):
         _check_labels(s)
     shirt = load_sample(dataset / "synth_000000.pcd")
     assert len(shirt.meta["grasp_points"]) == 2
-    # the visible branch is exercised: the collar and one of the points show (seed 4)
+    # the visible branch is exercised: the collar and one of the points show (seed 9)
     assert shirt.meta["keypart"]["visible"]
     assert [gp["visible"] for gp in shirt.meta["grasp_points"]].count(True) == 1
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .mesh import pixel_key
+from .mesh import LAYER_CODES, pixel_key
 from .raycast import CLOTH, Hits, cast, project
 
 __all__ = ["MIN_KEY_PIXELS", "MIN_KEY_SHARE", "keypart_labels", "grasp_labels"]
@@ -76,12 +76,14 @@ def _polygon(pixels) -> list:
     return [[round(float(u), 2), round(float(v), 2)] for u, v in cnt]
 
 
-def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = None) -> list:
+def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = 0.02) -> list:
     """The ground-truth grasp points with their visibility.
 
     A point is visible when it projects inside the image and the triangle hit
-    at its pixel has a vertex within ``reach`` of it on the pattern (rest
-    coordinates), so a fold lying over it hides it whatever the depth gap.
+    at its pixel is of the garment's body (not the collar) and the hit lies
+    within ``reach`` of the point on the pattern (rest coordinates interpolated
+    in the triangle), so a fold or the collar lying over it hides it whatever
+    the depth gap.
 
     Parameters
     ----------
@@ -90,8 +92,9 @@ def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = None) -> list:
         Placed vertices, table frame.
     hits : Hits
     scene : Scene
-    reach : float, optional
-        Metres on the pattern; default 1.5 x the mesh spacing.
+    reach : float
+        Metres on the pattern (default 2 cm: a pixel is about 2 mm at 1 m, the rest
+        is the smoothing's slack).
 
     Returns
     -------
@@ -100,7 +103,8 @@ def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = None) -> list:
         (camera frame, metres; pixels 2 decimals, metres 5).
     """
     cam = scene.camera
-    reach = 1.5 * mesh.spacing if reach is None else float(reach)
+    if not np.isfinite(reach) or reach <= 0:
+        raise ValueError(f"reach must be a positive number of metres, got {reach!r}")
     out = []
     if len(mesh.grasp) == 0:
         return out
@@ -111,10 +115,12 @@ def grasp_labels(mesh, verts, hits: Hits, scene, reach: float = None) -> list:
         seen = False
         if in_view:
             ui, vi = int(round(u)), int(round(v))
-            if hits.geometry[vi, ui] == CLOTH:
-                t = mesh.tris[hits.triangle[vi, ui]]
-                d = np.linalg.norm(mesh.rest_xy[t] - mesh.rest_xy[g], axis=1).min()
-                seen = bool(d <= reach)
+            tri = hits.triangle[vi, ui]
+            # The collar is sewn to the neck's ends: lying over one, it hides it.
+            if hits.geometry[vi, ui] == CLOTH and mesh.tri_layer[tri] != LAYER_CODES["collar"]:
+                # Where on the pattern the ray meets the cloth: the point's own place, or not.
+                at = (mesh.rest_xy[mesh.tris[tri]] * hits.bary[vi, ui][:, None]).sum(0)
+                seen = bool(np.linalg.norm(at - mesh.rest_xy[g]) <= reach)
         out.append(
             {
                 "uv": [round(float(u), 2), round(float(v), 2)],

@@ -100,6 +100,7 @@ def _top(rng, kind):
     cuff = rng.uniform(0.09, 0.12) if long_sleeve else rng.uniform(0.14, 0.18)
     armhole = rng.uniform(0.19, 0.24)
     hem_hw = hw * rng.uniform(0.95, 1.05)
+    band = rng.uniform(0.022, 0.032) if shirt else rng.uniform(0.015, 0.022)
     neck_r = np.array([na, 0.0])
     s_pt = np.array([hw + 0.015, drop])
     d = np.array([np.cos(angle), np.sin(angle)])
@@ -118,9 +119,10 @@ def _top(rng, kind):
         xy = np.concatenate([np.array(right), np.array(left), neck])
         tags = right_tags + left_tags + ["neck"] * len(neck)  # the arc closes onto neck_r
         panels.append(Panel(xy=xy, tags=tags))
-    band = rng.uniform(0.022, 0.032) if shirt else rng.uniform(0.015, 0.022)
     step = (s_pt - neck_r) / np.linalg.norm(s_pt - neck_r)
-    g = neck_r + 0.012 * step
+    # Just outside the band and inside the cloth, as the procedural engine's points: the
+    # neckline's end itself lies on the cloth's edge, where half the rays miss it.
+    g = neck_r + 0.012 * step + np.array([0.0, band + 0.008])
     grasp = np.stack([g * [-1.0, 1.0], g])
     params = {
         "half_width": hw,
@@ -160,9 +162,10 @@ def _pants(rng):
     xy = np.array(right + [crotch] + left)
     tags = right_tags + left_tags
     panels = [Panel(xy=xy.copy(), tags=list(tags)), Panel(xy=xy.copy(), tags=list(tags))]
-    grasp = np.array([[-ww + 0.01, 0.005], [ww - 0.01, 0.005]])
+    band = rng.uniform(0.035, 0.045)
+    grasp = np.array([[-ww + 0.015, band * 0.5], [ww - 0.015, band * 0.5]])  # on the band
     params = {"waist_half_width": ww, "rise": rise, "length": length, "hem_width": hem_w}
-    return Pattern("pants", panels, grasp, rng.uniform(0.035, 0.045), 0.0, None, params)
+    return Pattern("pants", panels, grasp, band, 0.0, None, params)
 
 
 def _textile(rng, kind):

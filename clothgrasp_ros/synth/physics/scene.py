@@ -25,9 +25,11 @@ from .sim import SimSettings, simulate, start_pose
 __all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES"]
 
 TEXTILES = ("towel", "napkin", "blanket")
-#: Starting poses and their odds for garments and for textiles.
+#: Starting poses and their odds for garments and for textiles. Dropped garments pile up
+#: higher than the real frames' (median 10 mm above the table, 90th percentile 28 mm:
+#: tools/realism_compare.py), so a drop is one start in four.
 POSE_ODDS = {
-    "garment": (("drop", "drag", "fold1", "fold2"), (0.4, 0.25, 0.2, 0.15)),
+    "garment": (("drop", "drag", "fold1", "fold2"), (0.25, 0.3, 0.25, 0.2)),
     "textile": (("drop", "drag", "fold1", "fold2"), (0.3, 0.2, 0.3, 0.2)),
 }
 

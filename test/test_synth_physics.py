@@ -189,3 +189,30 @@ def test_physics_options_checked(tmp_path, capsys):
         pytest.skip("MuJoCo is not installed (the options are checked after the import)")
     assert _synth(tmp_path / "y", "--spacing", "0.001") == 2
     assert "--spacing" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["shirt", "tshirt", "pants", "towel", "napkin", "blanket"])
+def test_meshes_sewn_and_labelled(kind):
+    from clothgrasp_ros.synth.physics.mesh import LAYER_CODES, build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+
+    for seed in range(5):
+        m = build_mesh(make_pattern(kind, np.random.default_rng(seed)), 0.025)
+        # every vertex in a triangle: MuJoCo's flexcomp drops the others (a crash, once)
+        assert np.array_equal(np.unique(m.tris), np.arange(len(m.verts)))
+        edges = np.sort(
+            np.concatenate([m.tris[:, [0, 1]], m.tris[:, [1, 2]], m.tris[:, [2, 0]]]), 1
+        )
+        _, uses = np.unique(edges, axis=0, return_counts=True)
+        layers = set(np.unique(m.tri_layer).tolist())
+        if kind in ("towel", "napkin", "blanket"):
+            assert layers == {LAYER_CODES["front"]} and not m.vert_key.any()
+            assert len(m.grasp) == 0
+            continue
+        assert {LAYER_CODES["front"], LAYER_CODES["back"]} <= layers
+        assert (kind == "shirt") == (LAYER_CODES["collar"] in layers)
+        # sewn: most edges are shared by two triangles, only the openings' are not
+        assert (uses == 2).mean() > 0.9
+        # the key part: a band along the neck or waist, a few percent of the cloth
+        assert 0.01 < m.vert_key.mean() < 0.25
+        assert len(m.grasp) == 2 and m.vert_key[m.grasp].all() == (kind == "pants")

@@ -207,6 +207,14 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         verts, rest, tris, layers, key_dist = _collar(
             verts, rest, tris, layers, key_dist, [front_neck] + back_neck, pattern.collar, gap
         )
+    # Drop the points no triangle kept (an outline point beside a sliver the centroid test
+    # removed): MuJoCo's flexcomp leaves them out, and its vertices must be the mesh's.
+    used = np.unique(tris)
+    if len(used) < len(verts):
+        remap = np.full(len(verts), -1, np.int64)
+        remap[used] = np.arange(len(used))
+        tris = remap[tris]
+        verts, rest, key_dist = verts[used], rest[used], key_dist[used]
     grasp = np.array(
         [int(np.argmin(np.linalg.norm(rest - g, axis=1))) for g in pattern.grasp_xy], np.int64
     )

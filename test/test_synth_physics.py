@@ -147,6 +147,7 @@ def test_resumes_complete_scenes_and_redoes_interrupted_ones(dataset, tmp_path, 
         assert os.stat(copy / f).st_mtime_ns == before[f], f  # skipped, not rewritten
     for f in before:
         assert filecmp.cmp(dataset / f, copy / f, shallow=False), f
+    assert sorted(os.listdir(copy)) == sorted(before)  # the temporary folder removed
 
 
 @needs_mujoco

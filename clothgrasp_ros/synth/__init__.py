@@ -22,6 +22,9 @@ generator
     One labelled sample (:func:`make_sample`) and a dataset folder (:func:`generate_dataset`).
 preview
     Contact-sheet PNG of a dataset.
+physics
+    ``synth --engine physics``: MuJoCo-simulated garments ray cast with this sensor
+    model (needs the ``physics`` extra; imported only when used).
 """
 
 from .generator import FORMAT, SynthConfig, generate_dataset, make_sample, sample_seed

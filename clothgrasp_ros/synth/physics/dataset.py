@@ -7,7 +7,8 @@ evenly) and is drawn from :func:`clothgrasp_ros.synth.generator.sample_seed`
 
 A sample is written into a hidden temporary folder, then moved into place
 with its JSON last: a sample whose JSON is there is complete, and a run
-that finds one (with the same seed and settings) skips it.
+that finds one (with the same seed and settings) skips it. A run removes
+the temporary folders an interrupted one left (one run per folder at a time).
 """
 
 from __future__ import annotations
@@ -125,6 +126,10 @@ def generate_physics_dataset(
     plan = sample_plan(count, classes, textiles, hidden)
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
+    # What an interrupted run left half-written: never a sample (its JSON is not in place).
+    for entry in os.listdir(out):
+        if entry.startswith(".partial-") and os.path.isdir(os.path.join(out, entry)):
+            shutil.rmtree(os.path.join(out, entry), ignore_errors=True)
     tasks = [(out, i, plan[i], int(seed), cfg) for i in range(int(count))]
     bar = None
     if progress:

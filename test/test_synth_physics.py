@@ -217,3 +217,22 @@ def test_meshes_sewn_and_labelled(kind):
         # the key part: a band along the neck or waist, a few percent of the cloth
         assert 0.01 < m.vert_key.mean() < 0.25
         assert len(m.grasp) == 2 and m.vert_key[m.grasp].all() == (kind == "pants")
+
+
+@needs_mujoco
+def test_a_diverged_simulation_is_run_again_at_a_smaller_step(monkeypatch):
+    from clothgrasp_ros.synth.physics import scene
+    from clothgrasp_ros.synth.physics.sim import SimSettings, SimulationDiverged
+
+    real, steps = scene.simulate, []
+
+    def flaky(mesh, kind, start, vel, grip, settings, pose):
+        steps.append(settings.timestep)
+        if len(steps) == 1:
+            raise SimulationDiverged("test")
+        return real(mesh, kind, start, vel, grip, settings, pose)
+
+    monkeypatch.setattr(scene, "simulate", flaky)
+    cfg = scene.PhysicsConfig(spacing=0.08, sim=SimSettings(duration=0.1))
+    _, meta, _ = scene.make_physics_sample("napkin", 1, cfg)
+    assert steps == [0.004, 0.001] and meta["generator"]["sim"]["retried"] is True

@@ -6,7 +6,7 @@ The sample has the procedural engine's format (:func:`clothgrasp_ros.synth.gener
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from .look import cloth_colours, render_rgb, sensor_depth
 from .mesh import build_mesh, subdivide, taubin_smooth
 from .patterns import PHYSICS_KINDS, make_pattern
 from .raycast import CLOTH, cast, place_cloth
-from .sim import SimSettings, simulate, start_pose
+from .sim import SimSettings, SimulationDiverged, simulate, start_pose
 
 __all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES"]
 
@@ -119,7 +119,15 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
         poses, odds = POSE_ODDS["textile" if textile else "garment"]
         pose = poses[rng.choice(len(poses), p=odds)]
     start, vel, grip, pose_info = start_pose(mesh, pose, rng, cfg.sim)
-    settled, sim_info = simulate(mesh, kind, start, vel, grip, cfg.sim, pose)
+    try:
+        settled, sim_info = simulate(mesh, kind, start, vel, grip, cfg.sim, pose)
+    except SimulationDiverged:
+        # Once more at a quarter of the step (deterministic: the same start, no new draw).
+        slow = replace(
+            cfg.sim, timestep=cfg.sim.timestep / 4, fold_timestep=cfg.sim.fold_timestep / 4
+        )
+        settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
+        sim_info["retried"] = True
 
     # Smooth the settled mesh (faceting, too-sharp creases: issue 15), split it, smooth again.
     v = taubin_smooth(settled, mesh.tris, cfg.smooth)

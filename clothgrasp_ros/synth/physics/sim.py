@@ -35,11 +35,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["POSES", "SimSettings", "start_pose", "simulate", "require_mujoco"]
+__all__ = [
+    "POSES",
+    "SimSettings",
+    "SimulationDiverged",
+    "start_pose",
+    "simulate",
+    "require_mujoco",
+]
 
 POSES = ("drop", "drag", "fold1", "fold2", "hide")
 #: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
+
+
+class SimulationDiverged(RuntimeError):
+    """The simulation blew up (non-finite state, or MuJoCo's bad-acceleration warning)."""
 
 
 def require_mujoco():
@@ -266,6 +277,11 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
         Settled positions, metres, table at z = 0.
     info : dict
         ``steps``, ``timestep``, ``max_speed`` at the end (m/s).
+
+    Raises
+    ------
+    SimulationDiverged
+        The state became non-finite or MuJoCo flagged a bad acceleration.
     """
     mujoco = require_mujoco()
     st = settings or SimSettings()
@@ -290,8 +306,12 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
             qvel[k] = (target - grip["path"](t)) / dt
             qpos[k] = grip["path"](t) - mesh.verts[k]
         mujoco.mj_step(model, data)
+        # MuJoCo resets an unstable simulation to its rest state and goes on (a flat cloth,
+        # silently): a bad-acceleration warning is a divergence here.
+        if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            raise SimulationDiverged(f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})")
     verts = mesh.verts + data.qpos.reshape(n, 3)
     speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
     if not np.all(np.isfinite(verts)):
-        raise RuntimeError("the cloth simulation diverged (non-finite positions)")
+        raise SimulationDiverged("the cloth simulation diverged (non-finite positions)")
     return verts, {"steps": steps, "timestep": dt, "max_speed": round(speed, 4)}

@@ -96,7 +96,32 @@ def _albedo(kind, colours, mesh, hits: Hits, outward, pattern):
 
 
 def render_rgb(kind, colours, mesh, verts, hits: Hits, scene, rng, sensor: SensorModel, pattern):
-    """Colour image of the scene, uint8 (H, W, 3), and its linear albedo (H, W, 3)."""
+    """The colour image of a ray-cast scene.
+
+    Parameters
+    ----------
+    kind : str
+        Garment or textile kind (its key part's shade).
+    colours : dict
+        From :func:`cloth_colours`.
+    mesh : ClothMesh
+        The rendered mesh; ``verts`` (N, 3) float64 its placed vertices, table frame, metres.
+    hits : Hits
+        From :func:`~.raycast.cast` on ``verts``.
+    scene : Scene
+    rng : numpy.random.Generator
+    sensor : SensorModel
+        Its colour noise.
+    pattern : Pattern
+        The placket and buttons of a shirt.
+
+    Returns
+    -------
+    rgb : (H, W, 3) uint8
+        Shaded, shadowed, noisy colour image.
+    albedo : (H, W, 3) float32
+        Linear albedo in [0, 1] (cloth and table), for the sensor's dark-cloth dropouts.
+    """
     cam = scene.camera
     h, w = cam.height, cam.width
     cloth = (hits.geometry == CLOTH).reshape(h, w)
@@ -143,10 +168,28 @@ def render_rgb(kind, colours, mesh, verts, hits: Hits, scene, rng, sensor: Senso
 
 
 def sensor_depth(depth, lin, cloth, rng, sensor: SensorModel, fx: float) -> np.ndarray:
-    """Noisy, quantised depth with the sensor's invalid pixels (NaN), (H, W) float32 metres.
+    """Noisy, quantised depth with the sensor's invalid pixels (NaN).
 
     The steps of :func:`clothgrasp_ros.synth.generator.make_sample`, on a
-    ray-cast depth image (``inf`` where no ray hit).
+    ray-cast depth image.
+
+    Parameters
+    ----------
+    depth : (H, W) float32
+        Clean camera z, metres (``inf`` where no ray hit: no depth there).
+    lin : (H, W, 3) float32
+        Linear albedo (:func:`render_rgb`).
+    cloth : (H, W) bool
+        Garment pixels.
+    rng : numpy.random.Generator
+    sensor : SensorModel
+    fx : float
+        Focal length, pixels (the projector's shadow).
+
+    Returns
+    -------
+    (H, W) float32
+        Metres, NaN without depth.
     """
     clean = np.where(np.isfinite(depth), depth, 10.0).astype(np.float32)
     out = quantise_depth(apply_depth_noise(clean, rng, sensor), sensor)

@@ -25,12 +25,15 @@ from .sim import SimSettings, SimulationDiverged, simulate, start_pose
 __all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES"]
 
 TEXTILES = ("towel", "napkin", "blanket")
-#: Starting poses and their odds for garments and for textiles. Dropped garments pile up
-#: higher than the real frames' (median 10 mm above the table, 90th percentile 28 mm:
-#: tools/realism_compare.py), so a drop is one start in four.
+#: Starting poses and their odds for garments and for textiles. Without bending stiffness a
+#: dropped cloth piles up 3-13 cm high (median height over the garment; the 7 dropped
+#: garments of the first 24 scenes of seed 2026, 2026-12-16), where the 14 real frames'
+#: garments stand 0.2-3.1 cm (tools/realism_compare.py); dragged garments lie flatter than
+#: the real ones (3-8 mm), folded ones about as high (10-24 mm, real median 11 mm). So a
+#: drop is one start in ten.
 POSE_ODDS = {
-    "garment": (("drop", "drag", "fold1", "fold2"), (0.25, 0.3, 0.25, 0.2)),
-    "textile": (("drop", "drag", "fold1", "fold2"), (0.3, 0.2, 0.3, 0.2)),
+    "garment": (("drop", "drag", "fold1", "fold2"), (0.1, 0.35, 0.3, 0.25)),
+    "textile": (("drop", "drag", "fold1", "fold2"), (0.1, 0.3, 0.35, 0.25)),
 }
 
 

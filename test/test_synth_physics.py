@@ -236,3 +236,16 @@ def test_a_diverged_simulation_is_run_again_at_a_smaller_step(monkeypatch):
     cfg = scene.PhysicsConfig(spacing=0.08, sim=SimSettings(duration=0.1))
     _, meta, _ = scene.make_physics_sample("napkin", 1, cfg)
     assert steps == [0.004, 0.001] and meta["generator"]["sim"]["retried"] is True
+
+
+@needs_mujoco
+def test_samples_of_another_engine_version_are_not_kept(dataset, monkeypatch):
+    from clothgrasp_ros.synth.physics import scene
+    from clothgrasp_ros.synth.physics.dataset import is_complete
+    from clothgrasp_ros.synth.physics.sim import SimSettings
+
+    cfg = scene.PhysicsConfig(spacing=0.06, sim=SimSettings(duration=0.6))
+    seed = load_sample(dataset / "synth_000000.pcd").meta["generator"]["seed"]
+    assert is_complete(dataset, "synth_000000", seed, cfg)
+    monkeypatch.setattr(scene, "ENGINE_VERSION", scene.ENGINE_VERSION + 1)
+    assert not is_complete(dataset, "synth_000000", seed, cfg)

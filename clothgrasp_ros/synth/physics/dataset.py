@@ -7,7 +7,7 @@ evenly) and is drawn from :func:`clothgrasp_ros.synth.generator.sample_seed`
 
 A sample is written into a hidden temporary folder, then moved into place
 with its JSON last: a sample whose JSON is there is complete, and a run
-that finds one (with the same seed and settings) skips it. A run removes
+that finds one (with the same seed, settings and engine version) skips it. A run removes
 the temporary folders an interrupted one left (one run per folder at a time).
 """
 

@@ -22,7 +22,11 @@ from .patterns import PHYSICS_KINDS, make_pattern
 from .raycast import CLOTH, cast, place_cloth
 from .sim import SimSettings, SimulationDiverged, simulate, start_pose
 
-__all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES"]
+__all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES", "ENGINE_VERSION"]
+
+#: Version of the scenes this code makes: bump it whenever the same seed and settings would
+#: give other scenes, so that a resumed run does not keep samples of an older engine.
+ENGINE_VERSION = 1
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. Without bending stiffness a
@@ -66,6 +70,7 @@ class PhysicsConfig:
 
     def as_dict(self) -> dict:
         return {
+            "engine_version": ENGINE_VERSION,
             "spacing": self.spacing,
             "timestep": self.sim.timestep,
             "fold_timestep": self.sim.fold_timestep,

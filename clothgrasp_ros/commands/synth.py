@@ -100,8 +100,9 @@ def _folds(value):
     return p
 
 
-def _physics(args, classes) -> None:
-    """``--engine physics``: the MuJoCo dataset (:mod:`clothgrasp_ros.synth.physics`)."""
+def _physics(args):
+    """``--engine physics``: the MuJoCo generator (:mod:`clothgrasp_ros.synth.physics`) and its
+    config; ValueError naming the extra when MuJoCo is missing."""
     from ..synth.physics.sim import SimSettings, require_mujoco
 
     try:
@@ -115,21 +116,9 @@ def _physics(args, classes) -> None:
         raise ValueError(f"--spacing must be in [0.008, 0.1] metres, got {args.spacing}")
     if not 0.0 <= args.settle <= 10.0:
         raise ValueError(f"--settle must be in [0, 10] seconds, got {args.settle}")
-    cfg = PhysicsConfig(spacing=args.spacing, sim=SimSettings(duration=args.settle))
-    _, made = generate_physics_dataset(
-        args.out,
-        args.count,
-        args.seed,
-        classes,
-        cfg,
-        jobs=args.jobs,
-        progress=not args.quiet,
-        textiles=args.textiles,
-        hidden=args.hidden,
+    return generate_physics_dataset, PhysicsConfig(
+        spacing=args.spacing, sim=SimSettings(duration=args.settle)
     )
-    if not args.quiet and made < args.count:
-        print(f"kept {args.count - made} complete samples already in {args.out}", file=sys.stderr)
-    return made
 
 
 def run(args) -> int:
@@ -154,20 +143,25 @@ def run(args) -> int:
             raise ValueError(
                 f"--textiles + --hidden must be below 1, got {args.textiles} + {args.hidden}"
             )
-        written = args.count
-        if getattr(args, "engine", "procedural") == "physics":
-            written = _physics(args, classes)
-        else:
-            generate_dataset(
-                args.out,
-                args.count,
-                args.seed,
-                classes,
-                cfg,
-                jobs=args.jobs,
-                progress=not args.quiet,
-                textiles=args.textiles,
-                hidden=args.hidden,
+        physics = getattr(args, "engine", "procedural") == "physics"
+        generate, cfg = _physics(args) if physics else (generate_dataset, cfg)
+        made = generate(
+            args.out,
+            args.count,
+            args.seed,
+            classes,
+            cfg,
+            jobs=args.jobs,
+            progress=not args.quiet,
+            textiles=args.textiles,
+            hidden=args.hidden,
+        )
+        # the physics engine resumes: it returns (names, how many it made)
+        written = made[1] if physics else args.count
+        if physics and not args.quiet and written < args.count:
+            print(
+                f"kept {args.count - written} complete samples already in {args.out}",
+                file=sys.stderr,
             )
         if not args.quiet:
             print(f"wrote {written} samples to {args.out}", file=sys.stderr)

@@ -164,7 +164,7 @@ class GraspDetector:
 
     def _prepare(self, cloud: OrganizedCloud, garment_mask) -> Prepared:
         """:meth:`prepare` of a sanitized cloud and a checked mask (:func:`.prepare.prepare_frame`)."""
-        pool = thread_pool(STAGE_POOL, workers=2) if self.parallel else None
+        pool = self._stage_pool()
         return prepare_frame(self.config, cloud, garment_mask, pool)
 
     # -- key part (keypart_node) ---------------------------------------------
@@ -279,9 +279,8 @@ class GraspDetector:
                 beta=c.frangi_beta,
                 gamma=gamma,
                 black_ridges=True,
-                where=prep.garment,  # only the garment's values are used: the same bits there
+                where=prep.garment,  # the garment's values only (0 elsewhere): the same bits there
             )
-            ves = np.where(prep.garment, ves, 0).astype(np.float32)
         with t("wrinkles"):
             rc, scores = wrinkle_candidates(
                 ves,
@@ -355,7 +354,7 @@ class GraspDetector:
             # The wrinkle stages on the stage pool while the key-part stages run here: numba,
             # OpenCV and numpy release the GIL, and both read only ``prep``.
             self.model  # noqa: B018 - loaded here, not in a worker
-            future = thread_pool(STAGE_POOL, workers=2).submit(self.analyse_wrinkles, prep)
+            future = self._stage_pool().submit(self.analyse_wrinkles, prep)
             try:
                 keypart = self.detect_keypart(prep)
             finally:
@@ -394,7 +393,7 @@ class GraspDetector:
             return
         if not self._needs_openings():
             return
-        pool = thread_pool(STAGE_POOL, workers=2) if self.parallel else None
+        pool = self._stage_pool()
         openings = submit(
             pool,
             prep.timings_ms,
@@ -407,6 +406,10 @@ class GraspDetector:
             prep.openings = openings.result()
         else:
             prep.openings_pending = openings
+
+    def _stage_pool(self):
+        """The two-worker stage pool (:data:`.prepare.STAGE_POOL`) with ``parallel``, else None."""
+        return thread_pool(STAGE_POOL, workers=2) if self.parallel else None
 
     def _needs_openings(self) -> bool:
         """Whether the key-part stages use the garment's openings with this config."""

@@ -12,7 +12,6 @@ calling thread waits), so two workers cannot deadlock.
 
 from __future__ import annotations
 
-import time
 from typing import Dict
 
 import numpy as np
@@ -51,11 +50,8 @@ def submit(pool, timings, name, fn, *args, **kwargs):
     to ``timings[name]`` in ms (each name is written by one thread only)."""
 
     def job():
-        t0 = time.perf_counter()
-        try:
+        with StageTimer(timings)(name):
             return fn(*args, **kwargs)
-        finally:
-            timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
 
     return Done(job()) if pool is None else pool.submit(job)
 

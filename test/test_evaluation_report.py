@@ -79,8 +79,10 @@ def test_markdown_shows_ours_and_paper_values(result):
     assert f"| Shirt | {mean_all:.3f} / 0.101 | {(1 + iou25) / 2:.3f} / 0.202 | 2 | 4 |" in md
     assert "| Pants | 100.0 / 63.5 | - / 43.5 | 1 | 0 |" in md
     assert "| T-shirt | - / 0.201 | - / 0.302 | 0 | 0 |" in md
-    # the paper's three tables and the rejection of p2 (key part hidden, Table 1's none row)
-    assert md.count("|---|") == 4
+    # the paper's three tables, the rejection of p2 (key part hidden, Table 1's none row) and
+    # the localisation of the visible key parts (none found: the records have no distance)
+    assert md.count("|---|") == 5
+    assert "| all | 0.0 | 0 / 5 | 0 / 5 |" in md
     assert (
         "| none (textile or hidden key part) | 0.0 / n/a | 0.0 / n/a | 0.0 / n/a | 100.0 / n/a | 1 |"
         in md

@@ -10,7 +10,17 @@ import json
 import subprocess
 import sys
 
-KEEP = ("name", "class", "label", "pred_label", "keypart_visible", "garment_iou", "best_iou")
+KEEP = (
+    "name",
+    "class",
+    "label",
+    "pred_label",
+    "keypart_visible",
+    "garment_iou",
+    "best_iou",
+    "keypart_distance_m",
+    "located",
+)
 
 
 def compact(full: dict) -> dict:

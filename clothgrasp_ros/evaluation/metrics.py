@@ -57,7 +57,13 @@ __all__ = [
     "confusion_matrix",
     "aggregate_grasp_scores",
     "mask_iou",
+    "LOCATE_DISTANCE_M",
+    "keypart_distance",
 ]
+
+#: A recognised key part counts as found when its region's centroid lies this close (metres)
+#: to the labelled key part (issues 13 and 15: "within 5 cm").
+LOCATE_DISTANCE_M = 0.05
 
 #: Side of the square box around each grasp point, pixels (paper: 51 x 51).
 BOX_SIZE = 51
@@ -337,6 +343,50 @@ def mask_iou(a, b) -> float:
     if union == 0:
         return 1.0
     return int(np.count_nonzero(a & b)) / union
+
+
+def keypart_distance(xyz, region, truth) -> Optional[float]:
+    """How far (metres) the detected key-part region lies from the labelled key part.
+
+    The distance from the 3-D centroid of ``region``'s points to the nearest point of
+    ``truth``: 0 up to the sampling when the centroid falls on the labelled part. A neck's
+    label is its polygon (the opening and the band around it), so a detection on the band
+    or in the opening is at about 0.
+
+    Parameters
+    ----------
+    xyz : (H, W, 3) float array
+        The organized cloud, metres (NaN where the sensor gave no depth).
+    region : (H, W) array_like of bool
+        The detected key part (``KeypartResult.mask``).
+    truth : (H, W) array_like of bool
+        The labelled key part (its polygon filled).
+
+    Returns
+    -------
+    float or None
+        Metres; None when either mask has no point with depth.
+
+    Raises
+    ------
+    ValueError
+        ``xyz`` is not (H, W, 3) or a mask is not (H, W).
+    """
+    xyz = np.asarray(xyz)
+    if xyz.ndim != 3 or xyz.shape[2] != 3:
+        raise ValueError(f"xyz must be (H, W, 3), got shape {xyz.shape}")
+    masks = []
+    for name, m in (("region", region), ("truth", truth)):
+        m = np.asarray(m, bool)
+        if m.shape != xyz.shape[:2]:
+            raise ValueError(f"{name} must be (H, W) = {xyz.shape[:2]}, got shape {m.shape}")
+        pts = xyz[m].astype(np.float64)
+        masks.append(pts[np.isfinite(pts).all(axis=1)])
+    det, lab = masks
+    if len(det) == 0 or len(lab) == 0:
+        return None
+    centre = det.mean(axis=0)
+    return float(np.sqrt(((lab - centre) ** 2).sum(axis=1).min()))
 
 
 def aggregate_grasp_scores(records: Iterable[dict]):

@@ -291,10 +291,27 @@ class PipelineDetectFn:
 
         ``garment_iou``: :func:`metrics.mask_iou` of the detection's garment
         (``Detection.garment``) with the sample's ``NAME_mask.png``.
+        ``keypart_distance_m``: :func:`metrics.keypart_distance` of the detected key part
+        from the labelled one, where both exist.
         """
         det = self.detect(sample)
         out = det.to_json_dict()
         mask = getattr(sample, "mask", None)
         if mask is not None:
             out["garment_iou"] = metrics.mask_iou(det.garment, mask)
+        keypart = (getattr(sample, "meta", None) or {}).get("keypart") or {}
+        polygon = keypart.get("polygon_uv") or []
+        region = getattr(getattr(det, "keypart", None), "mask", None)
+        if (
+            out.get("label") is not None
+            and region is not None
+            and keypart.get("visible", True)
+            and len(polygon) >= 3
+        ):
+            from ..perception.training import polygon_mask
+
+            xyz = sample.cloud.xyz
+            out["keypart_distance_m"] = metrics.keypart_distance(
+                xyz, region, polygon_mask(polygon, xyz.shape[:2])
+            )
         return out

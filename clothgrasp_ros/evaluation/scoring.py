@@ -26,6 +26,7 @@ __all__ = [
     "summarize",
     "rejection_summary",
     "segmentation_summary",
+    "localisation_summary",
     "worst_records",
 ]
 
@@ -105,7 +106,8 @@ def detection_dict(result) -> dict:
         ``label`` (str or None), ``grasp_uv`` (list of (u, v)),
         ``contour_uv`` (list of (u, v)), ``grasp_points`` (as given),
         ``garment_iou`` (float or None: the IoU of the detector's garment mask
-        with the sample's ``NAME_mask.png``, when the detector gave it).
+        with the sample's ``NAME_mask.png``, when the detector gave it),
+        ``keypart_distance_m`` (float or None: :func:`metrics.keypart_distance`).
     """
     if hasattr(result, "to_json_dict"):
         result = result.to_json_dict()
@@ -125,8 +127,12 @@ def detection_dict(result) -> dict:
     garment_iou = result.get("garment_iou")
     if garment_iou is not None and not isinstance(garment_iou, numbers.Real):
         raise TypeError(f"detection garment_iou must be a number, got {garment_iou!r}")
+    distance = result.get("keypart_distance_m")
+    if distance is not None and not isinstance(distance, numbers.Real):
+        raise TypeError(f"detection keypart_distance_m must be a number, got {distance!r}")
     return {
         "label": label,
+        "keypart_distance_m": None if distance is None else float(distance),
         "grasp_uv": grasp_uv,
         "contour_uv": [[float(p[0]), float(p[1])] for p in contour],
         "grasp_points": grasp_points,
@@ -152,7 +158,10 @@ def score_sample(
     -------
     dict
         The keys of :func:`sample_truth` plus ``pred_label``, ``correct``
-        (for a ``none`` truth: no detection), ``garment_iou``,
+        (for a ``none`` truth: no detection), ``garment_iou``, ``keypart_distance_m``,
+        ``located`` (a visible key part recognised with its region within
+        ``metrics.LOCATE_DISTANCE_M`` of the label), ``located_any_label`` (the same
+        with any key-part label),
         ``det_uv``, ``contour_uv``, ``eligible`` (counts in Tables 2/3:
         key part visible and recognised correctly, at least one visible
         ground-truth point) and, where a ground-truth point is visible, the
@@ -165,6 +174,14 @@ def score_sample(
     rec["pred_label"] = det["label"]
     rec["correct"] = (det["label"] or NONE) == truth["label"]
     rec["garment_iou"] = det["garment_iou"]
+    # Localisation (issues 13 and 15): a visible key part is found when a key part is detected
+    # with its region's centroid within LOCATE_DISTANCE_M of the label; ``located`` also asks
+    # for the right label.
+    dist = det["keypart_distance_m"] if truth["keypart_visible"] else None
+    rec["keypart_distance_m"] = dist
+    near = dist is not None and det["label"] is not None and dist <= metrics.LOCATE_DISTANCE_M
+    rec["located_any_label"] = bool(near)
+    rec["located"] = bool(near and rec["correct"])
     rec["det_uv"] = det["grasp_uv"]
     rec["contour_uv"] = det["contour_uv"]
     has_gt = len(truth["gt_uv"]) > 0
@@ -199,8 +216,8 @@ def summarize(
         ``table1`` (percent; its ``none`` row holds the textiles and hidden
         key parts), ``table2`` (IoU 0-1), ``table3`` (percent), ``counts``,
         ``rejection`` (:func:`rejection_summary`), ``segmentation``
-        (:func:`segmentation_summary`), ``paper`` (the published values, ``None`` where unknown),
-        ``parameters`` and optionally ``records``.
+        (:func:`segmentation_summary`), ``localisation`` (:func:`localisation_summary`),
+        ``paper`` (the published values, ``None`` where unknown), ``parameters`` and optionally ``records``.
     """
     records = list(records)
     t1_counts, table1 = metrics.confusion_matrix(
@@ -232,6 +249,7 @@ def summarize(
         "counts": counts,
         "rejection": rejection_summary(records),
         "segmentation": segmentation_summary(records),
+        "localisation": localisation_summary(records),
         "paper": paper_values(),
         "parameters": {"box_size": int(size), "iou_threshold": float(threshold)},
     }
@@ -273,6 +291,39 @@ def rejection_summary(records: Iterable[dict]) -> dict:
             "detected_as": dict(sorted(detected.items())),
         }
     return out
+
+
+def localisation_summary(records: Iterable[dict]) -> dict:
+    """How many visible key parts were found within ``metrics.LOCATE_DISTANCE_M``.
+
+    Parameters
+    ----------
+    records : iterable of dict
+        From :func:`score_sample` (``label``, ``keypart_visible``, ``located``,
+        ``located_any_label``); records without ``located`` (no key-part
+        label to measure against) count as not found.
+
+    Returns
+    -------
+    dict
+        ``{"distance_m": float, "rows": {row: {"samples", "located", "located_any_label",
+        "percent"}}}`` with one row per key part (``NS``, ``NTS``, ``W``) and ``all``, over
+        the samples whose key part is visible; ``percent`` is that of ``located`` (right
+        label and place; None without samples).
+    """
+    visible = [r for r in records if r.get("keypart_visible") and r.get("label") in KEYPART_LABELS]
+    groups = [(metrics.ABBREVIATIONS[k], k) for k in KEYPART_LABELS] + [("all", None)]
+    rows = {}
+    for key, label in groups:
+        rs = [r for r in visible if label is None or r["label"] == label]
+        located = sum(1 for r in rs if r.get("located"))
+        rows[key] = {
+            "samples": len(rs),
+            "located": located,
+            "located_any_label": sum(1 for r in rs if r.get("located_any_label")),
+            "percent": 100.0 * located / len(rs) if rs else None,
+        }
+    return {"distance_m": metrics.LOCATE_DISTANCE_M, "rows": rows}
 
 
 def segmentation_summary(records: Iterable[dict]) -> dict:

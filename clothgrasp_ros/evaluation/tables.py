@@ -180,6 +180,33 @@ def _extra_tables(result: dict) -> list:
                 rows,
             )
         )
+    loc = (result.get("localisation") or {}).get("rows") or {}
+    if _get(loc, "all", "samples"):
+        cm = 100 * float((result.get("localisation") or {}).get("distance_m", 0.05))
+        rows = []
+        for key, name in (
+            ("NS", "NS (neck shirt)"),
+            ("NTS", "NTS (neck t-shirt)"),
+            ("W", "W (waist)"),
+            ("all", "all"),
+        ):
+            r = loc.get(key) or {}
+            rows.append(
+                [
+                    name,
+                    _fmt(r.get("percent"), "percent", "-"),
+                    f"{r.get('located', 0)} / {r.get('samples', 0)}",
+                    f"{r.get('located_any_label', 0)} / {r.get('samples', 0)}",
+                ]
+            )
+        out.append(
+            (
+                f"Localisation. Visible key parts recognised within {cm:g} cm of the label "
+                "(not in the paper)",
+                ["key part", "found (%)", "found / visible", "any key-part label within"],
+                rows,
+            )
+        )
     seg = result.get("segmentation") or {}
     if seg.get("samples"):
         out.append(

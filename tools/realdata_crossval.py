@@ -12,7 +12,8 @@ scored with the base model alone.
 
 Prints the rejection of textiles and of garments whose key part is hidden,
 the recognition of the visible key parts, and how far (metres, 3D) the
-detected region's centre lies from the labelled key part's.
+detected region's centroid lies from the labelled key part
+(``evaluation.metrics.keypart_distance``, as ``clothgrasp evaluate``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from clothgrasp_ros.evaluation.metrics import LOCATE_DISTANCE_M, keypart_distance  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception.model import bundled_model_path, load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
@@ -47,19 +49,6 @@ def session(name: str) -> str:
     return head if head in ("s1", "s2", "s3") else "s0"
 
 
-def centre_distance(sample, region) -> float:
-    """3D distance (m) between the medians of the labelled key part's and ``region``'s points."""
-    truth = polygon_mask(sample.meta["keypart"]["polygon_uv"], sample.cloud.shape)
-    pts = []
-    for m in (truth, region):
-        p = sample.cloud.xyz[m]
-        p = p[np.isfinite(p).all(1)]
-        if not len(p):
-            return float("inf")
-        pts.append(np.median(p, axis=0))
-    return float(np.linalg.norm(pts[0] - pts[1]))
-
-
 def score(sample, detection) -> dict:
     meta = sample.meta
     kp = meta["keypart"]
@@ -73,7 +62,12 @@ def score(sample, detection) -> dict:
         "distance_m": None,
     }
     if kp["visible"] and detection.label is not None:
-        rec["distance_m"] = centre_distance(sample, detection.keypart.mask)
+        # the same measure as clothgrasp evaluate's localisation
+        rec["distance_m"] = keypart_distance(
+            sample.cloud.xyz,
+            detection.keypart.mask,
+            polygon_mask(kp["polygon_uv"], sample.cloud.shape),
+        )
     return rec
 
 
@@ -81,7 +75,7 @@ def summary(recs) -> dict:
     tex = [r for r in recs if r["class"] == "none"]
     hid = [r for r in recs if r["class"] != "none" and not r["visible"]]
     vis = [r for r in recs if r["visible"]]
-    near = [r for r in vis if r["distance_m"] is not None and r["distance_m"] <= 0.05]
+    near = [r for r in vis if r["distance_m"] is not None and r["distance_m"] <= LOCATE_DISTANCE_M]
     return {
         "textiles_rejected": [sum(r["pred"] is None for r in tex), len(tex)],
         "hidden_rejected": [sum(r["pred"] is None for r in hid), len(hid)],

@@ -178,7 +178,7 @@ def detect(model, s, min_votes):
 
 
 def score(model, samples, min_votes):
-    found = visible = rejected = nothing = 0
+    found = visible = rejected = nothing = recognised = 0
     per = {}
     for s in samples:
         label, touches = detect(model, s, min_votes)
@@ -189,10 +189,12 @@ def score(model, samples, min_votes):
             visible += 1
             ok = label == s["label"] and touches
             found += ok
+            recognised += label == s["label"]
             f, v = per.get(s["label"], (0, 0))
             per[s["label"]] = (f + ok, v + 1)
     return {
         "found": found,
+        "recognised": recognised,
         "visible": visible,
         "rejected": rejected,
         "nothing": nothing,
@@ -209,7 +211,9 @@ def _fit(X, y, k, base):
 
 
 def _add(a, b):
-    out = {key: a[key] + b[key] for key in ("found", "visible", "rejected", "nothing")}
+    out = {
+        key: a[key] + b[key] for key in ("found", "recognised", "visible", "rejected", "nothing")
+    }
     per = {k: list(v) for k, v in a["per_label"].items()}
     for k, (f, v) in b["per_label"].items():
         pf, pv = per.get(k, (0, 0))

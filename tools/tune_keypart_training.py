@@ -8,7 +8,7 @@ pipeline:
 * training: each sample's contour seeded on the labelled key part, its candidates that
   overlap the key part (IoU >= ``training.POSITIVE_IOU``) and its first ``negatives``
   candidates off it, as :func:`clothgrasp_ros.perception.training.sample_examples`;
-  ``mix bundled`` adds the bundled (procedural) model's regions;
+  ``mix base`` adds the regions of the ``--base`` model (the procedural one);
 * detection: the openings first, then the entropy maxima when no opening is recognised,
   and the vote of :func:`clothgrasp_ros.perception.vote.choose_candidate`.
 
@@ -16,10 +16,12 @@ A key part counts as found when the winning candidate has the right label and it
 touches the labelled key part (the replay has no 3-D centroid; ``clothgrasp evaluate``
 measures the 5 cm of the issue). Scores come from ``--folds``-fold cross-validation over
 the tuning dataset (the folds by sample index), and, for information, from the model
-trained on all of it and tested on ``--report`` datasets (never used to choose).
+trained on all of it and tested on ``--report`` datasets. The tool prints and writes the
+scores; the choice is the reader's (docs/accuracy.md, "Physics scenes", says how the
+bundled model's was made).
 
-    python tools/tune_keypart_training.py --dataset PHYS_TRAIN --cache tune_cache.npz \\
-        --report ../shared/realdata:data/realdata_labels --json tune.json
+    python tools/tune_keypart_training.py --dataset PHYS_TRAIN --cache tune_cache.json \\
+        --base PROCEDURAL.npz --report ../shared/realdata:data/realdata_labels --json tune.json
 """
 
 from __future__ import annotations
@@ -230,7 +232,13 @@ def main(argv=None):
         "--report",
         action="append",
         default=[],
-        help="FRAMES[:LABELS] scored with the model of all the tuning data (not to choose)",
+        help="FRAMES[:LABELS] scored with the model of all the tuning data (repeatable)",
+    )
+    ap.add_argument(
+        "--base",
+        default="bundled",
+        help="model whose regions the 'mix' settings add the tuning regions to (default: the "
+        "bundled model; to reproduce its choice, the procedural step of data/README.md)",
     )
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--negatives", default="1,2,3,4,6,all")
@@ -247,8 +255,8 @@ def main(argv=None):
         if args.cache:
             cache = args.cache + "." + pathlib.Path(frames).name + ".json"
         reports[frames] = build_cache(frames, labels or None, cache)
-    bundled = load_model(bundled_model_path())
-    bx, by = bundled.training_set()
+    base_model = load_model(bundled_model_path() if args.base == "bundled" else args.base)
+    bx, by = base_model.training_set()
     negatives = [None if n == "all" else int(n) for n in args.negatives.split(",")]
     ks = [int(k) for k in args.k.split(",")]
     mins = [int(m) for m in args.min_votes.split(",")]
@@ -270,7 +278,7 @@ def main(argv=None):
             "k": k,
             "min_votes": mv,
             "min_iou": iou,
-            "mix": "bundled" if mix else "physics",
+            "mix": "base" if mix else "alone",
             "cv": cv,
             "report": {name: score(model, r, mv) for name, r in reports.items()},
         }

@@ -1,21 +1,16 @@
 """tools/realism_compare.py: the measures of issue 15, point 5, on two small sets."""
 
-import importlib.util
 import json
 import pathlib
 
 import pytest
+from tool_loader import load_tool
 
 from clothgrasp_ros.synth.generator import generate_dataset
 
-TOOL = pathlib.Path(__file__).resolve().parents[1] / "tools" / "realism_compare.py"
-
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("realism_compare", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("realism_compare")
 
 
 def test_table_and_json_side_by_side(tmp_path):

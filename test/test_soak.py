@@ -1,12 +1,12 @@
 """The soak machinery (tools/soak.py over benchmark/graph.py): sampled runs, RSS growth, restart detection."""
 
-import importlib.util
 import json
 import os
 import pathlib
 
 import pytest
 from nodes_fixtures import synth_dir  # noqa: F401  (fixture)
+from tool_loader import load_tool
 
 from clothgrasp_ros.benchmark.graph import counter_resets, rss_growth
 
@@ -15,10 +15,7 @@ NODES = ("replay_node", "keypart_node", "wrinkle_node", "grasp_node")
 
 
 def _soak_module():
-    spec = importlib.util.spec_from_file_location("soak_tool", ROOT / "tools" / "soak.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("soak")
 
 
 def _samples(rss_by_t, frames_in=None):

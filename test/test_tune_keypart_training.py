@@ -1,24 +1,18 @@
 """tools/tune_keypart_training.py: its replay of training and detection equals the pipeline's."""
 
-import importlib.util
 import os
-import pathlib
 
 import numpy as np
+from tool_loader import load_tool
 
 from clothgrasp_ros.io.dataset import load_sample
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.perception.training import train_model
 from clothgrasp_ros.synth.generator import generate_dataset
 
-TOOL = pathlib.Path(__file__).resolve().parents[1] / "tools" / "tune_keypart_training.py"
-
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("tune_keypart_training", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("tune_keypart_training")
 
 
 def test_train_set_takes_seeds_positives_and_the_first_negatives():

@@ -26,7 +26,14 @@ from .hidden import HIDDEN_KINDS, hidden_view_scene, hide_by_fold
 from .plan import sample_plan
 from .relief import add_crumpling, add_wrinkles, fold_count, fold_over
 from .render import random_scene, render
-from .sensor import SensorModel, apply_depth_noise, projector_shadow, quantise_depth, shade_rgb
+from .sensor import (
+    SensorModel,
+    apply_depth_noise,
+    depth_dropout,
+    projector_shadow,
+    quantise_depth,
+    shade_rgb,
+)
 from .textiles import (
     TEXTILE_KINDS,
     fold_textile,
@@ -191,25 +198,7 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
     # Depth: noise, disparity quantisation, invalid pixels.
     depth = quantise_depth(apply_depth_noise(rr.depth, rng, sensor), sensor)
     invalid = projector_shadow(rr.depth, cam.fx, sensor.baseline)
-    jump = np.zeros(depth.shape, bool)
-    dz = np.abs(np.diff(rr.depth, axis=1)) > 0.015
-    jump[:, 1:] |= dz
-    jump[:, :-1] |= dz
-    dzv = np.abs(np.diff(rr.depth, axis=0)) > 0.015
-    jump[1:] |= dzv
-    jump[:-1] |= dzv
-    invalid |= jump & (rng.random(depth.shape) < sensor.edge_dropout)
-    lum = rgb_lin.mean(-1)
-    dark = rr.garment & (lum < 0.1)
-    if dark.any():
-        blobs = cv2.GaussianBlur(rng.random(depth.shape).astype(np.float32), (0, 0), 2.0)
-        thr = (
-            np.quantile(blobs[dark], 1.0 - sensor.dark_dropout)
-            if sensor.dark_dropout > 0
-            else np.inf
-        )
-        invalid |= dark & (blobs > thr)
-    invalid[:, : sensor.nan_columns] = True
+    invalid |= depth_dropout(rr.depth, rr.garment & (rgb_lin.mean(-1) < 0.1), rng, sensor)
     depth[invalid] = np.nan
     xyz = cam.backproject(u, v, depth)
     cloud = OrganizedCloud(xyz=xyz, rgb=rgb, intrinsics=cam)
@@ -243,14 +232,7 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
         "class": "none" if textile else cls,
         "keypart": keypart,
         "grasp_points": grasp,
-        "camera": {
-            "fx": cam.fx,
-            "fy": cam.fy,
-            "cx": cam.cx,
-            "cy": cam.cy,
-            "width": cam.width,
-            "height": cam.height,
-        },
+        "camera": camera_meta(cam),
         "table_plane": _r(scene.plane_camera(), 6),
         "generator": {
             "seed": int(seed),
@@ -307,6 +289,39 @@ def _job(args):
     return name
 
 
+def camera_meta(cam) -> dict:
+    """The sample JSON's ``camera`` (``io/dataset.py``): intrinsics, pixels."""
+    return {
+        "fx": cam.fx,
+        "fy": cam.fy,
+        "cx": cam.cx,
+        "cy": cam.cy,
+        "width": cam.width,
+        "height": cam.height,
+    }
+
+
+def check_dataset_args(count, jobs, classes) -> list:
+    """``classes`` as a list, after checking a dataset's ``count``, ``jobs`` and ``classes``.
+
+    Raises
+    ------
+    ValueError
+        ``count`` or ``jobs`` < 1, or ``classes`` empty or not among ``GARMENT_CLASSES``.
+    """
+    if int(count) < 1:
+        raise ValueError(f"count must be >= 1, got {count!r}")
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs!r}")
+    classes = list(classes)
+    bad = [c for c in classes if c not in GARMENT_CLASSES]
+    if not classes or bad:
+        raise ValueError(
+            f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
+        )
+    return classes
+
+
 def generate_dataset(
     out,
     count: int,
@@ -344,16 +359,7 @@ def generate_dataset(
     list of str
         Sample names, in index order.
     """
-    if int(count) < 1:
-        raise ValueError(f"count must be >= 1, got {count!r}")
-    if int(jobs) < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs!r}")
-    classes = list(classes)
-    bad = [c for c in classes if c not in GARMENT_CLASSES]
-    if not classes or bad:
-        raise ValueError(
-            f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
-        )
+    classes = check_dataset_args(count, jobs, classes)
     plan = sample_plan(count, classes, textiles, hidden)
     cfg = config or SynthConfig()
     os.makedirs(out, exist_ok=True)

@@ -122,6 +122,34 @@ def projector_shadow(depth, fx, baseline) -> np.ndarray:
     return up > nxt + 0.5
 
 
+def depth_dropout(depth, dark, rng, model: SensorModel) -> np.ndarray:
+    """(H, W) bool: the pixels the sensor loses besides the projector's shadow.
+
+    A share ``model.edge_dropout`` of the pixels beside a depth jump of more than
+    15 mm, blobs covering ``model.dark_dropout`` of the ``dark`` pixels, and the
+    first ``model.nan_columns`` columns. Both engines call it on their clean
+    depth (metres, finite), so they draw from ``rng`` in the same order.
+    """
+    jump = np.zeros(depth.shape, bool)
+    dz = np.abs(np.diff(depth, axis=1)) > 0.015
+    jump[:, 1:] |= dz
+    jump[:, :-1] |= dz
+    dzv = np.abs(np.diff(depth, axis=0)) > 0.015
+    jump[1:] |= dzv
+    jump[:-1] |= dzv
+    invalid = jump & (rng.random(depth.shape) < model.edge_dropout)
+    if dark.any():
+        blobs = cv2.GaussianBlur(rng.random(depth.shape).astype(np.float32), (0, 0), 2.0)
+        thr = (
+            np.quantile(blobs[dark], 1.0 - model.dark_dropout)
+            if model.dark_dropout > 0
+            else np.inf
+        )
+        invalid |= dark & (blobs > thr)
+    invalid[:, : model.nan_columns] = True
+    return invalid
+
+
 def shade_rgb(albedo, shading, rng, model: SensorModel):
     """Colour image: albedo (H, W, 3) in [0, 1] x shading (H, W) -> noisy, slightly blurred uint8."""
     img = albedo * shading[..., None]

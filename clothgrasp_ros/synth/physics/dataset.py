@@ -20,7 +20,7 @@ import shutil
 from concurrent.futures import ProcessPoolExecutor
 
 from ..garments import GARMENT_CLASSES
-from ..generator import sample_name, sample_seed
+from ..generator import check_dataset_args, sample_name, sample_seed
 from ..plan import sample_plan
 from .scene import PhysicsConfig, make_physics_sample
 from .sim import require_mujoco
@@ -108,18 +108,9 @@ def generate_physics_dataset(
         How many were simulated (the others were already there).
     """
     require_mujoco()
-    if int(count) < 1:
-        raise ValueError(f"count must be >= 1, got {count!r}")
-    if int(jobs) < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs!r}")
+    classes = check_dataset_args(count, jobs, classes)
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed!r}")
-    classes = list(classes)
-    bad = [c for c in classes if c not in GARMENT_CLASSES]
-    if not classes or bad:
-        raise ValueError(
-            f"classes must be a non-empty subset of {GARMENT_CLASSES}, got {classes!r}"
-        )
     cfg = config or PhysicsConfig()
     if not isinstance(cfg, PhysicsConfig):
         raise TypeError(f"config must be a PhysicsConfig, got {type(cfg).__name__}")

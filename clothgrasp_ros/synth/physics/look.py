@@ -17,7 +17,14 @@ import cv2
 import numpy as np
 
 from ..appearance import PALETTE, TABLES, TEXTILE_PALETTE, TEXTURES
-from ..sensor import SensorModel, apply_depth_noise, projector_shadow, quantise_depth, shade_rgb
+from ..sensor import (
+    SensorModel,
+    apply_depth_noise,
+    depth_dropout,
+    projector_shadow,
+    quantise_depth,
+    shade_rgb,
+)
 from .mesh import LAYER_CODES, pixel_key
 from .raycast import CLOTH, Hits, occluded
 
@@ -194,23 +201,6 @@ def sensor_depth(depth, lin, cloth, rng, sensor: SensorModel, fx: float) -> np.n
     clean = np.where(np.isfinite(depth), depth, 10.0).astype(np.float32)
     out = quantise_depth(apply_depth_noise(clean, rng, sensor), sensor)
     invalid = projector_shadow(clean, fx, sensor.baseline) | ~np.isfinite(depth)
-    jump = np.zeros(out.shape, bool)
-    dz = np.abs(np.diff(clean, axis=1)) > 0.015
-    jump[:, 1:] |= dz
-    jump[:, :-1] |= dz
-    dzv = np.abs(np.diff(clean, axis=0)) > 0.015
-    jump[1:] |= dzv
-    jump[:-1] |= dzv
-    invalid |= jump & (rng.random(out.shape) < sensor.edge_dropout)
-    dark = cloth & (lin.mean(-1) < 0.1)
-    if dark.any():
-        blobs = cv2.GaussianBlur(rng.random(out.shape).astype(np.float32), (0, 0), 2.0)
-        thr = (
-            np.quantile(blobs[dark], 1.0 - sensor.dark_dropout)
-            if sensor.dark_dropout > 0
-            else np.inf
-        )
-        invalid |= dark & (blobs > thr)
-    invalid[:, : sensor.nan_columns] = True
+    invalid |= depth_dropout(clean, cloth & (lin.mean(-1) < 0.1), rng, sensor)
     out[invalid] = np.nan
     return out

@@ -12,7 +12,7 @@ import numpy as np
 
 from ...perception.labels import LABEL_OF_GARMENT
 from ...types import CameraIntrinsics, OrganizedCloud
-from ..generator import FORMAT
+from ..generator import FORMAT, camera_meta
 from ..hidden import HIDDEN_KINDS
 from ..sensor import SensorModel
 from .labels import grasp_labels, keypart_labels
@@ -174,14 +174,7 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
         "class": "none" if textile else kind,
         "keypart": keypart,
         "grasp_points": grasp,
-        "camera": {
-            "fx": cam.fx,
-            "fy": cam.fy,
-            "cx": cam.cx,
-            "cy": cam.cy,
-            "width": cam.width,
-            "height": cam.height,
-        },
+        "camera": camera_meta(cam),
         "table_plane": _r(scene.plane_camera(), 6),
         "generator": {
             "engine": "physics",

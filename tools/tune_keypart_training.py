@@ -43,7 +43,11 @@ from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.classifier import KeypartClassifier  # noqa: E402
 from clothgrasp_ros.perception.model import bundled_model_path, load_model  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-from clothgrasp_ros.perception.training import POSITIVE_IOU, polygon_mask  # noqa: E402
+from clothgrasp_ros.perception.training import (  # noqa: E402
+    POSITIVE_IOU,
+    polygon_mask,
+    seed_centre,
+)
 from clothgrasp_ros.perception.vote import choose_candidate  # noqa: E402
 
 POS, NEG, AMBIGUOUS = 1, 0, 2
@@ -68,12 +72,7 @@ def describe_sample(detector, sample):
     out["n_open"] = int(prep.n_opening_candidates)
     starts = cands
     if truth is not None:
-        rows, cols = np.nonzero(poly)
-        centre = np.array([int(round(rows.mean())), int(round(cols.mean()))])
-        if not poly[centre[0], centre[1]]:
-            k = np.argmin((rows - centre[0]) ** 2 + (cols - centre[1]) ** 2)
-            centre = np.array([rows[k], cols[k]])
-        starts = np.vstack([centre[None], cands])
+        starts = np.vstack([seed_centre(poly)[None], cands])
     described = detector.describe_candidates(prep, starts)
     if truth is not None:
         if described[0][2] is not None:

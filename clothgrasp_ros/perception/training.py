@@ -38,7 +38,7 @@ from .classifier import KeypartClassifier
 from .config import GraspDetectorConfig
 from .pipeline import GraspDetector
 
-__all__ = ["polygon_mask", "sample_examples", "train_model", "POSITIVE_IOU"]
+__all__ = ["polygon_mask", "seed_centre", "sample_examples", "train_model", "POSITIVE_IOU"]
 
 #: Least IoU between a candidate's region and the annotated key part for a positive.
 POSITIVE_IOU = 0.3
@@ -55,6 +55,21 @@ def polygon_mask(polygon_uv, shape) -> np.ndarray:
     if len(pts) >= 3:
         cv2.fillPoly(mask, [pts], 1)
     return mask.astype(bool)
+
+
+def seed_centre(poly) -> np.ndarray:
+    """(2,) int (row, col): where a positive contour starts on a filled key-part polygon.
+
+    The polygon's centroid (for a neck, its opening, where the hole candidate starts at
+    detection); for a C-shaped part whose centroid lies off it, its nearest pixel.
+    ``poly`` must have a pixel set.
+    """
+    rows, cols = np.nonzero(poly)
+    centre = np.array([int(round(rows.mean())), int(round(cols.mean()))])
+    if not poly[centre[0], centre[1]]:
+        k = np.argmin((rows - centre[0]) ** 2 + (cols - centre[1]) ** 2)
+        centre = np.array([rows[k], cols[k]])
+    return centre
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -101,11 +116,7 @@ def sample_examples(
         # The centre of the annotated polygon (opening included: a neck's
         # centre is its opening, where the hole candidate starts at detection).
         poly = polygon_mask(keypart.get("polygon_uv", []), cloud.shape)
-        rows, cols = np.nonzero(poly)
-        centre = np.array([int(round(rows.mean())), int(round(cols.mean()))])
-        if not poly[centre[0], centre[1]]:  # a C-shaped part: start on its nearest pixel
-            k = np.argmin((rows - centre[0]) ** 2 + (cols - centre[1]) ** 2)
-            centre = np.array([rows[k], cols[k]])
+        centre = seed_centre(poly)
         seeds = [centre]
         H, W = truth.shape
         # Necks only: jittered waist seeds made every edge patch a "waist"

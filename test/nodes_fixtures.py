@@ -26,8 +26,8 @@ def model_path(synth_dir, tmp_path_factory):
     accurate model.
     """
     from clothgrasp_ros.io.dataset import iter_dataset
-    from clothgrasp_ros.perception.classifier import KeypartClassifier
-    from clothgrasp_ros.perception.training import train_model
+    from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier
+    from clothgrasp_ros.perception.keypart.paper.training import train_model
 
     _, X, y = train_model(list(iter_dataset(synth_dir))[:3])
     y = np.asarray(y)

@@ -55,8 +55,8 @@ def test_bundled_model_matches_the_default_descriptor():
 
 def test_sample_examples_caps_negatives_and_seeds_positives(tmp_path):
     from clothgrasp_ros.io.dataset import iter_dataset
+    from clothgrasp_ros.perception.keypart.paper.training import sample_examples
     from clothgrasp_ros.perception.pipeline import GraspDetector
-    from clothgrasp_ros.perception.training import sample_examples
 
     generate_dataset(str(tmp_path / "d"), count=1, seed=3)  # one shirt
     sample = next(iter_dataset(str(tmp_path / "d")))

@@ -4,7 +4,7 @@ import pickle
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.classifier import FORMAT_VERSION, KeypartClassifier
+from clothgrasp_ros.perception.keypart.paper.classifier import FORMAT_VERSION, KeypartClassifier
 
 
 def _clusters():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.cloud_check import MIN_SIDE, unusable_reason
 from clothgrasp_ros.perception.results import empty_grasp, empty_keypart, empty_wrinkles
+from clothgrasp_ros.perception.scene.cloud_check import MIN_SIDE, unusable_reason
 from clothgrasp_ros.perception.warmup import warmup_cloud
 from clothgrasp_ros.types import OrganizedCloud
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.contour import (
+from clothgrasp_ros.perception.keypart.paper.contour import (
     evolve_snakes,
     keypart_region,
     keypart_regions,
@@ -210,7 +210,7 @@ def test_energy_does_not_depend_on_buffer_alignment():
     # differently, so the energy (and a snake by the image border) changed
     # from one process to the next.  Here the crop sits at every 4-byte offset
     # of a 64-byte line and is processed after allocations of every size.
-    from clothgrasp_ros.perception.contour import _energy
+    from clothgrasp_ros.perception.keypart.paper.contour import _energy
 
     rng = np.random.default_rng(11)
     r, c = np.mgrid[0:91, 0:91]

@@ -271,7 +271,7 @@ def test_degenerate_scene_through_cli(tmp_path, capsys, name):
 
 def test_inf_points_are_never_garment():
     """height_above_plane is NaN at points with an inf coordinate, so segment_garment never keeps them."""
-    from clothgrasp_ros.perception.segmentation import height_above_plane, segment_garment
+    from clothgrasp_ros.perception.scene.segmentation import height_above_plane, segment_garment
 
     xyz = np.array(
         [
@@ -294,7 +294,7 @@ def test_inf_points_are_never_garment():
 
 
 def test_sanitize_cloud_and_mask_shape(detector):
-    from clothgrasp_ros.perception.cloud_check import MAX_RANGE_M, sanitize_cloud
+    from clothgrasp_ros.perception.scene.cloud_check import MAX_RANGE_M, sanitize_cloud
 
     cloud = scene_huge_values()
     clean = sanitize_cloud(cloud)
@@ -309,7 +309,7 @@ def test_sanitize_cloud_and_mask_shape(detector):
 
 def test_region_of_outliers_metres_apart_has_no_descriptor():
     """A region whose points spread over tens of metres gives None, not the voxel grid's overflow error."""
-    from clothgrasp_ros.perception.descriptor import region_descriptor
+    from clothgrasp_ros.perception.keypart.paper.descriptor import region_descriptor
 
     rng = np.random.default_rng(0)
     xyz = rng.uniform(-0.05, 0.05, (40, 40, 3)).astype(np.float32) + np.float32([0, 0, 1])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.depth_fill import fill_nan
+from clothgrasp_ros.perception.scene.depth_fill import fill_nan
 
 
 def _reference_level(value, weight, levels):

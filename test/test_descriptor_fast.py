@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from numba import njit
 
-from clothgrasp_ros.perception.contour import _evolve, snake_matrix
-from clothgrasp_ros.perception.descriptor import (
+from clothgrasp_ros.perception.keypart.paper.contour import _evolve, snake_matrix
+from clothgrasp_ros.perception.keypart.paper.descriptor import (
     PROFILE_BINS_MM,
     ContextFeatures,
     garment_features,
     opening_features,
     region_opening_id,
 )
-from clothgrasp_ros.perception.openings import opening_map
+from clothgrasp_ros.perception.keypart.paper.openings import opening_map
 from clothgrasp_ros.types import CameraIntrinsics, OrganizedCloud, estimate_intrinsics
 
 # -- references (the code before the speed-ups) ----------------------------------------------
@@ -327,7 +327,7 @@ def _points(seed, n=3000):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_voxel_kernels_equal_the_numpy_expressions(seed):
-    from clothgrasp_ros.perception.voxel import _column_min_max, _leaf_index, _runs
+    from clothgrasp_ros.perception.keypart.paper.voxel import _column_min_max, _leaf_index, _runs
 
     q = _points(seed)
     lo, hi = _column_min_max(q)
@@ -353,7 +353,7 @@ def test_voxel_kernels_equal_the_numpy_expressions(seed):
 def test_label_boxes_equal_find_objects():
     from scipy import ndimage
 
-    from clothgrasp_ros.perception.descriptor import _label_boxes
+    from clothgrasp_ros.perception.keypart.paper.descriptor import _label_boxes
 
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -375,7 +375,7 @@ def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
     import dataclasses
 
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception.keypart_stage import describe_candidates
+    from clothgrasp_ros.perception.keypart.paper.detector import describe_candidates
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
     det = GraspDetector(parallel=False)
@@ -403,7 +403,7 @@ def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
 def test_keypart_regions_equal_full_frame_padding_and_filling(seed):
     """The crops and regions of keypart_regions equal those of the previous code, which padded
     the whole frame with NaN and filled each polygon on a full-frame image."""
-    from clothgrasp_ros.perception.contour import keypart_regions
+    from clothgrasp_ros.perception.keypart.paper.contour import keypart_regions
 
     rng = np.random.default_rng(seed)
     H, W, R = 70, 90, 20

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.descriptor import (
+from clothgrasp_ros.perception.keypart.paper.descriptor import (
     SHAPE_WEIGHTS,
     frame_shape_maps,
     region_shape_features,
@@ -41,7 +41,7 @@ def test_shape_features_exact():
 
 # -- the vfh+shape+context descriptor's context features -------------------------------------
 
-from clothgrasp_ros.perception.descriptor import (  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.descriptor import (
     CONTEXT_WEIGHTS,
     PROFILE_BINS_MM,
     ContextFeatures,

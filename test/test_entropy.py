@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.entropy import (
+from clothgrasp_ros.perception.keypart.paper.entropy import (
     entropy_candidates,
     orientation_bins,
     orientation_entropy,
@@ -216,7 +216,7 @@ def test_real_frame_matches_skimage_rank_entropy(realdata):
 
     Full frame measured: ours 17-25 ms, skimage rank entropy 2.2 s, max diff 2.4e-7.
     """
-    from clothgrasp_ros.perception.normals import estimate_normals
+    from clothgrasp_ros.perception.scene.normals import estimate_normals
 
     n = estimate_normals(read_pcd(realdata[2]).xyz)[200:360, 200:400]
     ref, valid = _rank_entropy_nats(n, 5, 64)

@@ -225,7 +225,7 @@ def _fake_modules(record):
 
     pipeline.GraspDetector = GraspDetector
 
-    training = types.ModuleType("clothgrasp_ros.perception.training")
+    training = types.ModuleType("clothgrasp_ros.perception.keypart.paper.training")
 
     def train_model(samples, config=None, jobs=1, progress=False):
         samples = list(samples)
@@ -237,7 +237,7 @@ def _fake_modules(record):
     return {
         "clothgrasp_ros.io.dataset": dataset,
         "clothgrasp_ros.perception.pipeline": pipeline,
-        "clothgrasp_ros.perception.training": training,
+        "clothgrasp_ros.perception.keypart.paper.training": training,
     }
 
 

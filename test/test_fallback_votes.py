@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.io.dataset import iter_dataset
-from clothgrasp_ros.perception.classifier import KeypartClassifier
 from clothgrasp_ros.perception.config import GraspDetectorConfig
+from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.synth.generator import generate_dataset
 

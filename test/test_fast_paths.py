@@ -9,10 +9,14 @@ import pytest
 from scipy.spatial import cKDTree
 from sklearn.neighbors import NearestNeighbors
 
-from clothgrasp_ros.perception._knn import kneighbors_euclidean, sklearn_threads
-from clothgrasp_ros.perception.classifier import KeypartClassifier
-from clothgrasp_ros.perception.contour import evolve_snakes, keypart_regions, snake_matrix
-from clothgrasp_ros.perception.patch_normals import estimate_patch_normals
+from clothgrasp_ros.perception.keypart.paper._knn import kneighbors_euclidean, sklearn_threads
+from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier
+from clothgrasp_ros.perception.keypart.paper.contour import (
+    evolve_snakes,
+    keypart_regions,
+    snake_matrix,
+)
+from clothgrasp_ros.perception.keypart.paper.patch_normals import estimate_patch_normals
 
 
 def _sk(X, Y, k):
@@ -215,7 +219,7 @@ def test_patch_normals_bit_for_bit_equal_to_previous_code(radius, k):
 
 def test_patch_normals_on_a_real_region(realdata):
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception.voxel import voxel_grid_filter
+    from clothgrasp_ros.perception.keypart.paper.voxel import voxel_grid_filter
 
     cloud = read_pcd(realdata[0])
     xyz = cloud.xyz[200:300, 250:350].reshape(-1, 3)
@@ -226,7 +230,7 @@ def test_patch_normals_on_a_real_region(realdata):
 
 
 def test_radius_neighbour_counts_equal_query_ball_point():
-    from clothgrasp_ros.perception.patch_normals import _radius_sums
+    from clothgrasp_ros.perception.keypart.paper.patch_normals import _radius_sums
 
     for p in _patches():
         p = p.astype(np.float64)
@@ -312,7 +316,7 @@ def test_numba_snake_equals_numpy_loop(seed):
 
 def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception import contour
+    from clothgrasp_ros.perception.keypart.paper import contour
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
     det = GraspDetector()
@@ -339,7 +343,7 @@ def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
 # ------------------------------------------------------------ entropy maxima
 @pytest.mark.parametrize("threshold", [None, 0.1, 1.3])
 def test_float32_candidates_equal_float64_path(threshold):
-    from clothgrasp_ros.perception.entropy import entropy_candidates
+    from clothgrasp_ros.perception.keypart.paper.entropy import entropy_candidates
 
     rng = np.random.default_rng(5)
     for trial in range(6):
@@ -365,7 +369,7 @@ def test_float32_candidates_equal_float64_path(threshold):
 
 
 def test_float32_candidates_compare_the_threshold_in_float64():
-    from clothgrasp_ros.perception.entropy import entropy_candidates
+    from clothgrasp_ros.perception.keypart.paper.entropy import entropy_candidates
 
     e = np.zeros((20, 20), np.float32)
     e[5, 5] = np.float32(0.1)  # 0.10000000149 > 0.1, but not > float32(0.1)
@@ -381,7 +385,7 @@ def test_normals_split_over_threads_equal_one_pass(realdata):
     import cv2
 
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception import normals as N
+    from clothgrasp_ros.perception.scene import normals as N
 
     p = np.ascontiguousarray(read_pcd(realdata[1]).xyz, dtype=np.float32)
     got = N.estimate_normals(p, smoothing=2, step=2)

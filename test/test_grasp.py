@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.grasp import (
+from clothgrasp_ros.perception.grasp.select import (
     grasp_orientations,
     grasp_points_3d,
     select_grasp_neck,
     select_grasp_waist,
 )
-from clothgrasp_ros.perception.keypart_geometry import contour_extremes, neck_geometry
+from clothgrasp_ros.perception.keypart.geometry import contour_extremes, neck_geometry
 
 
 def _ring(shape=(100, 100), centre=(50, 50), r_in=10, r_out=20):

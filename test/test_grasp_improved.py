@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.perception import labels as L
-from clothgrasp_ros.perception.grasp import select_grasps
-from clothgrasp_ros.perception.grasp_improved import (
+from clothgrasp_ros.perception.grasp.improved import (
     NECK_OFFSETS,
     WAIST_INSET,
     neck_targets,
@@ -13,7 +12,8 @@ from clothgrasp_ros.perception.grasp_improved import (
     points_from_candidates,
     waist_targets,
 )
-from clothgrasp_ros.perception.keypart_geometry import contour_extremes
+from clothgrasp_ros.perception.grasp.select import select_grasps
+from clothgrasp_ros.perception.keypart.geometry import contour_extremes
 
 
 def _neck_mask(shape=(200, 200), centre=(100, 100), outer=(30, 40), hole=(15, 20)):

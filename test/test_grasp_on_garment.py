@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from clothgrasp_ros.perception import labels as L
-from clothgrasp_ros.perception.grasp import BORDER_PX, keep_on_garment, select_grasps
+from clothgrasp_ros.perception.grasp.select import BORDER_PX, keep_on_garment, select_grasps
 
 H, W = 120, 160
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.classifier import KeypartClassifier
 from clothgrasp_ros.perception.config import GraspDetectorConfig
+from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier
 from clothgrasp_ros.perception.pipeline import GraspDetector
 
 N_DEFAULT = 329  # vfh (308) + 5 shape + 16 context features, the default descriptor

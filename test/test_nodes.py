@@ -39,7 +39,7 @@ from clothgrasp_ros.nodes.ros_args import check_ros_args  # noqa: E402
 from clothgrasp_ros.nodes.wrinkle_node import CANDIDATE_FIELDS, WrinkleNode, candidates_message  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
-from clothgrasp_ros.perception.grasp import grasp_orientations, select_grasps  # noqa: E402
+from clothgrasp_ros.perception.grasp.select import grasp_orientations, select_grasps  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 from clothgrasp_ros.perception.results import GraspResult  # noqa: E402
 

@@ -11,7 +11,7 @@ import pytest
 
 from clothgrasp_ros import OrganizedCloud
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.normals import estimate_normals
+from clothgrasp_ros.perception.scene.normals import estimate_normals
 from clothgrasp_ros.types import CameraIntrinsics
 
 CAM = CameraIntrinsics(fx=525, fy=525, cx=31.5, cy=23.5, width=64, height=48)
@@ -183,7 +183,7 @@ def test_within_equals_the_full_frame_in_the_box(smoothing, step):
 
 @pytest.mark.realdata
 def test_within_the_garment_box_on_real_frames(realdata):
-    from clothgrasp_ros.perception.segmentation import segment_garment
+    from clothgrasp_ros.perception.scene.segmentation import segment_garment
 
     for path in realdata[::4]:
         cloud = read_pcd(path)

@@ -5,7 +5,7 @@ enough to reach the band around it (a t-shirt's neck seen close up is wider than
 import numpy as np
 
 from clothgrasp_ros.perception.config import GraspDetectorConfig
-from clothgrasp_ros.perception.keypart_stage import frame_openings
+from clothgrasp_ros.perception.keypart.paper.detector import frame_openings
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.types import OrganizedCloud
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from clothgrasp_ros.perception.patch_normals import estimate_patch_normals
+from clothgrasp_ros.perception.keypart.paper.patch_normals import estimate_patch_normals
 
 FIX = pathlib.Path(__file__).resolve().parent / "fixtures" / "vfh"
 PATCHES = [

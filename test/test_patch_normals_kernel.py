@@ -6,7 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.patch_normals import _radius_sums, estimate_patch_normals
+from clothgrasp_ros.perception.keypart.paper.patch_normals import (
+    _radius_sums,
+    estimate_patch_normals,
+)
 
 
 def _previous_radius_normals(p, r, vp=(0.0, 0.0, 0.0)):
@@ -68,7 +71,7 @@ def test_fused_normals_equal_previous_code_random(seed):
 
 def test_fused_normals_equal_previous_code_real_regions(realdata):
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception.voxel import voxel_grid_filter
+    from clothgrasp_ros.perception.keypart.paper.voxel import voxel_grid_filter
 
     for path in realdata[::4]:
         xyz = read_pcd(path).xyz

@@ -15,7 +15,7 @@ from std_msgs.msg import String  # noqa: E402
 
 from clothgrasp_ros.nodes.common import ClothgraspNode, NodeError  # noqa: E402
 from clothgrasp_ros.nodes.params import known_node_specs  # noqa: E402
-from clothgrasp_ros.nodes.qos import (  # noqa: E402
+from clothgrasp_ros.nodes.qos import (
     LOST_MESSAGES_REMEDY,
     PUBLISHER_QOS,
     matching_reliability,

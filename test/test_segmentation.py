@@ -5,7 +5,7 @@ import pytest
 
 from clothgrasp_ros import OrganizedCloud
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.segmentation import (
+from clothgrasp_ros.perception.scene.segmentation import (
     fit_table_plane,
     height_above_plane,
     segment_garment,

@@ -6,10 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.segmentation_rgbd import (
-    components_within,
-    segment_garment_rgbd,
-)
+from clothgrasp_ros.perception.scene.outline import components_within, segment_garment_rgbd
 from clothgrasp_ros.types import OrganizedCloud
 
 H, W = 240, 320

@@ -137,7 +137,8 @@ def test_import_graph_is_read():
     assert "msg_adapters" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert "clothgrasp_ros.perception.labels" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert (
-        "clothgrasp_ros.perception.classifier" in graph["clothgrasp_ros.nodes.keypart_node"]
+        "clothgrasp_ros.perception.keypart.paper.classifier"
+        in graph["clothgrasp_ros.nodes.keypart_node"]
     )  # in load_model
     assert "clothgrasp_ros.types" in graph["msg_adapters.pointcloud2"]
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.table_colour import (
+from clothgrasp_ros.perception.scene.table_colour import (
     colour_evidence,
     rgb_to_lab,
     table_colour_model,

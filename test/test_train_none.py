@@ -4,8 +4,8 @@ import types
 
 import numpy as np
 
+from clothgrasp_ros.perception.keypart.paper.training import sample_examples
 from clothgrasp_ros.perception.pipeline import GraspDetector
-from clothgrasp_ros.perception.training import sample_examples
 from clothgrasp_ros.synth.generator import make_sample, sample_seed
 
 

@@ -6,8 +6,8 @@ import numpy as np
 from tool_loader import load_tool
 
 from clothgrasp_ros.io.dataset import load_sample
+from clothgrasp_ros.perception.keypart.paper.training import train_model
 from clothgrasp_ros.perception.pipeline import GraspDetector
-from clothgrasp_ros.perception.training import train_model
 from clothgrasp_ros.synth.generator import generate_dataset
 
 

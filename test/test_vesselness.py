@@ -12,7 +12,11 @@ import pytest
 import skimage.filters
 
 from clothgrasp_ros.io.pcd import read_pcd
-from clothgrasp_ros.perception.vesselness import fill_nan, frangi, gaussian_kernel1d
+from clothgrasp_ros.perception.wrinkles.vesselness import (
+    fill_nan,
+    frangi,
+    gaussian_kernel1d,
+)
 
 
 def _images():
@@ -241,7 +245,7 @@ def test_where_edge_cases():
 
 
 def test_where_crop_columns():
-    from clothgrasp_ros.perception.vesselness import _LANES, _crop_columns
+    from clothgrasp_ros.perception.wrinkles.vesselness import _LANES, _crop_columns
 
     for width in (64, 640, 100, 257):
         for b0, b1 in [(0, 1), (5, 70), (60, width), (width - 1, width), (0, width)]:

@@ -10,9 +10,14 @@ import pathlib
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.patch_normals import estimate_patch_normals
-from clothgrasp_ros.perception.vfh import NR_BINS_F, NR_BINS_VP, VFH_SIZE, compute_vfh
-from clothgrasp_ros.perception.voxel import voxel_grid_filter
+from clothgrasp_ros.perception.keypart.paper.patch_normals import estimate_patch_normals
+from clothgrasp_ros.perception.keypart.paper.vfh import (
+    NR_BINS_F,
+    NR_BINS_VP,
+    VFH_SIZE,
+    compute_vfh,
+)
+from clothgrasp_ros.perception.keypart.paper.voxel import voxel_grid_filter
 
 FIX = pathlib.Path(__file__).resolve().parent / "fixtures" / "vfh"
 F1, F2, F3, F4, VP = (

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.vote import choose_candidate
+from clothgrasp_ros.perception.keypart.paper.vote import choose_candidate
 
 NAMES = ["neck_shirt", "neck_tshirt", "waist", "none"]
 

@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.voxel import voxel_grid_filter
+from clothgrasp_ros.perception.keypart.paper.voxel import voxel_grid_filter
 
 FIX = pathlib.Path(__file__).resolve().parent / "fixtures" / "vfh"
 PATCHES = [

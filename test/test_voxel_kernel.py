@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception import voxel
-from clothgrasp_ros.perception.voxel import voxel_grid_filter
+from clothgrasp_ros.perception.keypart.paper import voxel
+from clothgrasp_ros.perception.keypart.paper.voxel import voxel_grid_filter
 
 
 def _previous_leaf_mean(values, order, starts, counts, keep):

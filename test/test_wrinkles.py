@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from skimage.feature import peak_local_max
 
-from clothgrasp_ros.perception.wrinkles import roughness, wrinkle_candidates
+from clothgrasp_ros.perception.wrinkles.candidates import roughness, wrinkle_candidates
 
 
 def _reference(v, mask, min_distance, max_candidates, threshold_rel, exclude_border=False):

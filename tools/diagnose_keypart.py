@@ -34,9 +34,9 @@ from clothgrasp_ros.evaluation import metrics  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.grasp import select_grasps  # noqa: E402
+from clothgrasp_ros.perception.grasp.select import select_grasps  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-from clothgrasp_ros.perception.training import polygon_mask  # noqa: E402
 
 
 def _iou(a, b):

@@ -31,13 +31,13 @@ sys.path.insert(0, str(ROOT))
 
 from clothgrasp_ros.evaluation.metrics import LOCATE_DISTANCE_M, keypart_distance  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
-from clothgrasp_ros.perception.model import bundled_model_path, load_model  # noqa: E402
-from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-from clothgrasp_ros.perception.training import (  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.model import bundled_model_path, load_model  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.training import (  # noqa: E402
     extend_model,
     polygon_mask,
     sample_examples,
 )
+from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 FRAMES = ROOT.parent / "shared" / "realdata"
 LABELS = ROOT / "data" / "realdata_labels"

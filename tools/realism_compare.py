@@ -7,12 +7,12 @@ For every frame of each set, measured the same way:
   (the figures ``test/test_synth_realism.py`` checks): disparity step, NaN
   share, table noise at 1 m;
 * the garment's height above the table (median and 90th percentile over the
-  garment, mm; table plane by :func:`~clothgrasp_ros.perception.segmentation.fit_table_plane`);
+  garment, mm; table plane by :func:`~clothgrasp_ros.perception.scene.segmentation.fit_table_plane`);
 * the wrinkles: the detector's vesselness on the garment (median and 90th
   percentile) and its roughness (``GraspDetector.analyse_wrinkles``: entropy
   and mean of the vesselness);
 * the entropy of the normals on the garment (the key-part stage's
-  :func:`~clothgrasp_ros.perception.entropy.orientation_entropy`, its radius and
+  :func:`~clothgrasp_ros.perception.keypart.paper.entropy.orientation_entropy`, its radius and
   bins, median over the garment, nats).
 
 The garment is each frame's labelled mask (the real frames' labels folder,
@@ -65,8 +65,8 @@ ONLY = ("all", "garments", "textiles")
 
 def frame_measures(detector, cloud, mask) -> dict:
     """The measures of one frame (``mask``: (H, W) bool garment, or None to segment)."""
-    from clothgrasp_ros.perception.entropy import orientation_entropy
-    from clothgrasp_ros.perception.segmentation import fit_table_plane
+    from clothgrasp_ros.perception.keypart.paper.entropy import orientation_entropy
+    from clothgrasp_ros.perception.scene.segmentation import fit_table_plane
     from clothgrasp_ros.synth.sensor import frame_statistics
 
     out = dict(frame_statistics(cloud))

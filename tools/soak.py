@@ -32,7 +32,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from clothgrasp_ros.benchmark.graph import (  # noqa: E402
+from clothgrasp_ros.benchmark.graph import (
     counter_resets,
     diag_counters,
     format_report,

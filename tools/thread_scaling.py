@@ -39,10 +39,10 @@ def main(argv=None) -> int:
     from threadpoolctl import threadpool_limits
 
     from clothgrasp_ros import read_pcd
-    from clothgrasp_ros.perception import keypart_stage as K
-    from clothgrasp_ros.perception import segmentation as S
+    from clothgrasp_ros.perception.keypart.paper import detector as K
     from clothgrasp_ros.perception.pipeline import GraspDetector
-    from clothgrasp_ros.perception.prepare import outline_of
+    from clothgrasp_ros.perception.scene import segmentation as S
+    from clothgrasp_ros.perception.scene.prepare import outline_of
 
     threadpool_limits(1, user_api="blas")
     clouds = [read_pcd(f) for f in files]

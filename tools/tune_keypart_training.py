@@ -7,10 +7,10 @@ pipeline:
 
 * training: each sample's contour seeded on the labelled key part, its candidates that
   overlap the key part (IoU >= ``training.POSITIVE_IOU``) and its first ``negatives``
-  candidates off it, as :func:`clothgrasp_ros.perception.training.sample_examples`;
+  candidates off it, as :func:`clothgrasp_ros.perception.keypart.paper.training.sample_examples`;
   ``mix base`` adds the regions of the ``--base`` model (the procedural one);
 * detection: the openings first, then the entropy maxima when no opening is recognised,
-  and the vote of :func:`clothgrasp_ros.perception.vote.choose_candidate`.
+  and the vote of :func:`clothgrasp_ros.perception.keypart.paper.vote.choose_candidate`.
 
 A key part counts as found when the winning candidate has the right label and its region
 touches the labelled key part (the replay has no 3-D centroid; ``clothgrasp evaluate``
@@ -40,15 +40,15 @@ sys.path.insert(0, str(ROOT))
 
 from clothgrasp_ros.io.dataset import list_samples, load_sample  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
-from clothgrasp_ros.perception.classifier import KeypartClassifier  # noqa: E402
-from clothgrasp_ros.perception.model import bundled_model_path, load_model  # noqa: E402
-from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
-from clothgrasp_ros.perception.training import (  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.model import bundled_model_path, load_model  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.training import (  # noqa: E402
     POSITIVE_IOU,
     polygon_mask,
     seed_centre,
 )
-from clothgrasp_ros.perception.vote import choose_candidate  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.vote import choose_candidate  # noqa: E402
+from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 POS, NEG, AMBIGUOUS = 1, 0, 2
 

@@ -94,7 +94,7 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
     from skimage.filters import frangi as sk_frangi
     from skimage.segmentation import active_contour
 
-    from ..perception.contour import _energy
+    from ..perception.keypart.paper.contour import _energy
 
     c = detector.config
     if prep is None:

@@ -158,7 +158,7 @@ def run(args) -> int:
     from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
 
     dataset = importlib.import_module("clothgrasp_ros.io.dataset")
-    training = importlib.import_module("clothgrasp_ros.perception.training")
+    training = importlib.import_module("clothgrasp_ros.perception.keypart.paper.training")
 
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")

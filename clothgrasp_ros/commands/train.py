@@ -55,7 +55,7 @@ def confusion_text(y_true, y_pred, labels) -> str:
 def run(args) -> int:
     from ..io.dataset import list_samples
     from ..perception import labels as L
-    from ..perception.training import train_model
+    from ..perception.keypart.paper.training import train_model
 
     check_at_least(args, jobs=1)
     config = config_from_args(args)
@@ -64,8 +64,8 @@ def run(args) -> int:
     if not samples:
         where = args.labels or args.dataset
         raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
-    from ..perception.model import bundled_model_path, check_model, load_model
-    from ..perception.training import MAX_NEGATIVES, extend_model
+    from ..perception.keypart.paper.model import bundled_model_path, check_model, load_model
+    from ..perception.keypart.paper.training import MAX_NEGATIVES, extend_model
 
     max_neg = MAX_NEGATIVES
     if args.max_negatives is not None:

@@ -308,7 +308,7 @@ class PipelineDetectFn:
             and keypart.get("visible", True)
             and len(polygon) >= 3
         ):
-            from ..perception.training import polygon_mask
+            from ..perception.keypart.paper.training import polygon_mask
 
             xyz = sample.cloud.xyz
             out["keypart_distance_m"] = metrics.keypart_distance(

@@ -310,8 +310,8 @@ class BagWriter:
             raise ValueError(f"{self.path}: topic {topic} holds {conn.msgtype}, not {msgtype}")
         if t_ns is None:
             from msg_adapters import (
-                stamp_ns,
-            )  # msg_adapters needs the ros extra, like writing does
+                stamp_ns,  # msg_adapters needs the ros extra, like writing does
+            )
 
             t_ns = stamp_ns(msg.header)
         self._writer.write(conn, int(t_ns), serialize_message(msg))

@@ -42,11 +42,10 @@ import lzf
 import numpy as np
 
 from ..types import OrganizedCloud
-from .pcd_header import (  # noqa: F401  (the header's names are part of this module's API)
+from .pcd_header import (
     _LZF_MAX_RATIO,
     _NUMPY_KIND,
     ENCODINGS,
-    MAX_HEADER_BYTES,
     MAX_POINTS,
     PcdHeader,
     _fail,

@@ -61,7 +61,7 @@ from visualization_msgs.msg import MarkerArray
 import msg_adapters
 
 from ..perception import labels as L
-from ..perception.grasp import select_grasps
+from ..perception.grasp.select import select_grasps
 from ..perception.results import GraspResult
 from . import names as N
 from ._base import DetectorNode

@@ -48,10 +48,10 @@ from sensor_msgs.msg import Image, PointCloud2
 import msg_adapters
 
 from ..perception import labels as L
-from ..perception.cloud_check import unusable_reason
-from ..perception.model import bundled_model_path
+from ..perception.keypart.paper.model import bundled_model_path
 from ..perception.pipeline import GraspDetector
 from ..perception.results import KeypartResult, empty_keypart
+from ..perception.scene.cloud_check import unusable_reason
 from . import names as N
 from ._base import DetectorNode
 from .common import PUBLISHER_QOS, NodeError
@@ -78,7 +78,7 @@ def load_model(path: str):
         ``"model_path <file>: <reason>"`` for a missing, corrupt or
         wrong-version file.
     """
-    from ..perception.classifier import KeypartClassifier
+    from ..perception.keypart.paper.classifier import KeypartClassifier
 
     path = path or bundled_model_path()
     try:

@@ -35,8 +35,8 @@ from std_msgs.msg import Float32
 
 import msg_adapters
 
-from ..perception.cloud_check import unusable_reason
 from ..perception.results import WrinkleResult, empty_wrinkles
+from ..perception.scene.cloud_check import unusable_reason
 from . import names as N
 from ._base import DetectorNode
 from .common import PUBLISHER_QOS

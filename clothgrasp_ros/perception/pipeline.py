@@ -36,17 +36,16 @@ from typing import List, Optional
 import numpy as np
 
 from ..types import OrganizedCloud
-from . import keypart_stage
 from . import labels as L
 from ._threads import one_blas_thread, thread_pool
-from .cloud_check import MAX_RANGE_M, MIN_SIDE, check_garment_mask, sanitize_cloud, unusable_reason
 from .config import GraspDetectorConfig
-from .grasp import select_grasps
-from .keypart_geometry import region_contour
-from .keypart_stage import StageTimer
-from .model import bundled_model_path, check_model, load_model
-from .openings import neck_ring_region, waist_band_region
-from .prepare import STAGE_POOL, prepare_frame, submit
+from .grasp.select import select_grasps
+from .keypart.geometry import region_contour
+from .keypart.paper import detector as keypart_stage
+from .keypart.paper.detector import StageTimer
+from .keypart.paper.model import bundled_model_path, check_model, load_model
+from .keypart.paper.openings import neck_ring_region, waist_band_region
+from .keypart.paper.vote import choose_candidate
 from .results import (
     Detection,
     GraspResult,
@@ -57,10 +56,17 @@ from .results import (
     empty_keypart,
     empty_wrinkles,
 )
-from .vesselness import frangi
-from .vote import choose_candidate
+from .scene.cloud_check import (
+    MAX_RANGE_M,
+    MIN_SIDE,
+    check_garment_mask,
+    sanitize_cloud,
+    unusable_reason,
+)
+from .scene.prepare import STAGE_POOL, prepare_frame, submit
 from .warmup import warmup_cloud
-from .wrinkles import roughness, wrinkle_candidates
+from .wrinkles.candidates import roughness, wrinkle_candidates
+from .wrinkles.vesselness import frangi
 
 __all__ = [
     "GraspDetector",

@@ -25,8 +25,11 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import labels as L
-from .grasp_improved import (
+from .. import labels as L
+from ..keypart.geometry import as_bool_mask, contour_extremes, neck_geometry
+from ..results import GraspResult, empty_grasp
+from ..scene.outline import inner_mask
+from .improved import (
     NECK_MIN_ELONGATION,
     NECK_OFFSETS,
     WAIST_INSET,
@@ -35,9 +38,6 @@ from .grasp_improved import (
     points_from_candidates,
     waist_targets,
 )
-from .keypart_geometry import as_bool_mask, contour_extremes, neck_geometry
-from .results import GraspResult, empty_grasp
-from .segmentation_rgbd import inner_mask
 
 __all__ = [
     "select_grasps",

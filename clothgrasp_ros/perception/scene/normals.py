@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from ._threads import thread_pool
+from .._threads import thread_pool
 
 __all__ = ["estimate_normals"]
 

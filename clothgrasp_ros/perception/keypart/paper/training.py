@@ -32,11 +32,11 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..io.dataset import load_sample
-from . import labels as L
+from ....io.dataset import load_sample
+from ... import labels as L
+from ...config import GraspDetectorConfig
+from ...pipeline import GraspDetector
 from .classifier import KeypartClassifier
-from .config import GraspDetectorConfig
-from .pipeline import GraspDetector
 
 __all__ = ["polygon_mask", "seed_centre", "sample_examples", "train_model", "POSITIVE_IOU"]
 
@@ -173,7 +173,7 @@ def train_model(
     labels=None,
     require_keypart: bool = True,
 ):
-    """Fit a :class:`~clothgrasp_ros.perception.classifier.KeypartClassifier`.
+    """Fit a :class:`~clothgrasp_ros.perception.keypart.paper.classifier.KeypartClassifier`.
 
     Parameters
     ----------

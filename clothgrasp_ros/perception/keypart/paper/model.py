@@ -10,8 +10,8 @@ import math
 import os
 from importlib import resources
 
+from ...config import GraspDetectorConfig
 from .classifier import KeypartClassifier
-from .config import GraspDetectorConfig
 from .descriptor import descriptor_size
 from .vfh import VFH_SIZE
 

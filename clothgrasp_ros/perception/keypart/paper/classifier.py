@@ -36,8 +36,8 @@ import zipfile
 
 import numpy as np
 
+from ...labels import KEYPART_LABELS, NONE
 from ._knn import kneighbors_euclidean, row_norms_sq, sklearn_uses_brute_force
-from .labels import KEYPART_LABELS, NONE
 
 __all__ = ["KeypartClassifier", "FORMAT_VERSION"]
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .peaks import peak_local_max
+from ..peaks import peak_local_max
 
 __all__ = ["wrinkle_candidates", "roughness"]
 

@@ -15,7 +15,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .labels import NONE
+from ...labels import NONE
 
 __all__ = ["choose_candidate"]
 

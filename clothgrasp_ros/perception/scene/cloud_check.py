@@ -12,7 +12,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..types import OrganizedCloud
+from ...types import OrganizedCloud
 
 __all__ = ["MIN_SIDE", "MAX_RANGE_M", "unusable_reason", "sanitize_cloud", "check_garment_mask"]
 

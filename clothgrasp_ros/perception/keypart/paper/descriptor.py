@@ -127,7 +127,7 @@ def frame_shape_maps(
     Returns
     -------
     holes : (H, W) bool
-        The openings of :func:`~clothgrasp_ros.perception.openings.opening_map`
+        The openings of :func:`~clothgrasp_ros.perception.keypart.paper.openings.opening_map`
         (interior holes and narrow gaps of the garment mask).
     outside_dist : (H, W) float32
         Distance (pixels) of each pixel to the outside of the garment with its

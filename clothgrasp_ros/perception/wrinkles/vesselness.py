@@ -78,8 +78,8 @@ import cv2
 import numpy as np
 from numba import njit
 
-from ._threads import thread_pool
-from .depth_fill import fill_nan
+from .._threads import thread_pool
+from ..scene.depth_fill import fill_nan
 
 __all__ = ["frangi", "fill_nan", "gaussian_kernel1d"]
 

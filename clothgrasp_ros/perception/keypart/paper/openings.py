@@ -5,7 +5,7 @@ synthetic benchmark those rarely fall at the centre of the key part (the
 entropy of the normals is high on every wrinkle), so the snake started there
 covers a small part of it (``tools/diagnose_keypart.py``).  A neck opening,
 however, shows the back layer or the table: it is below the garment's height
-threshold, so :func:`~clothgrasp_ros.perception.segmentation.segment_garment`
+threshold, so :func:`~clothgrasp_ros.perception.scene.segmentation.segment_garment`
 leaves it as an interior hole of the garment mask.  The centroids of the
 largest interior holes are therefore added as candidates in front of the
 entropy maxima; the k-NN still decides what each candidate is, so a hole that
@@ -408,7 +408,7 @@ def neck_ring_region(
     (at least half of it, and ``min_area`` pixels) is taken; the region
     becomes the snake's region plus a ring of ``ring_px`` around the opening,
     minus the opening, so the opening is an interior hole of the key-part
-    mask and the grasp rule (:func:`~clothgrasp_ros.perception.grasp.opening_frame`)
+    mask and the grasp rule (:func:`~clothgrasp_ros.perception.grasp.select.opening_frame`)
     can find it from the mask alone.
 
     When no opening of the map qualifies (the band is broken and the opening

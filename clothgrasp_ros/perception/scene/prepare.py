@@ -16,13 +16,13 @@ from typing import Dict
 
 import numpy as np
 
-from ..types import OrganizedCloud
+from ...types import OrganizedCloud
+from ..keypart.paper.detector import StageTimer
+from ..results import Prepared
 from .depth_fill import fill_nan
-from .keypart_stage import StageTimer
 from .normals import estimate_normals
-from .results import Prepared
+from .outline import components_within, segment_garment_rgbd, table_plane
 from .segmentation import fit_table_plane, segment_garment
-from .segmentation_rgbd import components_within, segment_garment_rgbd, table_plane
 
 __all__ = ["STAGE_POOL", "Done", "submit", "prepare_frame", "outline_of"]
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .keypart_geometry import as_bool_mask, contour_extremes
-from .openings import mask_holes
+from ..keypart.geometry import as_bool_mask, contour_extremes
+from ..keypart.paper.openings import mask_holes
 
 __all__ = [
     "opening_frame",

@@ -33,8 +33,8 @@ import cv2
 import numpy as np
 from numba import njit
 
-from ._threads import thread_pool
-from .peaks import peak_local_max
+from ..._threads import thread_pool
+from ...peaks import peak_local_max
 
 __all__ = ["orientation_bins", "orientation_entropy", "entropy_candidates"]
 
@@ -177,7 +177,7 @@ def orientation_entropy(normals, radius, bins=64, mask=None, stride=1, *, only=N
     Parameters
     ----------
     normals : (H, W, 3) float ndarray
-        Unit normals (e.g. :func:`~clothgrasp_ros.perception.normals.estimate_normals`),
+        Unit normals (e.g. :func:`~clothgrasp_ros.perception.scene.normals.estimate_normals`),
         NaN where undefined.
     radius : int
         Half side of the square window (>= 0): side ``2 radius + 1``, clipped

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from ..types import OrganizedCloud
+from ...types import OrganizedCloud
 
 __all__ = ["fit_table_plane", "height_above_plane", "segment_garment"]
 

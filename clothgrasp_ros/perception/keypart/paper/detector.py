@@ -16,11 +16,11 @@ from typing import Dict
 
 import numpy as np
 
+from ...results import Prepared
 from .contour import keypart_regions
 from .descriptor import ContextFeatures, frame_shape_maps, region_descriptor, region_shape_features
 from .entropy import entropy_candidates, orientation_entropy
 from .openings import hole_candidates, opening_map
-from .results import Prepared
 
 __all__ = [
     "StageTimer",

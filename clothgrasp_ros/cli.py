@@ -38,7 +38,10 @@ def _load(verb):
         raise
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only=None) -> argparse.ArgumentParser:
+    """The ``clothgrasp`` parser; ``only``: the one verb whose module is imported and whose
+    arguments are registered ("": none; None: every verb), so ``clothgrasp --help`` and one
+    verb's run do not import the others (the pipeline loads numba and OpenCV)."""
     parser = argparse.ArgumentParser(
         prog="clothgrasp",
         description="Grasp points to unfold a garment seen by an overhead RGB-D camera.",
@@ -50,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for verb, help_text in VERBS.items():
         p = sub.add_parser(verb, help=help_text, description=help_text)
+        if only is not None and verb != only:
+            continue
         module = _load(verb)
         if module is not None:
             module.register(p)
@@ -58,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    verb = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(only=verb if verb in VERBS else "")
     args = parser.parse_args(argv)
     module = args._module
     if module is None:

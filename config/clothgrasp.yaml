@@ -38,6 +38,11 @@
     normal_smoothing_px: 2
     # pixel offset of the central differences of the normals [1 - 10]
     normal_step_px: 2
+    # -- 3-7. key-part detector (paper: stages 3-7 below) and its model: keypart_node
+    # key-part detector: paper (the paper's orientation entropy, active contours, VFH and k-NN: the entropy to classifier parameters), another detector's name, or package.module:Class for a detector of one's own
+    keypart_detector: paper
+    # the key-part detector's model file (paper: a k-NN model .npz); empty: the model bundled with the package
+    model_path: ""
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]
     entropy_radius_px: 6
@@ -81,8 +86,6 @@
     # -- 7. k-NN classifier (k = 10 in the paper): keypart_node
     # neighbours of the k-NN vote of a model trained with this config (clothgrasp train); a model file keeps the k it was trained with [1 - 100]
     knn_k: 10
-    # key-part model (.npz); empty: the model bundled with the package
-    model_path: ""
     # when no candidate is recognised (each one's k-NN majority is none), the candidate with the most votes for one key part is taken if it has at least this many; 0: off (no detection: the bundled model, trained with textiles, rejects them only so) [0 - 100]
     fallback_min_votes: 0
     # -- 8. multiscale Frangi vesselness of the depth image: wrinkle_node

@@ -368,25 +368,30 @@ def test_label_boxes_equal_find_objects():
         _label_boxes(np.zeros((4, 4)))
 
 
-# -- describe_candidates' per-frame cache ----------------------------------------------------
+# -- describe's per-frame maps ----------------------------------------------------------------
 
 
-def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
+def test_describe_with_the_frame_maps_given_equals_describe_alone(realdata):
+    """The per-frame maps made once and passed to two calls (as detect does for its two batches)
+    give the descriptors of one call that makes them itself; the frame is left as it was."""
     import dataclasses
 
     from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception.keypart.paper.detector import describe_candidates
+    from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
     det = GraspDetector(parallel=False)
+    paper = PaperDetector(det.config)
+    assert det.config.descriptor != "vfh"  # the maps are used
     for path in realdata[:2]:
-        prep = det.prepare(read_pcd(path))
-        _, cands = det.keypart_candidates(prep)
+        frame = det.prepare(read_pcd(path))
+        openings = paper.opening_map(frame)
+        cands = paper.candidates(frame, openings).rc
         assert len(cands) >= 2
-        whole = describe_candidates(det.config, dataclasses.replace(prep), cands)
-        split = describe_candidates(det.config, prep, cands[:1])
-        assert prep.frame_features  # made by the first call, used by the second
-        split += describe_candidates(det.config, prep, cands[1:])
+        whole = paper.describe(frame, cands)
+        maps = paper.frame_maps(frame, openings)
+        split = paper.describe(frame, cands[:1], openings, maps)
+        split += paper.describe(frame, cands[1:], openings, maps)
         assert len(whole) == len(split)
         for (ca, ra, da), (cb, rb, db) in zip(whole, split):
             np.testing.assert_array_equal(ca, cb)
@@ -394,6 +399,10 @@ def test_describe_candidates_shares_the_frame_maps_between_calls(realdata):
             assert (da is None) == (db is None)
             if da is not None:
                 np.testing.assert_array_equal(da, db)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            frame.garment = None
+        with pytest.raises(ValueError, match="read-only"):
+            frame.garment[0, 0] = True
 
 
 # -- keypart_regions' crops ------------------------------------------------------------------

@@ -180,7 +180,7 @@ class _FakeModel:
 
 
 def _fake_modules(record):
-    """Stand-ins for io.dataset, perception.pipeline and perception.training."""
+    """Stand-ins for io.dataset, perception.pipeline and the key-part detector seam."""
     dataset = types.ModuleType("clothgrasp_ros.io.dataset")
 
     def load_sample(path):
@@ -225,19 +225,23 @@ def _fake_modules(record):
 
     pipeline.GraspDetector = GraspDetector
 
-    training = types.ModuleType("clothgrasp_ros.perception.keypart.paper.training")
+    keypart = types.ModuleType("clothgrasp_ros.perception.keypart.detector")
 
-    def train_model(samples, config=None, jobs=1, progress=False):
+    def train(samples, config=None, *, loader, jobs=1, progress=False):
         samples = list(samples)
         record["train"] = sorted(s.name for s in samples)
         record["train_cloud_ok"] = all(s.cloud is not None for s in samples)
-        return _FakeModel(), None, None
+        return _FakeModel()
 
-    training.train_model = train_model
+    def detector_trainer(name):
+        record["detector"] = name
+        return train
+
+    keypart.detector_trainer = detector_trainer
     return {
         "clothgrasp_ros.io.dataset": dataset,
         "clothgrasp_ros.perception.pipeline": pipeline,
-        "clothgrasp_ros.perception.keypart.paper.training": training,
+        "clothgrasp_ros.perception.keypart.detector": keypart,
     }
 
 
@@ -286,6 +290,7 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     # 5 per class at 0.6 -> 3 train, 2 test per class
     assert res["protocol"]["train_samples"] == 9 and res["protocol"]["test_samples"] == 6
     assert record["train"] == res["protocol"]["train_names"] and record["train_cloud_ok"]
+    assert record["detector"] == "paper"  # the config's keypart_detector trains
     test_names = {r["name"] for r in res["records"]}
     assert test_names.isdisjoint(record["train"])
     assert record["model"].endswith("model.npz") and not os.path.exists(

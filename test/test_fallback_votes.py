@@ -7,6 +7,7 @@ import pytest
 from clothgrasp_ros.io.dataset import iter_dataset
 from clothgrasp_ros.perception.config import GraspDetectorConfig
 from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier
+from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.synth.generator import generate_dataset
 
@@ -18,8 +19,8 @@ def frame(tmp_path_factory):
     sample = next(iter_dataset(str(out)))
     det = GraspDetector(parallel=False)
     prep = det.prepare(sample.cloud)
-    _, cands = det.keypart_candidates(prep)
-    described = det.describe_candidates(prep, cands)
+    paper = PaperDetector(det.config)
+    described = paper.describe(prep, paper.candidates(prep).rc)
     descs = [d for _, _, d in described]
     assert sum(d is not None for d in descs) >= 2
     return sample.cloud, described

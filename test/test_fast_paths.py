@@ -317,6 +317,7 @@ def test_numba_snake_equals_numpy_loop(seed):
 def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
     from clothgrasp_ros.io.pcd import read_pcd
     from clothgrasp_ros.perception.keypart.paper import contour
+    from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
     det = GraspDetector()
@@ -324,7 +325,7 @@ def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
         prep = det.prepare(read_pcd(path))
         if not prep.garment.any():
             continue
-        _, cands = det.keypart_candidates(prep)
+        cands = PaperDetector(det.config).candidates(prep).rc
         fast = keypart_regions(prep.depth_filled, prep.garment, cands, crop_radius=45)
         with monkeypatch.context() as m:
             m.setattr(contour, "evolve_snakes", _evolve_snakes_reference)

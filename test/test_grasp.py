@@ -1,12 +1,8 @@
 import numpy as np
 import pytest
 
-from clothgrasp_ros.perception.grasp.select import (
-    grasp_orientations,
-    grasp_points_3d,
-    select_grasp_neck,
-    select_grasp_waist,
-)
+from clothgrasp_ros.perception.grasp.paper import select_grasp_neck, select_grasp_waist
+from clothgrasp_ros.perception.grasp.select import grasp_orientations, grasp_points_3d
 from clothgrasp_ros.perception.keypart.geometry import contour_extremes, neck_geometry
 
 

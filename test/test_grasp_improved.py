@@ -8,12 +8,11 @@ from clothgrasp_ros.perception.grasp.improved import (
     NECK_OFFSETS,
     WAIST_INSET,
     neck_targets,
-    opening_frame,
     points_from_candidates,
     waist_targets,
 )
 from clothgrasp_ros.perception.grasp.select import select_grasps
-from clothgrasp_ros.perception.keypart.geometry import contour_extremes
+from clothgrasp_ros.perception.keypart.geometry import contour_extremes, opening_frame
 
 
 def _neck_mask(shape=(200, 200), centre=(100, 100), outer=(30, 40), hole=(15, 20)):

@@ -5,7 +5,7 @@ enough to reach the band around it (a t-shirt's neck seen close up is wider than
 import numpy as np
 
 from clothgrasp_ros.perception.config import GraspDetectorConfig
-from clothgrasp_ros.perception.keypart.paper.detector import frame_openings
+from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.types import OrganizedCloud
 
@@ -27,12 +27,13 @@ def _scene(hole_r=50):
 
 def _describe(scale):
     det = GraspDetector(GraspDetectorConfig(opening_contour_scale=scale), parallel=False)
+    paper = PaperDetector(det.config)
     prep = det.prepare(_scene())
-    lab, areas, _ = frame_openings(det.config, prep)
+    lab, areas, _ = paper.opening_map(prep)
     assert lab[120, 160] > 0  # the hole is an opening of the garment mask
     r_eq = np.sqrt(areas[lab[120, 160] - 1] / np.pi)
     assert 48 < r_eq < 52
-    ((contour, region, _),) = det.describe_candidates(prep, np.array([[120, 160]]))
+    ((contour, region, _),) = paper.describe(prep, np.array([[120, 160]]))
     far = np.hypot(*(contour - [120, 160]).T).max()
     rr, cc = np.nonzero(region)
     return far, np.hypot(rr - 120, cc - 160)
@@ -54,7 +55,7 @@ def test_large_opening_gets_a_larger_contour():
 def test_entropy_candidates_keep_the_default_radius():
     det = GraspDetector(GraspDetectorConfig(opening_contour_scale=1.5), parallel=False)
     prep = det.prepare(_scene())
-    ((contour, _, _),) = det.describe_candidates(
+    ((contour, _, _),) = PaperDetector(det.config).describe(
         prep, np.array([[200, 60]])
     )  # on the garment, no opening
     assert np.hypot(*(contour - [200, 60]).T).max() <= 45 * np.sqrt(2) + 1

@@ -4,9 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
+from clothgrasp_ros.perception.keypart.geometry import mask_holes
 from clothgrasp_ros.perception.keypart.paper.openings import (
     hole_candidates,
-    mask_holes,
     neck_ring_region,
     opening_map,
     waist_band_region,

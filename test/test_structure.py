@@ -137,9 +137,9 @@ def test_import_graph_is_read():
     assert "msg_adapters" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert "clothgrasp_ros.perception.labels" in graph["clothgrasp_ros.nodes.keypart_node"]
     assert (
-        "clothgrasp_ros.perception.keypart.paper.classifier"
-        in graph["clothgrasp_ros.nodes.keypart_node"]
-    )  # in load_model
+        "clothgrasp_ros.perception.keypart.detector" in graph["clothgrasp_ros.nodes.keypart_node"]
+    )
+    assert "clothgrasp_ros.io.dataset" in graph["clothgrasp_ros.synth.generator"]  # in a function
     assert "clothgrasp_ros.types" in graph["msg_adapters.pointcloud2"]
 
 

@@ -9,21 +9,34 @@ from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.synth.generator import make_sample, sample_seed
 
 
-class _FakeDetector:
-    """Every candidate's region is the whole frame; descriptor i is [i, i]."""
+class _FakeScene:
+    """The scene stages: the whole frame is garment."""
 
-    def __init__(self, n):
-        self.n = n
+    config = None
 
     def prepare(self, cloud, mask=None):
         return types.SimpleNamespace(garment=np.ones(cloud.shape, bool))
 
-    def keypart_candidates(self, prep):
-        return None, np.array([[1, 1]] * self.n)
 
-    def describe_candidates(self, prep, starts):
-        full = np.ones(prep.garment.shape, bool)
+class _FakePaper:
+    """``n`` candidates; every candidate's region is the whole frame; descriptor i is [i, i]."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def needs_openings(self):
+        return False
+
+    def candidates(self, frame, openings=None):
+        return types.SimpleNamespace(rc=np.array([[1, 1]] * self.n))
+
+    def describe(self, frame, starts, openings=None):
+        full = np.ones(frame.garment.shape, bool)
         return [(None, full, np.array([i, i], float)) for i in range(len(starts))]
+
+
+def _examples(n, sample, **kw):
+    return sample_examples(_FakeScene(), sample, paper=_FakePaper(n), **kw)
 
 
 def _sample(meta):
@@ -32,10 +45,10 @@ def _sample(meta):
 
 def test_none_sample_gives_only_none_even_on_a_region_covering_everything():
     textile = {"class": "none", "keypart": {"label": "none", "polygon_uv": [], "visible": False}}
-    descs, labels = sample_examples(_FakeDetector(3), _sample(textile), max_negatives=None)
+    descs, labels = _examples(3, _sample(textile), max_negatives=None)
     assert labels == ["none", "none", "none"]
     assert [d.tolist() for d in descs] == [[0, 0], [1, 1], [2, 2]]
-    descs, labels = sample_examples(_FakeDetector(3), _sample(textile))
+    descs, labels = _examples(3, _sample(textile))
     assert labels == ["none"] and descs[0].tolist() == [0, 0]  # at most 1 negative by default
     # a garment whose key part is hidden: its polygon is not a positive
     hidden = {
@@ -46,7 +59,7 @@ def test_none_sample_gives_only_none_even_on_a_region_covering_everything():
             "visible": False,
         },
     }
-    _, labels = sample_examples(_FakeDetector(2), _sample(hidden), max_negatives=None)
+    _, labels = _examples(2, _sample(hidden), max_negatives=None)
     assert labels == ["none", "none"]
 
 

@@ -56,7 +56,7 @@ def test_replay_equals_clothgrasp_train_and_detect(tmp_path):
     train, test = samples[:4], samples[4:]
     # training: the same regions, in the same order, as clothgrasp train (1 negative per sample)
     X, y = tool.train_set(train, 1)
-    model, X_ref, y_ref = train_model(paths[:4], max_negatives=1)
+    model, X_ref, y_ref = train_model(paths[:4], max_negatives=1, loader=load_sample)
     assert y == y_ref and np.array_equal(np.stack(X), X_ref)
     # detection: the same label as the pipeline, on every sample (the bundled model, which
     # recognises these scenes; a 4-sample model recognises none)

@@ -35,6 +35,7 @@ from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
 from clothgrasp_ros.perception.grasp.select import select_grasps  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
@@ -57,13 +58,14 @@ def diagnose(samples, detector, with_model):
         if not truth.any():
             continue
         gt_uv = [g["uv"] for g in meta["grasp_points"] if g.get("visible", True)]
-        _, cands = detector.keypart_candidates(prep)
+        paper = PaperDetector(detector.config)
+        cands = paper.candidates(prep).rc
         hit = bool(len(cands) and poly[cands[:, 0], cands[:, 1]].any())
-        described = detector.describe_candidates(prep, cands)
+        described = paper.describe(prep, cands)
         best_iou = max([_iou(r, truth) for _, r, _ in described], default=0.0)
         rr, cc = np.nonzero(truth)
         centre = np.array([[int(round(rr.mean())), int(round(cc.mean()))]])
-        gt_seed = detector.describe_candidates(prep, centre)
+        gt_seed = paper.describe(prep, centre)
         seed_iou = _iou(gt_seed[0][1], truth) if gt_seed else 0.0
         row = {
             "name": s.name,

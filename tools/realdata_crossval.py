@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from clothgrasp_ros.evaluation.metrics import LOCATE_DISTANCE_M, keypart_distance  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
-from clothgrasp_ros.perception.keypart.paper.model import bundled_model_path, load_model  # noqa: E402
+from clothgrasp_ros.perception.keypart.detector import load_detector  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import (  # noqa: E402
     extend_model,
     polygon_mask,
@@ -93,7 +93,7 @@ def main(argv=None) -> int:
     if not FRAMES.is_dir():
         print(f"{FRAMES}: the real frames are not here (shared/ folder)", file=sys.stderr)
         return 2
-    base = load_model(bundled_model_path() if args.base == "bundled" else args.base)
+    base = load_detector(model=None if args.base == "bundled" else args.base).model
     samples = list(iter_dataset(FRAMES, LABELS))
     det0 = GraspDetector(model=base)
     # the regions of every frame, once (the base model does not change them)

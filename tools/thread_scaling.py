@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     from threadpoolctl import threadpool_limits
 
     from clothgrasp_ros import read_pcd
-    from clothgrasp_ros.perception.keypart.paper import detector as K
+    from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
     from clothgrasp_ros.perception.pipeline import GraspDetector
     from clothgrasp_ros.perception.scene import segmentation as S
     from clothgrasp_ros.perception.scene.prepare import outline_of
@@ -51,7 +51,8 @@ def main(argv=None) -> int:
     c = det.config
     planes = [S.fit_table_plane(x, distance=c.table_distance, _inliers=False)[0] for x in clouds]
     preps = [det.prepare(x) for x in clouds]
-    cands = [K.keypart_candidates(c, p)[1] for p in preps]
+    paper = PaperDetector(c)
+    cands = [paper.candidates(p).rc for p in preps]
     stages = {
         "plane + raised mask": lambda i: S.segment_garment(
             clouds[i],
@@ -59,8 +60,8 @@ def main(argv=None) -> int:
             min_area=c.min_garment_area_px,
         ),
         "outline": lambda i: outline_of(c, clouds[i], planes[i]),
-        "entropy + candidates": lambda i: K.keypart_candidates(c, preps[i]),
-        "contours + descriptors": lambda i: K.describe_candidates(c, preps[i], cands[i]),
+        "entropy + candidates": lambda i: paper.candidates(preps[i]),
+        "contours + descriptors": lambda i: paper.describe(preps[i], cands[i]),
         "wrinkle stages": lambda i: det.analyse_wrinkles(preps[i]),
     }
     n = len(clouds) - len(clouds) % 2

@@ -40,8 +40,9 @@ sys.path.insert(0, str(ROOT))
 
 from clothgrasp_ros.io.dataset import list_samples, load_sample  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
+from clothgrasp_ros.perception.keypart.detector import load_detector  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.classifier import KeypartClassifier  # noqa: E402
-from clothgrasp_ros.perception.keypart.paper.model import bundled_model_path, load_model  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import (  # noqa: E402
     POSITIVE_IOU,
     polygon_mask,
@@ -68,12 +69,13 @@ def describe_sample(detector, sample):
     truth = poly & prep.garment if visible else None
     if truth is not None and not truth.any():
         truth = None
-    _, cands = detector.keypart_candidates(prep)
-    out["n_open"] = int(prep.n_opening_candidates)
+    paper = PaperDetector(detector.config)
+    openings = paper.opening_map(prep) if paper.needs_openings() else None
+    cands, out["n_open"] = paper.candidates(prep, openings)[1:]
     starts = cands
     if truth is not None:
         starts = np.vstack([seed_centre(poly)[None], cands])
-    described = detector.describe_candidates(prep, starts)
+    described = paper.describe(prep, starts, openings)
     if truth is not None:
         if described[0][2] is not None:
             out["seeds"].append(described[0][2])
@@ -254,7 +256,7 @@ def main(argv=None):
         if args.cache:
             cache = args.cache + "." + pathlib.Path(frames).name + ".json"
         reports[frames] = build_cache(frames, labels or None, cache)
-    base_model = load_model(bundled_model_path() if args.base == "bundled" else args.base)
+    base_model = load_detector(model=None if args.base == "bundled" else args.base).model
     bx, by = base_model.training_set()
     negatives = [None if n == "all" else int(n) for n in args.negatives.split(",")]
     ks = [int(k) for k in args.k.split(",")]

@@ -20,6 +20,7 @@ from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
 TITLES = {
     "segmentation": "1. garment segmentation",
     "normals": "2. surface normals",
+    "keypart": "3-7. key-part detector (paper: stages 3-7 below) and its model",
     "entropy": "3. orientation entropy (64 x 64 bins in the paper)",
     "candidates": "4. key-part candidates (entropy maxima)",
     "contour": "5. active contour around each candidate",

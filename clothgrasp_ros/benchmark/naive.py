@@ -29,6 +29,9 @@ from typing import Dict
 
 import numpy as np
 
+from ..perception.keypart.paper.contour import _energy
+from ..perception.keypart.paper.detector import PaperDetector
+
 __all__ = ["naive_stage_times", "direct_entropy", "NAIVE_STAGES"]
 
 #: The stages the naive composition replaces.
@@ -94,8 +97,6 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
     from skimage.filters import frangi as sk_frangi
     from skimage.segmentation import active_contour
 
-    from ..perception.keypart.paper.contour import _energy
-
     c = detector.config
     if prep is None:
         prep = detector.prepare(cloud)
@@ -121,7 +122,7 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
     )
     times["entropy"] = (time.perf_counter() - t0) * 1e3
 
-    _, cands = detector.keypart_candidates(prep)
+    cands = PaperDetector(c).candidates(prep).rc
     t0 = time.perf_counter()
     if len(cands):
         depth = np.where(prep.garment, prep.depth_filled, np.nan).astype(np.float32)

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
+from typing import Any, Dict, Optional
 
+from ..io.params import read_params_file
 from ..nodes.names import CLOUD_TOPIC
+from ..perception.config import GraspDetectorConfig, config_from_dict
+from ..perception.pipeline import GraspDetector
 
 
 def add_config_arguments(p, model: bool = True):
@@ -44,10 +49,27 @@ def _parse_overrides(items):
     return out
 
 
-def config_from_args(args):
-    from ..io.params import detector_config_from_file
-    from ..perception.config import config_from_dict
+def detector_config_from_file(
+    path, node: str = "clothgrasp_detector", extra: Optional[dict] = None
+) -> GraspDetectorConfig:
+    """A :class:`GraspDetectorConfig` from the ``/**`` and ``node`` sections of a parameter file.
 
+    Keys that are not detector parameters are refused with an error naming the
+    file and the key, so a typo never passes silently.
+    """
+    names = {f.name for f in dataclasses.fields(GraspDetectorConfig)}
+    sections = read_params_file(path)
+    values: Dict[str, Any] = {}
+    for sec_name in ("/**", node):
+        for k, v in sections.get(sec_name, {}).items():
+            if sec_name == "/**" and k not in names:
+                continue  # wildcard entries may belong to other nodes (use_sim_time, ...)
+            values[k] = v
+    values.update(extra or {})
+    return config_from_dict(values, source=os.fspath(path))
+
+
+def config_from_args(args):
     overrides = _parse_overrides(getattr(args, "param", []) or [])
     if getattr(args, "config", None):
         return detector_config_from_file(args.config, extra=overrides)
@@ -55,14 +77,12 @@ def config_from_args(args):
 
 
 def detector_from_args(args):
-    from ..perception.pipeline import GraspDetector
-
     config = config_from_args(args)
     model = getattr(args, "model", None)
     if model is not None and not os.path.isfile(model):
         raise ValueError(f"{model}: model file not found")
     detector = GraspDetector(config, model=model)
-    detector.model  # load now: a bad model is an error before the first file
+    detector.keypart_detector  # noqa: B018 - load now: a bad model is an error before the first file
     return detector
 
 

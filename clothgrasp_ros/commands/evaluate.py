@@ -3,7 +3,7 @@
 Protocol (Martínez & Ruiz-del-Solar, arXiv 1706.06694, Tables 1-3):
 
 * without ``--model``: a stratified split of the dataset by garment class,
-  ``--train-split`` (default 0.6) for training the key-part k-NN, the rest
+  ``--train-split`` (default 0.6) for training the key-part detector's model (the paper's: its k-NN), the rest
   for testing, seeded by ``--seed``;
 * with ``--model MODEL.npz`` or ``--model bundled`` (the package's model): no
   training, every sample of the dataset is a test sample (a labelled real set);
@@ -158,7 +158,7 @@ def run(args) -> int:
     from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
 
     dataset = importlib.import_module("clothgrasp_ros.io.dataset")
-    training = importlib.import_module("clothgrasp_ros.perception.keypart.paper.training")
+    keypart = importlib.import_module("clothgrasp_ros.perception.keypart.detector")
 
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
@@ -192,11 +192,10 @@ def run(args) -> int:
             train_samples = [
                 _LazySample(by_name[n][0], by_name[n][1], loader) for n in train_names
             ]
-            extra = {} if args.labels is None else {"labels": args.labels}  # for the workers
-            trained = training.train_model(
-                train_samples, config, jobs=args.jobs, progress=progress, **extra
+            trainer = keypart.detector_trainer(config.keypart_detector)
+            trained = trainer(
+                train_samples, config, loader=loader, jobs=args.jobs, progress=progress
             )
-            model = trained[0] if isinstance(trained, tuple) else trained
             if args.save_model:
                 model_path = args.save_model
                 parent = os.path.dirname(os.path.abspath(model_path))
@@ -204,7 +203,7 @@ def run(args) -> int:
             else:
                 tmpdir = tempfile.mkdtemp(prefix="clothgrasp-eval-")
                 model_path = os.path.join(tmpdir, "model.npz")
-            model.save(model_path)
+            trained.save(model_path)
             if not os.path.isfile(model_path) and os.path.isfile(model_path + ".npz"):
                 model_path += ".npz"
 

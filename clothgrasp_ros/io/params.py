@@ -1,4 +1,8 @@
-"""ROS 2 parameter files (``--params-file`` YAML) for the offline command and start-up checks."""
+"""ROS 2 parameter files (``--params-file`` YAML) for the offline command and start-up checks.
+
+Read as plain dicts; ``clothgrasp_ros.commands._common.detector_config_from_file``
+makes the detector's config of them.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ from typing import Any, Dict, Iterable, Optional
 
 import yaml
 
-__all__ = ["read_params_file", "detector_config_from_file"]
+__all__ = ["read_params_file"]
 
 
 def read_params_file(path, nodes: Optional[Iterable[str]] = None) -> Dict[str, Dict[str, Any]]:
@@ -53,27 +57,3 @@ def read_params_file(path, nodes: Optional[Iterable[str]] = None) -> Dict[str, D
         if nodes is None or key in ("/**",) or key in set(nodes):
             out[key] = dict(params)
     return out
-
-
-def detector_config_from_file(
-    path, node: str = "clothgrasp_detector", extra: Optional[dict] = None
-):
-    """A :class:`GraspDetectorConfig` from the ``/**`` and ``node`` sections of a parameter file.
-
-    Keys that are not detector parameters are refused with an error naming the
-    file and the key, so a typo never passes silently.
-    """
-    import dataclasses
-
-    from ..perception.config import GraspDetectorConfig, config_from_dict
-
-    names = {f.name for f in dataclasses.fields(GraspDetectorConfig)}
-    sections = read_params_file(path)
-    values: Dict[str, Any] = {}
-    for sec_name in ("/**", node):
-        for k, v in sections.get(sec_name, {}).items():
-            if sec_name == "/**" and k not in names:
-                continue  # wildcard entries may belong to other nodes (use_sim_time, ...)
-            values[k] = v
-    values.update(extra or {})
-    return config_from_dict(values, source=os.fspath(path))

@@ -25,10 +25,12 @@ VFH + k-NN).  Publishes, with the cloud's header (RELIABLE):
   entropy candidates as circles coloured by their k-NN label and the chosen
   contour in yellow).
 
-The model is the ``model_path`` parameter's file, or the bundled
-``clothgrasp_ros/data/keypart_model.npz`` when empty; a missing, corrupt or
-wrong-version model stops the node at start-up with one line naming the
-file (and a run-time change to a bad file is refused, the old model kept).
+The detector is the ``keypart_detector`` parameter's (``paper``: the paper's
+chain) and its model the ``model_path`` parameter's file, or the detector's
+bundled model (``clothgrasp_ros/data/keypart_model.npz``) when empty; an
+unknown detector or a missing, corrupt or wrong-version model stops the node
+at start-up with one line naming the parameter and the file (and a run-time
+change to a bad one is refused, the old detector kept).
 
 Run::
 
@@ -38,7 +40,9 @@ Run::
 
 from __future__ import annotations
 
+import dataclasses
 import sys
+from typing import Optional
 
 import numpy as np
 from geometry_msgs.msg import PolygonStamped
@@ -48,7 +52,8 @@ from sensor_msgs.msg import Image, PointCloud2
 import msg_adapters
 
 from ..perception import labels as L
-from ..perception.keypart.paper.model import bundled_model_path
+from ..perception.config import GraspDetectorConfig
+from ..perception.keypart.detector import load_detector
 from ..perception.pipeline import GraspDetector
 from ..perception.results import KeypartResult, empty_keypart
 from ..perception.scene.cloud_check import unusable_reason
@@ -58,7 +63,18 @@ from .common import PUBLISHER_QOS, NodeError
 from .lifecycle import run_node
 from .params import KEYPART_PARAMS
 
-__all__ = ["KeypartNode", "load_model", "contour_points_3d", "candidates_overlay", "main"]
+__all__ = [
+    "KeypartNode",
+    "load_keypart_detector",
+    "load_model",
+    "contour_points_3d",
+    "candidates_overlay",
+    "main",
+]
+
+#: The parameters that choose the detector and its model: a change loads them again (a bad one
+#: is refused, the old detector kept).
+_MODEL_PARAMS = {"keypart_detector", "model_path"}
 
 #: Overlay colours (RGB) of the candidates' k-NN labels.
 LABEL_COLOURS = {
@@ -69,25 +85,33 @@ LABEL_COLOURS = {
 }
 
 
-def load_model(path: str):
-    """The key-part model of ``path`` (empty: the bundled one).
+def load_keypart_detector(config: GraspDetectorConfig):
+    """The key-part detector of ``config`` with its model (:func:`load_detector`).
 
     Raises
     ------
     NodeError
-        ``"model_path <file>: <reason>"`` for a missing, corrupt or
-        wrong-version file.
+        ``"keypart_detector <name>: <reason>"`` for an unknown detector,
+        ``"model_path <file>: <reason>"`` for a missing, corrupt, wrong-version
+        or mismatched model file.
     """
-    from ..perception.keypart.paper.classifier import KeypartClassifier
-
-    path = path or bundled_model_path()
     try:
-        return KeypartClassifier.load(path)
+        return load_detector(config)
     except (OSError, ValueError) as exc:
         msg = str(exc)
-        raise NodeError(
-            f"model_path {path}: {msg[len(path) + 2 :] if msg.startswith(path + ': ') else msg}"
-        ) from None
+        if msg.startswith("keypart_detector"):
+            raise NodeError(msg) from None
+        path = config.model_path
+        if path and not msg.startswith(path + ": "):
+            msg = f"{path}: {msg}"
+        raise NodeError(f"model_path {msg}") from None
+
+
+def load_model(path: str, config: Optional[GraspDetectorConfig] = None):
+    """The model of the key-part detector of ``config`` (default: the paper's) from ``path``
+    (empty: its bundled model); see :func:`load_keypart_detector`."""
+    base = config if config is not None else GraspDetectorConfig()
+    return load_keypart_detector(dataclasses.replace(base, model_path=path)).model
 
 
 def contour_points_3d(contour_rc, xyz, window: int = 3) -> np.ndarray:
@@ -173,7 +197,7 @@ class KeypartNode(DetectorNode):
 
     def __init__(self, subscribe: bool = True, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self._model = load_model(self.params["model_path"])
+        self._model = load_keypart_detector(self.config).model
         self._pending_model = None
         self.detector = GraspDetector(self.config, model=self._model)
         self.add_on_set_parameters_callback(self._check_model)
@@ -183,33 +207,33 @@ class KeypartNode(DetectorNode):
         self._pub_mask = self.create_publisher(Image, N.MASK_TOPIC, PUBLISHER_QOS)
         self._pub_entropy = self.create_publisher(Image, N.ENTROPY_TOPIC, PUBLISHER_QOS)
         self._pub_overlay = self.create_publisher(Image, N.OVERLAY_TOPIC, PUBLISHER_QOS)
-        self.last_prep = (
-            None  # (header key, Prepared) of the last frame, for a composed wrinkle_node
-        )
+        self.last_prep = None  # (header key, Frame) of the last frame, for a composed wrinkle_node
         self._sub = self.subscribe_cloud() if subscribe else None
         self.get_logger().info(
-            f"key-part model {self.params['model_path'] or bundled_model_path()}"
+            f"key-part detector {self.config.keypart_detector}, model "
+            f"{self.params['model_path'] or 'bundled'}"
             + (f"; listening on {self._sub.topic_name}" if self._sub else "")
         )
 
     # ------------------------------------------------------------------ parameters
     def _check_model(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "model_path":
-                try:
-                    self._pending_model = load_model(p.value)
-                except NodeError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
+        changed = {p.name: p.value for p in params if p.name in _MODEL_PARAMS}
+        if changed:
+            try:
+                config = dataclasses.replace(self.config, **changed)
+                self._pending_model = load_keypart_detector(config).model
+            except (NodeError, TypeError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def on_config_changed(self, changed):
-        if "model_path" in changed and self._pending_model is not None:
+        if _MODEL_PARAMS & set(changed) and self._pending_model is not None:
             self._model, self._pending_model = self._pending_model, None
         self.detector = GraspDetector(self.config, model=self._model)
 
     # ------------------------------------------------------------------ frames
     def detect(self, cloud):
-        """(KeypartResult, Prepared or None) of one cloud; an unusable cloud gives no detection."""
+        """(KeypartResult, Frame or None) of one cloud; an unusable cloud gives no detection."""
         if unusable_reason(cloud) is not None:
             return empty_keypart(cloud.shape), None
         prep = self.detector.prepare(cloud)

@@ -38,6 +38,7 @@ NODE_STAGES = {
     N.KEYPART_NODE: (
         "segmentation",
         "normals",
+        "keypart",
         "entropy",
         "candidates",
         "contour",

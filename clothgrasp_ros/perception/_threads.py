@@ -1,4 +1,8 @@
-"""One small thread pool per purpose, shared by the stages that split work over rows.
+"""Thread pools of the stages, BLAS set to one thread, and the per-stage timer.
+
+One small thread pool per purpose, shared by the stages that split work over
+rows, and the stage pool (:data:`STAGE_POOL`) on which :func:`submit` runs a
+stage beside the calling thread.
 
 numba (``nogil=True``) and OpenCV release the GIL, so two threads use the two
 cores of the target machine.  A pool is made again in a forked child, whose
@@ -10,9 +14,12 @@ from __future__ import annotations
 import functools
 import os
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from typing import Dict
 
-__all__ = ["thread_pool", "one_blas_thread"]
+__all__ = ["thread_pool", "one_blas_thread", "StageTimer", "STAGE_POOL", "Done", "submit"]
 
 _POOLS = {}
 
@@ -73,3 +80,48 @@ def _limit_blas():
 
 
 _LOCK = threading.Lock()
+
+
+class StageTimer:
+    """``with timer("stage"):`` adds the block's wall time (ms) to ``timings[stage]``."""
+
+    def __init__(self, timings: Dict[str, float]):
+        self.timings = timings
+
+    @contextmanager
+    def __call__(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[name] = self.timings.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+
+
+#: The thread pool of the stages that run beside the calling thread (two workers: the depth
+#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
+#: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
+#: workers cannot deadlock.
+STAGE_POOL = "clothgrasp-stages"
+
+
+class Done:
+    """The already computed result of a stage run without a pool (a Future's ``result``)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def submit(pool, timings, name, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` on ``pool`` (now, in this thread, when None), its wall time added
+    to ``timings[name]`` in ms (each name is written by one thread only)."""
+
+    def job():
+        with StageTimer(timings)(name):
+            return fn(*args, **kwargs)
+
+    return Done(job()) if pool is None else pool.submit(job)

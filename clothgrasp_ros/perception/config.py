@@ -9,19 +9,28 @@ offline ``clothgrasp`` command cannot drift apart.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from typing import Any, Dict, Optional, Tuple
 
 __all__ = ["GraspDetectorConfig", "param", "config_from_dict", "describe"]
 
 
-def param(default, description: str, *, low=None, high=None, choices=None, stage: str = ""):
-    """A config field with its ROS parameter description and range."""
+#: What a ``keypart_detector`` value looks like: a registered name, or ``package.module:Class``
+#: (:mod:`.keypart.detector`).
+DETECTOR_NAME = re.compile(r"^(?:[a-z][a-z0-9_]*|[A-Za-z_][\w.]*:[A-Za-z_]\w*)$")
+
+
+def param(
+    default, description: str, *, low=None, high=None, choices=None, pattern=None, stage: str = ""
+):
+    """A config field with its ROS parameter description and range (or choices, or a pattern)."""
     meta = {
         "description": description,
         "low": low,
         "high": high,
         "choices": choices,
+        "pattern": pattern,
         "stage": stage,
     }
     if isinstance(default, (list, tuple)):
@@ -104,6 +113,21 @@ class GraspDetectorConfig:
         low=1,
         high=10,
         stage="normals",
+    )
+    # -- 3-7. key part ----------------------------------------------------
+    keypart_detector: str = param(
+        "paper",
+        "key-part detector: paper (the paper's orientation entropy, active contours, VFH and "
+        "k-NN: the entropy to classifier parameters), another detector's name, or "
+        "package.module:Class for a detector of one's own",
+        pattern=DETECTOR_NAME,
+        stage="keypart",
+    )
+    model_path: str = param(
+        "",
+        "the key-part detector's model file (paper: a k-NN model .npz); empty: the model bundled "
+        "with the package",
+        stage="keypart",
     )
     # -- 3. entropy -------------------------------------------------------
     entropy_radius_px: int = param(
@@ -244,9 +268,6 @@ class GraspDetectorConfig:
         low=1,
         high=100,
         stage="classifier",
-    )
-    model_path: str = param(
-        "", "key-part model (.npz); empty: the model bundled with the package", stage="classifier"
     )
     fallback_min_votes: int = param(
         0,
@@ -400,6 +421,11 @@ def validate(config: GraspDetectorConfig) -> None:
                 raise TypeError(f"{f.name} must be a string, got {value!r}")
             if meta.get("choices") and value not in meta["choices"]:
                 raise ValueError(f"{f.name} must be one of {meta['choices']}, got {value!r}")
+            if meta.get("pattern") is not None and not meta["pattern"].match(value):
+                raise ValueError(
+                    f"{f.name} must be a detector name (e.g. 'paper') or "
+                    f"'package.module:Class', got {value!r}"
+                )
             items = ()
         for v in items:
             if v != v:

@@ -1,9 +1,9 @@
 """What the stages of :class:`~clothgrasp_ros.perception.pipeline.GraspDetector` return.
 
-:class:`Prepared` is shared by the key-part and the wrinkle stages of one
-frame; :class:`KeypartResult` (stages 3-7), :class:`WrinkleResult` (stages
-8-10) and :class:`GraspResult` (stage 11) are what keypart_node, wrinkle_node
-and grasp_node publish; :class:`Detection` holds all three.  The ``empty_*``
+:class:`Frame` (the scene stages' output) is what the key-part and the
+wrinkle stages of one frame read; :class:`KeypartResult` (stages 3-7),
+:class:`WrinkleResult` (stages 8-10) and :class:`GraspResult` (stage 11) are
+what keypart_node, wrinkle_node and grasp_node publish; :class:`Detection` holds all three.  The ``empty_*``
 constructors give the "no detection" value of each, of a frame's shape.
 All pixel coordinates are (row, col) = ``rc``; points are metres in the
 camera frame.
@@ -11,7 +11,6 @@ camera frame.
 
 from __future__ import annotations
 
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
@@ -21,6 +20,7 @@ from ..types import OrganizedCloud
 from . import labels as L
 
 __all__ = [
+    "Frame",
     "Prepared",
     "KeypartResult",
     "WrinkleResult",
@@ -32,9 +32,15 @@ __all__ = [
 ]
 
 
-@dataclass
-class Prepared:
-    """What the key-part and the wrinkle stages share for one frame.
+@dataclass(frozen=True)
+class Frame:
+    """One frame after the scene stages: what every later stage reads, and nothing else.
+
+    Immutable: a stage that computes something for another returns it; it
+    never writes it here.  The arrays are read-only (``flags.writeable``
+    False), so a stage cannot change what a stage beside it reads.  The one
+    record that grows is ``timings_ms``: each stage adds its own wall time
+    under its own name, and no stage reads it.
 
     Attributes
     ----------
@@ -43,51 +49,56 @@ class Prepared:
     garment : (H, W) bool
         The pixels the key-part and wrinkle stages work on: the raised part
         of the garment (height above the table), whose holes are the
-        openings the key-part candidates start from.  The model was trained
-        on these regions.
+        openings the paper's key-part candidates start from (the bundled
+        model was trained on these regions); ``stage_mask: outline`` makes it
+        the outline.
     normals : (H, W, 3) float32
-        Unit normals toward the camera, NaN where undefined.
+        Unit normals toward the camera, NaN where undefined (computed on the
+        garment's bounding box only).
     depth_filled : (H, W) float32
         Depth in metres, NaN-free.
-    timings_ms : dict of str to float
-        Wall time of each stage run so far, milliseconds.
-    n_opening_candidates : int
-        How many of the first key-part candidates are openings of the garment mask.
-    openings : tuple or None
-        The garment's ``opening_map``, made on first use
-        (:func:`.keypart_stage.frame_openings`).
-    openings_pending : concurrent.futures.Future or None
-        ``openings`` being made on another thread (:meth:`.pipeline.GraspDetector.detect`
-        starts it beside the entropy); :func:`.keypart_stage.frame_openings` waits for it.
     outline : (H, W) bool or None
-        The whole garment (:func:`.segmentation_rgbd.segment_garment_rgbd`:
+        The whole garment (:func:`.scene.outline.segment_garment_rgbd`:
         height and colour), which ``garment`` lies within; grasp points are
         kept on it.  None: the same as ``garment``.
-    frame_features : dict or None
-        Per-frame maps of :func:`.keypart_stage.describe_candidates` (the shape maps,
-        the context features), made on first use and shared by its calls on the frame.
+    plane : (4,) float64 or None
+        The table plane ``[a, b, c, d]`` RANSAC fitted (unit normal toward
+        the camera; :func:`.scene.segmentation.fit_table_plane`); None when
+        the garment mask was given or no plane was found.
+    timings_ms : dict of str to float
+        Wall time of each stage run so far, milliseconds.
     """
 
     cloud: OrganizedCloud
     garment: np.ndarray
     normals: np.ndarray
     depth_filled: np.ndarray
-    timings_ms: Dict[str, float] = field(default_factory=dict)
-    n_opening_candidates: int = 0
-    openings: Optional[tuple] = None
-    openings_pending: Optional[Future] = field(default=None, repr=False)
     outline: Optional[np.ndarray] = None
-    frame_features: Optional[dict] = None
+    plane: Optional[np.ndarray] = None
+    timings_ms: Dict[str, float] = field(default_factory=dict, compare=False)
 
     @property
     def garment_outline(self) -> np.ndarray:
         """The whole garment: ``outline``, or ``garment`` when there is none."""
         return self.garment if self.outline is None else self.outline
 
+    @property
+    def shape(self):
+        """(H, W) of the frame."""
+        return self.cloud.shape
+
+
+#: The former name of :class:`Frame`.
+Prepared = Frame
+
 
 @dataclass
 class KeypartResult:
-    """The recognised key part of one frame (stages 3-7).
+    """The recognised key part of one frame (stages 3-7): what every key-part detector returns.
+
+    Grasp selection, the nodes and the command line read ``label``, ``mask``
+    and ``contour_rc``; the other fields are each detector's evidence, for
+    figures and debugging (a detector without candidates leaves them empty).
 
     Attributes
     ----------
@@ -98,14 +109,17 @@ class KeypartResult:
     contour_rc : (M, 2) float64
         Its contour, (row, col).
     candidates_rc : (N, 2) int
-        The candidates: the openings of the garment mask, then the entropy maxima.
+        The candidate places the detector examined (the paper's: the openings
+        of the garment mask, then the entropy maxima); may be empty.
     candidate_labels : list of str
-        k-NN labels of the first candidates; the rest were not examined.
+        The label each of the first candidates was given; the rest were not examined.
     score : float
-        Mean distance of the winning label's k-NN neighbours (smaller is
-        better); inf with no detection.
+        How far the answer is from certain, smaller is better (the paper's:
+        the mean distance of the winning label's k-NN neighbours); inf with no
+        detection.
     entropy : (H, W) float32 or None
-        The orientation-entropy image, for debugging and figures.
+        An image of the detector's evidence, for debugging and figures (the
+        paper's: the orientation entropy).
     """
 
     label: Optional[str]

@@ -1,7 +1,7 @@
 """Grasp points from the key part's geometry: the ``improved`` grasp method.
 
 Replaces the choice among wrinkle candidates of the paper's Algorithms 2 and 3
-(:mod:`.grasp`; Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3):
+(:mod:`.paper`; Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3):
 :func:`neck_targets` places the two neck points in the frame of the neck
 opening (the hole of the key-part mask), :func:`waist_targets` at the waist
 region's ends moved inward, both from the mask alone (and, for the neck's up
@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..keypart.geometry import as_bool_mask, contour_extremes
-from ..keypart.paper.openings import mask_holes
+from ..keypart.geometry import contour_extremes, opening_frame
 
 __all__ = [
-    "opening_frame",
     "neck_targets",
     "waist_targets",
     "points_from_candidates",
@@ -38,55 +36,6 @@ NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
 #: Inset of the waist grasp points from the ends of the waist region, as a
 #: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).
 WAIST_INSET = 0.035
-
-
-def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
-    """The neck opening inside a key-part mask: centre, half width, axes.
-
-    The opening is the largest interior hole of the mask (the neck region is
-    the collar band around the opening, the opening itself being off the
-    garment).  Its lateral axis ``l`` is the major axis of the hole's pixels
-    (a neck opening is wider than high) and its half width ``a`` is
-    ``2 sqrt(var along l)`` (the semi-axis for a filled ellipse).  The up
-    axis ``u`` is the minor axis, oriented away from the centroid of
-    ``candidates_rc`` (wrinkle candidates cover the garment, so their
-    centroid lies toward the body, below the neck); with no candidates its
-    sign is arbitrary (the +row direction).  When the opening is round
-    (``sqrt(lambda_max / lambda_min) < min_elongation``) and candidates are
-    given, ``u`` is the direction from their centroid to the opening's centre
-    instead (a round opening's axes are noise).
-
-    Returns
-    -------
-    (centre_rc (2,), a float px, l (2,), u (2,)) float64, or None without a hole of >= 20 pixels.
-    """
-    m = as_bool_mask(keypart_mask)
-    lab, areas, cen = mask_holes(m, 20)
-    if len(areas) == 0:
-        return None
-    k = int(np.argmax(areas))
-    pts = np.argwhere(lab == k + 1).astype(np.float64)
-    centre = pts.mean(axis=0)
-    cov = np.cov((pts - centre).T)
-    w, v = np.linalg.eigh(cov)
-    l_ax = v[:, 1]
-    u_ax = v[:, 0]
-    body = None
-    if candidates_rc is not None and len(candidates_rc):
-        body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
-    elong = float(np.sqrt(w[1] / w[0])) if w[0] > 0 else np.inf
-    if body is not None and elong < min_elongation and np.linalg.norm(centre - body) > 0:
-        # A round opening's axes are noise: "up" is then the direction from
-        # the candidates' centroid to the opening.
-        u_ax = (centre - body) / np.linalg.norm(centre - body)
-        l_ax = np.array([-u_ax[1], u_ax[0]])
-    elif body is not None:
-        if float((centre - body) @ u_ax) < 0:
-            u_ax = -u_ax
-    elif u_ax[0] < 0:
-        u_ax = -u_ax
-    a = 2.0 * float(np.sqrt(max(float(l_ax @ cov @ l_ax), 0.0)))
-    return centre, a, l_ax, u_ax
 
 
 def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None):

@@ -1,9 +1,11 @@
-"""Geometry of a key-part mask: its outer contour, centre and extreme points.
+"""Geometry of a key-part mask: its outer contour, centre, extreme points and opening.
 
-What the grasp rules of :mod:`.grasp` (Algorithms 2 and 3 of Martínez &
-Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3) and :mod:`.grasp_improved` derive
-from the mask alone, so that grasp_node (which receives only the mask) and
-the offline detector agree.  All pixel coordinates are (row, col) = ``rc``.
+What the grasp rules of :mod:`clothgrasp_ros.perception.grasp` (Algorithms 2
+and 3 of Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3, and the
+improved method) derive from the mask alone, so that grasp_node (which
+receives only the mask) and the offline detector agree; a key-part detector
+uses the same functions for the region it reports.  All pixel coordinates are
+(row, col) = ``rc``.
 """
 
 from __future__ import annotations
@@ -11,7 +13,15 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["as_bool_mask", "outer_contour", "neck_geometry", "contour_extremes", "region_contour"]
+__all__ = [
+    "as_bool_mask",
+    "outer_contour",
+    "neck_geometry",
+    "contour_extremes",
+    "region_contour",
+    "mask_holes",
+    "opening_frame",
+]
 
 
 def as_bool_mask(keypart_mask, name="keypart_mask"):
@@ -125,3 +135,88 @@ def region_contour(region, fallback):
     """
     contour, _ = neck_geometry(region)
     return contour.astype(np.float64) if len(contour) >= 3 else fallback
+
+
+def mask_holes(mask: np.ndarray, min_area: int = 1):
+    """Interior holes of a bool mask: background components not touching the image border.
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+    min_area : int >= 1
+        Smallest hole kept (pixels).
+
+    Returns
+    -------
+    labels : (H, W) int32
+        0 outside every kept hole, k >= 1 inside the k-th hole.
+    areas : (K,) int64
+        Area of hole k (index k - 1), pixels.
+    centroids_rc : (K, 2) float64
+        Centroid (row, col) of hole k.
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise ValueError(f"mask must be a 2-D (H, W) array, got shape {m.shape}")
+    if m.dtype != bool:
+        raise TypeError(f"mask must be a bool array, got dtype {m.dtype}")
+    if isinstance(min_area, bool) or not isinstance(min_area, (int, np.integer)) or min_area < 1:
+        raise ValueError(f"min_area must be an integer >= 1, got {min_area!r}")
+    H, W = m.shape
+    n, lab, stats, cen = cv2.connectedComponentsWithStats((~m).view(np.uint8), connectivity=4)
+    x, y, w, h, a = (stats[:, i] for i in range(5))
+    keep = (x > 0) & (y > 0) & (x + w < W) & (y + h < H) & (a >= int(min_area))
+    keep[0] = False  # label 0: the pixels of the mask itself
+    idx = np.flatnonzero(keep)
+    lut = np.zeros(n, np.int32)
+    lut[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
+    return lut[lab], a[idx].astype(np.int64), cen[idx][:, ::-1].astype(np.float64)
+
+
+def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
+    """The neck opening inside a key-part mask: centre, half width, axes.
+
+    The opening is the largest interior hole of the mask (the neck region is
+    the collar band around the opening, the opening itself being off the
+    garment).  Its lateral axis ``l`` is the major axis of the hole's pixels
+    (a neck opening is wider than high) and its half width ``a`` is
+    ``2 sqrt(var along l)`` (the semi-axis for a filled ellipse).  The up
+    axis ``u`` is the minor axis, oriented away from the centroid of
+    ``candidates_rc`` (wrinkle candidates cover the garment, so their
+    centroid lies toward the body, below the neck); with no candidates its
+    sign is arbitrary (the +row direction).  When the opening is round
+    (``sqrt(lambda_max / lambda_min) < min_elongation``) and candidates are
+    given, ``u`` is the direction from their centroid to the opening's centre
+    instead (a round opening's axes are noise).
+
+    Returns
+    -------
+    (centre_rc (2,), a float px, l (2,), u (2,)) float64, or None without a hole of >= 20 pixels.
+    """
+    m = as_bool_mask(keypart_mask)
+    lab, areas, cen = mask_holes(m, 20)
+    if len(areas) == 0:
+        return None
+    k = int(np.argmax(areas))
+    pts = np.argwhere(lab == k + 1).astype(np.float64)
+    centre = pts.mean(axis=0)
+    cov = np.cov((pts - centre).T)
+    w, v = np.linalg.eigh(cov)
+    l_ax = v[:, 1]
+    u_ax = v[:, 0]
+    body = None
+    if candidates_rc is not None and len(candidates_rc):
+        body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
+    elong = float(np.sqrt(w[1] / w[0])) if w[0] > 0 else np.inf
+    if body is not None and elong < min_elongation and np.linalg.norm(centre - body) > 0:
+        # A round opening's axes are noise: "up" is then the direction from
+        # the candidates' centroid to the opening.
+        u_ax = (centre - body) / np.linalg.norm(centre - body)
+        l_ax = np.array([-u_ax[1], u_ax[0]])
+    elif body is not None:
+        if float((centre - body) @ u_ax) < 0:
+            u_ax = -u_ax
+    elif u_ax[0] < 0:
+        u_ax = -u_ax
+    a = 2.0 * float(np.sqrt(max(float(l_ax @ cov @ l_ax), 0.0)))
+    return centre, a, l_ax, u_ax

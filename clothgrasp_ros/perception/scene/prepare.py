@@ -17,46 +17,17 @@ from typing import Dict
 import numpy as np
 
 from ...types import OrganizedCloud
-from ..keypart.paper.detector import StageTimer
-from ..results import Prepared
+from .._threads import StageTimer, submit
+from ..results import Frame
 from .depth_fill import fill_nan
 from .normals import estimate_normals
 from .outline import components_within, segment_garment_rgbd, table_plane
 from .segmentation import fit_table_plane, segment_garment
 
-__all__ = ["STAGE_POOL", "Done", "submit", "prepare_frame", "outline_of"]
-
-#: The thread pool of the stages that run beside the calling thread (two workers: the depth
-#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
-#: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
-#: workers cannot deadlock.
-STAGE_POOL = "clothgrasp-stages"
+__all__ = ["prepare_frame", "outline_of"]
 
 
-class Done:
-    """The already computed result of a stage run without a pool (a Future's ``result``)."""
-
-    __slots__ = ("value",)
-
-    def __init__(self, value):
-        self.value = value
-
-    def result(self):
-        return self.value
-
-
-def submit(pool, timings, name, fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` on ``pool`` (now, in this thread, when None), its wall time added
-    to ``timings[name]`` in ms (each name is written by one thread only)."""
-
-    def job():
-        with StageTimer(timings)(name):
-            return fn(*args, **kwargs)
-
-    return Done(job()) if pool is None else pool.submit(job)
-
-
-def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -> Prepared:
+def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -> Frame:
     """Stages 1-2 of a sanitized cloud (:func:`.cloud_check.sanitize_cloud`) and a checked mask.
 
     Parameters
@@ -72,7 +43,8 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
 
     Returns
     -------
-    Prepared
+    Frame
+        Its arrays read-only.
     """
     c = config
     timings: Dict[str, float] = {}
@@ -94,7 +66,7 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
             within=mask,
         )
 
-    outline_f = normals_f = None
+    outline_f = normals_f = ransac = None
     if garment_mask is not None:
         with t("segmentation"):
             garment = np.asarray(garment_mask, bool) & cloud.valid
@@ -103,7 +75,6 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
         if c.stage_mask != "raised":
             normals_f = normals_within(None)  # the stage mask is known only at the end
         with t("segmentation"):
-            ransac = None
             try:
                 ransac, _ = fit_table_plane(cloud, distance=c.table_distance, _inliers=False)
             except ValueError:
@@ -141,14 +112,22 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
     with t("prepare_wait"):
         normals = normals_f.result()
         depth = depth_f.result()
-    return Prepared(
+    return Frame(
         cloud=cloud,
-        garment=garment,
-        normals=normals,
-        depth_filled=depth,
+        garment=_read_only(garment),
+        normals=_read_only(normals),
+        depth_filled=_read_only(depth),
+        outline=None if outline is None else _read_only(outline),
+        plane=None if ransac is None else _read_only(np.array(ransac, np.float64)),
         timings_ms=timings,
-        outline=outline,
     )
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only (a view when ``a`` is shared with someone else: the mask given)."""
+    a = a.view()
+    a.flags.writeable = False
+    return a
 
 
 def outline_of(config, cloud, ransac) -> np.ndarray:

@@ -26,43 +26,9 @@ import cv2
 import numpy as np
 from numba import njit
 
-__all__ = ["mask_holes", "opening_map", "hole_candidates", "waist_band_region", "neck_ring_region"]
+from ..geometry import mask_holes
 
-
-def mask_holes(mask: np.ndarray, min_area: int = 1):
-    """Interior holes of a bool mask: background components not touching the image border.
-
-    Parameters
-    ----------
-    mask : (H, W) bool
-    min_area : int >= 1
-        Smallest hole kept (pixels).
-
-    Returns
-    -------
-    labels : (H, W) int32
-        0 outside every kept hole, k >= 1 inside the k-th hole.
-    areas : (K,) int64
-        Area of hole k (index k - 1), pixels.
-    centroids_rc : (K, 2) float64
-        Centroid (row, col) of hole k.
-    """
-    m = np.asarray(mask)
-    if m.ndim != 2:
-        raise ValueError(f"mask must be a 2-D (H, W) array, got shape {m.shape}")
-    if m.dtype != bool:
-        raise TypeError(f"mask must be a bool array, got dtype {m.dtype}")
-    if isinstance(min_area, bool) or not isinstance(min_area, (int, np.integer)) or min_area < 1:
-        raise ValueError(f"min_area must be an integer >= 1, got {min_area!r}")
-    H, W = m.shape
-    n, lab, stats, cen = cv2.connectedComponentsWithStats((~m).view(np.uint8), connectivity=4)
-    x, y, w, h, a = (stats[:, i] for i in range(5))
-    keep = (x > 0) & (y > 0) & (x + w < W) & (y + h < H) & (a >= int(min_area))
-    keep[0] = False  # label 0: the pixels of the mask itself
-    idx = np.flatnonzero(keep)
-    lut = np.zeros(n, np.int32)
-    lut[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
-    return lut[lab], a[idx].astype(np.int64), cen[idx][:, ::-1].astype(np.float64)
+__all__ = ["opening_map", "hole_candidates", "waist_band_region", "neck_ring_region"]
 
 
 def opening_map(garment_mask: np.ndarray, crack_px: int = 2, gap_px: int = 7, min_area: int = 30):

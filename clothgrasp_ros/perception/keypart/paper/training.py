@@ -32,13 +32,25 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ....io.dataset import load_sample
 from ... import labels as L
 from ...config import GraspDetectorConfig
 from ...pipeline import GraspDetector
 from .classifier import KeypartClassifier
+from .detector import PaperDetector
+from .model import bundled_model_path, check_model, load_model
 
-__all__ = ["polygon_mask", "seed_centre", "sample_examples", "train_model", "POSITIVE_IOU"]
+__all__ = [
+    "polygon_mask",
+    "seed_centre",
+    "sample_examples",
+    "train_model",
+    "extend_model",
+    "train_detector_model",
+    "TrainedModel",
+    "confusion_text",
+    "POSITIVE_IOU",
+    "MAX_NEGATIVES",
+]
 
 #: Least IoU between a candidate's region and the annotated key part for a positive.
 POSITIVE_IOU = 0.3
@@ -83,11 +95,18 @@ def sample_examples(
     max_negatives: Optional[int] = MAX_NEGATIVES,
     jitter_px: int = JITTER_PX,
     use_dataset_mask: bool = False,
+    paper: Optional[PaperDetector] = None,
 ) -> Tuple[List[np.ndarray], List[str]]:
     """Descriptors and labels of one labelled sample (see the module docstring).
 
-    ``max_negatives`` None keeps every negative; ``jitter_px`` 0 adds no
-    jittered positive seed.
+    ``detector``: the :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`
+    whose scene stages prepare the frame (its key-part model is not used);
+    ``sample``: an object with ``cloud``, ``meta`` (the sample JSON) and
+    ``mask`` (``clothgrasp_ros.io.dataset.Sample``).  ``max_negatives`` None
+    keeps every negative; ``jitter_px`` 0 adds no jittered positive seed.
+    ``paper``: whose :meth:`~.detector.PaperDetector.candidates` and
+    :meth:`~.detector.PaperDetector.describe` make the regions (default: a
+    :class:`~.detector.PaperDetector` of ``detector.config``).
     """
     meta = sample.meta
     cloud = sample.cloud
@@ -95,6 +114,7 @@ def sample_examples(
     # dataset's NAME_mask.png (openings filled): the regions and their shape
     # features must be made the same way at training and at detection.
     prep = detector.prepare(cloud, sample.mask if use_dataset_mask else None)
+    paper = paper if paper is not None else PaperDetector(detector.config)
     descs: List[np.ndarray] = []
     labels: List[str] = []
     if not prep.garment.any():
@@ -109,7 +129,8 @@ def sample_examples(
     )
     if truth is not None and not truth.any():
         truth = None
-    _, cands = detector.keypart_candidates(prep)
+    openings = paper.opening_map(prep) if paper.needs_openings() else None
+    cands = paper.candidates(prep, openings).rc
     starts = cands
     n_seeds = 0
     if truth is not None:
@@ -129,7 +150,7 @@ def sample_examples(
         n_seeds = len(seeds)
         starts = np.vstack([np.stack(seeds), cands])
     n_neg = 0
-    for i, (_, region, desc) in enumerate(detector.describe_candidates(prep, starts)):
+    for i, (_, region, desc) in enumerate(paper.describe(prep, starts, openings)):
         if desc is None:
             continue
         if i < n_seeds:
@@ -150,17 +171,15 @@ def sample_examples(
 _WORKER = {}
 
 
-def _worker_init(config_dict, options, labels=None):
+def _worker_init(config_dict, options, loader):
     gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
     _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
-    _WORKER["labels"] = labels
+    _WORKER["loader"] = loader
 
 
 def _worker_run(pcd_path):
-    return sample_examples(
-        _WORKER["detector"], load_sample(pcd_path, _WORKER.get("labels")), **_WORKER["options"]
-    )
+    return sample_examples(_WORKER["detector"], _WORKER["loader"](pcd_path), **_WORKER["options"])
 
 
 def train_model(
@@ -170,7 +189,7 @@ def train_model(
     progress: bool = False,
     max_negatives: Optional[int] = MAX_NEGATIVES,
     jitter_px: int = JITTER_PX,
-    labels=None,
+    loader=None,
     require_keypart: bool = True,
 ):
     """Fit a :class:`~clothgrasp_ros.perception.keypart.paper.classifier.KeypartClassifier`.
@@ -178,8 +197,9 @@ def train_model(
     Parameters
     ----------
     samples : iterable of Sample or of str
-        Labelled samples (``clothgrasp_ros.io.dataset``) or the paths of their
-        PCD files (read one at a time; with ``jobs > 1`` each worker reads its own).
+        Labelled samples (``clothgrasp_ros.io.dataset.Sample``) or the paths of
+        their PCD files, read one at a time by ``loader`` (with ``jobs > 1``
+        each worker reads its own).
     config : GraspDetectorConfig, optional
     jobs : int
         Worker processes.
@@ -187,9 +207,10 @@ def train_model(
         Show a progress bar on stderr.
     max_negatives, jitter_px
         See :func:`sample_examples`.
-    labels : path, optional
-        Folder of the samples' ``NAME.json`` / ``NAME_mask.png`` when not beside
-        their PCD files (``load_sample(path, labels)``).
+    loader : callable, optional
+        ``loader(path) -> Sample`` for the samples given as paths (picklable
+        with ``jobs > 1``: e.g. ``functools.partial(clothgrasp_ros.io.dataset.load_sample,
+        labels=LABELS)``).
     require_keypart : bool
         Refuse a dataset that gives no key-part region (False: its regions are
         to be added to another model's, :func:`extend_model`).
@@ -201,6 +222,8 @@ def train_model(
     config = config or GraspDetectorConfig()
     options = {"max_negatives": max_negatives, "jitter_px": int(jitter_px)}
     samples = list(samples)
+    if loader is None and any(isinstance(s, str) for s in samples):
+        raise ValueError("train_model: samples given as paths need a loader (path -> Sample)")
     X: List[np.ndarray] = []
     y: List[str] = []
     bar = None
@@ -208,10 +231,10 @@ def train_model(
         bar = tqdm(total=len(samples), desc="train", unit="sample")
     if jobs > 1:
         paths = [s if isinstance(s, str) else s.pcd_path for s in samples]
-        if any(p is None for p in paths):
-            raise ValueError("train_model with jobs > 1 needs samples read from files")
+        if any(p is None for p in paths) or loader is None:
+            raise ValueError("train_model with jobs > 1 needs samples read from files by a loader")
         with ProcessPoolExecutor(
-            jobs, initializer=_worker_init, initargs=(config.to_dict(), options, labels)
+            jobs, initializer=_worker_init, initargs=(config.to_dict(), options, loader)
         ) as pool:
             for d, lab in pool.map(_worker_run, paths, chunksize=2):
                 X.extend(d)
@@ -221,9 +244,7 @@ def train_model(
     else:
         detector = GraspDetector(config)
         for s in samples:
-            d, lab = sample_examples(
-                detector, load_sample(s, labels) if isinstance(s, str) else s, **options
-            )
+            d, lab = sample_examples(detector, loader(s) if isinstance(s, str) else s, **options)
             X.extend(d)
             y.extend(lab)
             if bar:
@@ -285,3 +306,95 @@ def extend_model(base, X, y, config: Optional[GraspDetectorConfig] = None):
     model = KeypartClassifier(k=base.k, meta=meta)
     model.fit(Xa, ya)
     return model, Xa, ya
+
+
+def confusion_text(y_true, y_pred, labels) -> str:
+    """A small text confusion matrix (rows: truth, columns: prediction), counts."""
+    width = max(len(s) for s in labels) + 2
+    lines = ["truth \\ predicted".ljust(width) + "".join(s.rjust(width) for s in labels)]
+    for t in labels:
+        row = [sum(1 for a, b in zip(y_true, y_pred) if a == t and b == p) for p in labels]
+        lines.append(t.ljust(width) + "".join(str(v).rjust(width) for v in row))
+    return "\n".join(lines)
+
+
+class TrainedModel:
+    """A k-NN model fitted by :func:`train_detector_model`: what ``clothgrasp train`` saves.
+
+    Attributes
+    ----------
+    model : KeypartClassifier
+    X : (N, D) float64
+        Its training descriptors.
+    y : list of N str
+        Their labels.
+    n_samples : int
+        How many samples the new regions came from.
+    """
+
+    def __init__(self, model: KeypartClassifier, X, y, n_samples: int):
+        self.model, self.X, self.y, self.n_samples = model, X, y, int(n_samples)
+
+    def save(self, path) -> None:
+        """Write the model file (``.npz``)."""
+        self.model.save(path)
+
+    def summary(self) -> str:
+        """Regions per label, the training set's leave-one-out confusion matrix and accuracy."""
+        y = self.y
+        pred = self.model.leave_one_out()
+        labels = [lab for lab in (*L.KEYPART_LABELS, L.NONE) if lab in set(y) | set(pred)]
+        correct = sum(a == b for a, b in zip(y, pred))
+        return "\n".join(
+            [
+                f"trained on {self.n_samples} samples: {len(y)} regions "
+                + ", ".join(f"{lab} {y.count(lab)}" for lab in labels),
+                "training-set confusion matrix (leave-one-out k-NN, counts):",
+                confusion_text(y, pred, labels),
+                f"leave-one-out accuracy: {100.0 * correct / len(y):.1f}%",
+            ]
+        )
+
+
+def train_detector_model(
+    samples,
+    config: Optional[GraspDetectorConfig] = None,
+    *,
+    loader=None,
+    base=None,
+    jobs: int = 1,
+    progress: bool = False,
+    max_negatives: Optional[int] = MAX_NEGATIVES,
+) -> TrainedModel:
+    """:func:`train_model`, its regions added to ``base``'s when given (:func:`extend_model`).
+
+    Parameters
+    ----------
+    samples, config, loader, jobs, progress, max_negatives
+        See :func:`train_model`.
+    base : KeypartClassifier or str or path or None
+        A model, a model file, or ``"bundled"`` (the bundled model).
+
+    Raises
+    ------
+    ValueError
+        ``base`` is not a model trained with ``config``'s descriptor (naming the file).
+    """
+    config = config or GraspDetectorConfig()
+    samples = list(samples)
+    if base is not None and not isinstance(base, KeypartClassifier):
+        base = load_model(bundled_model_path() if base == "bundled" else base)
+    if base is not None:
+        check_model(base, config)
+    model, X, y = train_model(
+        samples,
+        config,
+        jobs=jobs,
+        progress=progress,
+        loader=loader,
+        max_negatives=max_negatives,
+        require_keypart=base is None,
+    )
+    if base is not None:
+        model, X, y = extend_model(base, X, y, config)
+    return TrainedModel(model, X, y, len(samples))

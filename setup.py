@@ -74,7 +74,7 @@ setup(
             "ruff>=0.5",  # the linter .ci/run runs (ruff.toml)
             "selenium>=4.15",  # the annotation page in Debian's chromium (test_annotate_browser)
         ],
-        # `clothgrasp synth --engine physics` (issue 15): MuJoCo's flex cloth, CPU only.
+        # `clothgrasp synth --engine physics`: MuJoCo's flex cloth, CPU only; docs/synth_physics.md
         "physics": ["mujoco>=4.0"],
     },
     options=_options,

@@ -1,4 +1,4 @@
-"""``clothgrasp detect`` end to end (issue 4): a synthetic scene whose ground truth
+"""``clothgrasp detect`` end to end: a synthetic scene whose ground truth
 it must find, and every real frame of ../shared/realdata without error."""
 
 import json

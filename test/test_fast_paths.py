@@ -126,7 +126,7 @@ def _patch_normals_reference(
     viewpoint=(0.0, 0.0, 0.0),
     return_curvature: bool = False,
 ):
-    """The previous implementation (main before issue 7), verbatim."""
+    """The previous implementation (main before the fast paths), verbatim."""
     p = np.asarray(points)
     if p.dtype.kind not in "fiu":
         raise TypeError(f"points must be a real numeric array, got dtype {p.dtype}")
@@ -241,7 +241,7 @@ def test_radius_neighbour_counts_equal_query_ball_point():
 def _evolve_snakes_reference(
     gx, gy, x, y, alpha=0.01, beta=0.1, gamma=0.01, max_px_move=1.0, max_iter=200, convergence=0.1
 ):
-    """The previous numpy loop (main before issue 7), verbatim."""
+    """The previous numpy loop (main before the fast paths), verbatim."""
     K, h, w = gx.shape
     n = x.shape[0]
     inv = snake_matrix(int(n), float(alpha), float(beta), float(gamma))
@@ -331,7 +331,7 @@ def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
             # 8 real frames x 8 candidates, identical regions.  A snake pressed
             # against the image border (col 639) moves up to 1 px differently
             # where one path clips at w - 1 and the other just inside it:
-            # within issue 7's "same answer within 1 pixel".
+            # within the fast paths' rule, "same answer within 1 pixel".
             np.testing.assert_allclose(ca, cb, rtol=0, atol=1.0)
             assert (ra != rb).sum() <= 10
 

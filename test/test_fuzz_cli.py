@@ -1,4 +1,4 @@
-"""``clothgrasp detect`` on bad input (issue 8): exit 0 with a result, or exit 2 with one line naming the file.
+"""``clothgrasp detect`` on bad input: exit 0 with a result, or exit 2 with one line naming the file.
 
 A seeded sample of the PCD fuzz cases (test/_fuzz.py) goes through
 ``clothgrasp_ros.cli.main`` in this process (a 30 s alarm per call guards

@@ -1,4 +1,4 @@
-"""Fuzzing msg_adapters (issue 8): mutated PointCloud2 / Image messages give a result or a ValueError naming the field.
+"""Fuzzing msg_adapters: mutated PointCloud2 / Image messages give a result or a ValueError naming the field.
 
 Each case is a message built from a valid one (32 x 24, every layout the
 adapters accept) with one or two of its fields changed: fields' names,

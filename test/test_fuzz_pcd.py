@@ -1,4 +1,4 @@
-"""Fuzzing the PCD reader (issue 8): every mutated file gives a cloud or a ValueError naming the file.
+"""Fuzzing the PCD reader: every mutated file gives a cloud or a ValueError naming the file.
 
 Seeded and bounded: ~1100 synthetic cases and ~1200 made from 32 x 24 crops of
 real frames, each read under a 2 s alarm (a hang guard, not a speed test) and
@@ -30,7 +30,7 @@ from clothgrasp_ros.types import OrganizedCloud
 #: Largest allocation a case may make (bytes): the files are < 10 kB (one is 2 MiB of header
 #: garbage).
 PEAK_LIMIT = 16 << 20
-#: Hang guard per case (seconds), the issue's bound.
+#: Hang guard per case (seconds), the bound docs/robustness.md states.
 CASE_SECONDS = 2.0
 
 

@@ -873,7 +873,7 @@ def _mutations(msg, rng, n):
 
 
 def test_fuzzed_messages_never_escape_and_the_next_frame_is_processed(ctx, model_path, synth_dir):
-    """Issue 8: 150 mutated messages into each node's callbacks (seeded): each is processed or dropped
+    """150 mutated messages into each node's callbacks (seeded): each is processed or dropped
     (counted, logged) as a bad message, and a real frame afterwards is processed.
 
     The cloud is 40 x 48 random points, large enough that the mutants which still

@@ -1,4 +1,4 @@
-"""GraspDetector's parallel wrinkle stage and warm-up (issue 7) keep the serial answers."""
+"""GraspDetector's parallel wrinkle stage and warm-up keep the serial answers."""
 
 import numpy as np
 

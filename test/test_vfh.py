@@ -2,7 +2,7 @@
 
 Golden fixtures: test/fixtures/vfh, made by tools/make_vfh_fixtures.sh (see COMMANDS.txt there).
 Histogram mass: f1, f2, f3 blocks each 100 * n_valid / (N - 1), f4 block 0, viewpoint block 100,
-so about 400 in all ("the 400-unit histogram" of issue 4).  The issue's bound is L1 < 1.
+so about 400 in all.  The parity bound on this 400-unit histogram is L1 < 1.
 """
 
 import pathlib
@@ -84,7 +84,7 @@ def test_parity_with_pcl_given_pcl_normals(ne_file, vfh_file):
     # digits PCL's ASCII writer keeps (we reproduce PCL's float32 accumulation).
     np.testing.assert_array_equal(h > 0, ref > 0)
     np.testing.assert_allclose(h, ref, rtol=2e-7, atol=1e-6)
-    assert np.abs(h - ref).sum() < 1.0  # the issue's bound, met by far
+    assert np.abs(h - ref).sum() < 1.0  # the parity bound, met by far
     npts = p.shape[0]
     # Mass: 100 * N / (N - 1) per angular block (all pairs valid here), 100 for the viewpoint.
     for blk in (F1, F2, F3):

@@ -14,7 +14,7 @@ pipeline:
 
 A key part counts as found when the winning candidate has the right label and its region
 touches the labelled key part (the replay has no 3-D centroid; ``clothgrasp evaluate``
-measures the 5 cm of the issue). Scores come from ``--folds``-fold cross-validation over
+measures the 5 cm localisation). Scores come from ``--folds``-fold cross-validation over
 the tuning dataset (the folds by sample index), and, for information, from the model
 trained on all of it and tested on ``--report`` datasets. The tool prints and writes the
 scores; the choice is the reader's (docs/accuracy.md, "Physics scenes", says how the

@@ -62,7 +62,7 @@ __all__ = [
 ]
 
 #: A recognised key part counts as found when its region's centroid lies this close (metres)
-#: to the labelled key part (issues 13 and 15: "within 5 cm").
+#: to the labelled key part (the accuracy targets' "within 5 cm", docs/accuracy.md).
 LOCATE_DISTANCE_M = 0.05
 
 #: Side of the square box around each grasp point, pixels (paper: 51 x 51).

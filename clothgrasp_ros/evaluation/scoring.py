@@ -174,9 +174,8 @@ def score_sample(
     rec["pred_label"] = det["label"]
     rec["correct"] = (det["label"] or NONE) == truth["label"]
     rec["garment_iou"] = det["garment_iou"]
-    # Localisation (issues 13 and 15): a visible key part is found when a key part is detected
-    # with its region's centroid within LOCATE_DISTANCE_M of the label; ``located`` also asks
-    # for the right label.
+    # Localisation: a visible key part is found when a key part is detected with its region's
+    # centroid within LOCATE_DISTANCE_M of the label; ``located`` also asks for the right label.
     dist = det["keypart_distance_m"] if truth["keypart_visible"] else None
     rec["keypart_distance_m"] = dist
     near = dist is not None and det["label"] is not None and dist <= metrics.LOCATE_DISTANCE_M

@@ -13,8 +13,8 @@ from glob import glob
 
 from setuptools import find_packages, setup
 
-# The node graph's names (executables and their modules), read by file path: the package is not
-# installed yet.
+# The node graph's names (executables and their modules), read by file path:
+# the package is not installed yet.
 names = runpy.run_path(
     os.path.join(os.path.dirname(os.path.abspath(__file__)), "clothgrasp_ros", "nodes", "names.py")
 )

@@ -29,8 +29,8 @@ from clothgrasp_ros.nodes import names as N
 from launch import LaunchDescription
 
 PACKAGE = N.PACKAGE
-# The topic every node subscribes to (or replay_node publishes) by default, the nodes'
-# `cloud_topic`.
+# The topic every node subscribes to (or replay_node publishes) by default,
+# the nodes' `cloud_topic`.
 DEFAULT_CLOUD_TOPIC = N.CLOUD_TOPIC
 
 

@@ -125,8 +125,8 @@ def from_pointcloud2(msg) -> OrganizedCloud:
     h, w = int(msg.height), int(msg.width)
     (ox, tx, _), (oy, ty, _), (oz, tz, _) = fields["x"], fields["y"], fields["z"]
     if tx == ty == tz == "f4" and oy == ox + 4 and oz == ox + 8:
-        # The usual layout: the 12 bytes of x y z of a point copied as one void element, not three
-        # floats.
+        # The usual layout: the 12 bytes of x y z of a point copied as one void element,
+        # not three floats.
         xyz = _strided(buf, msg, ox, "V12").copy().view(order + "f4").reshape(h, w, 3)
         if order == ">":
             xyz = xyz.astype(np.float32)

@@ -32,8 +32,8 @@ def main(argv):
         qos_profile_sensor_data if qos == "sensor_data" else 10,
     )
     msg = msg_adapters.to_pointcloud2(read_pcd(pcd), Header(frame_id=frame_id))
-    # wait for the three nodes' subscriptions (at most 30 s), as a driver started first would be
-    # heard
+    # wait for the three nodes' subscriptions (at most 30 s), as a driver started first
+    # would be heard
     deadline = time.monotonic() + 30
     while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)

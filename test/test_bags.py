@@ -376,8 +376,8 @@ def test_replay_node_plays_a_bag_at_scaled_timing_and_loops(ctx, bag, pcds):
         np.testing.assert_array_equal(
             next(B.read_bag_clouds(path)).cloud.xyz, from_pointcloud2(clouds[0]).xyz
         )
-        # second pass: every stamp moved on by the bag's length plus one frame period (0.6 s + 0.2
-        # s)
+        # second pass: every stamp moved on by the bag's length plus one frame period
+        # (0.6 s + 0.2 s)
         shifted = [sec * 10**9 + nsec + 800_000_000 for sec, nsec in stamps]
         assert [
             m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in clouds[n : 2 * n]

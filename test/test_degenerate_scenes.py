@@ -178,8 +178,8 @@ SCENES = {
     "huge_values": scene_huge_values,
     "millimetres": scene_millimetres,
 }
-#: Scenes where the answer must be "no detection" (nothing there to detect), with the reason's key
-#: words.
+#: Scenes where the answer must be "no detection" (nothing there to detect), with
+#: the reason's key words.
 NOTHING = {
     "empty_table": "garment",
     "all_nan": "valid",

@@ -107,8 +107,8 @@ def test_opening_features_band_profile():
     assert len(f) == 2 + len(PROFILE_BINS_MM) == 12
     # a square: covariance (40^2 - 1) / 12 on both axes
     assert abs(f[0] - 4 * np.sqrt((40**2 - 1) / 12) / 10) < 1e-9
-    # circularity 4 pi area / perimeter^2: 1600 pixels, the outline through the pixel centres 4 x
-    # 39 long
+    # circularity 4 pi area / perimeter^2: 1600 pixels, the outline through the pixel
+    # centres 4 x 39 long
     assert abs(f[1] - 4 * np.pi * 1600 / 156**2) < 1e-9
     prof = f[2:]
     # the band covers 1-20 px (Chebyshev) around the square, the body beyond is flat (and the base

@@ -10,13 +10,12 @@ from clothgrasp_ros.evaluation.metrics import box_iou
 from clothgrasp_ros.io.dataset import iter_dataset
 from clothgrasp_ros.synth.generator import generate_dataset
 
-# Seed 4242 with the bundled model (descriptor vfh+shape+context, opening_contour_scale
-# 1.5; the same with 0): samples 0 (shirt),
-# 2 (pants), 3 (shirt), 4 (t-shirt) and 5 (pants) are recognised with both grasp
-# points at IoU > 0.5; sample 1 (a t-shirt) is recognised as a t-shirt but its grasp
-# points are off the neck (IoU 0.28 / 0.30), one of the benchmark's known t-shirt
-# grasp failures.  (With the previous vfh+shape model, sample 1 was taken for a waist
-# and sample 2's waist points fell elsewhere on the band.)
+# Seed 4242 with the bundled model (descriptor vfh+shape+context, opening_contour_scale 1.5; the
+# same with 0): samples 0 (shirt), 2 (pants), 3 (shirt), 4 (t-shirt) and 5 (pants) are recognised
+# with both grasp points at IoU > 0.5; sample 1 (a t-shirt) is recognised as a t-shirt but its
+# grasp points are off the neck (IoU 0.28 / 0.30), one of the benchmark's known t-shirt grasp
+# failures.  (With the previous vfh+shape model, sample 1 was taken for a waist and sample 2's
+# waist points fell elsewhere on the band.)
 FOUND = (0, 2, 3, 4, 5)
 
 

@@ -117,8 +117,8 @@ def test_exact_values():
 
 
 def test_bins_contract():
-    # inclination 0 -> bin 0, pi -> clipped to bins-1; azimuth -pi.. -> 0, pi -> clipped to bins -
-    # 1
+    # inclination 0 -> bin 0, pi -> clipped to bins-1; azimuth -pi.. -> 0,
+    # pi -> clipped to bins - 1
     n = np.array(
         [[[0, 0, 1], [0, 0, -1], [-1, 0, 0], [-1, -0.0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0]]],
         np.float32,

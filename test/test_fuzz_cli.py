@@ -250,8 +250,8 @@ def test_detect_on_every_fuzz_file(tmp_path, capsys):
     results = [json.loads(x)["file"] for x in out.splitlines()]
     errors = err.splitlines()
     assert len(results) + len(errors) == len(files)
-    # every error line names its file (the longest name that matches: some names are prefixes of
-    # others)
+    # every error line names its file (the longest name that matches: some names are
+    # prefixes of others)
     named = [max((f for f in files if f in line), key=len, default=None) for line in errors]
     assert None not in named
     assert sorted(results + named) == sorted(files)

@@ -27,8 +27,8 @@ import pytest
 from clothgrasp_ros.io.pcd import read_pcd
 from clothgrasp_ros.types import OrganizedCloud
 
-#: Largest allocation a case may make (bytes): the files are < 10 kB (one is 2 MiB of header
-#: garbage).
+#: Largest allocation a case may make (bytes): the files are < 10 kB (one is 2 MiB
+#: of header garbage).
 PEAK_LIMIT = 16 << 20
 #: Hang guard per case (seconds), the bound docs/robustness.md states.
 CASE_SECONDS = 2.0

@@ -155,8 +155,8 @@ def test_arguments_default_to_installed_files(description):
         "rate_hz",
         "fastdds_profile",
     }
-    # the files the defaults point at exist in the source tree and setup.py installs them
-    # (share/<pkg>/config)
+    # the files the defaults point at exist in the source tree and setup.py
+    # installs them (share/<pkg>/config)
     rel = _substituted_path(args["params_file"])
     assert (ROOT / rel).is_file(), rel
     assert (

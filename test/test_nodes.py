@@ -194,8 +194,8 @@ def test_chain_one_executor_equals_detector(ctx, synth_dir, model_path):
                 [arrow.points[1].x, arrow.points[1].y, arrow.points[1].z], p
             )
         assert by_ns["label"][0].text == det.label
-        # the contour comes from keypart_node's PolygonStamped; a late one makes a second
-        # MarkerArray
+        # the contour comes from keypart_node's PolygonStamped; a late one makes
+        # a second MarkerArray
         assert spin_until(
             ex,
             lambda: any(
@@ -313,8 +313,8 @@ def test_refused_parameters_keep_the_old_value(ctx, model_path, tmp_path):
         before = {id(n): (dict(n.params), n.config) for n, _ in bad}
         for node, p in bad:
             (result,) = node.set_parameters([p])
-            # rclpy refuses a wrong type itself ("Wrong parameter type ..."); our validators name
-            # the parameter
+            # rclpy refuses a wrong type itself ("Wrong parameter type ...");
+            # our validators name the parameter
             assert not result.successful and (
                 p.name in result.reason or "type" in result.reason
             ), (p.name, result.reason)
@@ -697,8 +697,8 @@ def test_contour_points_3d_robust_to_nan():
     xyz[2, 3] = np.nan
     xyz[0:2, 0:2] = np.nan
     pts = contour_points_3d([[2, 3], [0.4, 0.2], [4, 5], [9, 9]], xyz, window=1)
-    # (2, 3): median of its 8 valid neighbours; (0, 0): no valid point within 1 -> left out; (9, 9)
-    # clipped to (4, 5)
+    # (2, 3): median of its 8 valid neighbours; (0, 0): no valid point within 1 -> left out;
+    # (9, 9) clipped to (4, 5)
     neigh = xyz[1:4, 2:5].reshape(-1, 3)
     neigh = neigh[np.isfinite(neigh).all(1)]
     np.testing.assert_array_equal(
@@ -907,8 +907,8 @@ def test_fuzzed_messages_never_escape_and_the_next_frame_is_processed(ctx, model
                 m.header = _header(1000 + i)
                 node.guarded("fuzz", cb, m)  # raises nothing, whatever the message
         assert keypart.stats.frames_dropped > 50 and wrinkle.stats.frames_dropped > 50
-        # every drop is a bad message (ValueError / TypeError of the adapters), not a perception
-        # failure
+        # every drop is a bad message (ValueError / TypeError of the adapters),
+        # not a perception failure
         for node in (keypart, wrinkle, grasp):
             assert not [k for k in node._warned if ":failed:" in k], sorted(node._warned)
         assert keypart.stats.frames_in == keypart.stats.frames_out + keypart.stats.frames_dropped

@@ -165,9 +165,9 @@ def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(
 def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, tmp_path):
     """640 x 480 clouds from a best-effort driver: matched, and every cloud received or reported lost."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
-    # 1 Hz: a node that takes longer than the period (a loaded machine) would let a received cloud
-    # be
-    # replaced in its depth-1 history before it runs, neither processed nor reported lost
+    # 1 Hz: a node that takes longer than the period (a loaded machine) would let a received
+    # cloud be replaced in its depth-1 history before it runs, neither processed nor
+    # reported lost
     count = 20
     probe, graph, _ = _run_graph(tmp_path, pcd, model_path, "sensor_data", 1.0, count)
     keypart, wrinkle = probe.diag["keypart_node"], probe.diag["wrinkle_node"]
@@ -176,16 +176,15 @@ def test_best_effort_driver_connects_and_reports_losses(synth_dir, model_path, t
         f"keypart_node {keypart['frames_in']} / {keypart['messages_lost']}, "
         f"wrinkle_node {wrinkle['frames_in']} / {wrinkle['messages_lost']}"
     )
-    # connected: the subscriptions switched to best effort (a reliable one would match no
-    # best-effort writer)
+    # connected: the subscriptions switched to best effort
+    # (a reliable one would match no best-effort writer)
     assert keypart["reliability"] == wrinkle["reliability"] == "best_effort"
     for name, d in (("keypart_node", keypart), ("wrinkle_node", wrinkle)):
         received, lost = int(d["frames_in"]), int(d["messages_lost"])
         assert int(d["frames_out"]) == received
-        # every cloud sent is accounted for in /diagnostics: received, or reported lost by the
-        # middleware
-        # (a loss is seen when a fragment of a later sample arrives, so the last few may be
-        # neither)
+        # every cloud sent is accounted for in /diagnostics: received, or reported lost by
+        # the middleware (a loss is seen when a fragment of a later sample arrives, so the
+        # last few may be neither)
         assert count - 4 <= received + lost <= count, (name, received, lost)
         if lost:  # warned once, naming the remedy
             log = (tmp_path / f"{name}.log").read_text()

@@ -99,9 +99,8 @@ def run(args) -> int:
         from .bagout import DetectionBag
 
         bag_out = DetectionBag(args.bag, storage=args.bag_storage, frame_id=args.frame_id)
-    # Pay numba's start-up (cache loads; a compile on the very first run after installing) before
-    # the
-    # first file, so its timings are its own.
+    # Pay numba's start-up (cache loads; a compile on the very first run after installing)
+    # before the first file, so its timings are its own.
     detector.warmup()
     failures = 0
     try:

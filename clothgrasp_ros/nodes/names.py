@@ -10,8 +10,8 @@ a leading ``/`` are relative: they resolve in the node's namespace
 
 PACKAGE = "clothgrasp_ros"
 
-#: The graph's nodes.  Each name is also the node's executable and its section in
-#: ``config/clothgrasp.yaml``.
+#: The graph's nodes.  Each name is also the node's executable and
+#: its section in ``config/clothgrasp.yaml``.
 REPLAY_NODE = "replay_node"
 KEYPART_NODE = "keypart_node"
 WRINKLE_NODE = "wrinkle_node"
@@ -34,8 +34,7 @@ def console_scripts() -> list:
     return [f"{exe} = {module}:main" for exe, module in EXECUTABLES.items()]
 
 
-# ---------------------------------------------------------------- camera (defaults of the topic
-# parameters)
+# ------------------------------------------------------- camera (defaults of the topic parameters)
 #: Organized PointCloud2 of the camera (the ``cloud_topic`` of every node that reads or plays it).
 CLOUD_TOPIC = "/camera/depth_registered/points"
 RGB_TOPIC = "/camera/rgb/image_raw"
@@ -46,11 +45,11 @@ CAMERA_INFO_TOPIC = "/camera/rgb/camera_info"
 #: keypart_node: label-coded mask (mono8) and the key part's contour (PolygonStamped).
 MASK_TOPIC = "clothgrasp/keypart/mask"
 CONTOUR_TOPIC = "clothgrasp/keypart/contour"
-#: keypart_node: the garment's outline (mono8, 255 garment / 0 not); grasp_node keeps the grasp
-#: points on it.
+#: keypart_node: the garment's outline (mono8, 255 garment / 0 not); grasp_node keeps
+#: the grasp points on it.
 GARMENT_TOPIC = "clothgrasp/garment/mask"
-#: keypart_node with ``debug:=true``: the orientation entropy (32FC1) and the candidates overlay
-#: (rgb8).
+#: keypart_node with ``debug:=true``: the orientation entropy (32FC1) and the candidates
+#: overlay (rgb8).
 ENTROPY_TOPIC = "clothgrasp/debug/entropy"
 OVERLAY_TOPIC = "clothgrasp/debug/candidates"
 #: wrinkle_node: candidates (PointCloud2), vesselness (32FC1), roughness index (Float32).

@@ -1,4 +1,4 @@
-"""the orientation entropy of the paper's key-part stages: the contract name
+"""The orientation entropy of the paper's key-part stages: the contract name
 ``clothgrasp_ros.perception.entropy``.
 
 The module lives in :mod:`clothgrasp_ros.perception.keypart.paper.entropy` (``perception/`` is laid

@@ -1,4 +1,4 @@
-"""the organized cloud's normals of the scene stages: the contract name
+"""The organized cloud's normals of the scene stages: the contract name
 ``clothgrasp_ros.perception.normals``.
 
 The module lives in :mod:`clothgrasp_ros.perception.scene.normals` (``perception/`` is laid

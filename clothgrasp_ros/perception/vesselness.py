@@ -1,4 +1,4 @@
-"""the multiscale Frangi vesselness of the wrinkle stages: the contract name
+"""The multiscale Frangi vesselness of the wrinkle stages: the contract name
 ``clothgrasp_ros.perception.vesselness``.
 
 The module lives in :mod:`clothgrasp_ros.perception.wrinkles.vesselness` (``perception/`` is laid

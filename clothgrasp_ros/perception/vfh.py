@@ -1,4 +1,4 @@
-"""the PCL-equal VFH of the paper's key-part descriptor: the contract name
+"""The PCL-equal VFH of the paper's key-part descriptor: the contract name
 ``clothgrasp_ros.perception.vfh``.
 
 The module lives in :mod:`clothgrasp_ros.perception.keypart.paper.vfh` (``perception/`` is laid

@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from . import __version__
+
 VERBS = {
     "synth": "make a labelled synthetic dataset",
     "train": "fit the key-part model from a labelled dataset",
@@ -46,7 +48,6 @@ def build_parser(only=None) -> argparse.ArgumentParser:
         prog="clothgrasp",
         description="Grasp points to unfold a garment seen by an overhead RGB-D camera.",
     )
-    from . import __version__
 
     parser.add_argument("--version", action="version", version=f"clothgrasp_ros {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB")

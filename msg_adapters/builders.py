@@ -78,6 +78,7 @@ def grasp_orientations(normals) -> np.ndarray:
     x /= np.linalg.norm(x, axis=1, keepdims=True)
     y = np.cross(z, x)
     rot = np.stack([x, y, z], axis=2)  # columns are the frame axes
+    # scipy.spatial takes ~0.25 s to import: only the pose arrays need it
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(rot).as_quat()

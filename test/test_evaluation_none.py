@@ -116,6 +116,11 @@ def test_evaluate_command_labels_apart_and_bundled_model(tmp_path, monkeypatch):
     modules["clothgrasp_ros.io.dataset"].load_sample = load_sample
     for name, module in modules.items():
         monkeypatch.setitem(sys.modules, name, module)
+    from clothgrasp_ros.evaluation import protocol  # it imported the real pipeline
+
+    monkeypatch.setattr(
+        protocol, "GraspDetector", modules["clothgrasp_ros.perception.pipeline"].GraspDetector
+    )
     frames, labels = tmp_path / "frames", tmp_path / "labels"
     frames.mkdir()
     labels.mkdir()

@@ -263,6 +263,8 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     record = {}
     for name, module in _fake_modules(record).items():
         monkeypatch.setitem(sys.modules, name, module)
+        if name == "clothgrasp_ros.perception.pipeline":  # protocol imported the real one
+            monkeypatch.setattr(protocol, "GraspDetector", module.GraspDetector)
     data = tmp_path / "data"
     data.mkdir()
     _write_dataset(data)
@@ -308,6 +310,8 @@ def test_evaluate_command_with_model_tests_everything(tmp_path, monkeypatch):
     record = {}
     for name, module in _fake_modules(record).items():
         monkeypatch.setitem(sys.modules, name, module)
+        if name == "clothgrasp_ros.perception.pipeline":  # protocol imported the real one
+            monkeypatch.setattr(protocol, "GraspDetector", module.GraspDetector)
     data = tmp_path / "data"
     data.mkdir()
     _write_dataset(data, per_class=2)
@@ -351,6 +355,8 @@ def test_evaluate_command_rejects_bad_meta(tmp_path, monkeypatch, capsys):
 
     for name, module in _fake_modules({}).items():
         monkeypatch.setitem(sys.modules, name, module)
+        if name == "clothgrasp_ros.perception.pipeline":  # protocol imported the real one
+            monkeypatch.setattr(protocol, "GraspDetector", module.GraspDetector)
     (tmp_path / "a.pcd").write_bytes(b"")
     (tmp_path / "a.json").write_text(json.dumps({"class": "sock", "keypart": {"label": "waist"}}))
     assert main(["evaluate", "--dataset", str(tmp_path), "--quiet"]) == 2

@@ -200,3 +200,163 @@ def test_names_module_is_a_leaf():
     names = runpy.run_path(str(path))
     assert names["NODE_NAMES"] == ("replay_node", "keypart_node", "wrinkle_node", "grasp_node")
     assert "clothgrasp_bringup = clothgrasp_ros.nodes.bringup:main" in names["console_scripts"]()
+
+
+# -------------------------------------------------------------------------- layers
+#: What each layer may import of the others (besides itself): the data flows one way, io and
+#: perception never import nodes, perception never imports io, nodes and commands sit on top.
+LAYERS = {
+    "clothgrasp_ros.types": set(),
+    "clothgrasp_ros.data": set(),  # the bundled model's folder
+    "msg_adapters": {"clothgrasp_ros.types"},
+    "clothgrasp_ros.perception": {"clothgrasp_ros.types"},
+    "clothgrasp_ros.io": {"clothgrasp_ros.types", "msg_adapters"},
+    "clothgrasp_ros": {"clothgrasp_ros.types", "clothgrasp_ros.io"},  # the package's __init__
+    "clothgrasp_ros.synth": {
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+    },
+    "clothgrasp_ros.evaluation": {
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+    },
+    "clothgrasp_ros.annotate": {
+        "clothgrasp_ros",
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+        "clothgrasp_ros.evaluation",
+    },
+    "clothgrasp_ros.nodes": {
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+        "msg_adapters",
+    },
+    "clothgrasp_ros.benchmark": {
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+        "clothgrasp_ros.synth",
+        "clothgrasp_ros.nodes",
+        "msg_adapters",
+    },
+    "clothgrasp_ros.commands": {
+        "clothgrasp_ros",
+        "clothgrasp_ros.types",
+        "clothgrasp_ros.io",
+        "clothgrasp_ros.perception",
+        "clothgrasp_ros.synth",
+        "clothgrasp_ros.evaluation",
+        "clothgrasp_ros.annotate",
+        "clothgrasp_ros.benchmark",
+        "clothgrasp_ros.nodes",
+        "msg_adapters",
+    },
+    "clothgrasp_ros.cli": {"clothgrasp_ros"},  # the verbs' modules by name, at run time
+}
+
+
+def _layer(module: str) -> str:
+    if module.startswith("msg_adapters"):
+        return "msg_adapters"
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 else parts[0]
+
+
+def layer_violations(graph) -> list:
+    """``(module, imported)`` pairs that cross layers the wrong way (:data:`LAYERS`)."""
+    bad = []
+    for mod, deps in sorted(graph.items()):
+        a = _layer(mod)
+        for dep in sorted(deps):
+            b = _layer(dep)
+            if b != a and b not in LAYERS.get(a, set()):
+                bad.append((mod, dep))
+    return bad
+
+
+def test_every_layer_is_listed():
+    assert {_layer(m) for m in project_modules()} <= set(LAYERS)
+
+
+def test_layer_checker_finds_a_wrong_way_import():
+    graph = {
+        "clothgrasp_ros.perception.pipeline": {"clothgrasp_ros.io.dataset"},
+        "clothgrasp_ros.io.bag": {"clothgrasp_ros.nodes.names", "clothgrasp_ros.types"},
+        "clothgrasp_ros.nodes.keypart_node": {"clothgrasp_ros.perception.pipeline"},
+    }
+    assert layer_violations(graph) == [
+        ("clothgrasp_ros.io.bag", "clothgrasp_ros.nodes.names"),
+        ("clothgrasp_ros.perception.pipeline", "clothgrasp_ros.io.dataset"),
+    ]
+
+
+def test_layers_are_kept():
+    bad = layer_violations(import_graph())
+    assert not bad, "imports across layers the wrong way:\n" + "\n".join(
+        f"{a} imports {b}" for a, b in bad
+    )
+
+
+def test_bag_reader_default_topic_is_the_nodes_cloud_topic():
+    from clothgrasp_ros.io.bag import DEFAULT_CLOUD_TOPIC
+    from clothgrasp_ros.nodes.names import CLOUD_TOPIC
+
+    assert DEFAULT_CLOUD_TOPIC == CLOUD_TOPIC
+
+
+# ----------------------------------------------------------- function-local imports
+#: The synthetic-scene generator keeps its own (MuJoCo is optional; save_sample is imported late
+#: there to keep `clothgrasp synth` quick); they are not checked here.
+LOCAL_IMPORTS_UNCHECKED = ("clothgrasp_ros/synth/", "clothgrasp_ros/commands/synth.py")
+
+
+def unexplained_local_imports(path: Path) -> list:
+    """Line numbers of imports inside functions whose block has no comment line right above."""
+    lines = path.read_text().splitlines()
+    out = []
+    for fn in ast.walk(ast.parse("\n".join(lines))):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        for node in ast.walk(fn):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            i = node.lineno - 2  # the line above, 0-based
+            # a block of imports shares the comment above its first line
+            while i >= 0 and (
+                lines[i].strip().startswith(("import ", "from "))
+                or lines[i].strip() in ("", ")")
+                or lines[i].startswith(" " * (node.col_offset + 4))
+            ):
+                i -= 1
+            if i < 0 or not lines[i].strip().startswith("#"):
+                out.append(node.lineno)
+    return sorted(set(out))
+
+
+def test_local_import_checker():
+    src = (
+        "def f():\n    # reason\n    import a\n    from b import (\n        c,\n    )\n"
+        "\n    import d\n\n\ndef g():\n    x = 1\n    import e\n"
+    )
+    p = Path(__file__).parent / "_structure_probe.tmp"
+    try:
+        p.write_text(src)
+        assert unexplained_local_imports(p) == [13]
+    finally:
+        p.unlink()
+
+
+def test_function_local_imports_say_why():
+    """Imports inside functions only for heavy or optional packages, each with its reason."""
+    bad = {}
+    for rel in _source_files():
+        if rel.parts[0] not in TOP_PACKAGES or str(rel).startswith(LOCAL_IMPORTS_UNCHECKED):
+            continue
+        lines = unexplained_local_imports(ROOT / rel)
+        if lines:
+            bad[str(rel)] = lines
+    assert not bad, f"function-local imports without a reason comment: {bad}"

@@ -21,9 +21,11 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
+from .. import __version__
 from ..io.bag import is_bag
 from ..io.dataset import CLASSES, label_paths, save_labels, validate_meta
 from ..io.pcd import read_pcd
+from ..perception.pipeline import GraspDetector
 from .images import decode_mask, depth_colour, mask_png, png, simplify_polygon
 
 __all__ = ["FrameStore", "KEYPART_OF", "STATE_FILE", "simplify_polygon", "decode_mask"]
@@ -164,8 +166,6 @@ class FrameStore:
     def _get_detector(self):
         if self._detector is None:
             if self._factory is None:
-                from ..perception.pipeline import GraspDetector
-
                 self._detector = GraspDetector()
             else:
                 self._detector = self._factory()
@@ -223,7 +223,6 @@ class FrameStore:
 
     def build_meta(self, name, body) -> dict:
         """The dataset JSON of the page's labels ``body`` (see docs/annotate.md)."""
-        from .. import __version__
 
         if not isinstance(body, dict):
             raise ValueError(f"labels must be a JSON object, got {type(body).__name__}")

@@ -30,8 +30,16 @@ import time
 from typing import Optional
 
 import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo
+
+from msg_adapters import stamp_ns
 
 from ..nodes import names as N
+from ..synth import generate_dataset
 from .processes import (
     PACKAGE_ROOT,
     GraphProcesses,
@@ -56,7 +64,6 @@ def default_frames(tmp: str) -> str:
     cand = PACKAGE_ROOT.parent / "shared" / "realdata"  # the project's frames, beside a checkout
     if cand.is_dir() and any(cand.glob("*.pcd")):
         return str(cand)
-    from ..synth import generate_dataset
 
     generate_dataset(tmp, count=6, seed=7)
     return tmp
@@ -68,13 +75,6 @@ POSES_TOPIC = "/" + N.POSES_TOPIC
 
 class _Probe:
     def __init__(self, context, frame_id):
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseArray
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import CameraInfo
-
-        from msg_adapters import stamp_ns
 
         self._ns = stamp_ns
         self.node = rclpy.create_node("clothgrasp_graph_probe", context=context)
@@ -184,7 +184,6 @@ def run_graph_benchmark(
         A node exited or nothing came back within ``startup_timeout_s``
         (the message holds the node's last log lines).
     """
-    import rclpy
 
     if not rate_hz > 0:
         raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")

@@ -93,6 +93,7 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
         ``normals``, ``entropy``, ``contour`` (all candidates), ``vesselness``
         and their ``total``, in ms.
     """
+    # the naive composition's own libraries (open3d is large): only bench --naive loads them
     import open3d as o3d
     from skimage.filters import frangi as sk_frangi
     from skimage.segmentation import active_contour

@@ -18,6 +18,9 @@ import sys
 import time
 from typing import Optional
 
+from clothgrasp_ros.io.pcd import read_pcd
+from clothgrasp_ros.perception.pipeline import GraspDetector
+
 __all__ = ["measure_startup"]
 
 
@@ -73,8 +76,6 @@ def measure_startup(path: str, model: Optional[str] = None, runs: int = 3) -> di
 
 def _child(argv) -> int:
     t0 = time.perf_counter()
-    from clothgrasp_ros.io.pcd import read_pcd
-    from clothgrasp_ros.perception.pipeline import GraspDetector
 
     t1 = time.perf_counter()
     detector = GraspDetector(model=argv[1] if len(argv) > 1 else None)

@@ -8,7 +8,12 @@ import os
 import sys
 from typing import Any, Dict, Optional
 
+import cv2
+import yaml
+
+from ..io.bag import is_bag, read_bag_clouds
 from ..io.params import read_params_file
+from ..io.pcd import read_pcd
 from ..nodes.names import CLOUD_TOPIC
 from ..perception.config import GraspDetectorConfig, config_from_dict
 from ..perception.pipeline import GraspDetector
@@ -38,7 +43,6 @@ def add_config_arguments(p, model: bool = True):
 
 
 def _parse_overrides(items):
-    import yaml
 
     out = {}
     for item in items:
@@ -133,7 +137,6 @@ def input_frames(path, topic=None, use_dataset_mask=False):
     ValueError
         Naming the file: unreadable PCD, no or damaged bag, no cloud topic.
     """
-    from ..io.bag import is_bag, read_bag_clouds
 
     if is_bag(path):
         if use_dataset_mask:
@@ -149,7 +152,6 @@ def input_frames(path, topic=None, use_dataset_mask=False):
 
 def load_cloud_for_detection(path, use_dataset_mask=False):
     """Read ``path`` and, with ``use_dataset_mask``, the ``NAME_mask.png`` beside it."""
-    from ..io.pcd import read_pcd
 
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
@@ -162,8 +164,6 @@ def load_cloud_for_detection(path, use_dataset_mask=False):
     cloud = read_pcd(path)
     mask = None
     if use_dataset_mask:
-        import cv2
-
         mpath = os.path.splitext(path)[0] + "_mask.png"
         if not os.path.isfile(mpath):
             raise ValueError(f"{mpath}: garment mask not found (needed by --mask dataset)")

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from ._common import add_config_arguments, check_at_least
+from ..annotate.frames import FrameStore
+from ..annotate.server import is_loopback, make_server
+from ._common import add_config_arguments, check_at_least, detector_from_args
 
 HELP = "label frames (garment mask, class, key part, grasp points) in a local web page"
 
@@ -27,9 +29,6 @@ def register(p):
 
 
 def run(args) -> int:
-    from ..annotate.frames import FrameStore
-    from ..annotate.server import is_loopback, make_server
-    from ._common import detector_from_args
 
     check_at_least(args, port=0)
     if args.port > 65535:

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from ..io.bag import BagWriter
 from ..nodes import names as N
 
 __all__ = ["DetectionBag"]
@@ -35,13 +36,12 @@ class DetectionBag:
     """
 
     def __init__(self, path, storage: str = "mcap", frame_id: str = "camera_rgb_optical_frame"):
-        from ..io.bag import BagWriter
-
         self.frame_id = frame_id
         self._bag = BagWriter(path, storage=storage).open()
         self._last_ns = 0
 
     def _header(self, frame):
+        # ROS's message packages (the ros extra): only --bag needs them
         from std_msgs.msg import Header
 
         if frame is not None:
@@ -55,6 +55,7 @@ class DetectionBag:
 
     def add(self, cloud, det, frame=None) -> None:
         """Write one frame: ``cloud`` (OrganizedCloud), its :class:`Detection`, its bag origin or None."""
+        # ROS's message packages (the ros extra): only --bag needs them, detect on PCD files not.
         import msg_adapters
 
         from ..nodes.grasp_node import grasp_markers

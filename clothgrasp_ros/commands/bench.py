@@ -25,10 +25,16 @@ import os
 import platform
 import resource
 import sys
+import tempfile
 import time
 
 import numpy as np
 
+from ..benchmark.naive import naive_stage_times
+from ..benchmark.startup import measure_startup
+from ..io.bag import is_bag
+from ..io.pcd import read_pcd, write_pcd
+from ..synth import generate_dataset
 from ._common import (
     add_input_arguments,
     check_at_least,
@@ -191,7 +197,6 @@ def _load():
 
 
 def _synthetic_files(tmp, count, seed):
-    from ..synth import generate_dataset
 
     if count < 1:
         raise ValueError(f"--synthetic must be >= 1, got {count}")
@@ -230,7 +235,6 @@ def _print_table(report):
 
 
 def _naive(detector, clouds, n_frames, fast_runs):
-    from ..benchmark.naive import naive_stage_times
 
     naive = []
     fast = []
@@ -264,6 +268,7 @@ def _naive(detector, clouds, n_frames, fast_runs):
 
 
 def _run_graph(args) -> int:
+    # ROS (the ros extra): only --graph needs rclpy; the stage timings do not.
     from ..benchmark.graph import format_report, run_graph_benchmark
 
     if args.rate <= 0 or args.rate > 100:
@@ -311,10 +316,6 @@ def _run_graph(args) -> int:
 
 
 def run(args) -> int:
-    import tempfile
-
-    from ..io.bag import is_bag
-    from ..io.pcd import read_pcd
 
     if args.graph:
         try:
@@ -349,9 +350,6 @@ def run(args) -> int:
             raise ValueError(f"{', '.join(paths)}: no frame to time")
         startup = None
         if args.startup_runs > 0:
-            from ..benchmark.startup import measure_startup
-            from ..io.pcd import write_pcd
-
             first_pcd = os.path.join(tmp, "startup_frame.pcd")
             write_pcd(first_pcd, clouds[0], encoding="binary")
             startup = measure_startup(first_pcd, model=args.model, runs=args.startup_runs)

@@ -14,7 +14,9 @@ import json
 import os
 import sys
 
+from ..evaluation.figures import detection_figure
 from ._common import add_input_arguments, detector_from_args, input_frames
+from .bagout import DetectionBag
 
 HELP = "find the key part and the two grasp points in PCD files or rosbag2 bags"
 
@@ -96,8 +98,6 @@ def run(args) -> int:
     detector = detector_from_args(args)
     bag_out = None
     if args.bag:
-        from .bagout import DetectionBag
-
         bag_out = DetectionBag(args.bag, storage=args.bag_storage, frame_id=args.frame_id)
     # Pay numba's start-up (cache loads; a compile on the very first run after installing)
     # before the first file, so its timings are its own.
@@ -137,8 +137,6 @@ def run(args) -> int:
                 if bag_out is not None:
                     bag_out.add(cloud, det, frame)
                 if args.figure:
-                    from ..evaluation.figures import detection_figure
-
                     many = len(args.files) > 1 or frame is not None
                     detection_figure(
                         cloud,

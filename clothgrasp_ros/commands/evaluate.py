@@ -27,6 +27,8 @@ import os
 import sys
 import tempfile
 
+from ..evaluation import figures, tables
+from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
 from ._common import add_config_arguments, config_from_args
 
 HELP = "the paper's Tables 1-3 on a labelled dataset"
@@ -91,7 +93,6 @@ def _list_dataset(folder, labels=None):
         raise ValueError(f"{folder}: not a directory")
     if labels is not None and not os.path.isdir(labels):
         raise ValueError(f"{labels}: not a labels folder")
-    from ..evaluation.protocol import sample_truth
 
     paths, metas = [], []
     for pcd in sorted(glob.glob(os.path.join(folder, "*.pcd"))):
@@ -154,8 +155,6 @@ def _write(path, text):
 def run(args) -> int:
     # imported here, not at the top: `clothgrasp --help` stays quick (the pipeline loads numba, OpenCV);
     # through sys.modules at call time, so test/test_evaluation_report.py can stand in for the stages
-    from ..evaluation import figures, tables
-    from ..evaluation.protocol import PipelineDetectFn, evaluate, sample_truth, stratified_split
 
     dataset = importlib.import_module("clothgrasp_ros.io.dataset")
     keypart = importlib.import_module("clothgrasp_ros.perception.keypart.detector")

@@ -25,6 +25,7 @@ __all__ = ["confusion_figure", "detection_arrays", "detection_figure", "worst_fa
 
 
 def _figure(width: float, height: float):
+    # matplotlib takes ~0.3 s to import: only figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -100,6 +101,7 @@ def _draw_points(ax, uv, marker, colour, label, size=None):
         return
     ax.scatter(uv[:, 0], uv[:, 1], marker=marker, s=60, c=colour, label=label, linewidths=1.5)
     if size is not None:
+        # matplotlib takes ~0.3 s to import: only figures need it
         from matplotlib.patches import Rectangle
 
         half = size // 2

@@ -23,7 +23,11 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Callable, Optional, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
+from ..io.dataset import load_sample
+from ..perception.keypart.paper.training import polygon_mask
+from ..perception.pipeline import GraspDetector
 from . import metrics
 from .scoring import detection_dict, sample_truth, score_sample, summarize, worst_records
 
@@ -96,12 +100,6 @@ _WORKER: dict = {}
 
 
 def _default_loader(path):
-    try:
-        from ..io.dataset import load_sample
-    except ImportError as exc:  # pragma: no cover - until io.dataset lands
-        raise ImportError(
-            f"clothgrasp_ros.io.dataset.load_sample is needed to load {path}: {exc}"
-        ) from exc
     return load_sample(path)
 
 
@@ -192,8 +190,6 @@ def evaluate(
     items = list(samples)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(items), desc="evaluate", unit="sample", dynamic_ncols=True)
     results = []
     try:
@@ -267,8 +263,6 @@ class PipelineDetectFn:
     def detector(self):
         """The process's ``GraspDetector`` (built on first use)."""
         if self._detector is None:
-            from ..perception.pipeline import GraspDetector
-
             if self.model_path is None:
                 self._detector = GraspDetector(self.config)
             else:
@@ -308,8 +302,6 @@ class PipelineDetectFn:
             and keypart.get("visible", True)
             and len(polygon) >= 3
         ):
-            from ..perception.keypart.paper.training import polygon_mask
-
             xyz = sample.cloud.xyz
             out["keypart_distance_m"] = metrics.keypart_distance(
                 xyz, region, polygon_mask(polygon, xyz.shape[:2])

@@ -18,7 +18,9 @@ import struct
 from dataclasses import dataclass
 from typing import Dict, Iterator, Optional, Sequence, Tuple
 
-from ..nodes.names import CLOUD_TOPIC as DEFAULT_CLOUD_TOPIC
+#: The camera driver's cloud topic, the default one to read (``nodes/names.py``'s ``CLOUD_TOPIC``;
+#: ``test/test_structure.py`` checks that they are the same).
+DEFAULT_CLOUD_TOPIC = "/camera/depth_registered/points"
 
 __all__ = [
     "CLOUD_TYPE",
@@ -64,6 +66,7 @@ def _fail(path, what, exc=None) -> ValueError:
 
 def _reader(path):
     """An open ``rosbags.rosbag2.Reader`` of ``path`` (ValueError naming the file otherwise)."""
+    # rosbags: only bags need it, reading PCD files does not
     from rosbags.rosbag2 import Reader
 
     path = os.fspath(path)
@@ -178,6 +181,7 @@ class BagCloud:
 
 def _deserialize(data: bytes, msg_class):
     try:
+        # ROS's message packages (the ros extra): a bag needs them, reading PCD files does not
         from rclpy.serialization import deserialize_message
     except ImportError:  # pragma: no cover - the ros extra is part of the documented install
         raise ValueError(
@@ -195,6 +199,7 @@ def read_bag_clouds(path, topic: Optional[str] = None) -> Iterator[BagCloud]:
         See :func:`pick_cloud_topic` and :func:`read_bag_messages`; a message
         that is not a valid PointCloud2 names its index.
     """
+    # ROS's message packages (the ros extra): a bag needs them, reading PCD files does not.
     from sensor_msgs.msg import PointCloud2
 
     import msg_adapters
@@ -263,6 +268,7 @@ class BagWriter:
     """
 
     def __init__(self, path, storage: str = "mcap"):
+        # rosbags: only bags need it, reading PCD files does not
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 
@@ -298,7 +304,10 @@ class BagWriter:
 
     def write(self, topic: str, msg, t_ns: Optional[int] = None) -> None:
         """Add ``msg`` on ``topic`` at receive time ``t_ns`` (default: its header stamp)."""
+        # ROS's message packages (the ros extra): a bag needs them, reading PCD files does not.
         from rclpy.serialization import serialize_message
+
+        from msg_adapters import stamp_ns
 
         msgtype = ros_type_name(msg)
         conn = self._connections.get(topic)
@@ -309,10 +318,6 @@ class BagWriter:
         elif conn.msgtype != msgtype:
             raise ValueError(f"{self.path}: topic {topic} holds {conn.msgtype}, not {msgtype}")
         if t_ns is None:
-            from msg_adapters import (
-                stamp_ns,  # msg_adapters needs the ros extra, like writing does
-            )
-
             t_ns = stamp_ns(msg.header)
         self._writer.write(conn, int(t_ns), serialize_message(msg))
         self.counts[topic] = self.counts.get(topic, 0) + 1

@@ -44,6 +44,7 @@ import dataclasses
 import sys
 from typing import Optional
 
+import cv2
 import numpy as np
 from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -155,7 +156,6 @@ def contour_points_3d(contour_rc, xyz, window: int = 3) -> np.ndarray:
 
 def candidates_overlay(cloud, result: KeypartResult) -> np.ndarray:
     """(H, W, 3) uint8 RGB: the colour image (or the depth in grey) with candidates and contour."""
-    import cv2
 
     if cloud.rgb is not None:
         img = np.ascontiguousarray(cloud.rgb, dtype=np.uint8).copy()

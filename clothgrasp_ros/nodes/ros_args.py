@@ -14,6 +14,10 @@ from __future__ import annotations
 import os
 from typing import Dict, List, Optional, Sequence
 
+import yaml
+from rclpy.parameter import Parameter
+
+from ..io.params import read_params_file
 from .common import NodeError, ParamSpec, check_value
 
 __all__ = [
@@ -135,7 +139,6 @@ def check_params_file(
         ``"<file>: <section>: unknown parameter 'x' ..."`` or
         ``"<file>: <section>: parameter 'x' = .. is out of range ..."``.
     """
-    from ..io.params import read_params_file
 
     try:
         sections = read_params_file(path)
@@ -200,7 +203,6 @@ def check_ros_args(
 
 
 def _yaml_value(text: str):
-    import yaml
 
     try:
         return yaml.safe_load(text)
@@ -217,7 +219,6 @@ def command_line_overrides(args: Sequence[str], node_name: str) -> list:
     the node's own section would win over the command line.  Values are
     parsed as YAML, like rcl does (``5`` an integer, ``5.0`` a double).
     """
-    from rclpy.parameter import Parameter
 
     out = {}
     for node, name, text in parse_ros_args(args)["params"]:

@@ -35,6 +35,7 @@ from std_msgs.msg import Float32
 
 import msg_adapters
 
+from ..perception.pipeline import GraspDetector
 from ..perception.results import WrinkleResult, empty_wrinkles
 from ..perception.scene.cloud_check import unusable_reason
 from . import names as N
@@ -84,7 +85,6 @@ class WrinkleNode(DetectorNode):
 
     def __init__(self, subscribe: bool = True, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        from ..perception.pipeline import GraspDetector
 
         self._detector_cls = GraspDetector
         self.detector = GraspDetector(self.config)

@@ -19,6 +19,8 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Dict
 
+import threadpoolctl
+
 __all__ = ["thread_pool", "one_blas_thread", "StageTimer", "STAGE_POOL", "Done", "submit"]
 
 _POOLS = {}
@@ -66,7 +68,6 @@ def _limit_blas():
     with _LOCK:
         if _BLAS_SET:
             return
-        import threadpoolctl
 
         threadpoolctl.threadpool_limits(limits=1, user_api="blas")
         # threadpoolctl makes this thread the only one allowed to change OpenBLAS until it

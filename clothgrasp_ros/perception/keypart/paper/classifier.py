@@ -134,6 +134,7 @@ class KeypartClassifier:
         if self._fast:
             self._X_sq = row_norms_sq(X)
         else:
+            # scikit-learn (~0.4 s to import) only for the metrics the numba k-NN lacks
             from sklearn.neighbors import (
                 NearestNeighbors,  # a heavy import, which the fast path avoids
             )

@@ -403,6 +403,7 @@ def keypart_regions(
             gx, gy, x, y, alpha, beta, gamma, max_px_move, max_iter, convergence
         )
     else:
+        # scikit-image's snake: the reference backend only
         from skimage.segmentation import (
             active_contour,  # the reference method only: a heavy import
         )

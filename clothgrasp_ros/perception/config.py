@@ -16,8 +16,8 @@ from typing import Any, Dict, Optional, Tuple
 __all__ = ["GraspDetectorConfig", "param", "config_from_dict", "describe"]
 
 
-#: What a ``keypart_detector`` value looks like: a registered name, or ``package.module:Class``
-#: (:mod:`.keypart.detector`).
+#: What a ``keypart_detector`` value looks like (:mod:`.keypart.detector`): a registered name,
+#: or ``package.module:Class``.
 DETECTOR_NAME = re.compile(r"^(?:[a-z][a-z0-9_]*|[A-Za-z_][\w.]*:[A-Za-z_]\w*)$")
 
 

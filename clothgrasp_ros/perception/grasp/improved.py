@@ -25,13 +25,13 @@ __all__ = [
     "WAIST_INSET",
 ]
 
-#: Neck grasp points relative to the opening, in units of its half width ``a``: (lateral, along the
-#: major axis; up, along the minor axis away from the candidates), the medians on the development
-#: set.
+#: Neck grasp points relative to the opening, in units of its half width ``a``: (lateral,
+#: along the major axis; up, along the minor axis away from the candidates), the medians on
+#: the development set.
 NECK_OFFSETS = {"neck_shirt": (1.40, 0.55), "neck_tshirt": (1.115, 0.41)}
-#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening (elongation ~1.25)
-#: always
-#: gives its axes, a t-shirt's rounder one (~1.13) only above 1.15 (best on the development set).
+#: ``min_elongation`` of :func:`opening_frame` per label: a shirt's opening (elongation
+#: ~1.25) always gives its axes, a t-shirt's rounder one (~1.13) only above 1.15 (best on
+#: the development set).
 NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
 #: Inset of the waist grasp points from the ends of the waist region, as a
 #: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).

@@ -18,9 +18,9 @@ __all__ = ["MIN_SIDE", "MAX_RANGE_M", "unusable_reason", "sanitize_cloud", "chec
 
 #: Smallest image side the method works on (pixels).
 MIN_SIDE = 32
-#: Points with a coordinate beyond this (metres) are corrupt readings, treated as missing: a
-#: Kinect-class camera measures up to ~10 m, and 1e20 m values would overflow float32 in the
-#: filters.
+#: Points with a coordinate beyond this (metres) are corrupt readings, treated as missing:
+#: a Kinect-class camera measures up to ~10 m, and 1e20 m values would overflow float32
+#: in the filters.
 MAX_RANGE_M = 100.0
 
 

@@ -199,9 +199,8 @@ def fit_table_plane(
     counts = _score(sub, n, d, float(distance))
     best = int(np.argmax(counts))
     plane = np.concatenate([n[best], [d[best]]])
-    # least-squares refinement (PCA of the inliers) on a denser grid subsample of ~refine_points
-    # points:
-    # all the points move the plane by less than 0.1 mm
+    # Least-squares refinement (PCA of the inliers) on a denser grid subsample of
+    # ~refine_points points: all the points move the plane by less than 0.1 mm.
     s2 = max(1, int(np.sqrt(nvalid / float(refine_points))))
     pts = p[::s2, ::s2][valid[::s2, ::s2]].astype(np.float64)
     for _ in range(2):

@@ -105,10 +105,9 @@ def evolve_snakes(
     K, h, w = gx.shape
     n = x.shape[0]
     inv = snake_matrix(int(n), float(alpha), float(beta), float(gamma))
-    # One numba loop over the iterations, the update equations above; the matrix product is summed
-    # in
-    # order instead of by BLAS, so points differ from the numpy loop (test/test_fast_paths.py) by
-    # ~1e-12 px.
+    # One numba loop over the iterations, the update equations above; the matrix product is
+    # summed in order instead of by BLAS, so points differ from the numpy loop
+    # (test/test_fast_paths.py) by ~1e-12 px.
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     it = _evolve(
@@ -307,10 +306,9 @@ def _energy(crop, sigma):
         height = cv2.GaussianBlur(height, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its result depends on
-    # the
-    # buffers' alignment; numpy's float32 multiply, add and sqrt are correctly rounded whatever it
-    # is.
+    # Not cv2.magnitude: its SIMD body and scalar tail round differently, so its result depends
+    # on the buffers' alignment; numpy's float32 multiply, add and sqrt are correctly rounded
+    # whatever it is.
     e = np.sqrt(gx * gx + gy * gy)
     top = float(e.max())
     return e / top if top > 0 else e

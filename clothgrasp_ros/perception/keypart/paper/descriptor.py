@@ -186,8 +186,8 @@ def region_shape_features(
     rows = np.flatnonzero(region.any(axis=1))
     if rows.size == 0:
         return out
-    # Everything below on the bounding box of the region and the contour (the same pixels as on the
-    # whole frame).
+    # Everything below on the bounding box of the region and the contour (the same pixels as
+    # on the whole frame).
     H, W = region.shape
     # The columns on the region's rows only (the same columns, not another full-frame pass).
     cols = np.flatnonzero(region[rows[0] : rows[-1] + 1].any(axis=0))

@@ -283,12 +283,12 @@ class PaperDetector:
         ent, cands, n_open = self.candidates(frame, openings)
         t = StageTimer(frame.timings_ms)
         labels_out: List[str] = []
-        # The classified candidates of every batch, in order: their (contour, region) and k-NN
-        # votes.
+        # The classified candidates of every batch, in order: their (contour, region) and
+        # k-NN votes.
         regions, labs, dsums, votes = [], [], [], []
-        # With candidate_priority "openings" a recognised opening of the garment mask beats every
-        # entropy maximum, so the openings are examined first and the maxima only when none is
-        # recognised.
+        # With candidate_priority "openings" a recognised opening of the garment mask beats
+        # every entropy maximum, so the openings are examined first and the maxima only when
+        # none is recognised.
         n_first = n_open if c.candidate_priority == "openings" else 0
         batches = (
             [(0, n_first), (n_first, len(cands))]

@@ -66,8 +66,8 @@ def orientation_bins(normals, bins=64, need=None):
         n = n.astype(np.float64)
     n = np.ascontiguousarray(n)
     if h * w >= 4096 and h >= 2:
-        # numba scalar libm acos/atan2 in float64 (as Python's math module), rows split over 2
-        # threads.
+        # numba scalar libm acos/atan2 in float64 (as Python's math module), rows split
+        # over 2 threads.
         mid = h // 2
         futs = [
             _pool().submit(_bins_rows, n, bins, need, 0, mid, out),
@@ -313,10 +313,9 @@ def entropy_candidates(entropy, mask, min_distance=5, max_candidates=20, thresho
         return np.zeros((0, 2), np.int64)
     floor_ = min(thr, float(e[ok].min())) - 1.0
     if e.dtype == np.float32:
-        # float32 entropy (orientation_entropy's output) stays float32 for cv2.dilate: every value
-        # is
-        # exact, so the maxima, their order and ties are those of the float64 image.  The floor is
-        # rounded down, never up.
+        # float32 entropy (orientation_entropy's output) stays float32 for cv2.dilate: every
+        # value is exact, so the maxima, their order and ties are those of the float64 image.
+        # The floor is rounded down, never up.
         f32 = np.float32(floor_)
         if float(f32) > floor_:
             f32 = np.nextafter(f32, np.float32(-np.inf))

@@ -81,9 +81,8 @@ def check_model(model, config: GraspDetectorConfig) -> None:
             f"descriptor {config.descriptor!r} makes {want}: retrain the model or set "
             f"descriptor to match it"
         )
-    # Same length, other scale: a vfh+shape(+context) model records the VFH weight it was trained
-    # with
-    # (models without that record, e.g. hand-made ones, are taken as they are).
+    # Same length, other scale: a vfh+shape(+context) model records the VFH weight it was
+    # trained with (models without that record, e.g. hand-made ones, are taken as they are).
     made_w = meta_config.get("descriptor_vfh_weight")
     if (
         config.descriptor != "vfh"

@@ -275,8 +275,8 @@ def waist_band_region(
 
     k = int(np.argmax(counts)) if len(counts) and counts.max() > 0 else None
     if k is None or not waistlike(k):
-        # Not on a waist opening: the most elongated waist-like one of the garment (ties: the lower
-        # index).
+        # Not on a waist opening: the most elongated waist-like one of the garment (ties: the
+        # lower index).
         best = None
         for i in range(len(areas)):
             if waistlike(i) and (best is None or frame(i)[2] > frame(best)[2]):

@@ -98,7 +98,8 @@ class StageTimer:
 
 
 #: The thread pool of the stages that run beside the calling thread (two workers: the depth
-#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the wrinkle stages in
+#: fill, the normals and the outline in :meth:`GraspDetector.prepare`, then the garment's
+#: openings in the paper's key-part detector and the wrinkle stages in
 #: :meth:`GraspDetector.detect`).  A task never waits for another task of this pool, so two
 #: workers cannot deadlock.
 STAGE_POOL = "clothgrasp-stages"

@@ -3,8 +3,9 @@
 :class:`Frame` (the scene stages' output) is what the key-part and the
 wrinkle stages of one frame read; :class:`KeypartResult` (stages 3-7),
 :class:`WrinkleResult` (stages 8-10) and :class:`GraspResult` (stage 11) are
-what keypart_node, wrinkle_node and grasp_node publish; :class:`Detection` holds all three.  The ``empty_*``
-constructors give the "no detection" value of each, of a frame's shape.
+what keypart_node, wrinkle_node and grasp_node publish; :class:`Detection`
+holds all three.  The ``empty_*`` constructors give the "no detection" value
+of each, of a frame's shape.
 All pixel coordinates are (row, col) = ``rc``; points are metres in the
 camera frame.
 """

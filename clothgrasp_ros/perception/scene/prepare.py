@@ -3,7 +3,7 @@
 :func:`prepare_frame` runs them as a small task graph when given a pool (the
 two-worker pool of :class:`~.pipeline.GraspDetector` with ``parallel``): the
 depth fill from the start; the table plane and the raised mask on the calling
-thread; the outline (:mod:`.segmentation_rgbd`) as soon as the plane is known;
+thread; the outline (:mod:`.outline`) as soon as the plane is known;
 the normals, on the raised mask's bounding box, as soon as that mask is.
 Every stage is a pure function of the cloud, so the answer does not depend on
 the schedule.  No task of the pool waits for another task of it (only the
@@ -131,8 +131,8 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 def outline_of(config, cloud, ransac) -> np.ndarray:
-    """The garment's outline (:func:`.segmentation_rgbd.segment_garment_rgbd`) on the table
-    plane of :func:`.segmentation_rgbd.table_plane` (``ransac`` moved down when needed)."""
+    """The garment's outline (:func:`.outline.segment_garment_rgbd`) on the table
+    plane of :func:`.outline.table_plane` (``ransac`` moved down when needed)."""
     c = config
     return segment_garment_rgbd(
         cloud,

@@ -374,7 +374,7 @@ def neck_ring_region(
     (at least half of it, and ``min_area`` pixels) is taken; the region
     becomes the snake's region plus a ring of ``ring_px`` around the opening,
     minus the opening, so the opening is an interior hole of the key-part
-    mask and the grasp rule (:func:`~clothgrasp_ros.perception.grasp.select.opening_frame`)
+    mask and the grasp rule (:func:`~clothgrasp_ros.perception.keypart.geometry.opening_frame`)
     can find it from the mask alone.
 
     When no opening of the map qualifies (the band is broken and the opening

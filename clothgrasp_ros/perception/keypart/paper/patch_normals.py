@@ -264,9 +264,10 @@ def _radius_normals(p, r, vp, normals, curv):
     reference).  numba's ``np.linalg.eigh`` calls LAPACK ``dsyevd`` through scipy as
     numpy's does through its own OpenBLAS; on the 75 297 covariances of the 29 real
     frames and 20 000 random ones the eigenvalues and eigenvectors were identical.
-    Measured (``describe_candidates`` of the 29 real frames, one thread, 2 shared cores,
-    best of 3): ``estimate_patch_normals`` 7.1 -> 5.8 ms per frame, and the GIL is now
-    released for all of it (the numpy post-processing, about 4 ms of the 7, held it).
+    Measured (the descriptors of :meth:`.detector.PaperDetector.describe` on the 29 real
+    frames, one thread, 2 shared cores, best of 3): ``estimate_patch_normals`` 7.1 -> 5.8 ms
+    per frame, and the GIL is now released for all of it (the numpy post-processing, about
+    4 ms of the 7, held it).
     """
     n = p.shape[0]
     counts = np.empty(n, np.int64)

@@ -101,3 +101,22 @@ class _Table:
 
     def summary(self):
         return f"oracle: {len(self.model)} frames"
+
+
+class NothingDetector:
+    """A detector that needs no model and never detects anything."""
+
+    name = "nothing"
+    model = None
+
+    def __init__(self, config):
+        self.config = config
+
+    @classmethod
+    def from_config(cls, config, model=None):
+        if model is not None:  # another detector's model handed on by mistake
+            raise ValueError(f"the nothing detector takes no model, got {type(model).__name__}")
+        return cls(config)
+
+    def detect(self, frame, pool=None) -> KeypartResult:
+        return empty_keypart(frame.shape)

@@ -295,7 +295,7 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     assert record["detector"] == "paper"  # the config's keypart_detector trains
     test_names = {r["name"] for r in res["records"]}
     assert test_names.isdisjoint(record["train"])
-    assert record["model"].endswith("model.npz") and not os.path.exists(
+    assert os.path.basename(record["model"]) == "model" and not os.path.exists(
         record["model"]
     )  # temp model cleaned
     assert "| NS (neck shirt) | 100.0 / " in out_md.read_text()

@@ -200,6 +200,13 @@ def test_second_detector_through_the_node_graph(dataset, ctx):
         (res,) = nodes[1].set_parameters([Parameter("keypart_detector", value="nosuch")])
         assert not res.successful and "nosuch" in res.reason
         assert isinstance(nodes[1].detector.keypart_detector, OracleDetector)
+        # a detector that needs no model replaces it, without the oracle's table
+        (res,) = nodes[1].set_parameters(
+            [Parameter("keypart_detector", value="oracle_detector:NothingDetector")]
+        )
+        assert res.successful
+        assert type(nodes[1].detector.keypart_detector).__name__ == "NothingDetector"
+        assert nodes[1].detector.model is None
     finally:
         ex.shutdown()
         for n in nodes + [probe]:

@@ -81,10 +81,10 @@ def naive_stage_times(cloud, detector, prep=None) -> Dict[str, float]:
     ----------
     cloud : OrganizedCloud
     detector : GraspDetector
-        Its config gives every parameter; its fast ``prepare`` and
-        ``keypart_candidates`` give the shared inputs (garment, filled depth,
-        candidates).
-    prep : Prepared, optional
+        Its config gives every parameter; its fast ``prepare`` and the paper
+        detector's ``candidates`` give the shared inputs (garment, filled
+        depth, candidates).
+    prep : Frame, optional
         ``detector.prepare(cloud)`` when already computed.
 
     Returns

@@ -201,7 +201,7 @@ def run(args) -> int:
                 os.makedirs(parent, exist_ok=True)
             else:
                 tmpdir = tempfile.mkdtemp(prefix="clothgrasp-eval-")
-                model_path = os.path.join(tmpdir, "model.npz")
+                model_path = os.path.join(tmpdir, "model")  # the detector adds its suffix
             trained.save(model_path)
             if not os.path.isfile(model_path) and os.path.isfile(model_path + ".npz"):
                 model_path += ".npz"

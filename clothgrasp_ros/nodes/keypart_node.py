@@ -13,7 +13,7 @@ VFH + k-NN).  Publishes, with the cloud's header (RELIABLE):
   grasp_node usually holds it when the mask arrives.
 * ``clothgrasp/garment/mask`` sensor_msgs/Image mono8 of the cloud's size:
   255 on the garment's outline (height and colour,
-  ``perception/segmentation_rgbd.py``), else 0; grasp_node keeps the grasp
+  ``perception/scene/outline.py``), else 0; grasp_node keeps the grasp
   points on it.  Published before the key-part mask.
 * ``clothgrasp/keypart/mask`` sensor_msgs/Image mono8 of the cloud's size:
   0 background, 1 neck_shirt, 2 neck_tshirt, 3 waist; all zero on no
@@ -76,6 +76,8 @@ __all__ = [
 #: The parameters that choose the detector and its model: a change loads them again (a bad one
 #: is refused, the old detector kept).
 _MODEL_PARAMS = {"keypart_detector", "model_path"}
+#: ``_pending_model`` when no change of them is pending.
+_NOTHING_PENDING = object()
 
 #: Overlay colours (RGB) of the candidates' k-NN labels.
 LABEL_COLOURS = {
@@ -198,7 +200,7 @@ class KeypartNode(DetectorNode):
     def __init__(self, subscribe: bool = True, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
         self._model = load_keypart_detector(self.config).model
-        self._pending_model = None
+        self._pending_model = _NOTHING_PENDING
         self.detector = GraspDetector(self.config, model=self._model)
         self.add_on_set_parameters_callback(self._check_model)
         self.last_result = None
@@ -227,8 +229,9 @@ class KeypartNode(DetectorNode):
         return SetParametersResult(successful=True)
 
     def on_config_changed(self, changed):
-        if _MODEL_PARAMS & set(changed) and self._pending_model is not None:
-            self._model, self._pending_model = self._pending_model, None
+        if _MODEL_PARAMS & set(changed) and self._pending_model is not _NOTHING_PENDING:
+            # the model the check loaded (None for a detector that needs none)
+            self._model, self._pending_model = self._pending_model, _NOTHING_PENDING
         self.detector = GraspDetector(self.config, model=self._model)
 
     # ------------------------------------------------------------------ frames

@@ -56,7 +56,7 @@ from .scene.cloud_check import (
     sanitize_cloud,
     unusable_reason,
 )
-from .scene.prepare import prepare_frame
+from .scene.prepare import prepare_cloud, prepare_frame
 from .warmup import warmup_cloud
 from .wrinkles.stage import analyse_wrinkles
 
@@ -159,11 +159,7 @@ class GraspDetector:
         the table (the answers are the same: every stage is a pure function
         of the cloud).
         """
-        if not isinstance(cloud, OrganizedCloud):
-            raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
-        if garment_mask is not None:
-            garment_mask = check_garment_mask(garment_mask, cloud.shape)
-        return self._prepare(sanitize_cloud(cloud), garment_mask)
+        return prepare_cloud(self.config, cloud, garment_mask, self._stage_pool())
 
     def _prepare(self, cloud: OrganizedCloud, garment_mask) -> Frame:
         """:meth:`prepare` of a sanitized cloud and a checked mask (:func:`.scene.prepare.prepare_frame`)."""

@@ -19,12 +19,30 @@ import numpy as np
 from ...types import OrganizedCloud
 from .._threads import StageTimer, submit
 from ..results import Frame
+from .cloud_check import check_garment_mask, sanitize_cloud
 from .depth_fill import fill_nan
 from .normals import estimate_normals
 from .outline import components_within, segment_garment_rgbd, table_plane
 from .segmentation import fit_table_plane, segment_garment
 
-__all__ = ["prepare_frame", "outline_of"]
+__all__ = ["prepare_cloud", "prepare_frame", "outline_of"]
+
+
+def prepare_cloud(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -> Frame:
+    """:func:`prepare_frame` of any cloud: checked, then sanitized (:func:`.cloud_check.sanitize_cloud`).
+
+    Raises
+    ------
+    TypeError
+        ``cloud`` is not an OrganizedCloud.
+    ValueError
+        ``garment_mask`` does not have the cloud's (H, W) shape.
+    """
+    if not isinstance(cloud, OrganizedCloud):
+        raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
+    if garment_mask is not None:
+        garment_mask = check_garment_mask(garment_mask, cloud.shape)
+    return prepare_frame(config, sanitize_cloud(cloud), garment_mask, pool)
 
 
 def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -> Frame:

@@ -33,8 +33,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ... import labels as L
+from ..._threads import one_blas_thread
 from ...config import GraspDetectorConfig
-from ...pipeline import GraspDetector
+from ...scene.prepare import prepare_cloud
 from .classifier import KeypartClassifier
 from .detector import PaperDetector
 from .model import bundled_model_path, check_model, load_model
@@ -99,8 +100,8 @@ def sample_examples(
 ) -> Tuple[List[np.ndarray], List[str]]:
     """Descriptors and labels of one labelled sample (see the module docstring).
 
-    ``detector``: the :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`
-    whose scene stages prepare the frame (its key-part model is not used);
+    ``detector``: a :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`
+    or :class:`SceneStages`, whose ``prepare`` makes the frame (no key-part model is used);
     ``sample``: an object with ``cloud``, ``meta`` (the sample JSON) and
     ``mask`` (``clothgrasp_ros.io.dataset.Sample``).  ``max_negatives`` None
     keeps every negative; ``jitter_px`` 0 adds no jittered positive seed.
@@ -168,12 +169,25 @@ def sample_examples(
     return descs, labels
 
 
+class SceneStages:
+    """What training needs of a :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`: its
+    config and its scene stages (:meth:`prepare`, serially; the same frame as the pipeline's)."""
+
+    def __init__(self, config: GraspDetectorConfig):
+        self.config = config
+
+    @one_blas_thread
+    def prepare(self, cloud, garment_mask=None):
+        """:func:`~clothgrasp_ros.perception.scene.prepare.prepare_cloud` of ``cloud``."""
+        return prepare_cloud(self.config, cloud, garment_mask)
+
+
 _WORKER = {}
 
 
 def _worker_init(config_dict, options, loader):
     gc.freeze()  # a forked worker leaves the parent's objects (rclpy handles among them) to the parent
-    _WORKER["detector"] = GraspDetector(GraspDetectorConfig(**config_dict))
+    _WORKER["detector"] = SceneStages(GraspDetectorConfig(**config_dict))
     _WORKER["options"] = options
     _WORKER["loader"] = loader
 
@@ -242,7 +256,7 @@ def train_model(
                 if bar:
                     bar.update()
     else:
-        detector = GraspDetector(config)
+        detector = SceneStages(config)
         for s in samples:
             d, lab = sample_examples(detector, loader(s) if isinstance(s, str) else s, **options)
             X.extend(d)

@@ -52,7 +52,7 @@ from .results import (
 from .scene.cloud_check import (
     MAX_RANGE_M,
     MIN_SIDE,
-    check_garment_mask,
+    check_inputs,
     sanitize_cloud,
     unusable_reason,
 )
@@ -212,10 +212,7 @@ class GraspDetector:
             ``garment_mask`` does not have the cloud's (H, W) shape.
         """
         t0 = time.perf_counter()
-        if not isinstance(cloud, OrganizedCloud):
-            raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
-        if garment_mask is not None:
-            garment_mask = check_garment_mask(garment_mask, cloud.shape)
+        garment_mask = check_inputs(cloud, garment_mask)
         reason = unusable_reason(cloud)
         if reason is None:
             cloud = sanitize_cloud(cloud)

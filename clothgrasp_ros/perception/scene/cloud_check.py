@@ -14,7 +14,14 @@ import numpy as np
 
 from ...types import OrganizedCloud
 
-__all__ = ["MIN_SIDE", "MAX_RANGE_M", "unusable_reason", "sanitize_cloud", "check_garment_mask"]
+__all__ = [
+    "MIN_SIDE",
+    "MAX_RANGE_M",
+    "unusable_reason",
+    "sanitize_cloud",
+    "check_garment_mask",
+    "check_inputs",
+]
 
 #: Smallest image side the method works on (pixels).
 MIN_SIDE = 32
@@ -94,3 +101,18 @@ def check_garment_mask(garment_mask, shape) -> np.ndarray:
     if m.shape != tuple(shape):
         raise ValueError(f"garment_mask must have the cloud's shape {tuple(shape)}, got {m.shape}")
     return m.astype(bool)
+
+
+def check_inputs(cloud, garment_mask=None) -> Optional[np.ndarray]:
+    """Refuse what no stage can take; the mask checked (:func:`check_garment_mask`) or None.
+
+    Raises
+    ------
+    TypeError
+        ``cloud`` is not an OrganizedCloud.
+    ValueError
+        ``garment_mask`` does not have the cloud's (H, W) shape.
+    """
+    if not isinstance(cloud, OrganizedCloud):
+        raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
+    return None if garment_mask is None else check_garment_mask(garment_mask, cloud.shape)

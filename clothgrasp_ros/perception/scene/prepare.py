@@ -19,7 +19,7 @@ import numpy as np
 from ...types import OrganizedCloud
 from .._threads import StageTimer, submit
 from ..results import Frame
-from .cloud_check import check_garment_mask, sanitize_cloud
+from .cloud_check import check_inputs, sanitize_cloud
 from .depth_fill import fill_nan
 from .normals import estimate_normals
 from .outline import components_within, segment_garment_rgbd, table_plane
@@ -38,10 +38,7 @@ def prepare_cloud(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
     ValueError
         ``garment_mask`` does not have the cloud's (H, W) shape.
     """
-    if not isinstance(cloud, OrganizedCloud):
-        raise TypeError(f"cloud must be an OrganizedCloud, got {type(cloud).__name__}")
-    if garment_mask is not None:
-        garment_mask = check_garment_mask(garment_mask, cloud.shape)
+    garment_mask = check_inputs(cloud, garment_mask)
     return prepare_frame(config, sanitize_cloud(cloud), garment_mask, pool)
 
 

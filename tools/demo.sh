@@ -22,7 +22,6 @@ for line in open(sys.argv[1]):
     print(f"{d['file'].split('/')[-1]:<28} {str(d['label']):<12} grasp uv {pts:<24} {d['timings_ms']['total']:.0f} ms")
 PY
 echo "== clothgrasp evaluate (bundled model, all 12 scenes)"
-model=$("$bin/python" -c 'from clothgrasp_ros.perception.pipeline import bundled_model_path; print(bundled_model_path())')
-"$bin/clothgrasp" evaluate --dataset "$out/data" --model "$model" --json "$out/evaluation.json" \
+"$bin/clothgrasp" evaluate --dataset "$out/data" --model bundled --json "$out/evaluation.json" \
   --markdown "$out/evaluation.md" --figures "$out/figures" --quiet
 echo "demo written to $out/: preview.png, detections.jsonl, figures/, evaluation.md"

@@ -211,3 +211,14 @@ def test_second_detector_through_the_node_graph(dataset, ctx):
         ex.shutdown()
         for n in nodes + [probe]:
             n.destroy_node()
+
+
+def test_pipeline_keeps_its_former_bundled_model_path_with_a_warning():
+    from clothgrasp_ros.perception import pipeline
+    from clothgrasp_ros.perception.keypart.paper.model import bundled_model_path
+
+    with pytest.warns(DeprecationWarning, match="keypart.paper.model.bundled_model_path"):
+        old = pipeline.bundled_model_path
+    assert old is bundled_model_path
+    with pytest.raises(AttributeError, match="no_such_name"):
+        pipeline.no_such_name  # noqa: B018

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from typing import Optional
 
 import numpy as np
@@ -277,3 +278,19 @@ class GraspDetector:
             timings_ms=timings,
             reason=reason,
         )
+
+
+def __getattr__(name):
+    """Names this module exported before the key-part detector seam, kept with a warning."""
+    if name == "bundled_model_path":
+        warnings.warn(
+            "clothgrasp_ros.perception.pipeline.bundled_model_path is deprecated: it is the "
+            "paper detector's, clothgrasp_ros.perception.keypart.paper.model.bundled_model_path",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        # the paper detector's module, loaded only for this deprecated name
+        from .keypart.paper.model import bundled_model_path
+
+        return bundled_model_path
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""``clothgrasp synth --engine physics``: format, determinism, labels, resuming (issue 15).
+"""``clothgrasp synth --engine physics``: format, determinism, labels, resuming.
 
 Two small, coarse scenes (6 cm mesh, 0.6 s settling: seconds each), never the
 full generation. Skipped where MuJoCo (the ``physics`` extra) is missing,
@@ -29,9 +29,9 @@ needs_mujoco = pytest.mark.skipif(
 
 # Coarse and short: the labels and the files are what is tested here, not the cloth's look.
 COARSE = ["--spacing", "0.06", "--settle", "0.6"]
-# Sample 0 a shirt (folded twice; seed 9 chosen so that its collar and one grasp point show),
+# Sample 0 a shirt (dragged; seed 4 chosen so that its collar and one grasp point show),
 # sample 1 a towel (sample_plan with textiles 0.5).
-ARGS = ["--count", "2", "--seed", "9", "--textiles", "0.5", "--hidden", "0", "--quiet"]
+ARGS = ["--count", "2", "--seed", "4", "--textiles", "0.5", "--hidden", "0", "--quiet"]
 
 
 def _synth(out, *extra):
@@ -103,7 +103,7 @@ def test_labels_consistent(dataset):
         _check_labels(s)
     shirt = load_sample(dataset / "synth_000000.pcd")
     assert len(shirt.meta["grasp_points"]) == 2
-    # the visible branch is exercised: the collar and one of the points show (seed 9)
+    # the visible branch is exercised: the collar and one of the points show (seed 4)
     assert shirt.meta["keypart"]["visible"]
     assert [gp["visible"] for gp in shirt.meta["grasp_points"]].count(True) == 1
 
@@ -235,7 +235,28 @@ def test_a_diverged_simulation_is_run_again_at_a_smaller_step(monkeypatch):
     monkeypatch.setattr(scene, "simulate", flaky)
     cfg = scene.PhysicsConfig(spacing=0.08, sim=SimSettings(duration=0.1))
     _, meta, _ = scene.make_physics_sample("napkin", 1, cfg)
-    assert steps == [0.004, 0.001] and meta["generator"]["sim"]["retried"] is True
+    dt = SimSettings().timestep
+    assert steps == [dt, dt / 4] and meta["generator"]["sim"]["retried"] is True
+
+
+@needs_mujoco
+def test_a_settled_cloth_stops_early_and_not_before_min_settle():
+    from clothgrasp_ros.synth.physics.mesh import build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+    from clothgrasp_ros.synth.physics.sim import SimSettings, simulate
+
+    mesh = build_mesh(make_pattern("napkin", np.random.default_rng(0)), 0.08)
+    start = mesh.verts + [0.0, 0.0, 0.003]  # flat, just above the table: nothing to do
+    vel = np.zeros_like(start)
+    st = SimSettings(duration=2.0, min_settle=0.4)
+    v, info = simulate(mesh, "napkin", start, vel, None, st)
+    assert info["settled"] and info["steps"] * st.timestep < 0.6
+    assert info["steps"] * st.timestep >= 0.4
+    # without the test it runs the whole duration; the early stop only cuts the run short
+    full = SimSettings(duration=2.0, settle_window=0.0)
+    v_full, info_full = simulate(mesh, "napkin", start, vel, None, full)
+    assert not info_full["settled"] and info_full["steps"] == int(np.ceil(2.0 / full.timestep))
+    assert np.abs(v - v_full).max() < 0.005
 
 
 @needs_mujoco

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Real frames against synthetic datasets, side by side: how real do the scenes look (issue 15)?
+"""Real frames against synthetic datasets, side by side: how real do the scenes look?
 
 For every frame of each set, measured the same way:
 

@@ -61,16 +61,17 @@ def register(parser) -> None:
     parser.add_argument(
         "--spacing",
         type=float,
-        default=0.025,
+        default=0.04,
         metavar="METRES",
-        help="physics: mesh edge length of the simulated cloth (default 0.025)",
+        help="physics: mesh edge length of the simulated cloth (default 0.04)",
     )
     parser.add_argument(
         "--settle",
         type=float,
         default=1.2,
         metavar="SECONDS",
-        help="physics: simulated time after the cloth is let go (default 1.2)",
+        help="physics: most simulated time after the cloth is let go; a scene stops "
+        "earlier once it has settled (default 1.2)",
     )
     parser.add_argument(
         "--preview", metavar="PNG", help="write a contact sheet of the dataset to PNG"

@@ -1,4 +1,4 @@
-"""Physically simulated garments (``clothgrasp synth --engine physics``, issue 15).
+"""Physically simulated garments (``clothgrasp synth --engine physics``).
 
 Needs MuJoCo (the ``physics`` extra: ``pip install 'clothgrasp_ros[physics]'``);
 importing this package does not, running a simulation does

@@ -1,11 +1,11 @@
 """Ground truth of a ray-cast cloth: garment mask, visible key part, grasp points.
 
-Every label is read from the triangle a pixel's ray hits (issue 15): a key
+Every label is read from the triangle a pixel's ray hits: a key
 part under a fold or a flap drops out because the ray meets the cloth on
 top, and a grasp point is visible when the ray through its pixel meets the
 cloth around that point, not some other layer lying over it. (A depth
 tolerance marked a towel's corner lying on the table as visible in the
-issue's probe.)
+first version.)
 """
 
 from __future__ import annotations

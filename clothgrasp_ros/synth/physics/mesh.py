@@ -4,9 +4,8 @@ A garment's front and back panels (:mod:`.patterns`) are triangulated apart
 (Delaunay of a hexagonal grid and of the outline sampled every ``spacing``
 metres) and joined where they are sewn: the points sampled on a seam edge
 are the same in both panels and become one vertex, so the garment is a
-closed bag open at its neck, hem, cuffs or waist, as a real one (issue 15,
-"Measured here"). A shirt's collar is a third strip of cloth along the neck
-opening, lying folded over it.
+closed bag open at its neck, hem, cuffs or waist, as a real one. A shirt's
+collar is a third strip of cloth along the neck opening, lying folded over it.
 
 Labels are per vertex (part, key part) and per triangle (layer, key part:
 the majority of its vertices), so that a pixel gets the label of the
@@ -321,8 +320,7 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
 def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float = -0.53):
     """Taubin's low-pass smoothing of a mesh (Laplacian steps ``lam`` then ``mu``).
 
-    Removes the faceting and the too-sharp creases of the simulated cloth (issue 15:
-    no bending stiffness is affordable) without the shrinking of plain Laplacian
+    Removes the faceting and the too-sharp creases of the simulated cloth without the shrinking of plain Laplacian
     smoothing.
 
     Parameters

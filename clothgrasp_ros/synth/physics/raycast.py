@@ -5,7 +5,7 @@ frame of :mod:`clothgrasp_ros.synth.render`); the camera is drawn by
 :func:`~clothgrasp_ros.synth.render.draw_camera` (0.8-1.2 m up, tilted by up
 to 15 degrees) and the cloth is turned and moved under it. One ray per
 pixel is cast with :class:`open3d.t.geometry.RaycastingScene` (about 0.1 s
-for 640 x 480, issue 15): each hit gives the triangle and its barycentric
+for 640 x 480): each hit gives the triangle and its barycentric
 coordinates, from which the labels and the colours are read.
 """
 

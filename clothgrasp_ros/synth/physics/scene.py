@@ -26,7 +26,7 @@ __all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES", "ENGINE_VERSION"]
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 1
+ENGINE_VERSION = 2
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. Without bending stiffness a
@@ -48,8 +48,8 @@ class PhysicsConfig:
     Attributes
     ----------
     spacing : float
-        Mesh edge length for the simulation, metres (2.5 cm: about 1,500
-        vertices for a t-shirt, issue 15's probe).
+        Mesh edge length for the simulation, metres (4 cm: about 600 vertices
+        for a t-shirt; a scene takes 2-3 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
         Taubin iterations on the settled mesh before and after subdivision.
@@ -60,7 +60,7 @@ class PhysicsConfig:
     sensor : SensorModel
     """
 
-    spacing: float = 0.025
+    spacing: float = 0.04
     sim: SimSettings = field(default_factory=SimSettings)
     smooth: int = 4
     camera: CameraIntrinsics = CameraIntrinsics()
@@ -75,6 +75,9 @@ class PhysicsConfig:
             "timestep": self.sim.timestep,
             "fold_timestep": self.sim.fold_timestep,
             "settle_s": self.sim.duration,
+            "settle_window_s": self.sim.settle_window,
+            "settle_tol_m": self.sim.settle_tol,
+            "min_settle_s": self.sim.min_settle,
             "radius": self.sim.radius,
             "smooth": self.smooth,
             "height_range": list(self.height_range),
@@ -137,7 +140,7 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
         settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
         sim_info["retried"] = True
 
-    # Smooth the settled mesh (faceting, too-sharp creases: issue 15), split it, smooth again.
+    # Smooth the settled mesh (faceting, too-sharp creases), split it, smooth again.
     v = taubin_smooth(settled, mesh.tris, cfg.smooth)
     fine = subdivide(mesh, v)
     fine.verts = taubin_smooth(fine.verts, fine.tris, max(1, cfg.smooth // 2))

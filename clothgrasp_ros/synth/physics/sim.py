@@ -1,18 +1,24 @@
 """Drop, drag or fold a cloth mesh onto a table with MuJoCo and let it settle.
 
 The cloth is one ``flexcomp`` of ``type="direct"``, ``dim="2"``, with
-self-collision, edge equality constraints (``solref`` 0.008 1), the
-``implicitfast`` integrator and the CG solver, a 0.004 s step (0.002 s for
-folded starting poses, where the layers start pressed together): the
-settings of issue 15's feasibility probe, but for the cloth's contact
-``condim``: 3 (with friction) instead of 1. Measured here on pants lying flat
-for 0.4 s at 3.5 cm spacing, frictionless self-contact let the front layer
-slip through the back one on 10 % of the garment's pixels (``selfcollide``
-``bvh``, ``narrow``, a margin or a stiffer ``solref`` did not help); with
-friction, 0 %, for about 1.5 times the cost per step. The flex's rest
-lengths are those of the flat pattern, and every starting pose is an
-isometry of it (rigid motions, cylindrical bends, folds around a rod), so
-the simulation starts without stretched edges.
+self-collision (contact ``condim`` 3: without friction the front layer of
+pants lying flat slipped through the back one on 10 % of the garment's
+pixels), edge equality constraints (``solref`` 0.008 1), MuJoCo's
+``discrete`` integrator and the CG solver (30 iterations), an 8 ms step for
+every pose. The flex's rest lengths are those of the flat pattern, and
+every starting pose is an isometry of it (rigid motions, cylindrical bends,
+folds around a rod), so the simulation starts without stretched edges.
+
+Where the time goes (a t-shirt dragged flat, one core): the contact rows of
+the two layers lying on each other, about 5 contacts a vertex, each solved
+in every CG iteration. So the cost of a step grows with the vertices (4 cm
+spacing, about 600: 17 ms; 2.5 cm, 1,600: 85 ms), and the number of steps
+with the step (4 ms to 8 ms halves them; ``discrete`` at 8 ms stretches the
+edges less than ``implicitfast`` did: 95th percentile 2 % against 4 %).
+Fewer CG iterations (20, 15) let the layers pass through each other; the
+Newton solver took 3 times longer per step. A scene stops once it has
+settled (:class:`SimSettings`): the cloth's vertices moved less than 1.5 mm
+(90th percentile) in the last 80 ms, tested from 0.3 s after the grip lets go.
 
 Starting poses (:data:`POSES`):
 
@@ -75,15 +81,27 @@ class SimSettings:
         Seconds; folded starting poses use at most ``fold_timestep``.
     fold_timestep : float
     duration : float
-        Simulated seconds after the last grip is let go.
+        Most simulated seconds after the last grip is let go.
     radius : float
         Contact half-thickness of the cloth, metres.
+    settle_window : float
+        Seconds between two looks at the cloth for the settle test (0: no test, always
+        ``duration``).
+    settle_tol : float
+        The cloth has settled when the 90th percentile of the vertices' displacement
+        over ``settle_window`` is below this, metres. (Their speed is no test: the
+        contact solver leaves a jitter of a few cm/s that does not move the cloth.)
+    min_settle : float
+        Least simulated seconds after the last grip is let go before the test applies.
     """
 
-    timestep: float = 0.004
-    fold_timestep: float = 0.002
+    timestep: float = 0.008
+    fold_timestep: float = 0.008
     duration: float = 1.2
     radius: float = 0.0025
+    settle_window: float = 0.08
+    settle_tol: float = 0.0015
+    min_settle: float = 0.3
 
 
 def _rod_fold(p, n, c, rod):
@@ -241,7 +259,7 @@ def _mjcf(mesh, settings, timestep, mass):
     pts = " ".join(f"{x:.6f}" for x in mesh.verts.ravel())
     elems = " ".join(str(int(i)) for i in mesh.tris.ravel())
     return f"""<mujoco model="cloth">
-  <option timestep="{timestep}" integrator="implicitfast" solver="CG" iterations="30"
+  <option timestep="{timestep}" integrator="discrete" solver="CG" iterations="30"
           tolerance="1e-6"/>
   <size memory="200M"/>
   <worldbody>
@@ -249,7 +267,7 @@ def _mjcf(mesh, settings, timestep, mass):
     <flexcomp name="cloth" type="direct" dim="2" radius="{settings.radius}" mass="{mass}"
               point="{pts}" element="{elems}">
       <contact condim="3" selfcollide="auto" solref="0.004 1"/>
-      <edge equality="true" solref="0.008 1" damping="0.002"/>
+      <edge equality="true" solref="0.008 1"/>
     </flexcomp>
   </worldbody>
 </mujoco>"""
@@ -276,7 +294,8 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     verts : (N, 3) float64
         Settled positions, metres, table at z = 0.
     info : dict
-        ``steps``, ``timestep``, ``max_speed`` at the end (m/s).
+        ``steps`` run, ``timestep``, ``settled`` (whether the settle test stopped
+        it before ``duration``), ``max_speed`` at the end (m/s).
 
     Raises
     ------
@@ -298,6 +317,10 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     steps = int(np.ceil((until + st.duration) / dt))
     qpos = data.qpos.reshape(n, 3)
     qvel = data.qvel.reshape(n, 3)
+    # The settle test: every ``window`` steps once the grip has let go for ``min_settle`` s.
+    window = int(round(st.settle_window / dt)) if st.settle_window > 0 else 0
+    first = int(np.ceil((until + st.min_settle) / dt))
+    last, settled, done = None, False, steps
     for i in range(steps):
         t = i * dt
         if grip and t < until:
@@ -310,8 +333,15 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
         # silently): a bad-acceleration warning is a divergence here.
         if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationDiverged(f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})")
+        if window and i + 1 >= first - window and (i + 1 - first) % window == 0:
+            if last is not None:
+                moved = np.linalg.norm(qpos - last, axis=1)
+                if np.percentile(moved, 90) < st.settle_tol:
+                    settled, done = True, i + 1
+                    break
+            last = qpos.copy()
     verts = mesh.verts + data.qpos.reshape(n, 3)
     speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
     if not np.all(np.isfinite(verts)):
         raise SimulationDiverged("the cloth simulation diverged (non-finite positions)")
-    return verts, {"steps": steps, "timestep": dt, "max_speed": round(speed, 4)}
+    return verts, {"steps": done, "timestep": dt, "settled": settled, "max_speed": round(speed, 4)}

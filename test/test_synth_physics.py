@@ -29,9 +29,9 @@ needs_mujoco = pytest.mark.skipif(
 
 # Coarse and short: the labels and the files are what is tested here, not the cloth's look.
 COARSE = ["--spacing", "0.06", "--settle", "0.6"]
-# Sample 0 a shirt (dragged; seed 4 chosen so that its collar and one grasp point show),
+# Sample 0 a shirt (folded twice; seed 2 chosen so that its collar and one grasp point show),
 # sample 1 a towel (sample_plan with textiles 0.5).
-ARGS = ["--count", "2", "--seed", "4", "--textiles", "0.5", "--hidden", "0", "--quiet"]
+ARGS = ["--count", "2", "--seed", "2", "--textiles", "0.5", "--hidden", "0", "--quiet"]
 
 
 def _synth(out, *extra):
@@ -52,7 +52,7 @@ def test_files_in_the_dataset_format(dataset):
     names = list_samples(dataset)
     assert names == ["synth_000000", "synth_000001"]
     assert sorted(os.listdir(dataset)) == sorted(
-        n + ext for n in names for ext in (".pcd", ".json", "_mask.png")
+        n + ext for n in names for ext in (".pcd", ".json", "_mask.png", "_parts.png")
     )  # no temporary folder left behind
     samples = [load_sample(dataset / (n + ".pcd")) for n in names]
     assert [s.meta["class"] for s in samples] == ["shirt", "none"]
@@ -103,7 +103,7 @@ def test_labels_consistent(dataset):
         _check_labels(s)
     shirt = load_sample(dataset / "synth_000000.pcd")
     assert len(shirt.meta["grasp_points"]) == 2
-    # the visible branch is exercised: the collar and one of the points show (seed 4)
+    # the visible branch is exercised: the collar and one of the points show (seed 2)
     assert shirt.meta["keypart"]["visible"]
     assert [gp["visible"] for gp in shirt.meta["grasp_points"]].count(True) == 1
 
@@ -270,3 +270,132 @@ def test_samples_of_another_engine_version_are_not_kept(dataset, monkeypatch):
     assert is_complete(dataset, "synth_000000", seed, cfg)
     monkeypatch.setattr(scene, "ENGINE_VERSION", scene.ENGINE_VERSION + 1)
     assert not is_complete(dataset, "synth_000000", seed, cfg)
+
+
+def test_collar_band_is_a_closed_ring_that_stands():
+    from clothgrasp_ros.synth.physics.mesh import LAYER_CODES, PART_CODES, build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+
+    pat = make_pattern("shirt", np.random.default_rng(3))
+    m = build_mesh(pat, 0.06)
+    collar = m.tri_layer == LAYER_CODES["collar"]
+    assert set(np.unique(m.tri_part[collar])) == set(PART_CODES.values()) - {0}
+    assert not m.tri_part[~collar].any()
+    # closed: every edge of the band's outer rim is used by one triangle and the rim is a loop
+    t = m.tris[collar]
+    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), 1)
+    e, uses = np.unique(edges, axis=0, return_counts=True)
+    rim = e[uses == 1]
+    _, deg = np.unique(rim, return_counts=True)
+    assert (deg == 2).all()  # boundary loops only: no open end at a shoulder
+    p = m.verts[t]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    assert area.min() > 1e-6  # no sliver (they made the bending diverge)
+    # it stands: the band rises by its stand's height (to a row, 1 cm) over the neckline
+    rise = m.verts[np.unique(t), 2].max() - m.verts[np.unique(m.tris[~collar]), 2].max()
+    assert pat.collar * pat.collar_stand - 0.011 < rise <= pat.collar * pat.collar_stand
+    # the grasp points are on the body, not on the collar unrolled over the shoulders
+    assert (m.tri_layer[np.any(np.isin(m.tris, m.grasp), 1)] != LAYER_CODES["collar"]).all()
+
+
+@needs_mujoco
+def test_collar_is_stiff_and_still_stands_after_settling():
+    import mujoco
+
+    from clothgrasp_ros.synth.physics.mesh import build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+    from clothgrasp_ros.synth.physics.sim import SimSettings, _mjcf, simulate
+
+    m = build_mesh(make_pattern("shirt", np.random.default_rng(0)), 0.06, 0.0065)
+    st = SimSettings(duration=0.6)
+    model = mujoco.MjModel.from_xml_string(_mjcf(m, st, st.timestep, 0.2))
+    assert model.nflex == 5  # the cloth and the collar's four bending flexes
+    assert np.abs(model.flex_bending).sum() > 0
+    soft = SimSettings(duration=0.6, collar_young=0.0)
+    assert mujoco.MjModel.from_xml_string(_mjcf(m, soft, st.timestep, 0.2)).nflex == 1
+    v, info = simulate(m, "shirt", m.verts + [0, 0, 0.003], np.zeros_like(m.verts), None, st)
+    collar = np.unique(m.tris[m.tri_part > 0])
+    assert np.percentile(v[collar, 2], 90) > 0.018  # lying flat, the band stands 2 cm high
+
+
+@needs_mujoco
+def test_part_labels_follow_the_hit_triangles(dataset):
+    from clothgrasp_ros.synth.physics.parts import PART_LABELS, load_parts
+
+    shirt = load_sample(dataset / "synth_000000.pcd")
+    parts = load_parts(dataset, "synth_000000")
+    assert parts.shape == shirt.mask.shape and parts.dtype == np.uint8
+    assert np.array_equal(parts > 0, shirt.mask)  # every garment pixel has a part, no other
+    assert shirt.meta["generator"]["part_labels"] == {str(k): v for k, v in PART_LABELS.items()}
+    code = {v: k for k, v in PART_LABELS.items()}
+    assert (parts == code["collar"]).sum() > 100
+    # the collar is key part: its pixels lie in the key part's outline
+    poly = np.round(np.array(shirt.meta["keypart"]["polygon_uv"]) * 16).astype(np.int32)
+    img = np.zeros(parts.shape, np.uint8)
+    cv2.fillPoly(img, [poly.reshape(-1, 1, 2)], 1, shift=4)
+    collar = parts == code["collar"]
+    assert (collar & (img > 0)).sum() > 0.5 * collar.sum()
+    towel = load_parts(dataset, "synth_000001")
+    assert set(np.unique(towel)) <= {code["none"], code["body"]}
+    assert load_parts(dataset, "no_such_sample") is None
+
+
+@needs_mujoco
+def test_scene_function_is_the_dataset_sample(dataset, tmp_path):
+    from clothgrasp_ros.synth.garments import GARMENT_CLASSES
+    from clothgrasp_ros.synth.physics import PhysicsConfig
+    from clothgrasp_ros.synth.physics.dataset import physics_scene, write_scene
+    from clothgrasp_ros.synth.physics.sim import SimSettings
+
+    cfg = PhysicsConfig(spacing=0.06, sim=SimSettings(duration=0.6))
+    scene = physics_scene(2, 1, GARMENT_CLASSES, 0.5, 0.0, cfg)  # the towel: fast
+    assert write_scene(tmp_path, scene) == "synth_000001"
+    for f in sorted(os.listdir(tmp_path)):
+        assert filecmp.cmp(dataset / f, tmp_path / f, shallow=False), f
+    assert len(os.listdir(tmp_path)) == 4
+    with pytest.raises(ValueError, match="index"):
+        physics_scene(2, -1, config=cfg)
+
+
+def test_plan_of_a_prefix_is_the_prefix_of_the_plan():
+    from clothgrasp_ros.synth.plan import sample_plan
+
+    full = sample_plan(50, textiles=0.15, hidden=0.1)
+    assert [sample_plan(i + 1, textiles=0.15, hidden=0.1)[i] for i in range(50)] == full
+
+
+def test_part_image_codes_per_hit_triangle():
+    from clothgrasp_ros.synth.physics.mesh import LAYER_CODES, build_mesh, subdivide
+    from clothgrasp_ros.synth.physics.parts import PART_LABELS, part_image
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+    from clothgrasp_ros.synth.physics.raycast import CLOTH, TABLE, Hits
+
+    pat = make_pattern("shirt", np.random.default_rng(1))
+    m = subdivide(build_mesh(pat, 0.06))
+    hw, y0, y1 = pat.placket
+    centre = np.einsum("tkd->td", m.rest_xy[m.tris]) / 3.0
+    front = m.tri_layer == LAYER_CODES["front"]
+    placket = np.flatnonzero(
+        front & (np.abs(centre[:, 0]) < hw) & (centre[:, 1] > y0) & (centre[:, 1] < y1)
+    )
+    body = np.flatnonzero(front & (centre[:, 1] > y1 + 0.1) & (m.hem_dist[m.tris].min(1) > 0.05))
+    collar = np.flatnonzero(m.tri_layer == LAYER_CODES["collar"])
+    hem = np.flatnonzero(front & (m.hem_dist[m.tris].mean(1) < 0.015))
+    tri = np.array([[placket[0], body[0], collar[0], hem[0], -1]])
+    geo = np.where(tri >= 0, CLOTH, TABLE)
+    hits = Hits(
+        depth=np.ones(tri.shape, np.float32),
+        geometry=geo,
+        triangle=tri,
+        bary=np.full(tri.shape + (3,), 1 / 3, np.float32),
+        points=np.zeros(tri.shape + (3,), np.float32),
+    )
+    names = [PART_LABELS[int(c)] for c in part_image("shirt", m, hits, pat)[0]]
+    assert names == ["placket", "body", "collar", "hem", "none"]
+    assert [PART_LABELS[int(c)] for c in part_image("towel", m, hits, pat)[0]] == [
+        "body",
+        "body",
+        "body",
+        "body",
+        "none",
+    ]

@@ -5,7 +5,9 @@ A garment's front and back panels (:mod:`.patterns`) are triangulated apart
 metres) and joined where they are sewn: the points sampled on a seam edge
 are the same in both panels and become one vertex, so the garment is a
 closed bag open at its neck, hem, cuffs or waist, as a real one. A shirt's
-collar is a third strip of cloth along the neck opening, lying folded over it.
+collar is a band sewn along the whole neckline (:func:`collar_band`): a stand
+rising from the neckline and a fall folded down over it and outward, a
+ring around the neck opening as on a polo lying on a table.
 
 Labels are per vertex (part, key part) and per triangle (layer, key part:
 the majority of its vertices), so that a pixel gets the label of the
@@ -22,10 +24,34 @@ from scipy.spatial import Delaunay, cKDTree
 
 from .patterns import KEY_OPENING, Pattern
 
-__all__ = ["ClothMesh", "pixel_key", "build_mesh", "subdivide", "taubin_smooth", "LAYER_CODES"]
+__all__ = [
+    "ClothMesh",
+    "pixel_key",
+    "pixel_hem",
+    "build_mesh",
+    "subdivide",
+    "taubin_smooth",
+    "LAYER_CODES",
+    "PART_CODES",
+    "HEM_BAND",
+]
 
 #: Codes of :attr:`ClothMesh.tri_layer`.
 LAYER_CODES = {"front": 0, "back": 1, "collar": 2}
+#: Codes of :attr:`ClothMesh.tri_part` (the simulated parts; the placket, the neck and waist
+#: bands and the hems of the part-label image are read per pixel, :mod:`.parts`).
+#: The collar's stand and fall along the front's and the back's neckline apart: a stiff flex
+#: each (:mod:`.sim`), so that no bending hinge spans the corner where the two necklines
+#: meet at a shoulder, nor the fold between stand and fall.
+PART_CODES = {
+    "body": 0,
+    "collar_stand_front": 1,
+    "collar_fall_front": 2,
+    "collar_stand_back": 3,
+    "collar_fall_back": 4,
+}
+#: Width of the hem band along a hem or cuff opening, metres.
+HEM_BAND = 0.02
 
 
 @dataclass
@@ -54,6 +80,11 @@ class ClothMesh:
         Vertices of the ground-truth grasp points.
     spacing : float
         Edge length the mesh was built with, metres.
+    tri_part : (T,) int8
+        :data:`PART_CODES`: the collar's stand and fall (stiffer, :mod:`.sim`).
+    hem_dist : (N,) float64
+        Distance on the pattern to the nearest hem or cuff opening, metres (capped at
+        1; the hem is where it is below :data:`HEM_BAND`, :func:`pixel_hem`).
     """
 
     verts: np.ndarray
@@ -64,6 +95,14 @@ class ClothMesh:
     band: float
     grasp: np.ndarray
     spacing: float
+    tri_part: np.ndarray = None
+    hem_dist: np.ndarray = None
+
+    def __post_init__(self):
+        if self.tri_part is None:
+            self.tri_part = np.zeros(len(self.tris), np.int8)
+        if self.hem_dist is None:
+            self.hem_dist = np.ones(len(self.verts))
 
     @property
     def vert_key(self) -> np.ndarray:
@@ -81,6 +120,13 @@ def pixel_key(mesh: ClothMesh, triangle, bary) -> np.ndarray:
     t = mesh.tris[np.maximum(triangle, 0)]
     d = (mesh.key_dist[t] * bary).sum(-1)
     return (triangle >= 0) & (d < mesh.band)
+
+
+def pixel_hem(mesh: ClothMesh, triangle, bary) -> np.ndarray:
+    """Whether each hit (triangle (...,) int, barycentric weights (..., 3)) lies on a hem band."""
+    t = mesh.tris[np.maximum(triangle, 0)]
+    d = (mesh.hem_dist[t] * bary).sum(-1)
+    return (triangle >= 0) & (d < HEM_BAND)
 
 
 def _seg_dist(p, a, b):
@@ -163,7 +209,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         raise ValueError(f"spacing must be above 0.005 m, got {spacing!r}")
     key_tag = KEY_OPENING.get(pattern.kind)
     panels = pattern.panels
-    fp, fseam, ftag, ftri, _ = _triangulate(panels[0].xy, panels[0].tags, spacing)
+    fp, fseam, ftag, ftri, fnb = _triangulate(panels[0].xy, panels[0].tags, spacing)
     verts = [np.c_[fp, np.full(len(fp), gap if len(panels) > 1 else 0.0)]]
     rest = [fp]
     layer_of_vert = [np.zeros(len(fp), np.int8)]
@@ -172,9 +218,10 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     key_dist = [np.full(len(fp), np.inf)]
     if key_tag is not None:
         key_dist[0] = _dist_to_tag(fp, ftag, key_tag)
+    hem_dist = [_dist_to_tag(fp, ftag, ("hem", "cuff"))]
     n = len(fp)
     if len(panels) > 1:
-        bp, bseam, btag, btri, _ = _triangulate(panels[1].xy, panels[1].tags, spacing)
+        bp, bseam, btag, btri, bnb = _triangulate(panels[1].xy, panels[1].tags, spacing)
         # Sew: a back seam point is the front's point at the same place.
         tree = cKDTree(fp[fseam])
         d, j = tree.query(bp)
@@ -190,22 +237,39 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         tris.append(index[_orient(btri, bp, False)])
         layers.append(np.ones(len(btri), np.int8))
         bd = _dist_to_tag(bp, btag, key_tag)
+        hd = _dist_to_tag(bp, btag, ("hem", "cuff"))
+        hem_dist[0][index[shared]] = np.minimum(hem_dist[0][index[shared]], hd[shared])
+        hem_dist.append(hd[own])
         key_dist[0][index[shared]] = np.minimum(key_dist[0][index[shared]], bd[shared])
         # Back cloth seen through the front's neck cut-out: the key part's opening.
         through = ~Path(panels[0].xy).contains_points(bp[own])
         key_dist.append(np.where(through, 0.0, bd[own]))
         n += own.sum()
-        back_neck = [index[np.flatnonzero(btag == key_tag)]]
+        back_neck = [index[_opening(btag, bnb, key_tag)]]
     verts = np.concatenate(verts)
     rest = np.concatenate(rest)
     tris = np.concatenate(tris)
     layers = np.concatenate(layers)
     key_dist = np.minimum(np.concatenate(key_dist), 1.0)
+    hem_dist = np.minimum(np.concatenate(hem_dist), 1.0)
+    parts = np.zeros(len(tris), np.int8)
     if pattern.collar > 0:
-        front_neck = np.flatnonzero(ftag == key_tag)
-        verts, rest, tris, layers, key_dist = _collar(
-            verts, rest, tris, layers, key_dist, [front_neck] + back_neck, pattern.collar, gap
+        front_neck = _opening(ftag, fnb, key_tag)
+        band = collar_band(
+            verts, rest, [front_neck] + back_neck, pattern.collar, pattern.collar_stand
         )
+        n0 = len(verts)
+        verts = np.concatenate([verts, band["verts"]])
+        rest = np.concatenate([rest, band["rest_xy"]])
+        tris = np.concatenate([tris, band["tris"]])
+        layers = np.concatenate(
+            [layers, np.full(len(band["tris"]), LAYER_CODES["collar"], np.int8)]
+        )
+        parts = np.concatenate([parts, band["part"]])
+        # The collar and the neckline it is sewn to are key part, whatever the band distance.
+        key_dist = np.concatenate([key_dist, np.zeros(len(verts) - n0)])
+        key_dist[np.concatenate([front_neck] + back_neck)] = 0.0
+        hem_dist = np.concatenate([hem_dist, np.ones(len(verts) - n0)])
     # Drop the points no triangle kept (an outline point beside a sliver the centroid test
     # removed): MuJoCo's flexcomp leaves them out, and its vertices must be the mesh's.
     used = np.unique(tris)
@@ -214,8 +278,12 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         remap[used] = np.arange(len(used))
         tris = remap[tris]
         verts, rest, key_dist = verts[used], rest[used], key_dist[used]
+        hem_dist = hem_dist[used]
+    # On the body: the collar's pattern places (unrolled outward) overlap the shoulders'.
+    body = np.unique(tris[layers != LAYER_CODES["collar"]])
     grasp = np.array(
-        [int(np.argmin(np.linalg.norm(rest - g, axis=1))) for g in pattern.grasp_xy], np.int64
+        [int(body[np.argmin(np.linalg.norm(rest[body] - g, axis=1))]) for g in pattern.grasp_xy],
+        np.int64,
     )
     return ClothMesh(
         verts=verts,
@@ -226,45 +294,121 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         band=float(pattern.band),
         grasp=grasp,
         spacing=float(spacing),
+        tri_part=parts,
+        hem_dist=hem_dist,
     )
 
 
+def _opening(tags, nb, key_tag) -> np.ndarray:
+    """Outline points of an opening, both its ends included (a point is tagged by the edge it
+    starts: the opening's last point, where a seam starts, is the seam's)."""
+    on = np.asarray(tags[:nb] == key_tag)
+    return np.flatnonzero(on | np.roll(on, 1))
+
+
 def _dist_to_tag(p, tags, key_tag):
-    """(P,) distance of each point to the outline points tagged ``key_tag`` (inf when none)."""
-    if key_tag is None or not np.any(tags == key_tag):
+    """(P,) distance of each point to the outline points tagged ``key_tag`` (a tag or a tuple
+    of tags; inf when none)."""
+    want = np.isin(tags, list(key_tag) if isinstance(key_tag, tuple) else [key_tag])
+    if key_tag is None or not np.any(want):
         return np.full(len(p), np.inf)
-    pts = p[tags == key_tag]
-    return cKDTree(pts).query(p)[0]
+    return cKDTree(p[want]).query(p)[0]
 
 
-def _collar(verts, rest, tris, layers, key_dist, paths, width, gap):
-    """Add a collar: a strip ``width`` wide along each neck path, lying folded toward +y."""
+def collar_band(verts, rest, paths, width: float, stand: float, row: float = 0.01) -> dict:
+    """A collar band sewn along the neckline: a stand rising from it, a fall folded down outward.
+
+    The band runs along every neck path (the front's and the back's neckline,
+    which share their ends at the shoulder seams: one closed ring). Across it,
+    rows ``row`` apart: the first ``stand`` of its width rises vertically from
+    the neckline, the rest (the fall) turns over at the top and runs down and
+    outward (away from the neck opening's centre), its edge at a third of the
+    stand's height. This 3D shape is the band's rest shape (its edge lengths),
+    so that it stands at the start as a real collar is cut to; its bending
+    stiffness (:mod:`.sim`) keeps it up.
+
+    Parameters
+    ----------
+    verts : (N, 3) float64
+        The garment's vertices at rest, metres.
+    rest : (N, 2) float64
+        Their pattern positions, metres.
+    paths : list of (K,) int
+        Neckline vertices of each panel, the front's first.
+    width : float
+        Band width (stand and fall), metres (> 0).
+    stand : float
+        Share of the width that stands, in (0, 1).
+    row : float
+        Largest distance between the band's rows, metres.
+
+    Returns
+    -------
+    dict
+        ``verts`` (M, 3) and ``rest_xy`` (M, 2) of the new vertices (numbered from N),
+        ``tris`` (S, 3) int64 (of the garment's and the new vertices), ``part`` (S,) int8
+        (:data:`PART_CODES`: stand or fall, front or back).
+    """
+    if not width > 0 or not 0 < stand < 1:
+        raise ValueError(f"width must be > 0 and stand in (0, 1), got {width!r}, {stand!r}")
     n0 = len(verts)
-    new_v, new_r, new_t = [], [], []
-    outer_of = {}
+    ring = np.concatenate(paths)
+    centre = rest[ring].mean(0)
+    rows = max(3, int(np.ceil(width / row)))
+    d = np.linspace(0.0, width, rows + 1)
+    hs = stand * width
+    fall = width - hs
+    # The fall goes down at the angle that puts its edge at a third of the stand's height.
+    sin_a = min(0.95, (2.0 / 3.0) * hs / max(fall, 1e-9))
+    cos_a = np.sqrt(1.0 - sin_a**2)
+    new_v, new_r, new_t, part = [], [], [], []
+    index = {}
+    # Outward: the neckline's normal in the table plane, away from the opening's centre (the
+    # mean of both necklines' normals at the shoulder corners they share).
+    normal = {}
+    ordered = []
     for path in paths:
-        # Order the path's points along x (a neckline runs from one shoulder to the other),
-        # with the shared corners at its ends.
-        path = path[np.argsort(rest[path, 0])]
-        outer = []
+        path = path[np.argsort(rest[path, 0])]  # shoulder to shoulder
+        ordered.append(path)
+        tangent = np.gradient(rest[path], axis=0)
+        nrm = np.stack([-tangent[:, 1], tangent[:, 0]], 1)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+        flip = ((rest[path] - centre) * nrm).sum(1).mean() < 0
+        for v, nv in zip(path, -nrm if flip else nrm):
+            key = tuple(np.round(rest[v], 9))
+            normal[key] = normal.get(key, 0.0) + nv
+    for k, path in enumerate(ordered):
+        side = "front" if k == 0 else "back"
+        cols = []
         for v in path:
             key = tuple(np.round(rest[v], 9))
-            if key not in outer_of:
-                outer_of[key] = n0 + len(new_v)
-                new_v.append([rest[v, 0], rest[v, 1] + width, 2.0 * gap])
-                new_r.append([rest[v, 0], rest[v, 1] + width])
-            outer.append(outer_of[key])
+            if key not in index:
+                o = normal[key] / max(np.linalg.norm(normal[key]), 1e-9)
+                ids = [int(v)]
+                for dj in d[1:]:
+                    up = min(dj, hs)
+                    out = max(dj - hs, 0.0)
+                    p = verts[v] + [0.0, 0.0, up]
+                    p[:2] += o * out * cos_a
+                    p[2] -= out * sin_a
+                    ids.append(n0 + len(new_v))
+                    new_v.append(p)
+                    new_r.append(rest[v] + o * dj)
+                index[key] = ids
+            cols.append(index[key])
         for i in range(len(path) - 1):
-            a, b, c, d = path[i], path[i + 1], outer[i + 1], outer[i]
-            new_t += [[a, b, c], [a, c, d]]
-    verts = np.concatenate([verts, np.array(new_v)])
-    rest = np.concatenate([rest, np.array(new_r)])
-    tris = np.concatenate([tris, np.array(new_t, np.int64)])
-    layers = np.concatenate([layers, np.full(len(new_t), LAYER_CODES["collar"], np.int8)])
-    key_dist = np.concatenate([key_dist, np.zeros(len(new_v))])
-    # The collar's inner edge (the neckline) is key part too, whatever its band distance.
-    key_dist[np.concatenate(paths)] = 0.0
-    return verts, rest, tris, layers, key_dist
+            a, b = cols[i], cols[i + 1]
+            for j in range(rows):
+                piece = "stand" if d[j + 1] <= hs + 1e-9 else "fall"
+                code = PART_CODES[f"collar_{piece}_{side}"]
+                new_t += [[a[j], b[j], b[j + 1]], [a[j], b[j + 1], a[j + 1]]]
+                part += [code, code]
+    return {
+        "verts": np.array(new_v, np.float64).reshape(-1, 3),
+        "rest_xy": np.array(new_r, np.float64).reshape(-1, 2),
+        "tris": np.array(new_t, np.int64).reshape(-1, 3),
+        "part": np.array(part, np.int8),
+    }
 
 
 def _edges(tris):
@@ -305,6 +449,7 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
     ev = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])
     er = 0.5 * (mesh.rest_xy[edges[:, 0]] + mesh.rest_xy[edges[:, 1]])
     ek = 0.5 * (mesh.key_dist[edges[:, 0]] + mesh.key_dist[edges[:, 1]])
+    eh = 0.5 * (mesh.hem_dist[edges[:, 0]] + mesh.hem_dist[edges[:, 1]])
     return ClothMesh(
         verts=np.concatenate([v, ev]),
         rest_xy=np.concatenate([mesh.rest_xy, er]),
@@ -314,6 +459,8 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
         band=mesh.band,
         grasp=mesh.grasp,
         spacing=mesh.spacing / 2.0,
+        tri_part=np.tile(mesh.tri_part, 4),
+        hem_dist=np.concatenate([mesh.hem_dist, eh]),
     )
 
 

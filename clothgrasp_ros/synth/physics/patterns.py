@@ -61,11 +61,13 @@ class Pattern:
     band : float
         Width of the key part's band along its opening, metres (0 for a textile).
     collar : float
-        Width of a shirt's collar flap, metres (0 without a collar).
+        Width of a shirt's collar band, stand and fall, metres (0 without a collar).
     placket : tuple or None
         ``(half_width, y0, y1)`` of a shirt's button placket, metres.
     params : dict
         The drawn dimensions (written into the sample's JSON).
+    collar_stand : float
+        Share of the collar's width that stands (:func:`~.mesh.collar_band`).
     """
 
     kind: str
@@ -75,6 +77,7 @@ class Pattern:
     collar: float = 0.0
     placket: tuple = None
     params: dict = field(default_factory=dict)
+    collar_stand: float = 0.4
 
 
 def _arc(p0, p1, depth, n=9):
@@ -133,12 +136,15 @@ def _top(rng, kind):
         "sleeve_length": sleeve,
         "sleeve_angle_deg": float(np.degrees(angle)),
     }
-    collar, placket = 0.0, None
+    collar, stand, placket = 0.0, 0.4, None
     if shirt:
-        collar = rng.uniform(0.03, 0.045)
+        # A polo's or shirt's collar: a stand of 2-3 cm and a fall folded over it.
+        collar = rng.uniform(0.05, 0.07)
         placket = (rng.uniform(0.012, 0.018), front_depth, front_depth + rng.uniform(0.10, 0.16))
+        stand = rng.uniform(0.35, 0.45)
         params["collar_width"] = collar
-    return Pattern(kind, panels, grasp, band, collar, placket, params)
+        params["collar_stand"] = stand
+    return Pattern(kind, panels, grasp, band, collar, placket, params, stand)
 
 
 def _pants(rng):

@@ -16,17 +16,24 @@ from ..generator import FORMAT, camera_meta
 from ..hidden import HIDDEN_KINDS
 from ..sensor import SensorModel
 from .labels import grasp_labels, keypart_labels
-from .look import cloth_colours, render_rgb, sensor_depth
-from .mesh import build_mesh, subdivide, taubin_smooth
+from .look import cloth_colours, render_rgb, sensor_depth, vertex_normals
+from .mesh import LAYER_CODES, build_mesh, subdivide, taubin_smooth
+from .parts import PART_LABELS, part_image
 from .patterns import PHYSICS_KINDS, make_pattern
 from .raycast import CLOTH, cast, place_cloth
 from .sim import SimSettings, SimulationDiverged, simulate, start_pose
 
-__all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES", "ENGINE_VERSION"]
+__all__ = [
+    "PhysicsConfig",
+    "make_physics_sample",
+    "make_physics_scene",
+    "TEXTILES",
+    "ENGINE_VERSION",
+]
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 2
+ENGINE_VERSION = 3
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. Without bending stiffness a
@@ -52,7 +59,13 @@ class PhysicsConfig:
         for a t-shirt; a scene takes 2-3 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
-        Taubin iterations on the settled mesh before and after subdivision.
+        Taubin iterations on the settled mesh before and after each subdivision.
+    render_spacing : float
+        The settled mesh is split into four (midpoints) until its edges are at most
+        this long for the ray casting, metres.
+    placket_relief : float
+        Height of the placket over the front (a double layer), metres; its buttons
+        as much again.
     camera : CameraIntrinsics
     height_range : (float, float)
         Camera height above the table, metres.
@@ -63,6 +76,8 @@ class PhysicsConfig:
     spacing: float = 0.04
     sim: SimSettings = field(default_factory=SimSettings)
     smooth: int = 4
+    render_spacing: float = 0.0125
+    placket_relief: float = 0.0015
     camera: CameraIntrinsics = CameraIntrinsics()
     height_range: tuple = (0.8, 1.2)
     max_tilt_deg: float = 15.0
@@ -80,6 +95,10 @@ class PhysicsConfig:
             "min_settle_s": self.sim.min_settle,
             "radius": self.sim.radius,
             "smooth": self.smooth,
+            "render_spacing": self.render_spacing,
+            "placket_relief": self.placket_relief,
+            "collar_young": self.sim.collar_young,
+            "collar_thickness": self.sim.collar_thickness,
             "height_range": list(self.height_range),
             "max_tilt_deg": self.max_tilt_deg,
         }
@@ -89,8 +108,40 @@ def _r(x, nd=5):
     return [round(float(v), nd) for v in np.asarray(x).ravel()]
 
 
+def _placket_relief(mesh, verts, pattern, height):
+    """Raise the placket (and its buttons as much again) along the normals of the front."""
+    if pattern.placket is None or height <= 0:
+        return verts
+    hw, y0, y1 = pattern.placket
+    front = np.zeros(len(verts), bool)
+    front[np.unique(mesh.tris[mesh.tri_layer == LAYER_CODES["front"]])] = True
+    x, y = mesh.rest_xy[:, 0], mesh.rest_xy[:, 1]
+    on = front & (np.abs(x) < hw) & (y > y0) & (y < y1)
+    ys = y0 + (y1 - y0) * np.array([0.2, 0.5, 0.8])
+    button = on & (np.min(np.hypot(x[:, None], y[:, None] - ys), 1) < 0.006)
+    lift = height * (on.astype(np.float64) + button)
+    return verts + vertex_normals(verts, mesh.tris) * lift[:, None]
+
+
 def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidden=None):
-    """Simulate and render one labelled scene.
+    """Simulate and render one labelled scene (:func:`make_physics_scene` without the parts).
+
+    Returns
+    -------
+    cloud, meta, mask
+        As :func:`make_physics_scene`.
+    """
+    scene = make_physics_scene(kind, seed, config, hidden)
+    return scene["cloud"], scene["meta"], scene["mask"]
+
+
+def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidden=None) -> dict:
+    """Simulate and render one labelled scene: a pure function of its arguments.
+
+    The same arguments give the same bytes (MuJoCo single-threaded, every draw
+    from ``seed``), so any engine that maps a function over a list (a process
+    pool, Ray's ``remote``, Dask's ``delayed``) can make a dataset's scenes
+    apart (docs/synth_physics.md, "At scale").
 
     Parameters
     ----------
@@ -105,12 +156,11 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
 
     Returns
     -------
-    cloud : OrganizedCloud
-        (480, 640) float32 metres, NaN without depth, uint8 rgb.
-    meta : dict
-        The sample's JSON (``clothgrasp-sample/1``).
-    mask : (H, W) bool
-        Garment foreground (pixels whose ray hits the cloth).
+    dict
+        ``cloud`` (:class:`OrganizedCloud`, (480, 640) float32 metres, NaN without
+        depth, uint8 rgb), ``meta`` (the sample's JSON, ``clothgrasp-sample/1``),
+        ``mask`` ((H, W) bool garment foreground: pixels whose ray hits the cloth),
+        ``parts`` ((H, W) uint8 part codes, :data:`~.parts.PART_LABELS`).
     """
     if kind not in PHYSICS_KINDS:
         raise ValueError(f"kind must be one of {PHYSICS_KINDS}, got {kind!r}")
@@ -144,6 +194,10 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
     v = taubin_smooth(settled, mesh.tris, cfg.smooth)
     fine = subdivide(mesh, v)
     fine.verts = taubin_smooth(fine.verts, fine.tris, max(1, cfg.smooth // 2))
+    while fine.spacing > cfg.render_spacing + 1e-9:
+        fine = subdivide(fine)
+        fine.verts = taubin_smooth(fine.verts, fine.tris, 1)
+    fine.verts = _placket_relief(fine, fine.verts, pattern, cfg.placket_relief)
     fine.verts[:, 2] = np.maximum(fine.verts[:, 2], 0.5 * cfg.sim.radius)
 
     key_v = np.flatnonzero(fine.vert_key)
@@ -195,8 +249,10 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
             "sensor": {k: float(x) for k, x in cfg.sensor.as_dict().items()},
         },
     }
+    meta["generator"]["part_labels"] = {str(k): v for k, v in PART_LABELS.items()}
     if textile:
         meta["generator"]["textile"] = kind
     if hidden is not None:
         meta["generator"]["hidden"] = hidden if not keypart["visible"] else None
-    return cloud, meta, mask
+    parts = part_image(kind, fine, hits, pattern)
+    return {"cloud": cloud, "meta": meta, "mask": mask, "parts": parts}

@@ -93,6 +93,12 @@ class SimSettings:
         contact solver leaves a jitter of a few cm/s that does not move the cloth.)
     min_settle : float
         Least simulated seconds after the last grip is let go before the test applies.
+    collar_young : float
+        Young's modulus of the collar's stand and fall, Pa (plate bending only, MuJoCo's
+        ``elastic2d="bend"`` on a second flex over their triangles; 0: none).
+    collar_thickness : float
+        Their thickness for the bending rigidity ``E t^3 / (12 (1 - nu^2))``, metres
+        (two layers and an interlining).
     """
 
     timestep: float = 0.008
@@ -102,6 +108,8 @@ class SimSettings:
     settle_window: float = 0.08
     settle_tol: float = 0.0015
     min_settle: float = 0.3
+    collar_young: float = 2.0e5
+    collar_thickness: float = 0.002
 
 
 def _rod_fold(p, n, c, rod):
@@ -184,8 +192,15 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     vel = np.zeros_like(v)
     info = {"pose": pose}
     grip = None
+    # A hand takes the body, not the stiff collar (held by it, the collar's bending and the
+    # hand's imposed motion made the simulation diverge).
+    body = (
+        np.unique(mesh.tris[mesh.tri_part == 0])
+        if mesh.tri_part is not None
+        else np.arange(len(v))
+    )
     if pose == "drop":
-        k = int(rng.integers(len(v)))
+        k = int(body[rng.integers(len(body))])
         d = centre - v[k, :2]
         d = d / max(np.linalg.norm(d), 1e-9)
         e = np.array([-d[1], d[0]])
@@ -214,7 +229,7 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         vel[:] = rng.normal(0.0, 0.15, 3) * [1.0, 1.0, 0.0]
         info.update({"held_vertex": k, "bend_radius": float(radius), "release_height": float(top)})
     elif pose == "drag":
-        k = int(rng.integers(len(v)))
+        k = int(body[rng.integers(len(body))])
         v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
         grip = _drag_grip(v, k, rng, (0.15, 0.4))
         info.update({"held_vertex": k, "drag": grip["length"]})
@@ -229,7 +244,7 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
             v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             lines.append([round(float(x), 5) for x in (*n, c)])
         v = _rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
-        top = np.flatnonzero(v[:, 2] >= np.quantile(v[:, 2], 0.7))
+        top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
         k = int(top[rng.integers(len(top))])
         grip = _drag_grip(v, k, rng, (0.03, 0.12))
         info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
@@ -255,6 +270,45 @@ def _drag_grip(v, k, rng, length_range):
     return {"vertex": int(k), "path": path, "until": t_up + t_move, "length": length}
 
 
+def _stiff_flexes(mesh, settings) -> str:
+    """Bending-only flexes over the collar's stand and fall, on the cloth's own bodies.
+
+    They share the cloth's vertex bodies (``cloth_i``) and add plate bending
+    to their triangles alone (no contact, no mass, no edge constraints: the
+    cloth flex has those). Stand and fall, front and back are flexes apart
+    (:data:`~.mesh.PART_CODES`), so that the fold between stand and fall, the
+    seam to the neckline and the shoulder corners bend freely: MuJoCo's
+    bending rests flat, and a hinge across a shoulder's corner starts bent by
+    up to 60 degrees (the simulation diverged on 2 of 6 shirts with it).
+    """
+    from .mesh import PART_CODES
+
+    if settings.collar_young <= 0 or mesh.tri_part is None:
+        return ""
+    out = []
+    for name, code in PART_CODES.items():
+        tris = mesh.tris[mesh.tri_part == code]
+        if code == PART_CODES["body"]:
+            continue
+        if len(tris) < 2:
+            continue
+        ids, local = np.unique(tris, return_inverse=True)
+        bodies = " ".join(f"cloth_{int(i)}" for i in ids)
+        zeros = " ".join(["0 0 0"] * len(ids))
+        elems = " ".join(str(int(i)) for i in local.ravel())
+        out.append(
+            f"""    <flex name="{name}" dim="2" radius="{settings.radius}" body="{bodies}"
+          vertex="{zeros}" element="{elems}">
+      <contact contype="0" conaffinity="0"/>
+      <elasticity young="{settings.collar_young}" poisson="0.3"
+                  thickness="{settings.collar_thickness}" elastic2d="bend" damping="0.002"/>
+    </flex>"""
+        )
+    if not out:
+        return ""
+    return "  <deformable>\n" + "\n".join(out) + "\n  </deformable>"
+
+
 def _mjcf(mesh, settings, timestep, mass):
     pts = " ".join(f"{x:.6f}" for x in mesh.verts.ravel())
     elems = " ".join(str(int(i)) for i in mesh.tris.ravel())
@@ -270,6 +324,7 @@ def _mjcf(mesh, settings, timestep, mass):
       <edge equality="true" solref="0.008 1"/>
     </flexcomp>
   </worldbody>
+{_stiff_flexes(mesh, settings)}
 </mujoco>"""
 
 

@@ -279,7 +279,9 @@ def test_collar_band_is_a_closed_ring_that_stands():
     pat = make_pattern("shirt", np.random.default_rng(3))
     m = build_mesh(pat, 0.06)
     collar = m.tri_layer == LAYER_CODES["collar"]
-    assert set(np.unique(m.tri_part[collar])) == set(PART_CODES.values()) - {0}
+    assert set(np.unique(m.tri_part[collar])) == {
+        PART_CODES[f"collar_{a}_{b}"] for a in ("stand", "fall") for b in ("front", "back")
+    }
     assert not m.tri_part[~collar].any()
     # closed: every edge of the band's outer rim is used by one triangle and the rim is a loop
     t = m.tris[collar]
@@ -313,6 +315,10 @@ def test_collar_is_stiff_and_still_stands_after_settling():
     assert np.abs(model.flex_bending).sum() > 0
     soft = SimSettings(duration=0.6, collar_young=0.0)
     assert mujoco.MjModel.from_xml_string(_mjcf(m, soft, st.timestep, 0.2)).nflex == 1
+    # the waistband of pants and the rib neck of a t-shirt: one stiff flex per layer
+    for kind in ("pants", "tshirt"):
+        k = build_mesh(make_pattern(kind, np.random.default_rng(1)), 0.06, 0.0065)
+        assert mujoco.MjModel.from_xml_string(_mjcf(k, st, st.timestep, 0.2)).nflex == 3, kind
     v, info = simulate(m, "shirt", m.verts + [0, 0, 0.003], np.zeros_like(m.verts), None, st)
     collar = np.unique(m.tris[m.tri_part > 0])
     assert np.percentile(v[collar, 2], 90) > 0.018  # lying flat, the band stands 2 cm high

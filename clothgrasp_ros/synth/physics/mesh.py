@@ -5,7 +5,7 @@ A garment's front and back panels (:mod:`.patterns`) are triangulated apart
 metres) and joined where they are sewn: the points sampled on a seam edge
 are the same in both panels and become one vertex, so the garment is a
 closed bag open at its neck, hem, cuffs or waist, as a real one. A shirt's
-collar is a band sewn along the whole neckline (:func:`collar_band`): a stand
+collar is a band sewn along the whole neckline (:mod:`.collar`): a stand
 rising from the neckline and a fall folded down over it and outward, a
 ring around the neck opening as on a polo lying on a table.
 
@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import Delaunay, cKDTree
 
+from .collar import PART_CODES, collar_band
 from .patterns import KEY_OPENING, Pattern
 
 __all__ = [
@@ -38,18 +39,6 @@ __all__ = [
 
 #: Codes of :attr:`ClothMesh.tri_layer`.
 LAYER_CODES = {"front": 0, "back": 1, "collar": 2}
-#: Codes of :attr:`ClothMesh.tri_part` (the simulated parts; the placket, the neck and waist
-#: bands and the hems of the part-label image are read per pixel, :mod:`.parts`).
-#: The collar's stand and fall along the front's and the back's neckline apart: a stiff flex
-#: each (:mod:`.sim`), so that no bending hinge spans the corner where the two necklines
-#: meet at a shoulder, nor the fold between stand and fall.
-PART_CODES = {
-    "body": 0,
-    "collar_stand_front": 1,
-    "collar_fall_front": 2,
-    "collar_stand_back": 3,
-    "collar_fall_back": 4,
-}
 #: Width of the hem band along a hem or cuff opening, metres.
 HEM_BAND = 0.02
 
@@ -81,7 +70,8 @@ class ClothMesh:
     spacing : float
         Edge length the mesh was built with, metres.
     tri_part : (T,) int8
-        :data:`PART_CODES`: the collar's stand and fall (stiffer, :mod:`.sim`).
+        :data:`~.collar.PART_CODES`: the collar's stand and fall, a t-shirt's rib neck and
+        the waistband of pants, each layer apart (stiffer, :mod:`.sim`).
     hem_dist : (N,) float64
         Distance on the pattern to the nearest hem or cuff opening, metres (capped at
         1; the hem is where it is below :data:`HEM_BAND`, :func:`pixel_hem`).
@@ -219,6 +209,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     if key_tag is not None:
         key_dist[0] = _dist_to_tag(fp, ftag, key_tag)
     hem_dist = [_dist_to_tag(fp, ftag, ("hem", "cuff"))]
+    behind = [np.zeros(len(fp), bool)]  # back cloth seen through the front's neck cut-out
     n = len(fp)
     if len(panels) > 1:
         bp, bseam, btag, btri, bnb = _triangulate(panels[1].xy, panels[1].tags, spacing)
@@ -244,6 +235,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         # Back cloth seen through the front's neck cut-out: the key part's opening.
         through = ~Path(panels[0].xy).contains_points(bp[own])
         key_dist.append(np.where(through, 0.0, bd[own]))
+        behind.append(through)
         n += own.sum()
         back_neck = [index[_opening(btag, bnb, key_tag)]]
     verts = np.concatenate(verts)
@@ -252,6 +244,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     layers = np.concatenate(layers)
     key_dist = np.minimum(np.concatenate(key_dist), 1.0)
     hem_dist = np.minimum(np.concatenate(hem_dist), 1.0)
+    behind = np.concatenate(behind)
     parts = np.zeros(len(tris), np.int8)
     if pattern.collar > 0:
         front_neck = _opening(ftag, fnb, key_tag)
@@ -270,6 +263,16 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         key_dist = np.concatenate([key_dist, np.zeros(len(verts) - n0)])
         key_dist[np.concatenate([front_neck] + back_neck)] = 0.0
         hem_dist = np.concatenate([hem_dist, np.ones(len(verts) - n0)])
+    # A t-shirt's rib neck and the waistband of pants: the triangles that reach into their
+    # band (one row at the simulation's spacing), layer by layer; not the back's cloth seen
+    # through a t-shirt's neck cut-out.
+    rib = {"tshirt": "neckband", "pants": "waistband"}.get(pattern.kind)
+    if rib is not None:
+        if key_tag != "neck":
+            behind[:] = False
+        inband = (key_dist[tris] < pattern.band).any(1) & ~behind[tris].any(1)
+        for layer in ("front", "back"):
+            parts[inband & (layers == LAYER_CODES[layer])] = PART_CODES[f"{rib}_{layer}"]
     # Drop the points no triangle kept (an outline point beside a sliver the centroid test
     # removed): MuJoCo's flexcomp leaves them out, and its vertices must be the mesh's.
     used = np.unique(tris)
@@ -313,102 +316,6 @@ def _dist_to_tag(p, tags, key_tag):
     if key_tag is None or not np.any(want):
         return np.full(len(p), np.inf)
     return cKDTree(p[want]).query(p)[0]
-
-
-def collar_band(verts, rest, paths, width: float, stand: float, row: float = 0.01) -> dict:
-    """A collar band sewn along the neckline: a stand rising from it, a fall folded down outward.
-
-    The band runs along every neck path (the front's and the back's neckline,
-    which share their ends at the shoulder seams: one closed ring). Across it,
-    rows ``row`` apart: the first ``stand`` of its width rises vertically from
-    the neckline, the rest (the fall) turns over at the top and runs down and
-    outward (away from the neck opening's centre), its edge at a third of the
-    stand's height. This 3D shape is the band's rest shape (its edge lengths),
-    so that it stands at the start as a real collar is cut to; its bending
-    stiffness (:mod:`.sim`) keeps it up.
-
-    Parameters
-    ----------
-    verts : (N, 3) float64
-        The garment's vertices at rest, metres.
-    rest : (N, 2) float64
-        Their pattern positions, metres.
-    paths : list of (K,) int
-        Neckline vertices of each panel, the front's first.
-    width : float
-        Band width (stand and fall), metres (> 0).
-    stand : float
-        Share of the width that stands, in (0, 1).
-    row : float
-        Largest distance between the band's rows, metres.
-
-    Returns
-    -------
-    dict
-        ``verts`` (M, 3) and ``rest_xy`` (M, 2) of the new vertices (numbered from N),
-        ``tris`` (S, 3) int64 (of the garment's and the new vertices), ``part`` (S,) int8
-        (:data:`PART_CODES`: stand or fall, front or back).
-    """
-    if not width > 0 or not 0 < stand < 1:
-        raise ValueError(f"width must be > 0 and stand in (0, 1), got {width!r}, {stand!r}")
-    n0 = len(verts)
-    ring = np.concatenate(paths)
-    centre = rest[ring].mean(0)
-    rows = max(3, int(np.ceil(width / row)))
-    d = np.linspace(0.0, width, rows + 1)
-    hs = stand * width
-    fall = width - hs
-    # The fall goes down at the angle that puts its edge at a third of the stand's height.
-    sin_a = min(0.95, (2.0 / 3.0) * hs / max(fall, 1e-9))
-    cos_a = np.sqrt(1.0 - sin_a**2)
-    new_v, new_r, new_t, part = [], [], [], []
-    index = {}
-    # Outward: the neckline's normal in the table plane, away from the opening's centre (the
-    # mean of both necklines' normals at the shoulder corners they share).
-    normal = {}
-    ordered = []
-    for path in paths:
-        path = path[np.argsort(rest[path, 0])]  # shoulder to shoulder
-        ordered.append(path)
-        tangent = np.gradient(rest[path], axis=0)
-        nrm = np.stack([-tangent[:, 1], tangent[:, 0]], 1)
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        flip = ((rest[path] - centre) * nrm).sum(1).mean() < 0
-        for v, nv in zip(path, -nrm if flip else nrm):
-            key = tuple(np.round(rest[v], 9))
-            normal[key] = normal.get(key, 0.0) + nv
-    for k, path in enumerate(ordered):
-        side = "front" if k == 0 else "back"
-        cols = []
-        for v in path:
-            key = tuple(np.round(rest[v], 9))
-            if key not in index:
-                o = normal[key] / max(np.linalg.norm(normal[key]), 1e-9)
-                ids = [int(v)]
-                for dj in d[1:]:
-                    up = min(dj, hs)
-                    out = max(dj - hs, 0.0)
-                    p = verts[v] + [0.0, 0.0, up]
-                    p[:2] += o * out * cos_a
-                    p[2] -= out * sin_a
-                    ids.append(n0 + len(new_v))
-                    new_v.append(p)
-                    new_r.append(rest[v] + o * dj)
-                index[key] = ids
-            cols.append(index[key])
-        for i in range(len(path) - 1):
-            a, b = cols[i], cols[i + 1]
-            for j in range(rows):
-                piece = "stand" if d[j + 1] <= hs + 1e-9 else "fall"
-                code = PART_CODES[f"collar_{piece}_{side}"]
-                new_t += [[a[j], b[j], b[j + 1]], [a[j], b[j + 1], a[j + 1]]]
-                part += [code, code]
-    return {
-        "verts": np.array(new_v, np.float64).reshape(-1, 3),
-        "rest_xy": np.array(new_r, np.float64).reshape(-1, 2),
-        "tris": np.array(new_t, np.int64).reshape(-1, 3),
-        "part": np.array(part, np.int8),
-    }
 
 
 def _edges(tris):

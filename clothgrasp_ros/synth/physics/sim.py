@@ -96,9 +96,12 @@ class SimSettings:
     collar_young : float
         Young's modulus of the collar's stand and fall, Pa (plate bending only, MuJoCo's
         ``elastic2d="bend"`` on a second flex over their triangles; 0: none).
+    rib_young, waistband_young : float
+        The same for a t-shirt's rib neck and for the waistband of pants (a stiff double
+        layer), Pa.
     collar_thickness : float
-        Their thickness for the bending rigidity ``E t^3 / (12 (1 - nu^2))``, metres
-        (two layers and an interlining).
+        The stiff parts' thickness for the bending rigidity ``E t^3 / (12 (1 - nu^2))``,
+        metres (two layers and an interlining).
     """
 
     timestep: float = 0.008
@@ -109,6 +112,8 @@ class SimSettings:
     settle_tol: float = 0.0015
     min_settle: float = 0.3
     collar_young: float = 2.0e5
+    rib_young: float = 1.0e5
+    waistband_young: float = 2.0e5
     collar_thickness: float = 0.002
 
 
@@ -271,7 +276,7 @@ def _drag_grip(v, k, rng, length_range):
 
 
 def _stiff_flexes(mesh, settings) -> str:
-    """Bending-only flexes over the collar's stand and fall, on the cloth's own bodies.
+    """Bending-only flexes over the stiff parts (collar, rib neck, waistband), on the cloth's bodies.
 
     They share the cloth's vertex bodies (``cloth_i``) and add plate bending
     to their triangles alone (no contact, no mass, no edge constraints: the
@@ -281,16 +286,20 @@ def _stiff_flexes(mesh, settings) -> str:
     bending rests flat, and a hinge across a shoulder's corner starts bent by
     up to 60 degrees (the simulation diverged on 2 of 6 shirts with it).
     """
-    from .mesh import PART_CODES
+    from .collar import PART_CODES
 
-    if settings.collar_young <= 0 or mesh.tri_part is None:
+    if mesh.tri_part is None:
         return ""
+    young = {
+        "collar": settings.collar_young,
+        "neckband": settings.rib_young,
+        "waistband": settings.waistband_young,
+    }
     out = []
     for name, code in PART_CODES.items():
+        e = young.get(name.split("_")[0], 0.0)
         tris = mesh.tris[mesh.tri_part == code]
-        if code == PART_CODES["body"]:
-            continue
-        if len(tris) < 2:
+        if code == PART_CODES["body"] or e <= 0 or len(tris) < 2:
             continue
         ids, local = np.unique(tris, return_inverse=True)
         bodies = " ".join(f"cloth_{int(i)}" for i in ids)
@@ -300,7 +309,7 @@ def _stiff_flexes(mesh, settings) -> str:
             f"""    <flex name="{name}" dim="2" radius="{settings.radius}" body="{bodies}"
           vertex="{zeros}" element="{elems}">
       <contact contype="0" conaffinity="0"/>
-      <elasticity young="{settings.collar_young}" poisson="0.3"
+      <elasticity young="{e}" poisson="0.3"
                   thickness="{settings.collar_thickness}" elastic2d="bend" damping="0.002"/>
     </flex>"""
         )

@@ -1,4 +1,4 @@
-"""tools/realism_compare.py: the measures of issue 15, point 5, on two small sets."""
+"""tools/realism_compare.py: the realism measures on two small sets, and the collar basin."""
 
 import json
 import pathlib
@@ -29,8 +29,8 @@ def test_table_and_json_side_by_side(tmp_path):
     # a garment stands above the table; a set is closest to itself
     assert doc["summary"]["ref"]["height_median"]["median"] > 0.002
     table = md.read_text().splitlines()
-    assert len(table) == 2 + len(tool.MEASURES)
-    assert all(line.rstrip(" |").endswith("y") for line in table[2:])
+    assert len(table) in (2 + len(tool.MEASURES), 3 + len(tool.MEASURES))  # + the basin row
+    assert all(line.rstrip(" |").endswith("y") for line in table[2 : 2 + len(tool.MEASURES)])
 
 
 def test_bad_set_is_one_line_error(tmp_path, capsys):
@@ -44,3 +44,36 @@ def test_real_frames_measured(realdata, tmp_path):
     labels = pathlib.Path(__file__).resolve().parents[1] / "data" / "realdata_labels"
     rows = tool.measure_set(realdata[0].parent, labels, limit=2)
     assert len(rows) == 2 and all(r["garment_px"] > 1000 for r in rows)
+
+
+def _cloud(height):
+    """An organized cloud 1 m above a table, the cloth ``height`` (H, W) metres above it."""
+    import numpy as np
+
+    from clothgrasp_ros.types import CameraIntrinsics, OrganizedCloud
+
+    cam = CameraIntrinsics()
+    u, v = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    z = (1.0 - height).astype(np.float32)
+    return OrganizedCloud(xyz=cam.backproject(u, v, z), rgb=None, intrinsics=cam)
+
+
+def test_collar_basin_finds_the_ring_around_the_neck():
+    import numpy as np
+
+    tool = _tool()
+    yy, xx = np.mgrid[0:480, 0:640]
+    garment = (abs(xx - 320) < 200) & (abs(yy - 240) < 150)
+    r = np.hypot(xx - 400, yy - 200)
+    ring = (r > 25) & (r < 40)
+    height = np.where(garment, 0.008, 0.0) + np.where(ring, 0.02, 0.0)
+    plane = np.array([0.0, 0.0, -1.0, 1.0])  # height above the table, toward the camera
+    around = [[360, 160], [440, 160], [440, 240], [360, 240]]
+    elsewhere = [[150, 300], [200, 300], [200, 350], [150, 350]]
+    b = tool.collar_basin(_cloud(height), garment, around, plane)
+    assert b["on_collar"] and b["basin_px"] > 1500 and b["basin_depth_mm"] > 15
+    assert not tool.collar_basin(_cloud(height), garment, elsewhere, plane)["on_collar"]
+    # an open ring (a collar lying flat, broken on one side) holds no basin
+    broken = ring & ~((xx > 400) & (abs(yy - 200) < 8))
+    flat = np.where(garment, 0.008, 0.0) + np.where(broken, 0.02, 0.0)
+    assert tool.collar_basin(_cloud(flat), garment, around, plane)["basin_px"] == 0

@@ -405,3 +405,26 @@ def test_part_image_codes_per_hit_triangle():
         "body",
         "none",
     ]
+
+
+def test_tables_light_or_dark_under_a_matching_cloth():
+    from clothgrasp_ros.synth.physics.tables import (
+        MATCH_SHARE,
+        TABLE_KINDS,
+        draw_table,
+        table_colour,
+    )
+
+    rng = np.random.default_rng(0)
+    draws = [draw_table(rng, np.array([0.1, 0.1, 0.1])) for _ in range(400)]
+    matched = [d for d in draws if d["matched"]]
+    assert abs(len(matched) / 400 - MATCH_SHARE) < 0.06
+    assert {d["kind"] for d in matched} == {"dark"}  # dark on dark
+    light = [draw_table(rng, np.array([0.9, 0.9, 0.88])) for _ in range(200)]
+    assert {d["kind"] for d in light if d["matched"]} == {"white"}
+    assert {d["kind"] for d in draws} == set(TABLE_KINDS)
+    pts = np.random.default_rng(1).uniform(-0.5, 0.5, (40, 50, 3)).astype(np.float32)
+    wood = next(d for d in draws if d["kind"] == "wood")
+    img = table_colour(wood, pts)
+    assert img.shape == (40, 50, 3) and img.dtype == np.float32
+    assert 0.01 < img.mean(-1).std() / img.mean() < 0.05  # a visible grain, not a stripe pattern

@@ -13,7 +13,10 @@ For every frame of each set, measured the same way:
   and mean of the vesselness);
 * the entropy of the normals on the garment (the key-part stage's
   :func:`~clothgrasp_ros.perception.entropy.orientation_entropy`, its radius and
-  bins, median over the garment, nats).
+  bins, median over the garment, nats);
+* for a shirt with its key part outlined, the collar basin (:func:`collar_basin`):
+  whether the largest closed basin of the garment's height map lies on the
+  collar, as it does where a real collar stands around the neck opening.
 
 The garment is each frame's labelled mask (the real frames' labels folder,
 a synthetic sample's ``NAME_mask.png``), eroded by 7 px on every set alike:
@@ -61,6 +64,74 @@ MEASURES = [
 ]
 ERODE_PX = 7
 ONLY = ("all", "garments", "textiles")
+#: Collar basin: least depth (m) and area (px) of a basin, and how far around the key
+#: part's outline (px) a basin still counts as on the collar (the real frames' depth lies up
+#: to 25 px beside the colour image their outlines were drawn on).
+BASIN_DEPTH = 0.003
+BASIN_MIN_PX = 50
+BASIN_REACH_PX = 30
+
+
+def collar_basin(cloud, mask, polygon, plane) -> dict:
+    """Whether the largest closed basin of the garment's height map lies on the collar.
+
+    The height above the table over the garment mask (missing depth inpainted,
+    a 5 px median against the sensor's noise; 0 off the garment), its
+    grey-level hole filling (morphological reconstruction by erosion from the
+    image border): a basin is a connected region at least ``BASIN_DEPTH``
+    below its filling, ``BASIN_MIN_PX`` pixels or more, so closed all round
+    by higher cloth. The largest is on the collar when most of it lies within
+    ``BASIN_REACH_PX`` of the key part's outline (the neck opening ringed by a
+    standing collar).
+
+    Parameters
+    ----------
+    cloud : OrganizedCloud
+    mask : (H, W) bool
+        Garment.
+    polygon : list of [u, v]
+        The key part's outline (pixels).
+    plane : (4,) array
+        Table plane ``n . p + d = 0`` in the camera frame, ``n`` toward the camera.
+
+    Returns
+    -------
+    dict
+        ``on_collar`` (bool), ``basin_px`` (largest basin's area, 0 when none),
+        ``basin_depth_mm`` (its deepest point below the filling).
+    """
+    from skimage.morphology import reconstruction
+
+    h = (cloud.xyz.astype(np.float64) @ plane[:3] + plane[3]).astype(np.float32)
+    h = np.where(mask, h, 0.0).astype(np.float32)
+    hole = (mask & ~np.isfinite(h)).astype(np.uint8)
+    h = np.nan_to_num(h, nan=0.0)
+    if hole.any():
+        h = cv2.inpaint(h, hole, 3, cv2.INPAINT_TELEA)
+    h = cv2.medianBlur(np.clip(h, 0.0, 0.5).astype(np.float32), 5)
+    seed = h.copy()
+    seed[1:-1, 1:-1] = h.max()
+    filled = reconstruction(seed, h, method="erosion")
+    deep = (filled - h) > BASIN_DEPTH
+    n, lab, st, _ = cv2.connectedComponentsWithStats(deep.astype(np.uint8), connectivity=8)
+    out = {"on_collar": False, "basin_px": 0, "basin_depth_mm": 0.0}
+    if n <= 1:
+        return out
+    k = 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))
+    area = int(st[k, cv2.CC_STAT_AREA])
+    if area < BASIN_MIN_PX:
+        return out
+    basin = lab == k
+    key = np.zeros(mask.shape, np.uint8)
+    if len(polygon) >= 3:
+        poly = np.round(np.asarray(polygon, np.float64)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillPoly(key, [poly], 1)
+        size = 2 * BASIN_REACH_PX + 1
+        key = cv2.dilate(key, np.ones((size, size), np.uint8))
+    out["basin_px"] = area
+    out["basin_depth_mm"] = round(float((filled - h)[basin].max()) * 1000.0, 2)
+    out["on_collar"] = bool((key[basin] > 0).mean() > 0.5)
+    return out
 
 
 def frame_measures(detector, cloud, mask) -> dict:
@@ -101,6 +172,19 @@ def frame_measures(detector, cloud, mask) -> dict:
     return out
 
 
+def _basin_of(sample, plane_cloud) -> dict:
+    """The collar basin of a sample, or None when it is not a shirt with its key part outlined."""
+    from clothgrasp_ros.perception.segmentation import fit_table_plane
+
+    kp = sample.meta.get("keypart") or {}
+    if sample.meta.get("class") != "shirt" or len(kp.get("polygon_uv") or []) < 3:
+        return None
+    if not kp.get("visible", False) or sample.mask is None:
+        return None
+    plane, _ = fit_table_plane(plane_cloud, distance=0.006)
+    return collar_basin(sample.cloud, sample.mask.astype(bool), kp["polygon_uv"], plane)
+
+
 def measure_set(folder, labels=None, limit=None, only="all") -> list:
     """Measures of the frames of a dataset folder (labels apart or beside the frames).
 
@@ -122,6 +206,7 @@ def measure_set(folder, labels=None, limit=None, only="all") -> list:
         m = frame_measures(det, s.cloud, s.mask)
         m["name"] = s.name
         m["class"] = s.meta.get("class")
+        m["collar_basin"] = _basin_of(s, s.cloud)
         rows.append(m)
     if not rows:
         raise ValueError(f"{folder}: no frames")
@@ -171,6 +256,13 @@ def markdown(summary: dict, names: list) -> str:
             }
             cells.append(min(gaps, key=gaps.get) if gaps else "-")
         lines.append("| " + " | ".join(cells) + " |")
+    basin = [summary[n].get("_basin") for n in names]
+    if any(b and b["frames"] for b in basin):
+        cells = ["largest closed basin on the collar (shirts with the key part in view)"]
+        cells += [f"{b['on_collar']} of {b['frames']}" if b else "-" for b in basin]
+        if len(names) > 2:
+            cells.append("")
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -216,6 +308,11 @@ def main(argv=None) -> int:
             frames[name] = rows
             summary[name] = summarise(rows)
             summary[name]["_frames"] = len(rows)
+            basins = [r["collar_basin"] for r in rows if r.get("collar_basin") is not None]
+            summary[name]["_basin"] = {
+                "frames": len(basins),
+                "on_collar": sum(b["on_collar"] for b in basins),
+            }
     except ValueError as exc:
         print(f"realism_compare: error: {exc}", file=sys.stderr)
         return 2

@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..appearance import PALETTE, TABLES, TEXTILE_PALETTE, TEXTURES
+from ..appearance import PALETTE, TEXTILE_PALETTE, TEXTURES
 from ..sensor import (
     SensorModel,
     apply_depth_noise,
@@ -27,6 +27,7 @@ from ..sensor import (
 )
 from .mesh import LAYER_CODES, pixel_key
 from .raycast import CLOTH, Hits, occluded
+from .tables import draw_table, table_colour
 
 __all__ = ["cloth_colours", "render_rgb", "sensor_depth", "vertex_normals"]
 
@@ -160,10 +161,9 @@ def render_rgb(kind, colours, mesh, verts, hits: Hits, scene, rng, sensor: Senso
     shadow[finite] = occluded(verts, mesh.tris, origin[finite], light)
     shade = np.where(shadow, shade * 0.6, shade)
 
-    tcol = np.array(TABLES[rng.integers(len(TABLES))], np.float32) * rng.uniform(0.92, 1.05)
-    tx, ty = hits.points[..., 0], hits.points[..., 1]
-    grain = 1.0 + 0.02 * np.sin(tx * rng.uniform(60, 140) + 3 * np.sin(ty * 9.0))
-    table = np.clip(tcol[None, None, :] * grain[..., None], 0, 1)
+    tab = draw_table(rng, colours["base"])
+    colours["table"] = tab["kind"]
+    table = table_colour(tab, hits.points)
     lin = np.where(cloth[..., None], alb, table).astype(np.float32)
     u, vv = np.meshgrid(np.arange(w), np.arange(h))
     cu, cv_ = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h

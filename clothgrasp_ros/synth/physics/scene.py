@@ -33,18 +33,18 @@ __all__ = [
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 3
+ENGINE_VERSION = 4
 
 TEXTILES = ("towel", "napkin", "blanket")
-#: Starting poses and their odds for garments and for textiles. Without bending stiffness a
-#: dropped cloth piles up 3-13 cm high (median height over the garment; the 7 dropped
-#: garments of the first 24 scenes of seed 2026, 2026-12-16), where the 14 real frames'
-#: garments stand 0.2-3.1 cm (tools/realism_compare.py); dragged garments lie flatter than
-#: the real ones (3-8 mm), folded ones about as high (10-24 mm, real median 11 mm). So a
-#: drop is one start in ten.
+#: Starting poses and their odds for garments and for textiles. The real frames' garments
+#: lie spread or partly folded and fill 34 % of the frame (median; 31-41 % between the
+#: quartiles, the 14 garment frames' labelled masks); version 2's odds (drag 0.35, folds
+#: 0.55, drop 0.1) filled 23 % (18-27 %) on seed 2026, its folds 19 %, its drops 15 %, its
+#: drags 27 %. So most garments are now laid out spread (a short gentle drag) or dragged, a
+#: fold is one in three and takes a smaller flap, a drop one in twenty.
 POSE_ODDS = {
-    "garment": (("drop", "drag", "fold1", "fold2"), (0.1, 0.35, 0.3, 0.25)),
-    "textile": (("drop", "drag", "fold1", "fold2"), (0.1, 0.3, 0.35, 0.25)),
+    "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.25, 0.25, 0.1)),
+    "textile": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.25, 0.25, 0.3, 0.15)),
 }
 
 
@@ -241,6 +241,7 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
             "tilt_deg": round(scene.tilt_deg, 4),
             "garment": {k: round(float(x), 5) for k, x in pattern.params.items()},
             "texture": colours["texture"],
+            "table": colours["table"],
             "colour": _r(colours["base"], 4),
             "pose": pose_info,
             "sim": {**sim_info, "vertices": int(len(mesh.verts)), "placed_ok": bool(placed_ok)},

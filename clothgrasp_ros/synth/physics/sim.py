@@ -24,8 +24,10 @@ Starting poses (:data:`POSES`):
 
 * ``"drop"``: held up by a random point, hanging (bent around a vertical
   axis), released a little above the table;
-* ``"drag"``: lying flat, one point taken, lifted a few centimetres and
-  dragged across the table, then let go;
+* ``"spread"``: lying flat, laid out by hand: one point taken, lifted 2-6 cm
+  and drawn 4-12 cm, then let go;
+* ``"drag"``: lying flat, one point taken, lifted 3-25 cm and dragged 15-40 cm
+  across the table, then let go;
 * ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
   nudged by a short drag.
 * ``"hide"``: a garment's far part folded over its key part (for hidden
@@ -50,7 +52,7 @@ __all__ = [
     "require_mujoco",
 ]
 
-POSES = ("drop", "drag", "fold1", "fold2", "hide")
+POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide")
 #: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
 
@@ -163,7 +165,9 @@ def _fold_line(rest_xy, rng, hide_key=None):
     ang = rng.uniform(-np.pi, np.pi)
     n = np.array([np.cos(ang), np.sin(ang)])
     proj = rest_xy @ n
-    return n, rng.uniform(np.quantile(proj, 0.35), np.quantile(proj, 0.75))
+    # A flap of a quarter to a half of the cloth (folds of version 2, a third to two thirds,
+    # left too little of the garments in view).
+    return n, rng.uniform(np.quantile(proj, 0.5), np.quantile(proj, 0.75))
 
 
 def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None):
@@ -233,10 +237,13 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         v[:, :2] += centre
         vel[:] = rng.normal(0.0, 0.15, 3) * [1.0, 1.0, 0.0]
         info.update({"held_vertex": k, "bend_radius": float(radius), "release_height": float(top)})
-    elif pose == "drag":
+    elif pose in ("drag", "spread"):
         k = int(body[rng.integers(len(body))])
         v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
-        grip = _drag_grip(v, k, rng, (0.15, 0.4))
+        if pose == "drag":
+            grip = _drag_grip(v, k, rng, (0.15, 0.4))
+        else:
+            grip = _drag_grip(v, k, rng, (0.04, 0.12), (0.02, 0.06))
         info.update({"held_vertex": k, "drag": grip["length"]})
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
@@ -256,12 +263,12 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     return v, vel, grip, info
 
 
-def _drag_grip(v, k, rng, length_range):
+def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):
     """A gripper that takes vertex ``k``, lifts it, drags it along the table and lets go."""
     p0 = v[k].copy()
     ang = rng.uniform(-np.pi, np.pi)
     length = float(rng.uniform(*length_range))
-    lift = float(rng.uniform(0.03, 0.25))  # lifted higher, the cloth bunches as it is dragged
+    lift = float(rng.uniform(*lift_range))  # lifted higher, the cloth bunches as it is dragged
     t_up, t_move = 0.15, float(length / rng.uniform(0.4, 0.8))
     d = np.array([np.cos(ang), np.sin(ang), 0.0]) * length
 

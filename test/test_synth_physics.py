@@ -425,6 +425,6 @@ def test_tables_light_or_dark_under_a_matching_cloth():
     assert {d["kind"] for d in draws} == set(TABLE_KINDS)
     pts = np.random.default_rng(1).uniform(-0.5, 0.5, (40, 50, 3)).astype(np.float32)
     wood = next(d for d in draws if d["kind"] == "wood")
-    img = table_colour(wood, pts)
+    img = table_colour(wood, pts, np.random.default_rng(2))
     assert img.shape == (40, 50, 3) and img.dtype == np.float32
-    assert 0.01 < img.mean(-1).std() / img.mean() < 0.05  # a visible grain, not a stripe pattern
+    assert 0.01 < img.mean(-1).std() / img.mean() < 0.06  # a visible grain, not a stripe pattern

@@ -163,7 +163,7 @@ def render_rgb(kind, colours, mesh, verts, hits: Hits, scene, rng, sensor: Senso
 
     tab = draw_table(rng, colours["base"])
     colours["table"] = tab["kind"]
-    table = table_colour(tab, hits.points)
+    table = table_colour(tab, hits.points, rng)
     lin = np.where(cloth[..., None], alb, table).astype(np.float32)
     u, vv = np.meshgrid(np.arange(w), np.arange(h))
     cu, cv_ = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h

@@ -396,10 +396,19 @@ def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float 
     if int(iterations) < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations!r}")
     v = np.array(verts, np.float64)
-    edges, _ = _edges(np.asarray(tris))
+    edges, inv = _edges(np.asarray(tris))
     n = len(v)
+    # A vertex on the cloth's edge (an opening, a hem) moves along that edge only: with all
+    # its neighbours the edge between two vertices bulged out (a scalloped outline).
+    uses = np.bincount(inv.ravel(), minlength=len(edges))
+    rim = edges[uses == 1]
+    on_rim = np.zeros(n, bool)
+    on_rim[rim.ravel()] = True
+    edges = edges[~(on_rim[edges[:, 0]] & on_rim[edges[:, 1]]) | (uses == 1)]
     i = np.concatenate([edges[:, 0], edges[:, 1]])
     j = np.concatenate([edges[:, 1], edges[:, 0]])
+    inward = on_rim[i] & ~on_rim[j]  # a rim vertex averages over its rim neighbours alone
+    i, j = i[~inward], j[~inward]
     adj = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
     deg = np.asarray(adj.sum(1)).ravel()
     deg[deg == 0] = 1.0

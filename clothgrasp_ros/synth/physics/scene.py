@@ -59,7 +59,8 @@ class PhysicsConfig:
         for a t-shirt; a scene takes 2-3 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
-        Taubin iterations on the settled mesh before and after each subdivision.
+        Taubin iterations on the settled mesh and after each subdivision (half that
+        after the first).
     render_spacing : float
         The settled mesh is split into four (midpoints) until its edges are at most
         this long for the ray casting, metres.
@@ -196,9 +197,11 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
     fine.verts = taubin_smooth(fine.verts, fine.tris, max(1, cfg.smooth // 2))
     while fine.spacing > cfg.render_spacing + 1e-9:
         fine = subdivide(fine)
-        fine.verts = taubin_smooth(fine.verts, fine.tris, 1)
+        fine.verts = taubin_smooth(fine.verts, fine.tris, cfg.smooth)
     fine.verts = _placket_relief(fine, fine.verts, pattern, cfg.placket_relief)
-    fine.verts[:, 2] = np.maximum(fine.verts[:, 2], 0.5 * cfg.sim.radius)
+    # What the camera sees is the cloth's top surface, its half-thickness over the simulated
+    # mid-surface (the contact radius: a layer lying on the table is 2 r thick).
+    fine.verts[:, 2] = np.maximum(fine.verts[:, 2], cfg.sim.radius) + cfg.sim.radius
 
     key_v = np.flatnonzero(fine.vert_key)
     keep = np.concatenate([fine.grasp, key_v[:: max(1, len(key_v) // 200)]])

@@ -24,8 +24,8 @@ Starting poses (:data:`POSES`):
 
 * ``"drop"``: held up by a random point, hanging (bent around a vertical
   axis), released a little above the table;
-* ``"spread"``: lying flat, laid out by hand: one point taken, lifted 2-6 cm
-  and drawn 4-12 cm, then let go;
+* ``"spread"``: lying flat, laid out by hand: one point taken, lifted 3-10 cm
+  and drawn 8-20 cm, then let go;
 * ``"drag"``: lying flat, one point taken, lifted 3-25 cm and dragged 15-40 cm
   across the table, then let go;
 * ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
@@ -243,7 +243,7 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         if pose == "drag":
             grip = _drag_grip(v, k, rng, (0.15, 0.4))
         else:
-            grip = _drag_grip(v, k, rng, (0.04, 0.12), (0.02, 0.06))
+            grip = _drag_grip(v, k, rng, (0.08, 0.2), (0.03, 0.1))
         info.update({"held_vertex": k, "drag": grip["length"]})
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]

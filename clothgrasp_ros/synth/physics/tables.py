@@ -19,14 +19,14 @@ __all__ = ["TABLE_KINDS", "MATCH_SHARE", "draw_table", "table_colour"]
 
 #: Kind -> (linear RGB, odds, texture amplitude, grain).
 TABLE_KINDS = {
-    "white": ((0.88, 0.87, 0.85), 0.35, 0.010, False),
-    "light_grey": ((0.80, 0.79, 0.78), 0.2, 0.010, False),
-    "grey": ((0.57, 0.58, 0.57), 0.15, 0.012, False),
-    "wood": ((0.72, 0.58, 0.42), 0.15, 0.030, True),
-    "dark": ((0.22, 0.21, 0.20), 0.15, 0.012, False),
+    "white": ((0.93, 0.92, 0.90), 0.55, 0.02, False),
+    "light_grey": ((0.84, 0.83, 0.82), 0.2, 0.02, False),
+    "grey": ((0.58, 0.59, 0.58), 0.1, 0.02, False),
+    "wood": ((0.72, 0.58, 0.42), 0.075, 0.04, True),
+    "dark": ((0.22, 0.21, 0.20), 0.075, 0.02, False),
 }
 #: Share of the scenes whose table matches the cloth's lightness.
-MATCH_SHARE = 0.25
+MATCH_SHARE = 0.2
 
 
 def draw_table(rng: np.random.Generator, cloth_rgb) -> dict:
@@ -61,18 +61,24 @@ def draw_table(rng: np.random.Generator, cloth_rgb) -> dict:
     }
 
 
-def table_colour(table: dict, points) -> np.ndarray:
+def table_colour(table: dict, points, rng: np.random.Generator) -> np.ndarray:
     """(H, W, 3) float32 table colour at the table-frame points (H, W, 3), metres.
 
     Wood has a grain (a sine along x bent by a slower one along y), the others
     a faint mottling (two crossed sines); their amplitude is the table's
-    ``texture``.
+    ``texture``; and every table a fine speckle (noise blurred by 1.5 px, half
+    as much), the surface's own texture at the camera's pixel: with the sensor's
+    colour noise the real tables' high-pass standard deviation, 0.009 (0.005
+    without the speckle).
     """
+    import cv2
+
     x, y = points[..., 0], points[..., 1]
     f, ph = table["freq"], table["phase"]
     if table["grain"]:
         t = np.sin(x * f + 3.0 * np.sin(y * 9.0) + ph)
     else:
         t = 0.5 * (np.sin(x * f * 0.3 + ph) + np.sin(y * f * 0.23 - ph))
-    shade = 1.0 + table["texture"] * t
+    speckle = cv2.GaussianBlur(rng.standard_normal(x.shape).astype(np.float32), (0, 0), 1.5)
+    shade = 1.0 + table["texture"] * (t + 0.5 * speckle / max(float(speckle.std()), 1e-6))
     return np.clip(table["rgb"][None, None, :] * shade[..., None], 0, 1).astype(np.float32)

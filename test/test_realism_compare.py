@@ -20,7 +20,12 @@ def test_table_and_json_side_by_side(tmp_path):
     generate_dataset(b, 2, 2, textiles=0.5)
     js, md = tmp_path / "r.json", tmp_path / "r.md"
     argv = ["--set", f"ref={a}", "--set", f"x={b}", "--set", f"y={a}"]
-    assert tool.main(argv + ["--json", str(js), "--markdown", str(md)]) == 0
+    sheet = tmp_path / "sheet.png"
+    assert tool.main(argv + ["--json", str(js), "--markdown", str(md), "--sheet", str(sheet)]) == 0
+    import cv2
+
+    img = cv2.imread(str(sheet))
+    assert img.shape[0] > 3 * 300 and img.shape[1] == 6 * 200  # three blocks of one row
     doc = json.loads(js.read_text())
     assert set(doc["summary"]) == {"ref", "x", "y"}
     for key, _, _ in tool.MEASURES:

@@ -428,3 +428,24 @@ def test_tables_light_or_dark_under_a_matching_cloth():
     img = table_colour(wood, pts, np.random.default_rng(2))
     assert img.shape == (40, 50, 3) and img.dtype == np.float32
     assert 0.01 < img.mean(-1).std() / img.mean() < 0.06  # a visible grain, not a stripe pattern
+
+
+@needs_mujoco
+def test_a_start_that_diverges_at_any_step_goes_soft(monkeypatch):
+    from clothgrasp_ros.synth.physics import scene
+    from clothgrasp_ros.synth.physics.sim import SimulationDiverged
+
+    real, seen = scene.simulate, []
+
+    def stiff_diverges(mesh, kind, start, vel, grip, settings, pose):
+        seen.append((settings.timestep, settings.waistband_young))
+        if settings.waistband_young > 0:
+            raise SimulationDiverged("test")
+        return real(mesh, kind, start, vel, grip, settings, pose)
+
+    monkeypatch.setattr(scene, "simulate", stiff_diverges)
+    cfg = scene.PhysicsConfig(spacing=0.08, sim=scene.SimSettings(duration=0.1))
+    _, meta, _ = scene.make_physics_sample("pants", 1, cfg)
+    dt = cfg.sim.timestep
+    assert [s[0] for s in seen] == [dt, dt / 4, dt] and seen[-1][1] == 0.0
+    assert meta["generator"]["sim"]["soft"] is True

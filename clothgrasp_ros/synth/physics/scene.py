@@ -188,7 +188,14 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
         slow = replace(
             cfg.sim, timestep=cfg.sim.timestep / 4, fold_timestep=cfg.sim.fold_timestep / 4
         )
-        settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
+        try:
+            settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
+        except SimulationDiverged:
+            # A fold across a stiff part starts it bent by 180 degrees around the rod (MuJoCo's
+            # bending rests flat): that start diverges at any step; the part goes soft then.
+            soft = replace(cfg.sim, collar_young=0.0, rib_young=0.0, waistband_young=0.0)
+            settled, sim_info = simulate(mesh, kind, start, vel, grip, soft, pose)
+            sim_info["soft"] = True
         sim_info["retried"] = True
 
     # Smooth the settled mesh (faceting, too-sharp creases), split it, smooth again.

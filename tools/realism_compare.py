@@ -266,6 +266,64 @@ def markdown(summary: dict, names: list) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _tile(sample, size=(200, 150)) -> np.ndarray:
+    """A frame's colour image over its height above the table (0-5 cm, jet), BGR uint8."""
+    from clothgrasp_ros.perception.segmentation import fit_table_plane
+
+    rgb = sample.cloud.rgb if sample.cloud.rgb is not None else np.zeros((*sample.cloud.shape, 3))
+    plane, _ = fit_table_plane(sample.cloud, distance=0.006)
+    h = sample.cloud.xyz.astype(np.float64) @ plane[:3] + plane[3]
+    h8 = (np.nan_to_num(np.clip(h / 0.05, 0.0, 1.0)) * 255).astype(np.uint8)
+    hv = cv2.applyColorMap(h8, cv2.COLORMAP_JET)
+    hv[~np.isfinite(h)] = 0
+    top = cv2.resize(np.ascontiguousarray(rgb[..., ::-1]).astype(np.uint8), size)
+    bottom = cv2.resize(hv, size, interpolation=cv2.INTER_NEAREST)
+    tile = np.concatenate([top, bottom], 0)
+    cv2.putText(tile, sample.name[:24], (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 2)
+    cv2.putText(tile, sample.name[:24], (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+    return tile
+
+
+def contact_sheet(sets, path, count: int = 12, per_row: int = 6, only: str = "all") -> None:
+    """Write ``count`` frames of each set (evenly spread over it) side by side as a PNG.
+
+    ``sets``: ``[(name, folder, labels), ...]``; each set is a block of rows of
+    ``per_row`` frames, each frame its colour image over its height map; ``only``
+    as :func:`measure_set`.
+    """
+    blocks = []
+    for name, folder, labels in sets:
+        samples = [
+            x
+            for x in iter_dataset(folder, labels)
+            if only == "all" or (only == "textiles") == (x.meta.get("class") == "none")
+        ]
+        if not samples:
+            raise ValueError(f"{folder}: no frames")
+        pick = np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round())
+        tiles = [_tile(samples[int(i)]) for i in pick]
+        while len(tiles) % per_row:
+            tiles.append(np.zeros_like(tiles[0]))
+        rows = [np.concatenate(tiles[i : i + per_row], 1) for i in range(0, len(tiles), per_row)]
+        head = np.full((28, rows[0].shape[1], 3), 255, np.uint8)
+        cv2.putText(
+            head,
+            f"{name} ({len(pick)} of {len(samples)})",
+            (6, 20),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.6,
+            (0, 0, 0),
+            1,
+        )
+        blocks.append(np.concatenate([head] + rows, 0))
+    width = max(b.shape[1] for b in blocks)
+    blocks = [
+        np.pad(b, ((0, 0), (0, width - b.shape[1]), (0, 0)), constant_values=255) for b in blocks
+    ]
+    if not cv2.imwrite(os.fspath(path), np.concatenate(blocks, 0)):
+        raise ValueError(f"{path}: could not write the image")
+
+
 def _parse_set(text):
     if "=" not in text:
         raise ValueError(f"--set must be NAME=FRAMES[:LABELS], got {text!r}")
@@ -297,11 +355,19 @@ def main(argv=None) -> int:
     )
     p.add_argument("--json", help="write the per-frame measures and the summary here")
     p.add_argument("--markdown", help="write the table here (default: print it)")
+    p.add_argument(
+        "--sheet",
+        metavar="PNG",
+        help="also write a contact sheet: 12 frames of each set (of --only), colour over "
+        "height (0-5 cm)",
+    )
     args = p.parse_args(argv)
     try:
         sets = [_parse_set(s) for s in args.set]
         if args.limit is not None and args.limit < 1:
             raise ValueError(f"--limit must be >= 1, got {args.limit}")
+        if args.sheet:
+            contact_sheet(sets, args.sheet, only=args.only)
         frames, summary = {}, {}
         for name, folder, labels in sets:
             rows = measure_set(folder, labels, args.limit, args.only)

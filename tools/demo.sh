@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The README's first command: install everything (tools/setup.sh), make a small
-# labelled synthetic dataset, find the key part and the grasp points in it with
+# handful of physically simulated scenes (the task as it looks), a small labelled
+# procedural dataset, find the key part and the grasp points in the latter with
 # the bundled model, and score the detections against the ground truth.
-# Output: demo/ (dataset, detections.jsonl, figures, evaluation tables).
+# Output: demo/ (datasets, previews, detections.jsonl, figures, evaluation tables).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
@@ -10,6 +11,11 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 bin=.venv/bin
 out=${1:-demo}
 mkdir -p "$out"
+echo "== clothgrasp synth --engine physics: 4 simulated scenes (MuJoCo cloth: a standing collar, folds; a few s each)"
+"$bin/clothgrasp" synth --engine physics --out "$out/physics" --count 4 --seed 2026 --quiet \
+  --preview "$out/physics_preview.png" --preview-count 4
+echo "   $out/physics_preview.png: what the learned detector trains on; the bundled model (trained on"
+echo "   the procedural scenes) does not find their key parts yet, so it is scored on those below"
 echo "== clothgrasp synth: 12 labelled scenes (shirts, t-shirts, pants; 15 % textiles, 10 % hidden key parts)"
 "$bin/clothgrasp" synth --out "$out/data" --count 12 --seed 2026 --wrinkle medium --preview "$out/preview.png"
 echo "== clothgrasp detect (bundled model)"
@@ -25,4 +31,4 @@ echo "== clothgrasp evaluate (bundled model, all 12 scenes)"
 model=$("$bin/python" -c 'from clothgrasp_ros.perception.pipeline import bundled_model_path; print(bundled_model_path())')
 "$bin/clothgrasp" evaluate --dataset "$out/data" --model "$model" --json "$out/evaluation.json" \
   --markdown "$out/evaluation.md" --figures "$out/figures" --quiet
-echo "demo written to $out/: preview.png, detections.jsonl, figures/, evaluation.md"
+echo "demo written to $out/: physics_preview.png, preview.png, detections.jsonl, figures/, evaluation.md"

@@ -33,17 +33,19 @@ __all__ = [
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 4
+ENGINE_VERSION = 5
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. The real frames' garments
 #: lie spread or partly folded and fill 34 % of the frame (median; 31-41 % between the
-#: quartiles, the 14 garment frames' labelled masks); version 2's odds (drag 0.35, folds
-#: 0.55, drop 0.1) filled 23 % (18-27 %) on seed 2026, its folds 19 %, its drops 15 %, its
-#: drags 27 %. So most garments are now laid out spread (a short gentle drag) or dragged, a
-#: fold is one in three and takes a smaller flap, a drop one in twenty.
+#: quartiles, the 14 garment frames' labelled masks), their height's 90th percentile 28 mm
+#: (median over the frames). Version 2's odds (drag 0.35, folds 0.55, drop 0.1, flaps of a
+#: third to two thirds) filled 23 % (18-27 %) on seed 2026; mostly spread and dragged
+#: (spread 0.35, drag 0.25, folds 0.35) 32 %, but lying flatter than the real ones (90th
+#: percentile 13 mm). So: a smaller flap folded over in nearly half the scenes, the rest
+#: laid out spread or dragged, a drop one in twenty.
 POSE_ODDS = {
-    "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.25, 0.25, 0.1)),
+    "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.2, 0.3, 0.1)),
     "textile": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.25, 0.25, 0.3, 0.15)),
 }
 

@@ -24,8 +24,9 @@ Starting poses (:data:`POSES`):
 
 * ``"drop"``: held up by a random point, hanging (bent around a vertical
   axis), released a little above the table;
-* ``"spread"``: lying flat, laid out by hand: one point taken, lifted 3-10 cm
-  and drawn 8-20 cm, then let go;
+* ``"spread"``: laid out by hand: a flap of 8-20 % of the cloth (a sleeve, a
+  leg's end, a corner) turned over around a rod, then one point taken, lifted
+  3-10 cm and drawn 8-20 cm, and let go;
 * ``"drag"``: lying flat, one point taken, lifted 3-25 cm and dragged 15-40 cm
   across the table, then let go;
 * ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
@@ -151,7 +152,7 @@ def _rotz(p, theta, centre):
     return q
 
 
-def _fold_line(rest_xy, rng, hide_key=None):
+def _fold_line(rest_xy, rng, hide_key=None, flap=(0.6, 0.8)):
     """A random fold line ``(n, c)`` through the cloth (or one folding the hem over the key part)."""
     if hide_key is not None:
         # Fold the far part (hem, legs) up over the neck or waist: the line across the
@@ -165,9 +166,9 @@ def _fold_line(rest_xy, rng, hide_key=None):
     ang = rng.uniform(-np.pi, np.pi)
     n = np.array([np.cos(ang), np.sin(ang)])
     proj = rest_xy @ n
-    # A flap of a quarter to a half of the cloth (folds of version 2, a third to two thirds,
-    # left too little of the garments in view).
-    return n, rng.uniform(np.quantile(proj, 0.5), np.quantile(proj, 0.75))
+    # A flap of a fifth to two fifths of the cloth (version 2's, a third to two thirds, left
+    # too little of the garments in view).
+    return n, rng.uniform(np.quantile(proj, flap[0]), np.quantile(proj, flap[1]))
 
 
 def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None):
@@ -242,9 +243,19 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
         if pose == "drag":
             grip = _drag_grip(v, k, rng, (0.15, 0.4))
+            info.update({"held_vertex": k, "drag": grip["length"]})
         else:
+            # Laid out by hand, a sleeve, a leg's end or a corner turned over.
+            n, c = _fold_line(v[:, :2], rng, flap=(0.8, 0.92))
+            v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             grip = _drag_grip(v, k, rng, (0.08, 0.2), (0.03, 0.1))
-        info.update({"held_vertex": k, "drag": grip["length"]})
+            info.update(
+                {
+                    "held_vertex": k,
+                    "drag": grip["length"],
+                    "fold_lines": [[round(float(x), 5) for x in (*n, c)]],
+                }
+            )
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
         lines = []

@@ -58,7 +58,7 @@ class PhysicsConfig:
     ----------
     spacing : float
         Mesh edge length for the simulation, metres (4 cm: about 600 vertices
-        for a t-shirt; a scene takes 2-3 s on one core, docs/synth_physics.md).
+        for a t-shirt; a scene takes about 3.4 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
         Taubin iterations on the settled mesh and after each subdivision (half that
@@ -101,6 +101,8 @@ class PhysicsConfig:
             "render_spacing": self.render_spacing,
             "placket_relief": self.placket_relief,
             "collar_young": self.sim.collar_young,
+            "rib_young": self.sim.rib_young,
+            "waistband_young": self.sim.waistband_young,
             "collar_thickness": self.sim.collar_thickness,
             "height_range": list(self.height_range),
             "max_tilt_deg": self.max_tilt_deg,

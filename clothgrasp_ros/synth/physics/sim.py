@@ -202,8 +202,8 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     vel = np.zeros_like(v)
     info = {"pose": pose}
     grip = None
-    # A hand takes the body, not the stiff collar (held by it, the collar's bending and the
-    # hand's imposed motion made the simulation diverge).
+    # A hand takes the body, not a stiff part (the collar band, a rib neck, a waistband): a
+    # vertex moved by the hand there would bend the part around one point.
     body = (
         np.unique(mesh.tris[mesh.tri_part == 0])
         if mesh.tri_part is not None

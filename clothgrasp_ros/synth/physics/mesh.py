@@ -4,9 +4,10 @@ A garment's front and back panels (:mod:`.patterns`) are triangulated apart
 (Delaunay of a hexagonal grid and of the outline sampled every ``spacing``
 metres) and joined where they are sewn: the points sampled on a seam edge
 are the same in both panels and become one vertex, so the garment is a
-closed bag open at its neck, hem, cuffs or waist, as a real one (issue 15,
-"Measured here"). A shirt's collar is a third strip of cloth along the neck
-opening, lying folded over it.
+closed bag open at its neck, hem, cuffs or waist, as a real one. A shirt's
+collar is a band sewn along the whole neckline (:mod:`.collar`): a stand
+rising from the neckline and a fall folded down over it and outward, a
+ring around the neck opening as on a polo lying on a table.
 
 Labels are per vertex (part, key part) and per triangle (layer, key part:
 the majority of its vertices), so that a pixel gets the label of the
@@ -21,12 +22,25 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import Delaunay, cKDTree
 
+from .collar import PART_CODES, collar_band
 from .patterns import KEY_OPENING, Pattern
 
-__all__ = ["ClothMesh", "pixel_key", "build_mesh", "subdivide", "taubin_smooth", "LAYER_CODES"]
+__all__ = [
+    "ClothMesh",
+    "pixel_key",
+    "pixel_hem",
+    "build_mesh",
+    "subdivide",
+    "taubin_smooth",
+    "LAYER_CODES",
+    "PART_CODES",
+    "HEM_BAND",
+]
 
 #: Codes of :attr:`ClothMesh.tri_layer`.
 LAYER_CODES = {"front": 0, "back": 1, "collar": 2}
+#: Width of the hem band along a hem or cuff opening, metres.
+HEM_BAND = 0.02
 
 
 @dataclass
@@ -55,6 +69,12 @@ class ClothMesh:
         Vertices of the ground-truth grasp points.
     spacing : float
         Edge length the mesh was built with, metres.
+    tri_part : (T,) int8
+        :data:`~.collar.PART_CODES`: the collar's stand and fall, a t-shirt's rib neck and
+        the waistband of pants, each layer apart (stiffer, :mod:`.sim`).
+    hem_dist : (N,) float64
+        Distance on the pattern to the nearest hem or cuff opening, metres (capped at
+        1; the hem is where it is below :data:`HEM_BAND`, :func:`pixel_hem`).
     """
 
     verts: np.ndarray
@@ -65,6 +85,14 @@ class ClothMesh:
     band: float
     grasp: np.ndarray
     spacing: float
+    tri_part: np.ndarray = None
+    hem_dist: np.ndarray = None
+
+    def __post_init__(self):
+        if self.tri_part is None:
+            self.tri_part = np.zeros(len(self.tris), np.int8)
+        if self.hem_dist is None:
+            self.hem_dist = np.ones(len(self.verts))
 
     @property
     def vert_key(self) -> np.ndarray:
@@ -82,6 +110,13 @@ def pixel_key(mesh: ClothMesh, triangle, bary) -> np.ndarray:
     t = mesh.tris[np.maximum(triangle, 0)]
     d = (mesh.key_dist[t] * bary).sum(-1)
     return (triangle >= 0) & (d < mesh.band)
+
+
+def pixel_hem(mesh: ClothMesh, triangle, bary) -> np.ndarray:
+    """Whether each hit (triangle (...,) int, barycentric weights (..., 3)) lies on a hem band."""
+    t = mesh.tris[np.maximum(triangle, 0)]
+    d = (mesh.hem_dist[t] * bary).sum(-1)
+    return (triangle >= 0) & (d < HEM_BAND)
 
 
 def _seg_dist(p, a, b):
@@ -164,7 +199,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         raise ValueError(f"spacing must be above 0.005 m, got {spacing!r}")
     key_tag = KEY_OPENING.get(pattern.kind)
     panels = pattern.panels
-    fp, fseam, ftag, ftri, _ = _triangulate(panels[0].xy, panels[0].tags, spacing)
+    fp, fseam, ftag, ftri, fnb = _triangulate(panels[0].xy, panels[0].tags, spacing)
     verts = [np.c_[fp, np.full(len(fp), gap if len(panels) > 1 else 0.0)]]
     rest = [fp]
     layer_of_vert = [np.zeros(len(fp), np.int8)]
@@ -173,9 +208,11 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     key_dist = [np.full(len(fp), np.inf)]
     if key_tag is not None:
         key_dist[0] = _dist_to_tag(fp, ftag, key_tag)
+    hem_dist = [_dist_to_tag(fp, ftag, ("hem", "cuff"))]
+    behind = [np.zeros(len(fp), bool)]  # back cloth seen through the front's neck cut-out
     n = len(fp)
     if len(panels) > 1:
-        bp, bseam, btag, btri, _ = _triangulate(panels[1].xy, panels[1].tags, spacing)
+        bp, bseam, btag, btri, bnb = _triangulate(panels[1].xy, panels[1].tags, spacing)
         # Sew: a back seam point is the front's point at the same place.
         tree = cKDTree(fp[fseam])
         d, j = tree.query(bp)
@@ -191,22 +228,51 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         tris.append(index[_orient(btri, bp, False)])
         layers.append(np.ones(len(btri), np.int8))
         bd = _dist_to_tag(bp, btag, key_tag)
+        hd = _dist_to_tag(bp, btag, ("hem", "cuff"))
+        hem_dist[0][index[shared]] = np.minimum(hem_dist[0][index[shared]], hd[shared])
+        hem_dist.append(hd[own])
         key_dist[0][index[shared]] = np.minimum(key_dist[0][index[shared]], bd[shared])
         # Back cloth seen through the front's neck cut-out: the key part's opening.
         through = ~Path(panels[0].xy).contains_points(bp[own])
         key_dist.append(np.where(through, 0.0, bd[own]))
+        behind.append(through)
         n += own.sum()
-        back_neck = [index[np.flatnonzero(btag == key_tag)]]
+        back_neck = [index[_opening(btag, bnb, key_tag)]]
     verts = np.concatenate(verts)
     rest = np.concatenate(rest)
     tris = np.concatenate(tris)
     layers = np.concatenate(layers)
     key_dist = np.minimum(np.concatenate(key_dist), 1.0)
+    hem_dist = np.minimum(np.concatenate(hem_dist), 1.0)
+    behind = np.concatenate(behind)
+    parts = np.zeros(len(tris), np.int8)
     if pattern.collar > 0:
-        front_neck = np.flatnonzero(ftag == key_tag)
-        verts, rest, tris, layers, key_dist = _collar(
-            verts, rest, tris, layers, key_dist, [front_neck] + back_neck, pattern.collar, gap
+        front_neck = _opening(ftag, fnb, key_tag)
+        band = collar_band(
+            verts, rest, [front_neck] + back_neck, pattern.collar, pattern.collar_stand
         )
+        n0 = len(verts)
+        verts = np.concatenate([verts, band["verts"]])
+        rest = np.concatenate([rest, band["rest_xy"]])
+        tris = np.concatenate([tris, band["tris"]])
+        layers = np.concatenate(
+            [layers, np.full(len(band["tris"]), LAYER_CODES["collar"], np.int8)]
+        )
+        parts = np.concatenate([parts, band["part"]])
+        # The collar and the neckline it is sewn to are key part, whatever the band distance.
+        key_dist = np.concatenate([key_dist, np.zeros(len(verts) - n0)])
+        key_dist[np.concatenate([front_neck] + back_neck)] = 0.0
+        hem_dist = np.concatenate([hem_dist, np.ones(len(verts) - n0)])
+    # A t-shirt's rib neck and the waistband of pants: the triangles that reach into their
+    # band (one row at the simulation's spacing), layer by layer; not the back's cloth seen
+    # through a t-shirt's neck cut-out.
+    rib = {"tshirt": "neckband", "pants": "waistband"}.get(pattern.kind)
+    if rib is not None:
+        if key_tag != "neck":
+            behind[:] = False
+        inband = (key_dist[tris] < pattern.band).any(1) & ~behind[tris].any(1)
+        for layer in ("front", "back"):
+            parts[inband & (layers == LAYER_CODES[layer])] = PART_CODES[f"{rib}_{layer}"]
     # Drop the points no triangle kept (an outline point beside a sliver the centroid test
     # removed): MuJoCo's flexcomp leaves them out, and its vertices must be the mesh's.
     used = np.unique(tris)
@@ -215,8 +281,12 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         remap[used] = np.arange(len(used))
         tris = remap[tris]
         verts, rest, key_dist = verts[used], rest[used], key_dist[used]
+        hem_dist = hem_dist[used]
+    # On the body: the collar's pattern places (unrolled outward) overlap the shoulders'.
+    body = np.unique(tris[layers != LAYER_CODES["collar"]])
     grasp = np.array(
-        [int(np.argmin(np.linalg.norm(rest - g, axis=1))) for g in pattern.grasp_xy], np.int64
+        [int(body[np.argmin(np.linalg.norm(rest[body] - g, axis=1))]) for g in pattern.grasp_xy],
+        np.int64,
     )
     return ClothMesh(
         verts=verts,
@@ -227,45 +297,25 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         band=float(pattern.band),
         grasp=grasp,
         spacing=float(spacing),
+        tri_part=parts,
+        hem_dist=hem_dist,
     )
 
 
+def _opening(tags, nb, key_tag) -> np.ndarray:
+    """Outline points of an opening, both its ends included (a point is tagged by the edge it
+    starts: the opening's last point, where a seam starts, is the seam's)."""
+    on = np.asarray(tags[:nb] == key_tag)
+    return np.flatnonzero(on | np.roll(on, 1))
+
+
 def _dist_to_tag(p, tags, key_tag):
-    """(P,) distance of each point to the outline points tagged ``key_tag`` (inf when none)."""
-    if key_tag is None or not np.any(tags == key_tag):
+    """(P,) distance of each point to the outline points tagged ``key_tag`` (a tag or a tuple
+    of tags; inf when none)."""
+    want = np.isin(tags, list(key_tag) if isinstance(key_tag, tuple) else [key_tag])
+    if key_tag is None or not np.any(want):
         return np.full(len(p), np.inf)
-    pts = p[tags == key_tag]
-    return cKDTree(pts).query(p)[0]
-
-
-def _collar(verts, rest, tris, layers, key_dist, paths, width, gap):
-    """Add a collar: a strip ``width`` wide along each neck path, lying folded toward +y."""
-    n0 = len(verts)
-    new_v, new_r, new_t = [], [], []
-    outer_of = {}
-    for path in paths:
-        # Order the path's points along x (a neckline runs from one shoulder to the other),
-        # with the shared corners at its ends.
-        path = path[np.argsort(rest[path, 0])]
-        outer = []
-        for v in path:
-            key = tuple(np.round(rest[v], 9))
-            if key not in outer_of:
-                outer_of[key] = n0 + len(new_v)
-                new_v.append([rest[v, 0], rest[v, 1] + width, 2.0 * gap])
-                new_r.append([rest[v, 0], rest[v, 1] + width])
-            outer.append(outer_of[key])
-        for i in range(len(path) - 1):
-            a, b, c, d = path[i], path[i + 1], outer[i + 1], outer[i]
-            new_t += [[a, b, c], [a, c, d]]
-    verts = np.concatenate([verts, np.array(new_v)])
-    rest = np.concatenate([rest, np.array(new_r)])
-    tris = np.concatenate([tris, np.array(new_t, np.int64)])
-    layers = np.concatenate([layers, np.full(len(new_t), LAYER_CODES["collar"], np.int8)])
-    key_dist = np.concatenate([key_dist, np.zeros(len(new_v))])
-    # The collar's inner edge (the neckline) is key part too, whatever its band distance.
-    key_dist[np.concatenate(paths)] = 0.0
-    return verts, rest, tris, layers, key_dist
+    return cKDTree(p[want]).query(p)[0]
 
 
 def _edges(tris):
@@ -306,6 +356,7 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
     ev = 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])
     er = 0.5 * (mesh.rest_xy[edges[:, 0]] + mesh.rest_xy[edges[:, 1]])
     ek = 0.5 * (mesh.key_dist[edges[:, 0]] + mesh.key_dist[edges[:, 1]])
+    eh = 0.5 * (mesh.hem_dist[edges[:, 0]] + mesh.hem_dist[edges[:, 1]])
     return ClothMesh(
         verts=np.concatenate([v, ev]),
         rest_xy=np.concatenate([mesh.rest_xy, er]),
@@ -315,14 +366,15 @@ def subdivide(mesh: ClothMesh, verts=None) -> ClothMesh:
         band=mesh.band,
         grasp=mesh.grasp,
         spacing=mesh.spacing / 2.0,
+        tri_part=np.tile(mesh.tri_part, 4),
+        hem_dist=np.concatenate([mesh.hem_dist, eh]),
     )
 
 
 def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float = -0.53):
     """Taubin's low-pass smoothing of a mesh (Laplacian steps ``lam`` then ``mu``).
 
-    Removes the faceting and the too-sharp creases of the simulated cloth (issue 15:
-    no bending stiffness is affordable) without the shrinking of plain Laplacian
+    Removes the faceting and the too-sharp creases of the simulated cloth without the shrinking of plain Laplacian
     smoothing.
 
     Parameters
@@ -344,10 +396,19 @@ def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float 
     if int(iterations) < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations!r}")
     v = np.array(verts, np.float64)
-    edges, _ = _edges(np.asarray(tris))
+    edges, inv = _edges(np.asarray(tris))
     n = len(v)
+    # A vertex on the cloth's edge (an opening, a hem) moves along that edge only: with all
+    # its neighbours the edge between two vertices bulged out (a scalloped outline).
+    uses = np.bincount(inv.ravel(), minlength=len(edges))
+    rim = edges[uses == 1]
+    on_rim = np.zeros(n, bool)
+    on_rim[rim.ravel()] = True
+    edges = edges[~(on_rim[edges[:, 0]] & on_rim[edges[:, 1]]) | (uses == 1)]
     i = np.concatenate([edges[:, 0], edges[:, 1]])
     j = np.concatenate([edges[:, 1], edges[:, 0]])
+    inward = on_rim[i] & ~on_rim[j]  # a rim vertex averages over its rim neighbours alone
+    i, j = i[~inward], j[~inward]
     adj = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
     deg = np.asarray(adj.sum(1)).ravel()
     deg[deg == 0] = 1.0

@@ -16,28 +16,37 @@ from ..generator import FORMAT, camera_meta
 from ..hidden import HIDDEN_KINDS
 from ..sensor import SensorModel
 from .labels import grasp_labels, keypart_labels
-from .look import cloth_colours, render_rgb, sensor_depth
-from .mesh import build_mesh, subdivide, taubin_smooth
+from .look import cloth_colours, render_rgb, sensor_depth, vertex_normals
+from .mesh import LAYER_CODES, build_mesh, subdivide, taubin_smooth
+from .parts import PART_LABELS, part_image
 from .patterns import PHYSICS_KINDS, make_pattern
 from .raycast import CLOTH, cast, place_cloth
 from .sim import SimSettings, SimulationDiverged, simulate, start_pose
 
-__all__ = ["PhysicsConfig", "make_physics_sample", "TEXTILES", "ENGINE_VERSION"]
+__all__ = [
+    "PhysicsConfig",
+    "make_physics_sample",
+    "make_physics_scene",
+    "TEXTILES",
+    "ENGINE_VERSION",
+]
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 1
+ENGINE_VERSION = 5
 
 TEXTILES = ("towel", "napkin", "blanket")
-#: Starting poses and their odds for garments and for textiles. Without bending stiffness a
-#: dropped cloth piles up 3-13 cm high (median height over the garment; the 7 dropped
-#: garments of the first 24 scenes of seed 2026, 2026-12-16), where the 14 real frames'
-#: garments stand 0.2-3.1 cm (tools/realism_compare.py); dragged garments lie flatter than
-#: the real ones (3-8 mm), folded ones about as high (10-24 mm, real median 11 mm). So a
-#: drop is one start in ten.
+#: Starting poses and their odds for garments and for textiles. The real frames' garments
+#: lie spread or partly folded and fill 34 % of the frame (median; 31-41 % between the
+#: quartiles, the 14 garment frames' labelled masks), their height's 90th percentile 28 mm
+#: (median over the frames). Version 2's odds (drag 0.35, folds 0.55, drop 0.1, flaps of a
+#: third to two thirds) filled 23 % (18-27 %) on seed 2026; mostly spread and dragged
+#: (spread 0.35, drag 0.25, folds 0.35) 32 %, but lying flatter than the real ones (90th
+#: percentile 13 mm). So: a smaller flap folded over in nearly half the scenes, the rest
+#: laid out spread or dragged, a drop one in twenty.
 POSE_ODDS = {
-    "garment": (("drop", "drag", "fold1", "fold2"), (0.1, 0.35, 0.3, 0.25)),
-    "textile": (("drop", "drag", "fold1", "fold2"), (0.1, 0.3, 0.35, 0.25)),
+    "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.2, 0.3, 0.1)),
+    "textile": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.25, 0.25, 0.3, 0.15)),
 }
 
 
@@ -48,11 +57,18 @@ class PhysicsConfig:
     Attributes
     ----------
     spacing : float
-        Mesh edge length for the simulation, metres (2.5 cm: about 1,500
-        vertices for a t-shirt, issue 15's probe).
+        Mesh edge length for the simulation, metres (4 cm: about 600 vertices
+        for a t-shirt; a scene takes about 3.4 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
-        Taubin iterations on the settled mesh before and after subdivision.
+        Taubin iterations on the settled mesh and after each subdivision (half that
+        after the first).
+    render_spacing : float
+        The settled mesh is split into four (midpoints) until its edges are at most
+        this long for the ray casting, metres.
+    placket_relief : float
+        Height of the placket over the front (a double layer), metres; its buttons
+        as much again.
     camera : CameraIntrinsics
     height_range : (float, float)
         Camera height above the table, metres.
@@ -60,9 +76,11 @@ class PhysicsConfig:
     sensor : SensorModel
     """
 
-    spacing: float = 0.025
+    spacing: float = 0.04
     sim: SimSettings = field(default_factory=SimSettings)
     smooth: int = 4
+    render_spacing: float = 0.0125
+    placket_relief: float = 0.0015
     camera: CameraIntrinsics = CameraIntrinsics()
     height_range: tuple = (0.8, 1.2)
     max_tilt_deg: float = 15.0
@@ -75,8 +93,17 @@ class PhysicsConfig:
             "timestep": self.sim.timestep,
             "fold_timestep": self.sim.fold_timestep,
             "settle_s": self.sim.duration,
+            "settle_window_s": self.sim.settle_window,
+            "settle_tol_m": self.sim.settle_tol,
+            "min_settle_s": self.sim.min_settle,
             "radius": self.sim.radius,
             "smooth": self.smooth,
+            "render_spacing": self.render_spacing,
+            "placket_relief": self.placket_relief,
+            "collar_young": self.sim.collar_young,
+            "rib_young": self.sim.rib_young,
+            "waistband_young": self.sim.waistband_young,
+            "collar_thickness": self.sim.collar_thickness,
             "height_range": list(self.height_range),
             "max_tilt_deg": self.max_tilt_deg,
         }
@@ -86,8 +113,40 @@ def _r(x, nd=5):
     return [round(float(v), nd) for v in np.asarray(x).ravel()]
 
 
+def _placket_relief(mesh, verts, pattern, height):
+    """Raise the placket (and its buttons as much again) along the normals of the front."""
+    if pattern.placket is None or height <= 0:
+        return verts
+    hw, y0, y1 = pattern.placket
+    front = np.zeros(len(verts), bool)
+    front[np.unique(mesh.tris[mesh.tri_layer == LAYER_CODES["front"]])] = True
+    x, y = mesh.rest_xy[:, 0], mesh.rest_xy[:, 1]
+    on = front & (np.abs(x) < hw) & (y > y0) & (y < y1)
+    ys = y0 + (y1 - y0) * np.array([0.2, 0.5, 0.8])
+    button = on & (np.min(np.hypot(x[:, None], y[:, None] - ys), 1) < 0.006)
+    lift = height * (on.astype(np.float64) + button)
+    return verts + vertex_normals(verts, mesh.tris) * lift[:, None]
+
+
 def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidden=None):
-    """Simulate and render one labelled scene.
+    """Simulate and render one labelled scene (:func:`make_physics_scene` without the parts).
+
+    Returns
+    -------
+    cloud, meta, mask
+        As :func:`make_physics_scene`.
+    """
+    scene = make_physics_scene(kind, seed, config, hidden)
+    return scene["cloud"], scene["meta"], scene["mask"]
+
+
+def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidden=None) -> dict:
+    """Simulate and render one labelled scene: a pure function of its arguments.
+
+    The same arguments give the same bytes (MuJoCo single-threaded, every draw
+    from ``seed``), so any engine that maps a function over a list (a process
+    pool, Ray's ``remote``, Dask's ``delayed``) can make a dataset's scenes
+    apart (docs/synth_physics.md, "At scale").
 
     Parameters
     ----------
@@ -102,12 +161,11 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
 
     Returns
     -------
-    cloud : OrganizedCloud
-        (480, 640) float32 metres, NaN without depth, uint8 rgb.
-    meta : dict
-        The sample's JSON (``clothgrasp-sample/1``).
-    mask : (H, W) bool
-        Garment foreground (pixels whose ray hits the cloth).
+    dict
+        ``cloud`` (:class:`OrganizedCloud`, (480, 640) float32 metres, NaN without
+        depth, uint8 rgb), ``meta`` (the sample's JSON, ``clothgrasp-sample/1``),
+        ``mask`` ((H, W) bool garment foreground: pixels whose ray hits the cloth),
+        ``parts`` ((H, W) uint8 part codes, :data:`~.parts.PART_LABELS`).
     """
     if kind not in PHYSICS_KINDS:
         raise ValueError(f"kind must be one of {PHYSICS_KINDS}, got {kind!r}")
@@ -134,14 +192,27 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
         slow = replace(
             cfg.sim, timestep=cfg.sim.timestep / 4, fold_timestep=cfg.sim.fold_timestep / 4
         )
-        settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
+        try:
+            settled, sim_info = simulate(mesh, kind, start, vel, grip, slow, pose)
+        except SimulationDiverged:
+            # A fold across a stiff part starts it bent by 180 degrees around the rod (MuJoCo's
+            # bending rests flat): that start diverges at any step; the part goes soft then.
+            soft = replace(cfg.sim, collar_young=0.0, rib_young=0.0, waistband_young=0.0)
+            settled, sim_info = simulate(mesh, kind, start, vel, grip, soft, pose)
+            sim_info["soft"] = True
         sim_info["retried"] = True
 
-    # Smooth the settled mesh (faceting, too-sharp creases: issue 15), split it, smooth again.
+    # Smooth the settled mesh (faceting, too-sharp creases), split it, smooth again.
     v = taubin_smooth(settled, mesh.tris, cfg.smooth)
     fine = subdivide(mesh, v)
     fine.verts = taubin_smooth(fine.verts, fine.tris, max(1, cfg.smooth // 2))
-    fine.verts[:, 2] = np.maximum(fine.verts[:, 2], 0.5 * cfg.sim.radius)
+    while fine.spacing > cfg.render_spacing + 1e-9:
+        fine = subdivide(fine)
+        fine.verts = taubin_smooth(fine.verts, fine.tris, cfg.smooth)
+    fine.verts = _placket_relief(fine, fine.verts, pattern, cfg.placket_relief)
+    # What the camera sees is the cloth's top surface, its half-thickness over the simulated
+    # mid-surface (the contact radius: a layer lying on the table is 2 r thick).
+    fine.verts[:, 2] = np.maximum(fine.verts[:, 2], cfg.sim.radius) + cfg.sim.radius
 
     key_v = np.flatnonzero(fine.vert_key)
     keep = np.concatenate([fine.grasp, key_v[:: max(1, len(key_v) // 200)]])
@@ -184,6 +255,7 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
             "tilt_deg": round(scene.tilt_deg, 4),
             "garment": {k: round(float(x), 5) for k, x in pattern.params.items()},
             "texture": colours["texture"],
+            "table": colours["table"],
             "colour": _r(colours["base"], 4),
             "pose": pose_info,
             "sim": {**sim_info, "vertices": int(len(mesh.verts)), "placed_ok": bool(placed_ok)},
@@ -192,8 +264,10 @@ def make_physics_sample(kind: str, seed: int, config: PhysicsConfig = None, hidd
             "sensor": {k: float(x) for k, x in cfg.sensor.as_dict().items()},
         },
     }
+    meta["generator"]["part_labels"] = {str(k): v for k, v in PART_LABELS.items()}
     if textile:
         meta["generator"]["textile"] = kind
     if hidden is not None:
         meta["generator"]["hidden"] = hidden if not keypart["visible"] else None
-    return cloud, meta, mask
+    parts = part_image(kind, fine, hits, pattern)
+    return {"cloud": cloud, "meta": meta, "mask": mask, "parts": parts}

@@ -1,25 +1,34 @@
 """Drop, drag or fold a cloth mesh onto a table with MuJoCo and let it settle.
 
 The cloth is one ``flexcomp`` of ``type="direct"``, ``dim="2"``, with
-self-collision, edge equality constraints (``solref`` 0.008 1), the
-``implicitfast`` integrator and the CG solver, a 0.004 s step (0.002 s for
-folded starting poses, where the layers start pressed together): the
-settings of issue 15's feasibility probe, but for the cloth's contact
-``condim``: 3 (with friction) instead of 1. Measured here on pants lying flat
-for 0.4 s at 3.5 cm spacing, frictionless self-contact let the front layer
-slip through the back one on 10 % of the garment's pixels (``selfcollide``
-``bvh``, ``narrow``, a margin or a stiffer ``solref`` did not help); with
-friction, 0 %, for about 1.5 times the cost per step. The flex's rest
-lengths are those of the flat pattern, and every starting pose is an
-isometry of it (rigid motions, cylindrical bends, folds around a rod), so
-the simulation starts without stretched edges.
+self-collision (contact ``condim`` 3: without friction the front layer of
+pants lying flat slipped through the back one on 10 % of the garment's
+pixels), edge equality constraints (``solref`` 0.008 1), MuJoCo's
+``discrete`` integrator and the CG solver (30 iterations), an 8 ms step for
+every pose. The flex's rest lengths are those of the flat pattern, and
+every starting pose is an isometry of it (rigid motions, cylindrical bends,
+folds around a rod), so the simulation starts without stretched edges.
+
+Where the time goes (a t-shirt dragged flat, one core): the contact rows of
+the two layers lying on each other, about 5 contacts a vertex, each solved
+in every CG iteration. So the cost of a step grows with the vertices (4 cm
+spacing, about 600: 17 ms; 2.5 cm, 1,600: 85 ms), and the number of steps
+with the step (4 ms to 8 ms halves them; ``discrete`` at 8 ms stretches the
+edges less than ``implicitfast`` did: 95th percentile 2 % against 4 %).
+Fewer CG iterations (20, 15) let the layers pass through each other; the
+Newton solver took 3 times longer per step. A scene stops once it has
+settled (:class:`SimSettings`): the cloth's vertices moved less than 1.5 mm
+(90th percentile) in the last 80 ms, tested from 0.3 s after the grip lets go.
 
 Starting poses (:data:`POSES`):
 
 * ``"drop"``: held up by a random point, hanging (bent around a vertical
   axis), released a little above the table;
-* ``"drag"``: lying flat, one point taken, lifted a few centimetres and
-  dragged across the table, then let go;
+* ``"spread"``: laid out by hand: a flap of 8-20 % of the cloth (a sleeve, a
+  leg's end, a corner) turned over around a rod, then one point taken, lifted
+  3-10 cm and drawn 8-20 cm, and let go;
+* ``"drag"``: lying flat, one point taken, lifted 3-25 cm and dragged 15-40 cm
+  across the table, then let go;
 * ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
   nudged by a short drag.
 * ``"hide"``: a garment's far part folded over its key part (for hidden
@@ -44,7 +53,7 @@ __all__ = [
     "require_mujoco",
 ]
 
-POSES = ("drop", "drag", "fold1", "fold2", "hide")
+POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide")
 #: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
 
@@ -75,15 +84,40 @@ class SimSettings:
         Seconds; folded starting poses use at most ``fold_timestep``.
     fold_timestep : float
     duration : float
-        Simulated seconds after the last grip is let go.
+        Most simulated seconds after the last grip is let go.
     radius : float
         Contact half-thickness of the cloth, metres.
+    settle_window : float
+        Seconds between two looks at the cloth for the settle test (0: no test, always
+        ``duration``).
+    settle_tol : float
+        The cloth has settled when the 90th percentile of the vertices' displacement
+        over ``settle_window`` is below this, metres. (Their speed is no test: the
+        contact solver leaves a jitter of a few cm/s that does not move the cloth.)
+    min_settle : float
+        Least simulated seconds after the last grip is let go before the test applies.
+    collar_young : float
+        Young's modulus of the collar's stand and fall, Pa (plate bending only, MuJoCo's
+        ``elastic2d="bend"`` on a second flex over their triangles; 0: none).
+    rib_young, waistband_young : float
+        The same for a t-shirt's rib neck and for the waistband of pants (a stiff double
+        layer), Pa.
+    collar_thickness : float
+        The stiff parts' thickness for the bending rigidity ``E t^3 / (12 (1 - nu^2))``,
+        metres (two layers and an interlining).
     """
 
-    timestep: float = 0.004
-    fold_timestep: float = 0.002
+    timestep: float = 0.008
+    fold_timestep: float = 0.008
     duration: float = 1.2
     radius: float = 0.0025
+    settle_window: float = 0.08
+    settle_tol: float = 0.0015
+    min_settle: float = 0.3
+    collar_young: float = 2.0e5
+    rib_young: float = 1.0e5
+    waistband_young: float = 2.0e5
+    collar_thickness: float = 0.002
 
 
 def _rod_fold(p, n, c, rod):
@@ -118,7 +152,7 @@ def _rotz(p, theta, centre):
     return q
 
 
-def _fold_line(rest_xy, rng, hide_key=None):
+def _fold_line(rest_xy, rng, hide_key=None, flap=(0.6, 0.8)):
     """A random fold line ``(n, c)`` through the cloth (or one folding the hem over the key part)."""
     if hide_key is not None:
         # Fold the far part (hem, legs) up over the neck or waist: the line across the
@@ -132,7 +166,9 @@ def _fold_line(rest_xy, rng, hide_key=None):
     ang = rng.uniform(-np.pi, np.pi)
     n = np.array([np.cos(ang), np.sin(ang)])
     proj = rest_xy @ n
-    return n, rng.uniform(np.quantile(proj, 0.35), np.quantile(proj, 0.75))
+    # A flap of a fifth to two fifths of the cloth (version 2's, a third to two thirds, left
+    # too little of the garments in view).
+    return n, rng.uniform(np.quantile(proj, flap[0]), np.quantile(proj, flap[1]))
 
 
 def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None):
@@ -166,8 +202,15 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     vel = np.zeros_like(v)
     info = {"pose": pose}
     grip = None
+    # A hand takes the body, not a stiff part (the collar band, a rib neck, a waistband): a
+    # vertex moved by the hand there would bend the part around one point.
+    body = (
+        np.unique(mesh.tris[mesh.tri_part == 0])
+        if mesh.tri_part is not None
+        else np.arange(len(v))
+    )
     if pose == "drop":
-        k = int(rng.integers(len(v)))
+        k = int(body[rng.integers(len(body))])
         d = centre - v[k, :2]
         d = d / max(np.linalg.norm(d), 1e-9)
         e = np.array([-d[1], d[0]])
@@ -195,11 +238,24 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         v[:, :2] += centre
         vel[:] = rng.normal(0.0, 0.15, 3) * [1.0, 1.0, 0.0]
         info.update({"held_vertex": k, "bend_radius": float(radius), "release_height": float(top)})
-    elif pose == "drag":
-        k = int(rng.integers(len(v)))
+    elif pose in ("drag", "spread"):
+        k = int(body[rng.integers(len(body))])
         v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
-        grip = _drag_grip(v, k, rng, (0.15, 0.4))
-        info.update({"held_vertex": k, "drag": grip["length"]})
+        if pose == "drag":
+            grip = _drag_grip(v, k, rng, (0.15, 0.4))
+            info.update({"held_vertex": k, "drag": grip["length"]})
+        else:
+            # Laid out by hand, a sleeve, a leg's end or a corner turned over.
+            n, c = _fold_line(v[:, :2], rng, flap=(0.8, 0.92))
+            v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
+            grip = _drag_grip(v, k, rng, (0.08, 0.2), (0.03, 0.1))
+            info.update(
+                {
+                    "held_vertex": k,
+                    "drag": grip["length"],
+                    "fold_lines": [[round(float(x), 5) for x in (*n, c)]],
+                }
+            )
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
         lines = []
@@ -211,19 +267,19 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
             v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             lines.append([round(float(x), 5) for x in (*n, c)])
         v = _rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
-        top = np.flatnonzero(v[:, 2] >= np.quantile(v[:, 2], 0.7))
+        top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
         k = int(top[rng.integers(len(top))])
         grip = _drag_grip(v, k, rng, (0.03, 0.12))
         info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
     return v, vel, grip, info
 
 
-def _drag_grip(v, k, rng, length_range):
+def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):
     """A gripper that takes vertex ``k``, lifts it, drags it along the table and lets go."""
     p0 = v[k].copy()
     ang = rng.uniform(-np.pi, np.pi)
     length = float(rng.uniform(*length_range))
-    lift = float(rng.uniform(0.03, 0.25))  # lifted higher, the cloth bunches as it is dragged
+    lift = float(rng.uniform(*lift_range))  # lifted higher, the cloth bunches as it is dragged
     t_up, t_move = 0.15, float(length / rng.uniform(0.4, 0.8))
     d = np.array([np.cos(ang), np.sin(ang), 0.0]) * length
 
@@ -237,11 +293,54 @@ def _drag_grip(v, k, rng, length_range):
     return {"vertex": int(k), "path": path, "until": t_up + t_move, "length": length}
 
 
+def _stiff_flexes(mesh, settings) -> str:
+    """Bending-only flexes over the stiff parts (collar, rib neck, waistband), on the cloth's bodies.
+
+    They share the cloth's vertex bodies (``cloth_i``) and add plate bending
+    to their triangles alone (no contact, no mass, no edge constraints: the
+    cloth flex has those). Stand and fall, front and back are flexes apart
+    (:data:`~.mesh.PART_CODES`), so that the fold between stand and fall, the
+    seam to the neckline and the shoulder corners bend freely: MuJoCo's
+    bending rests flat, and a hinge across a shoulder's corner starts bent by
+    up to 60 degrees (the simulation diverged on 2 of 6 shirts with it).
+    """
+    from .collar import PART_CODES
+
+    if mesh.tri_part is None:
+        return ""
+    young = {
+        "collar": settings.collar_young,
+        "neckband": settings.rib_young,
+        "waistband": settings.waistband_young,
+    }
+    out = []
+    for name, code in PART_CODES.items():
+        e = young.get(name.split("_")[0], 0.0)
+        tris = mesh.tris[mesh.tri_part == code]
+        if code == PART_CODES["body"] or e <= 0 or len(tris) < 2:
+            continue
+        ids, local = np.unique(tris, return_inverse=True)
+        bodies = " ".join(f"cloth_{int(i)}" for i in ids)
+        zeros = " ".join(["0 0 0"] * len(ids))
+        elems = " ".join(str(int(i)) for i in local.ravel())
+        out.append(
+            f"""    <flex name="{name}" dim="2" radius="{settings.radius}" body="{bodies}"
+          vertex="{zeros}" element="{elems}">
+      <contact contype="0" conaffinity="0"/>
+      <elasticity young="{e}" poisson="0.3"
+                  thickness="{settings.collar_thickness}" elastic2d="bend" damping="0.002"/>
+    </flex>"""
+        )
+    if not out:
+        return ""
+    return "  <deformable>\n" + "\n".join(out) + "\n  </deformable>"
+
+
 def _mjcf(mesh, settings, timestep, mass):
     pts = " ".join(f"{x:.6f}" for x in mesh.verts.ravel())
     elems = " ".join(str(int(i)) for i in mesh.tris.ravel())
     return f"""<mujoco model="cloth">
-  <option timestep="{timestep}" integrator="implicitfast" solver="CG" iterations="30"
+  <option timestep="{timestep}" integrator="discrete" solver="CG" iterations="30"
           tolerance="1e-6"/>
   <size memory="200M"/>
   <worldbody>
@@ -249,9 +348,10 @@ def _mjcf(mesh, settings, timestep, mass):
     <flexcomp name="cloth" type="direct" dim="2" radius="{settings.radius}" mass="{mass}"
               point="{pts}" element="{elems}">
       <contact condim="3" selfcollide="auto" solref="0.004 1"/>
-      <edge equality="true" solref="0.008 1" damping="0.002"/>
+      <edge equality="true" solref="0.008 1"/>
     </flexcomp>
   </worldbody>
+{_stiff_flexes(mesh, settings)}
 </mujoco>"""
 
 
@@ -276,7 +376,8 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     verts : (N, 3) float64
         Settled positions, metres, table at z = 0.
     info : dict
-        ``steps``, ``timestep``, ``max_speed`` at the end (m/s).
+        ``steps`` run, ``timestep``, ``settled`` (whether the settle test stopped
+        it before ``duration``), ``max_speed`` at the end (m/s).
 
     Raises
     ------
@@ -298,6 +399,10 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     steps = int(np.ceil((until + st.duration) / dt))
     qpos = data.qpos.reshape(n, 3)
     qvel = data.qvel.reshape(n, 3)
+    # The settle test: every ``window`` steps once the grip has let go for ``min_settle`` s.
+    window = int(round(st.settle_window / dt)) if st.settle_window > 0 else 0
+    first = int(np.ceil((until + st.min_settle) / dt))
+    last, settled, done = None, False, steps
     for i in range(steps):
         t = i * dt
         if grip and t < until:
@@ -310,8 +415,15 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
         # silently): a bad-acceleration warning is a divergence here.
         if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationDiverged(f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})")
+        if window and i + 1 >= first - window and (i + 1 - first) % window == 0:
+            if last is not None:
+                moved = np.linalg.norm(qpos - last, axis=1)
+                if np.percentile(moved, 90) < st.settle_tol:
+                    settled, done = True, i + 1
+                    break
+            last = qpos.copy()
     verts = mesh.verts + data.qpos.reshape(n, 3)
     speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
     if not np.all(np.isfinite(verts)):
         raise SimulationDiverged("the cloth simulation diverged (non-finite positions)")
-    return verts, {"steps": steps, "timestep": dt, "max_speed": round(speed, 4)}
+    return verts, {"steps": done, "timestep": dt, "settled": settled, "max_speed": round(speed, 4)}

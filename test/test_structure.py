@@ -309,9 +309,6 @@ def test_bag_reader_default_topic_is_the_nodes_cloud_topic():
 
 
 # ----------------------------------------------------------- function-local imports
-#: The synthetic-scene generator keeps its own (MuJoCo is optional; save_sample is imported late
-#: there to keep `clothgrasp synth` quick); they are not checked here.
-LOCAL_IMPORTS_UNCHECKED = ("clothgrasp_ros/synth/", "clothgrasp_ros/commands/synth.py")
 
 
 def unexplained_local_imports(path: Path) -> list:
@@ -354,7 +351,7 @@ def test_function_local_imports_say_why():
     """Imports inside functions only for heavy or optional packages, each with its reason."""
     bad = {}
     for rel in _source_files():
-        if rel.parts[0] not in TOP_PACKAGES or str(rel).startswith(LOCAL_IMPORTS_UNCHECKED):
+        if rel.parts[0] not in TOP_PACKAGES:
             continue
         lines = unexplained_local_imports(ROOT / rel)
         if lines:

@@ -5,6 +5,13 @@ from __future__ import annotations
 import os
 import sys
 
+from ..io.dataset import iter_dataset
+from ..synth.generator import SynthConfig, generate_dataset
+from ..synth.physics.dataset import generate_physics_dataset
+from ..synth.physics.scene import PhysicsConfig
+from ..synth.physics.sim import SimSettings, require_mujoco
+from ..synth.preview import contact_sheet
+from ..synth.relief import FOLD_LEVELS
 from ._common import check_at_least
 
 __all__ = ["register", "run"]
@@ -86,7 +93,6 @@ def register(parser) -> None:
 
 
 def _folds(value):
-    from ..synth.relief import FOLD_LEVELS
 
     if value in FOLD_LEVELS:
         return value
@@ -104,14 +110,11 @@ def _folds(value):
 def _physics(args):
     """``--engine physics``: the MuJoCo generator (:mod:`clothgrasp_ros.synth.physics`) and its
     config; ValueError naming the extra when MuJoCo is missing."""
-    from ..synth.physics.sim import SimSettings, require_mujoco
 
     try:
         require_mujoco()
     except ImportError as exc:  # one line naming the extra, not a traceback
         raise ValueError(str(exc)) from None
-    from ..synth.physics.dataset import generate_physics_dataset
-    from ..synth.physics.scene import PhysicsConfig
 
     if not 0.008 <= args.spacing <= 0.1:
         raise ValueError(f"--spacing must be in [0.008, 0.1] metres, got {args.spacing}")
@@ -124,9 +127,6 @@ def _physics(args):
 
 def run(args) -> int:
     """Generate (``--out``) and/or preview (``--preview``); returns the exit status."""
-    from ..io.dataset import iter_dataset
-    from ..synth.generator import SynthConfig, generate_dataset
-    from ..synth.preview import contact_sheet
 
     if not args.out and not (args.preview and args.dataset):
         raise ValueError("give --out DIR to generate, or --preview PNG --dataset DIR to preview")

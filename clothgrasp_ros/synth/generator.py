@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from tqdm import tqdm
 
+from ..io.dataset import save_sample
 from ..perception.labels import LABEL_OF_GARMENT
 from ..types import CameraIntrinsics, OrganizedCloud
 from .appearance import TABLES, garment_albedo, shading, textile_albedo
@@ -278,7 +280,6 @@ def _keypart_polygon(g, scene, cam) -> list:
 
 def _job(args):
     out, index, (cls, hidden), seed, cfg = args
-    from ..io.dataset import save_sample
 
     cv2.setNumThreads(1)
     cloud, meta, mask = make_sample(cls, sample_seed(seed, index), cfg, hidden=hidden)
@@ -366,8 +367,6 @@ def generate_dataset(
     tasks = [(os.fspath(out), i, plan[i], int(seed), cfg) for i in range(int(count))]
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(tasks), unit="sample", desc="synth")
     names = []
     try:

@@ -23,9 +23,11 @@ def contact_sheet(samples, out_png, max_samples: int = 9, title: str = None) -> 
     str
         The written path.
     """
+    # matplotlib takes ~0.3 s to import: only the contact sheet needs it
     import matplotlib
 
     matplotlib.use("Agg")
+    # matplotlib takes ~0.3 s to import: only the contact sheet needs it
     import matplotlib.pyplot as plt
 
     samples = [s for _, s in zip(range(int(max_samples)), samples)]

@@ -28,6 +28,10 @@ import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor
 
+import cv2
+from tqdm import tqdm
+
+from ...io.dataset import save_sample
 from ..garments import GARMENT_CLASSES
 from ..generator import check_dataset_args, sample_name, sample_seed
 from ..plan import sample_plan
@@ -96,9 +100,6 @@ def physics_scene(
 
 def write_scene(out, scene: dict) -> str:
     """Write a :func:`physics_scene` into ``out``, atomically (its JSON last); returns its name."""
-    import cv2
-
-    from ...io.dataset import save_sample
 
     out = os.fspath(out)
     name = scene["name"]
@@ -116,7 +117,6 @@ def write_scene(out, scene: dict) -> str:
 
 def _job(args):
     out, index, seed, classes, textiles, hidden, cfg = args
-    import cv2
 
     cv2.setNumThreads(1)
     name = sample_name(index)
@@ -182,8 +182,6 @@ def generate_physics_dataset(
     tasks = [(out, i, int(seed), tuple(classes), textiles, hidden, cfg) for i in range(int(count))]
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(tasks), unit="scene", desc="synth physics")
     names, made = [], 0
     try:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.path import Path
+from scipy.sparse import coo_matrix
 from scipy.spatial import Delaunay, cKDTree
 
 from .collar import PART_CODES, collar_band
@@ -391,7 +392,6 @@ def taubin_smooth(verts, tris, iterations: int = 6, lam: float = 0.5, mu: float 
     -------
     (N, 3) float64
     """
-    from scipy.sparse import coo_matrix
 
     if int(iterations) < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations!r}")

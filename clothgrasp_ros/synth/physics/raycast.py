@@ -156,6 +156,7 @@ def _rays(scene: Scene):
 
 
 def _scene(verts, tris, table: bool, centre):
+    # open3d takes ~1 s to import: only the ray casting of a physics scene needs it
     import open3d as o3d
 
     rs = o3d.t.geometry.RaycastingScene()
@@ -192,6 +193,7 @@ def cast(verts, tris, scene: Scene, table: bool = True) -> Hits:
     -------
     Hits
     """
+    # open3d takes ~1 s to import: only the ray casting of a physics scene needs it
     import open3d as o3d
 
     cam = scene.camera
@@ -218,6 +220,7 @@ def cast(verts, tris, scene: Scene, table: bool = True) -> Hits:
 
 def occluded(verts, tris, origins, direction) -> np.ndarray:
     """(M,) bool: whether a ray from each origin (M, 3) along ``direction`` (3,) meets the cloth."""
+    # open3d takes ~1 s to import: only the ray casting of a physics scene needs it
     import open3d as o3d
 
     rs = _scene(verts, tris, False, (0.0, 0.0))

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .collar import PART_CODES
+
 __all__ = [
     "POSES",
     "SimSettings",
@@ -65,6 +67,7 @@ class SimulationDiverged(RuntimeError):
 def require_mujoco():
     """Import MuJoCo, or raise ImportError naming the ``physics`` extra."""
     try:
+        # MuJoCo is the physics extra's: require_mujoco says so in one line when it is missing
         import mujoco
     except ImportError:
         raise ImportError(
@@ -304,7 +307,6 @@ def _stiff_flexes(mesh, settings) -> str:
     bending rests flat, and a hinge across a shoulder's corner starts bent by
     up to 60 degrees (the simulation diverged on 2 of 6 shirts with it).
     """
-    from .collar import PART_CODES
 
     if mesh.tri_part is None:
         return ""

@@ -13,6 +13,7 @@ a dark one under a dark cloth (the colour outline's hard cases).
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 __all__ = ["TABLE_KINDS", "MATCH_SHARE", "draw_table", "table_colour"]
@@ -71,7 +72,6 @@ def table_colour(table: dict, points, rng: np.random.Generator) -> np.ndarray:
     colour noise the real tables' high-pass standard deviation, 0.009 (0.005
     without the speckle).
     """
-    import cv2
 
     x, y = points[..., 0], points[..., 1]
     f, ph = table["freq"], table["phase"]

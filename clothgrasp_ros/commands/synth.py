@@ -7,9 +7,9 @@ import sys
 
 from ..io.dataset import iter_dataset
 from ..synth.generator import SynthConfig, generate_dataset
+from ..synth.physics import sim as physics_sim
 from ..synth.physics.dataset import generate_physics_dataset
 from ..synth.physics.scene import PhysicsConfig
-from ..synth.physics.sim import SimSettings, require_mujoco
 from ..synth.preview import contact_sheet
 from ..synth.relief import FOLD_LEVELS
 from ._common import check_at_least
@@ -112,7 +112,7 @@ def _physics(args):
     config; ValueError naming the extra when MuJoCo is missing."""
 
     try:
-        require_mujoco()
+        physics_sim.require_mujoco()
     except ImportError as exc:  # one line naming the extra, not a traceback
         raise ValueError(str(exc)) from None
 
@@ -121,7 +121,7 @@ def _physics(args):
     if not 0.0 <= args.settle <= 10.0:
         raise ValueError(f"--settle must be in [0, 10] seconds, got {args.settle}")
     return generate_physics_dataset, PhysicsConfig(
-        spacing=args.spacing, sim=SimSettings(duration=args.settle)
+        spacing=args.spacing, sim=physics_sim.SimSettings(duration=args.settle)
     )
 
 

@@ -36,7 +36,15 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "tools", "tools.*"]),
-    package_data={package_name: ["data/*.npz", "data/*.json", "data/*.yaml", "annotate/static/*"]},
+    package_data={
+        package_name: [
+            "data/*.npz",
+            "data/*.onnx",
+            "data/*.json",
+            "data/*.yaml",
+            "annotate/static/*",
+        ]
+    },
     include_package_data=True,
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -76,6 +84,9 @@ setup(
         ],
         # `clothgrasp synth --engine physics`: MuJoCo's flex cloth, CPU only; docs/synth_physics.md
         "physics": ["mujoco>=4.0"],
+        # `clothgrasp train --detector net` (torch, CPU; tools/setup.sh installs the CPU wheel
+        # torch==2.13.0: a plain `pip install torch` pulls a CUDA build) and its export checks
+        "learn": ["torch>=2.4", "onnx>=1.16", "onnxruntime>=1.18"],
     },
     options=_options,
     zip_safe=True,

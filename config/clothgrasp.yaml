@@ -39,10 +39,14 @@
     # pixel offset of the central differences of the normals [1 - 10]
     normal_step_px: 2
     # -- 3-7. key-part detector (paper: stages 3-7 below) and its model: keypart_node
-    # key-part detector: paper (the paper's orientation entropy, active contours, VFH and k-NN: the entropy to classifier parameters), another detector's name, or package.module:Class for a detector of one's own
+    # key-part detector: paper (the paper's orientation entropy, active contours, VFH and k-NN: the entropy to classifier parameters), net (a small fully convolutional network labelling every pixel: the net_ parameters), another detector's name, or package.module:Class for a detector of one's own
     keypart_detector: paper
-    # the key-part detector's model file (paper: a k-NN model .npz); empty: the model bundled with the package
+    # the key-part detector's model file (paper: a k-NN model .npz; net: an .onnx net); empty: the model bundled with the package
     model_path: ""
+    # net: least mean probability of its class over a key-part region for a detection (lower: more detections, more false ones) [0.0 - 1.0]
+    net_min_confidence: 0.5
+    # net: smallest key-part region kept (pixels of the 640 x 480 frame) [0 - 307200]
+    net_min_area_px: 150
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]
     entropy_radius_px: 6

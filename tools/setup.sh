@@ -3,8 +3,12 @@
 # system libraries (open3d needs libusb-1.0-0; pcl-tools is the VFH reference
 # used by the parity tests; chromium and chromium-driver run the annotation
 # page's browser test) and a virtual environment .venv with
-# `pip install -e '.[ros,test,physics]'` (physics: MuJoCo, for `synth --engine physics`
-# and its tests).  Safe to run again.
+# `pip install -e '.[ros,test,physics,learn]'` (physics: MuJoCo, for `synth --engine physics`
+# and its tests; learn: torch, onnx and onnxruntime, for `train --detector net` and the
+# net's export tests).  torch is pinned to the CPU build 2.13.0 first: with a local wheel
+# folder (pip's find-links) that is its +cpu wheel, about 2 minutes with onnx and
+# onnxruntime on two cores; a plain `pip install torch` from PyPI pulls a CUDA build with
+# about 3 GB of nvidia packages.  Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
@@ -20,4 +24,5 @@ fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[ros,test,physics]'
+.venv/bin/python -m pip install -q torch==2.13.0
+.venv/bin/python -m pip install -q -e '.[ros,test,physics,learn]'

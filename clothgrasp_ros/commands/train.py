@@ -34,7 +34,10 @@ def register(p):
         "(clothgrasp annotate --labels)",
     )
     p.add_argument(
-        "--out", required=True, metavar="MODEL", help="model file to write (paper: .npz)"
+        "--out",
+        required=True,
+        metavar="MODEL",
+        help="model file to write (paper: .npz, net: .onnx)",
     )
     p.add_argument(
         "--detector",
@@ -54,6 +57,20 @@ def register(p):
         metavar="N|all",
         help="negative (no key part) regions kept per sample: a number or all "
         "(default 1, the bundled model's)",
+    )
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="training epochs (net; default 30)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        metavar="S",
+        help="training seed (net; default 0): same seed, same samples, same net",
     )
     add_config_arguments(p, model=False)
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
@@ -85,6 +102,9 @@ def run(args) -> int:
                     f"--max-negatives must be a number >= 0 or all, got {args.max_negatives!r}"
                 )
             options["max_negatives"] = max_neg
+    for opt in ("epochs", "seed"):
+        if getattr(args, opt) is not None:
+            options[opt] = getattr(args, opt)
     base = args.base
     if base is not None and base != "bundled" and not os.path.isfile(base):
         raise ValueError(f"{base}: model file not found")
@@ -99,9 +119,11 @@ def run(args) -> int:
             **options,
         )
     except TypeError as exc:
-        if options and "unexpected keyword" in str(exc):
+        bad = [k for k in options if f"'{k}'" in str(exc)]
+        if bad and "unexpected keyword" in str(exc):
+            flag = "--" + bad[0].replace("_", "-")
             raise ValueError(
-                f"keypart_detector {config.keypart_detector!r} takes no --max-negatives"
+                f"keypart_detector {config.keypart_detector!r} takes no {flag}"
             ) from None
         raise
     out_dir = os.path.dirname(os.path.abspath(args.out))

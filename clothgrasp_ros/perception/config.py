@@ -118,15 +118,31 @@ class GraspDetectorConfig:
     keypart_detector: str = param(
         "paper",
         "key-part detector: paper (the paper's orientation entropy, active contours, VFH and "
-        "k-NN: the entropy to classifier parameters), another detector's name, or "
+        "k-NN: the entropy to classifier parameters), net (a small fully convolutional "
+        "network labelling every pixel: the net_ parameters), another detector's name, or "
         "package.module:Class for a detector of one's own",
         pattern=DETECTOR_NAME,
         stage="keypart",
     )
     model_path: str = param(
         "",
-        "the key-part detector's model file (paper: a k-NN model .npz); empty: the model bundled "
-        "with the package",
+        "the key-part detector's model file (paper: a k-NN model .npz; net: an .onnx net); "
+        "empty: the model bundled with the package",
+        stage="keypart",
+    )
+    net_min_confidence: float = param(
+        0.5,
+        "net: least mean probability of its class over a key-part region for a detection "
+        "(lower: more detections, more false ones)",
+        low=0.0,
+        high=1.0,
+        stage="keypart",
+    )
+    net_min_area_px: int = param(
+        150,
+        "net: smallest key-part region kept (pixels of the 640 x 480 frame)",
+        low=0,
+        high=307200,
         stage="keypart",
     )
     # -- 3. entropy -------------------------------------------------------

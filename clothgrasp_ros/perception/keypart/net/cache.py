@@ -1,0 +1,104 @@
+"""The training cache: each sample's channels and labels at the net's resolution.
+
+Making a training example runs the scene stages (segmentation, normals) on
+the full frame, most of the time of a training run's first epoch; the
+result (:func:`.channels.frame_channels` as float16, the labels as uint8,
+about 50 KB compressed at 160 x 120) is kept in one ``.npz`` file per sample,
+named by a hash of the sample's files (path, size, modification time), the
+scene stages' parameters, the channels and the resolution, so a changed
+label or parameter makes a new entry and retraining skips the scene stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from typing import Optional, Tuple
+
+import numpy as np
+
+from ...config import GraspDetectorConfig
+from .channels import CHANNELS, CLASSES, frame_channels, label_image
+
+__all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example"]
+
+#: The config stages whose parameters change a frame's channels.
+SCENE_STAGES = ("segmentation", "normals")
+
+
+def default_cache_dir() -> str:
+    """``$XDG_CACHE_HOME/clothgrasp/net`` (default ``~/.cache/clothgrasp/net``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "clothgrasp", "net")
+
+
+def _file_id(path) -> list:
+    if not path or not os.path.isfile(path):
+        return [None]
+    st = os.stat(path)
+    return [os.path.abspath(path), st.st_size, st.st_mtime_ns]
+
+
+def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, int]) -> str:
+    """The cache key (hex SHA-1) of a sample's files (``{"pcd", "json", "mask"}``) and settings."""
+    scene = {
+        f.name: getattr(config, f.name)
+        for f in dataclasses.fields(config)
+        if f.metadata.get("stage") in SCENE_STAGES
+    }
+    ident = {
+        "files": [_file_id(paths.get(k)) for k in ("pcd", "json", "mask")],
+        "scene": scene,
+        "channels": CHANNELS,
+        "classes": CLASSES,
+        "resolution": list(resolution),
+        "version": 1,
+    }
+    return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
+
+
+def make_example(detector, sample, resolution: Tuple[int, int]):
+    """(C, h, w) float32 channels and (h, w) uint8 labels of one labelled sample.
+
+    ``detector``: the :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`
+    whose scene stages prepare the frame (segmented as at detection, not with
+    the dataset's mask); the labels' garment is the dataset's ``NAME_mask.png``
+    when there is one, else the frame's outline.
+    """
+    frame = detector.prepare(sample.cloud)
+    x = frame_channels(frame, resolution)
+    garment = sample.mask if sample.mask is not None else frame.garment_outline
+    y = label_image(sample.meta.get("keypart"), np.asarray(garment, bool), resolution)
+    return x, y
+
+
+def cached_example(
+    detector, sample_or_path, loader, resolution: Tuple[int, int], cache_dir: Optional[str]
+):
+    """:func:`make_example`, read from ``cache_dir`` when there (written there when not).
+
+    ``sample_or_path``: a ``Sample`` (not cached without ``paths``) or a PCD path read by
+    ``loader`` (reading it is cheap beside the scene stages; its ``paths`` give the key).
+    ``cache_dir`` None: no cache.  Returns ``(name, x, y)``.
+    """
+    sample = (
+        loader(sample_or_path)
+        if isinstance(sample_or_path, (str, os.PathLike))
+        else (sample_or_path)
+    )
+    paths = sample.paths or None
+    key = scene_key(paths, detector.config, resolution) if (paths and cache_dir) else None
+    entry = os.path.join(cache_dir, key + ".npz") if key else None
+    if entry and os.path.isfile(entry):
+        with np.load(entry) as z:
+            return str(z["name"]), z["x"].astype(np.float32), z["y"]
+    x, y = make_example(detector, sample, resolution)
+    x = x.astype(np.float16)  # what the cache keeps: a cached and a fresh example are the same
+    if entry:
+        os.makedirs(cache_dir, exist_ok=True)
+        tmp = entry + f".{os.getpid()}.tmp.npz"
+        np.savez_compressed(tmp, name=sample.name, x=x, y=y)
+        os.replace(tmp, entry)
+    return sample.name, x.astype(np.float32), y

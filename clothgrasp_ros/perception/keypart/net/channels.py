@@ -1,0 +1,166 @@
+"""The net's input channels and per-pixel labels, at its training resolution.
+
+The channels are what a Kinect gives robustly, all computed from the
+:class:`~clothgrasp_ros.perception.results.Frame` of the scene stages:
+
+* ``height``: metres above the table plane (``Frame.plane``; without a plane,
+  above the median depth of the pixels off the garment), 0 where no depth;
+* ``nx``, ``ny``, ``nz``: the garment's unit normals, 0 off the garment outline;
+* ``dr``, ``dg``, ``db``: the colour less the table's (the median colour off the
+  garment outline), in [-1, 1];
+* ``outline``: 1 on the garment outline, 0 elsewhere.
+
+Each is averaged over the pixels of a block where it is defined
+(``cv2.INTER_AREA`` of value and validity), so dropouts do not pull a block
+toward 0.  The labels are :data:`CLASSES` codes: the filled key-part polygon
+(when visible), the garment, the table.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Tuple
+
+import cv2
+import numpy as np
+
+from ... import labels as L
+from ...results import Frame
+
+__all__ = [
+    "CHANNELS",
+    "CLASSES",
+    "KEYPART_CLASSES",
+    "RESOLUTION",
+    "frame_channels",
+    "label_image",
+    "resize_valid",
+]
+
+#: Input channel names, in the net's input order.
+CHANNELS = ("height", "nx", "ny", "nz", "dr", "dg", "db", "outline")
+#: Output class names, in the net's output order (the code of a pixel is its index).
+CLASSES = ("table", "garment", L.NECK_SHIRT, L.NECK_TSHIRT, L.WAIST)
+#: The classes that are key parts (codes 2, 3, 4).
+KEYPART_CLASSES = CLASSES[2:]
+#: Default training resolution (width, height): a quarter of the Kinect's 640 x 480.
+RESOLUTION = (160, 120)
+#: Heights above this (m) are clipped: a garment on a table stands a few cm at most.
+MAX_HEIGHT_M = 0.15
+
+
+def resize_valid(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -> np.ndarray:
+    """Block mean of ``values`` over its ``valid`` pixels, at ``size``.
+
+    Parameters
+    ----------
+    values : (H, W) or (H, W, K) float32
+        Any value where ``valid`` is False (it is ignored).
+    valid : (H, W) bool
+    size : (width, height) int
+
+    Returns
+    -------
+    (h, w) or (h, w, K) float32
+        0 in blocks without a valid pixel.
+    """
+    v = np.where(valid[..., None] if values.ndim == 3 else valid, values, 0).astype(np.float32)
+    w = valid.astype(np.float32)
+    num = cv2.resize(v, size, interpolation=cv2.INTER_AREA)
+    den = cv2.resize(w, size, interpolation=cv2.INTER_AREA)
+    if num.ndim == 3:
+        den = den[..., None]
+    return np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0).astype(np.float32)
+
+
+def _height(frame: Frame, outline: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(H, W) float32 height above the table (m) and (H, W) bool where it is defined."""
+    xyz = frame.cloud.xyz
+    valid = np.isfinite(xyz).all(axis=2)
+    if frame.plane is not None:
+        a, b, c, d = (float(v) for v in frame.plane)
+        with np.errstate(invalid="ignore"):
+            h = xyz[..., 0] * a + xyz[..., 1] * b + xyz[..., 2] * c + d
+    else:
+        z = xyz[..., 2]
+        off = valid & ~outline
+        ref = float(np.median(z[off])) if off.any() else float(np.nanmax(np.where(valid, z, 0)))
+        h = ref - z
+    h = np.clip(np.nan_to_num(h, nan=0.0), 0.0, MAX_HEIGHT_M).astype(np.float32)
+    return h, valid
+
+
+def _relative_colour(frame: Frame, outline: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32 colour less the table's median colour, in [-1, 1] (0 without colour)."""
+    rgb = frame.cloud.rgb
+    if rgb is None:
+        return np.zeros(frame.shape + (3,), np.float32)
+    rgb = rgb.astype(np.float32) / 255.0
+    off = ~outline
+    if off.sum() >= 16:
+        table = np.median(rgb[off][::7], axis=0)
+    else:
+        table = np.median(rgb.reshape(-1, 3)[::7], axis=0)
+    return (rgb - table).astype(np.float32)
+
+
+def frame_channels(frame: Frame, size: Tuple[int, int] = RESOLUTION) -> np.ndarray:
+    """The net's input of one frame, before normalisation.
+
+    Parameters
+    ----------
+    frame : Frame
+        The scene stages' output (any resolution, e.g. 640 x 480).
+    size : (width, height) int
+        The net's resolution.
+
+    Returns
+    -------
+    (C, h, w) float32
+        :data:`CHANNELS`, in their order (height in metres, normals and
+        colour unitless, outline 0-1).
+    """
+    outline = np.asarray(frame.garment_outline, bool)
+    height, valid = _height(frame, outline)
+    normals = np.asarray(frame.normals, np.float32)
+    n_ok = np.isfinite(normals).all(axis=2) & outline
+    out = np.empty((len(CHANNELS), size[1], size[0]), np.float32)
+    out[0] = resize_valid(height, valid, size)
+    out[1:4] = resize_valid(np.nan_to_num(normals), n_ok, size).transpose(2, 0, 1)
+    out[4:7] = cv2.resize(
+        _relative_colour(frame, outline), size, interpolation=cv2.INTER_AREA
+    ).transpose(2, 0, 1)
+    out[7] = cv2.resize(outline.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    return out
+
+
+def label_image(
+    keypart: Optional[dict],
+    garment: np.ndarray,
+    size: Tuple[int, int] = RESOLUTION,
+) -> np.ndarray:
+    """Per-pixel class codes of one labelled frame, at the net's resolution.
+
+    Parameters
+    ----------
+    keypart : dict or None
+        The sample JSON's ``keypart`` (``label``, ``polygon_uv``, ``visible``).
+    garment : (H, W) bool
+        The garment's pixels (the dataset's ``NAME_mask.png``, or the outline).
+    size : (width, height) int
+
+    Returns
+    -------
+    (h, w) uint8
+        Codes into :data:`CLASSES`: 0 table, 1 garment, 2-4 the key part
+        (its whole filled polygon, the neck's opening included).
+    """
+    full = garment.astype(np.uint8)
+    keypart = keypart or {}
+    label = keypart.get("label")
+    if label in KEYPART_CLASSES and keypart.get("visible", True):
+        pts = np.rint(np.asarray(keypart.get("polygon_uv", []), np.float64)).astype(np.int32)
+        if len(pts) >= 3:
+            poly = np.zeros_like(full)
+            cv2.fillPoly(poly, [pts.reshape(-1, 1, 2)], 1)
+            full[poly.astype(bool)] = CLASSES.index(label)
+    return cv2.resize(full, size, interpolation=cv2.INTER_NEAREST)

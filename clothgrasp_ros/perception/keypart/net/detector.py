@@ -1,0 +1,143 @@
+"""The learned key-part detector, ``keypart_detector: net``: a small fully convolutional net.
+
+The frame's channels (:mod:`.channels`) at the net's resolution go through
+the net (:mod:`.model`, ``cv2.dnn``; no torch at run time), which gives each
+pixel a probability for each class (table, garment, neck_shirt,
+neck_tshirt, waist).  The key part is the most confident connected region
+of one key-part class: the pixels whose most probable class it is, grouped
+into connected regions, each scored by the mean probability of its class;
+the best region whose score reaches ``net_min_confidence`` and whose area
+(in frame pixels) reaches ``net_min_area_px`` is the answer, brought to the
+frame's resolution and kept on the garment outline.  No such region: no
+detection (how textiles and hidden key parts are rejected).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from ...config import GraspDetectorConfig
+from ...results import Frame, KeypartResult, empty_keypart
+from ..geometry import region_contour
+from .channels import CLASSES, KEYPART_CLASSES, frame_channels
+from .model import NetModel, load_net
+
+__all__ = ["NetDetector", "best_region"]
+
+
+def best_region(prob: np.ndarray, min_confidence: float, min_area: float):
+    """The most confident connected key-part region of per-pixel class probabilities.
+
+    Parameters
+    ----------
+    prob : (K, h, w) float32
+        Class probabilities in :data:`.channels.CLASSES` order.
+    min_confidence : float
+        Least mean probability of the region's class over the region.
+    min_area : float
+        Least region area, in pixels of ``prob``.
+
+    Returns
+    -------
+    (label str, region (h, w) bool, confidence float) or None
+    """
+    arg = prob.argmax(axis=0)
+    best = None
+    for k, label in enumerate(CLASSES):
+        if label not in KEYPART_CLASSES:
+            continue
+        mask = (arg == k).astype(np.uint8)
+        if not mask.any():
+            continue
+        n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        for c in range(1, n):
+            if stats[c, cv2.CC_STAT_AREA] < min_area:
+                continue
+            region = comp == c
+            conf = float(prob[k][region].mean())
+            if conf >= min_confidence and (best is None or conf > best[2]):
+                best = (label, region, conf)
+    return best
+
+
+class NetDetector:
+    """``keypart_detector: net`` (see the module docstring).
+
+    Parameters
+    ----------
+    config : GraspDetectorConfig, optional
+        ``net_min_confidence`` and ``net_min_area_px``.
+    model : NetModel
+        The loaded net.
+    """
+
+    name = "net"
+
+    def __init__(self, config: Optional[GraspDetectorConfig] = None, model: NetModel = None):
+        self.config = config if config is not None else GraspDetectorConfig()
+        if not isinstance(model, NetModel):
+            raise TypeError(f"model must be a NetModel, got {type(model).__name__}")
+        self.model = model
+
+    @classmethod
+    def from_config(cls, config: GraspDetectorConfig, model=None) -> "NetDetector":
+        """The detector with its net: ``model`` (a :class:`NetModel`, an object with a
+        NetModel ``model``, or an ``.onnx`` file), else ``config.model_path``, else the
+        bundled ``clothgrasp_ros/data/keypart_net.onnx``.
+
+        Raises
+        ------
+        ValueError
+            Naming the file: not a net, or one of other channels, classes or version.
+        OSError
+            The file cannot be read.
+        """
+        if isinstance(getattr(model, "model", None), NetModel):
+            model = model.model
+        if not isinstance(model, NetModel):
+            model = load_net(model if model is not None else config.model_path or None)
+        return cls(config, model)
+
+    def probabilities(self, frame: Frame) -> np.ndarray:
+        """(K, h, w) float32 class probabilities of a frame at the net's resolution."""
+        return self.model.probabilities(frame_channels(frame, self.model.resolution))
+
+    def detect(self, frame: Frame, pool=None) -> KeypartResult:
+        """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
+        t0 = time.perf_counter()
+        H, W = frame.shape
+        prob = self.probabilities(frame)
+        h, w = prob.shape[1:]
+        scale = (H * W) / float(h * w)
+        found = best_region(
+            prob, self.config.net_min_confidence, self.config.net_min_area_px / scale
+        )
+        evidence = cv2.resize(prob[2:].max(axis=0), (W, H), interpolation=cv2.INTER_LINEAR)
+        if found is None:
+            res = empty_keypart(frame.shape)
+            res.entropy = evidence
+            frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
+            return res
+        label, region, conf = found
+        up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        mask = (up >= 0.5) & np.asarray(frame.garment_outline, bool)
+        frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
+        if not mask.any():
+            res = empty_keypart(frame.shape)
+            res.entropy = evidence
+            return res
+        rows, cols = np.nonzero(mask)
+        centre = np.array([[int(rows.mean()), int(cols.mean())]])
+        return KeypartResult(
+            label=label,
+            mask=mask,
+            contour_rc=region_contour(mask, np.zeros((0, 2))),
+            candidates_rc=centre,
+            candidate_labels=[label],
+            score=1.0 - conf,
+            entropy=evidence,
+        )

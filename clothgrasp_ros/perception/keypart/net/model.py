@@ -1,0 +1,237 @@
+"""The net's model file: an ONNX graph with its metadata, run through ``cv2.dnn``.
+
+The file is one ONNX model (weights embedded, opset 17) whose
+``metadata_props`` hold the key :data:`META_KEY` with a JSON object:
+``format`` (:data:`FORMAT`), ``version`` (:data:`FORMAT_VERSION`),
+``channels`` and ``classes`` (names, in order), ``resolution`` ((width,
+height) of the input), ``mean`` and ``std`` (per channel: the input is
+``(x - mean) / std``), ``arch`` (how the trainer rebuilds it) and
+``trained`` (what it was trained on).  The metadata is read and written
+here with a few lines of protobuf (a repeated field appended to a message
+is part of it), so neither reading nor writing needs the ``onnx`` package.
+
+A file whose metadata names other channels, classes or version than this
+detector's is refused, naming the file and what differs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from importlib import resources
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from .channels import CHANNELS, CLASSES
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "META_KEY",
+    "NetModel",
+    "bundled_net_path",
+    "read_metadata",
+    "append_metadata",
+    "load_net",
+]
+
+FORMAT = "clothgrasp-keypart-net"
+FORMAT_VERSION = 1
+#: The ``metadata_props`` key of the net's JSON metadata.
+META_KEY = "clothgrasp_net"
+_METADATA_FIELD = 14  # ModelProto.metadata_props
+
+
+def bundled_net_path() -> str:
+    """Path of the net shipped with the package (``clothgrasp_ros/data/keypart_net.onnx``)."""
+    return str(resources.files("clothgrasp_ros") / "data" / "keypart_net.onnx")
+
+
+def _varint(buf: bytes, i: int):
+    shift = value = 0
+    while True:
+        if i >= len(buf):
+            raise ValueError("truncated varint")
+        b = buf[i]
+        i += 1
+        value |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return value, i
+        shift += 7
+
+
+def _encode_varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = n & 0x7F
+        n >>= 7
+        out.append(b | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def _fields(buf: bytes):
+    """(field number, wire type, value) of each top-level field of a protobuf message."""
+    i = 0
+    while i < len(buf):
+        tag, i = _varint(buf, i)
+        num, wt = tag >> 3, tag & 7
+        if wt == 0:
+            val, i = _varint(buf, i)
+        elif wt == 1:
+            val, i = buf[i : i + 8], i + 8
+        elif wt == 2:
+            n, i = _varint(buf, i)
+            val, i = buf[i : i + n], i + n
+        elif wt == 5:
+            val, i = buf[i : i + 4], i + 4
+        else:
+            raise ValueError(f"unsupported protobuf wire type {wt}")
+        if i > len(buf):
+            raise ValueError("truncated field")
+        yield num, wt, val
+
+
+def read_metadata(data: bytes) -> dict:
+    """The ``metadata_props`` of a serialized ONNX model, as {key: value str}.
+
+    Raises
+    ------
+    ValueError
+        The bytes are not a protobuf message.
+    """
+    props = {}
+    for num, wt, val in _fields(data):
+        if num == _METADATA_FIELD and wt == 2:
+            entry = {n: bytes(v).decode("utf-8") for n, w, v in _fields(val) if w == 2}
+            props[entry.get(1, "")] = entry.get(2, "")
+    return props
+
+
+def append_metadata(data: bytes, key: str, value: str) -> bytes:
+    """``data`` (a serialized ONNX model) with the metadata entry ``key: value`` appended."""
+
+    def ld(num: int, payload: bytes) -> bytes:
+        return _encode_varint(num << 3 | 2) + _encode_varint(len(payload)) + payload
+
+    entry = ld(1, key.encode("utf-8")) + ld(2, value.encode("utf-8"))
+    return bytes(data) + ld(_METADATA_FIELD, entry)
+
+
+class NetModel:
+    """A loaded net: its ``cv2.dnn`` network and its metadata.
+
+    Parameters
+    ----------
+    data : bytes
+        The ONNX file's bytes.
+    source : str
+        The file's name (or a description), for messages.
+
+    Attributes
+    ----------
+    meta : dict
+        The JSON metadata (see the module docstring).
+    resolution : (int, int)
+        (width, height) of the input.
+    mean, std : (C,) float32
+
+    Raises
+    ------
+    ValueError
+        Naming ``source``: no net metadata, another format, version, channels
+        or classes, or a graph OpenCV cannot read.
+    """
+
+    def __init__(self, data: bytes, source: str = "<net>"):
+        self.data = bytes(data)
+        self.source = source
+        try:
+            props = read_metadata(self.data)
+        except ValueError as exc:
+            raise ValueError(f"{source}: not an ONNX model ({exc})") from None
+        if META_KEY not in props:
+            raise ValueError(f"{source}: not a clothgrasp key-part net (no {META_KEY} metadata)")
+        try:
+            meta = json.loads(props[META_KEY])
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{source}: malformed {META_KEY} metadata ({exc.msg})") from None
+        check_metadata(meta, source)
+        self.meta = meta
+        self.resolution = (int(meta["resolution"][0]), int(meta["resolution"][1]))
+        self.mean = np.asarray(meta["mean"], np.float32)
+        self.std = np.asarray(meta["std"], np.float32)
+        try:
+            self.net = cv2.dnn.readNetFromONNX(np.frombuffer(self.data, np.uint8))
+        except cv2.error as exc:
+            raise ValueError(f"{source}: OpenCV cannot read the net ({exc})") from None
+        self._lock = threading.Lock()  # a cv2.dnn.Net runs one forward pass at a time
+
+    def normalise(self, channels: np.ndarray) -> np.ndarray:
+        """(1, C, h, w) float32 net input of (C, h, w) raw channels."""
+        x = (channels - self.mean[:, None, None]) / self.std[:, None, None]
+        return np.ascontiguousarray(x[None], np.float32)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """(1, K, h, w) float32 class scores (logits) of a normalised (1, C, h, w) input."""
+        with self._lock:
+            self.net.setInput(x)
+            return np.asarray(self.net.forward(), np.float32)
+
+    def probabilities(self, channels: np.ndarray) -> np.ndarray:
+        """(K, h, w) float32 softmax of the scores of (C, h, w) raw channels."""
+        z = self.forward(self.normalise(channels))[0]
+        z = z - z.max(axis=0, keepdims=True)
+        e = np.exp(z)
+        return e / e.sum(axis=0, keepdims=True)
+
+
+def check_metadata(meta, source: str) -> None:
+    """Refuse net metadata this detector cannot use (ValueError naming ``source`` and what differs)."""
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ValueError(f"{source}: not a clothgrasp key-part net (format {FORMAT!r} expected)")
+    if meta.get("version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{source}: net format version {meta.get('version')!r}, this detector reads "
+            f"version {FORMAT_VERSION}"
+        )
+    for key, want in (("channels", CHANNELS), ("classes", CLASSES)):
+        have = tuple(meta.get(key) or ())
+        if have != tuple(want):
+            raise ValueError(
+                f"{source}: net {key} {list(have)} differ from this detector's {list(want)}"
+            )
+    res = meta.get("resolution")
+    if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) for v in res)):
+        raise ValueError(f"{source}: net resolution must be [width, height], got {res!r}")
+    if res[0] % 8 or res[1] % 8 or min(res) < 8:
+        raise ValueError(f"{source}: net resolution {res} must be multiples of 8")
+    for key in ("mean", "std"):
+        vals = meta.get(key)
+        if not (isinstance(vals, list) and len(vals) == len(CHANNELS)):
+            raise ValueError(f"{source}: net {key} must have {len(CHANNELS)} values, got {vals!r}")
+    if min(meta["std"]) <= 0:
+        raise ValueError(f"{source}: net std must be > 0, got {meta['std']}")
+
+
+def load_net(path: Optional[str] = None) -> NetModel:
+    """Read a net file (default: the bundled one).
+
+    Raises
+    ------
+    ValueError
+        Naming the file: missing bundled net, or one :class:`NetModel` refuses.
+    OSError
+        The file cannot be read.
+    """
+    path = os.fspath(path) if path else bundled_net_path()
+    if not os.path.isfile(path) and path == bundled_net_path():
+        raise ValueError(
+            f"{path}: no bundled key-part net; train one (clothgrasp train --detector net) "
+            f"and set model_path"
+        )
+    with open(path, "rb") as fh:
+        return NetModel(fh.read(), path)

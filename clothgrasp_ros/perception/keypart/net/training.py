@@ -1,0 +1,317 @@
+"""Training the net on CPU: ``clothgrasp train --detector net`` (torch: the ``learn`` extra).
+
+Each sample becomes an example (:mod:`.cache`: its channels and labels at
+the net's resolution, cached); one sample in ten (by a hash of its name)
+is held out for validation.  Training is a per-pixel cross-entropy with
+class weights (the inverse of each class's pixel share, at most 50, so the
+small key parts count), Adam, on augmented examples (:mod:`.augment`),
+deterministic for a seed on one thread.  After each epoch a checkpoint
+(weights, optimiser, history) is written beside the cache, named by a hash
+of the run's settings and samples, so running the same command again
+resumes where an interrupted run stopped.  The validation figures per
+epoch: the loss, the mean IoU of the key-part classes, and the share of
+held-out samples whose answer (key part or none,
+:func:`.detector.best_region`) is right.
+
+``base``: a net to start from (a file, or ``"bundled"``): fine-tuning keeps
+its architecture and input normalisation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from typing import List, Optional
+
+import numpy as np
+from tqdm import tqdm
+
+from ...config import GraspDetectorConfig
+from ...pipeline import GraspDetector
+from .augment import augment
+from .cache import cached_example, default_cache_dir
+from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
+from .detector import best_region
+from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
+from .unet import DEFAULT_WIDTHS, build_unet, export_onnx, load_onnx_weights
+
+__all__ = ["TrainedNet", "train_net", "examples", "answer_of"]
+
+
+def examples(samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False):
+    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8)`` of the samples (cached)."""
+    detector = GraspDetector(config)
+    names, xs, ys = [], [], []
+    for s in tqdm(samples, desc="scenes", unit="sample", disable=not progress):
+        name, x, y = cached_example(detector, s, loader, resolution, cache_dir)
+        names.append(name)
+        xs.append(x)
+        ys.append(y)
+    return names, np.stack(xs), np.stack(ys)
+
+
+def answer_of(y: np.ndarray) -> Optional[str]:
+    """The key-part label of a label image (its key-part class with the most pixels), or None."""
+    counts = [np.count_nonzero(y == CLASSES.index(k)) for k in KEYPART_CLASSES]
+    return KEYPART_CLASSES[int(np.argmax(counts))] if max(counts) > 0 else None
+
+
+def _held_out(name: str) -> bool:
+    return int(hashlib.sha1(name.encode()).hexdigest(), 16) % 10 == 0
+
+
+class TrainedNet:
+    """A net trained by :func:`train_net`: what ``clothgrasp train`` saves.
+
+    Attributes
+    ----------
+    model : NetModel
+        The net (what ``NetDetector.from_config`` accepts).
+    data : bytes
+        Its ONNX file.
+    history : list of dict
+        Per epoch: ``epoch``, ``loss``, ``val_loss``, ``val_iou``, ``val_answers``.
+    n_train, n_val : int
+    """
+
+    def __init__(self, data: bytes, history: List[dict], n_train: int, n_val: int):
+        self.data = data
+        self.model = NetModel(data, "<trained net>")
+        self.history, self.n_train, self.n_val = history, n_train, n_val
+
+    def save(self, path) -> None:
+        """Write the ONNX file."""
+        with open(path, "wb") as fh:
+            fh.write(self.data)
+
+    def summary(self) -> str:
+        """The last epoch's figures, a few lines."""
+        last = self.history[-1] if self.history else {}
+        lines = [
+            f"net trained on {self.n_train} samples, {self.n_val} held out, "
+            f"{len(self.history)} epochs, {len(self.data) / 1024:.0f} KB",
+        ]
+        if last:
+            lines.append(
+                f"last epoch: loss {last['loss']:.4f}, validation loss {last['val_loss']:.4f}, "
+                f"key-part IoU {last['val_iou']:.3f}, answers right {last['val_answers']:.3f}"
+            )
+        return "\n".join(lines)
+
+
+def _class_weights(Y: np.ndarray, power: float) -> np.ndarray:
+    counts = np.bincount(Y.ravel(), minlength=len(CLASSES)).astype(np.float64)
+    share = np.maximum(counts / counts.sum(), 1e-4)
+    w = share ** -float(power)
+    return (w / w.min()).clip(max=50.0).astype(np.float32)
+
+
+def _evaluate(net, Xn, Y, weights, config, batch):
+    # torch: the learn extra, training only
+    import torch
+    import torch.nn.functional as F
+
+    if len(Xn) == 0:
+        return float("nan"), float("nan"), float("nan")
+    net.eval()
+    loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
+    scale = 640 * 480 / float(Y.shape[1] * Y.shape[2])
+    with torch.no_grad():
+        for i in range(0, len(Xn), batch):
+            xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])
+            z = net(xb)
+            loss += float(F.cross_entropy(z, yb.long(), weight=weights, reduction="sum"))
+            prob = torch.softmax(z, 1).numpy()
+            for p, y in zip(prob, Y[i : i + batch]):
+                arg = p.argmax(0)
+                for j, k in enumerate(range(2, len(CLASSES))):
+                    inter[j] += np.count_nonzero((arg == k) & (y == k))
+                    union[j] += np.count_nonzero((arg == k) | (y == k))
+                found = best_region(p, config.net_min_confidence, config.net_min_area_px / scale)
+                right += (found[0] if found else None) == answer_of(y)
+    present = union > 0
+    iou = float((inter[present] / union[present]).mean()) if present.any() else float("nan")
+    return loss / Y.size, iou, right / len(Xn)
+
+
+def train_net(
+    samples,
+    config: Optional[GraspDetectorConfig] = None,
+    *,
+    loader=None,
+    base=None,
+    jobs: int = 1,
+    progress: bool = False,
+    epochs: int = 30,
+    seed: int = 0,
+    batch_size: int = 16,
+    lr: float = 3e-3,
+    widths=DEFAULT_WIDTHS,
+    resolution=RESOLUTION,
+    cache_dir: Optional[str] = None,
+    threads: int = 1,
+    weight_power: float = 1.0,
+) -> TrainedNet:
+    """Train the net on labelled samples (see the module docstring).
+
+    Parameters
+    ----------
+    samples : list of str or Sample
+        Sample PCD paths (read by ``loader``) or samples.
+    config : GraspDetectorConfig, optional
+        The scene stages' parameters and the thresholds of the validation answers.
+    loader : callable, optional
+        ``loader(path) -> Sample``; needed for paths.
+    base : str or None
+        A net file or ``"bundled"`` to fine-tune; None: start from random weights.
+    jobs : int
+        Unused (one process: the scene stages are cached once).
+    progress : bool
+        tqdm bars on stderr: the scenes, then each epoch with its loss and validation.
+    epochs, seed, batch_size, lr : int, int, int, float
+        Training settings (``lr``: Adam's, cosine-decayed to 5 % over the epochs).
+    widths : 4 ints
+        The U-Net's widths (ignored with ``base``: the base's).
+    resolution : (width, height)
+        Multiples of 8 (ignored with ``base``: the base's).
+    cache_dir : str, optional
+        Where examples and checkpoints are kept; default :func:`.cache.default_cache_dir`.
+    threads : int
+        torch threads (1: deterministic, and fair on shared cores).
+    weight_power : float
+        Class weights of the loss: each class's pixel share to the power ``-weight_power``,
+        relative to the largest class's, at most 50 (1: the key parts, about 0.5 % of the
+        pixels each, weigh 50 times a table pixel; 0.5 left them unlearnt).
+
+    Returns
+    -------
+    TrainedNet
+
+    Raises
+    ------
+    ValueError
+        No sample, samples given as paths without a loader, or a base net refused.
+    """
+    # torch: the learn extra, training only (not on the inference path)
+    import torch
+    import torch.nn.functional as F
+
+    config = config or GraspDetectorConfig()
+    samples = list(samples)
+    if not samples:
+        raise ValueError("train_net: no samples")
+    if loader is None and any(isinstance(s, (str, os.PathLike)) for s in samples):
+        raise ValueError("train_net: samples given as paths need a loader (path -> Sample)")
+    if int(epochs) < 1:
+        raise ValueError(f"epochs must be >= 1, got {epochs!r}")
+    cache_dir = cache_dir or default_cache_dir()
+    base_net = None
+    if base is not None:
+        base_net = base.model if isinstance(getattr(base, "model", None), NetModel) else base
+        if not isinstance(base_net, NetModel):
+            base_net = load_net(None if base == "bundled" else base)
+        widths = tuple(base_net.meta["arch"]["widths"])
+        resolution = base_net.resolution
+    resolution = (int(resolution[0]), int(resolution[1]))
+    names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress)
+    val = np.array([_held_out(n) for n in names])
+    if val.all():
+        val[:] = False  # too few samples to hold one out
+    tr = ~val
+    if base_net is not None:
+        mean, std = base_net.mean, base_net.std
+    else:
+        mean = X[tr].mean(axis=(0, 2, 3)).astype(np.float32)
+        std = np.maximum(X[tr].std(axis=(0, 2, 3)), 1e-3).astype(np.float32)
+    norm = lambda a: (a - mean[:, None, None]) / std[:, None, None]  # noqa: E731
+    Xv = np.ascontiguousarray(norm(X[val]), np.float32)
+    weights = torch.from_numpy(_class_weights(Y[tr], weight_power))
+
+    torch.set_num_threads(int(threads))
+    torch.manual_seed(int(seed))
+    net = build_unet(len(CHANNELS), len(CLASSES), widths)
+    if base_net is not None:
+        load_onnx_weights(net, base_net.data)
+    opt = torch.optim.Adam(net.parameters(), lr=float(lr))
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, int(epochs), eta_min=0.05 * lr)
+    run = {
+        "names": names,
+        "seed": int(seed),
+        "epochs": int(epochs),
+        "batch": int(batch_size),
+        "lr": float(lr),
+        "weight_power": float(weight_power),
+        "widths": list(widths),
+        "resolution": list(resolution),
+        "base": hashlib.sha1(base_net.data).hexdigest() if base_net is not None else None,
+    }
+    run_key = hashlib.sha1(json.dumps(run, sort_keys=True).encode()).hexdigest()
+    ckpt = os.path.join(cache_dir, f"run-{run_key}.pt")
+    history: List[dict] = []
+    start = 0
+    if os.path.isfile(ckpt):
+        state = torch.load(ckpt, weights_only=False)
+        net.load_state_dict(state["net"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        history, start = state["history"], state["epoch"]
+    idx = np.flatnonzero(tr)
+    bar = tqdm(range(start, int(epochs)), desc="epochs", unit="epoch", disable=not progress)
+    for epoch in bar:
+        net.train()
+        rng = np.random.default_rng([int(seed), epoch])
+        order = rng.permutation(idx)
+        total, count = 0.0, 0
+        for i in range(0, len(order), int(batch_size)):
+            batch = [augment(X[j], Y[j], rng) for j in order[i : i + int(batch_size)]]
+            xb = torch.from_numpy(np.stack([norm(b[0]) for b in batch]).astype(np.float32))
+            yb = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.int64))
+            loss = F.cross_entropy(net(xb), yb, weight=weights)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(batch)
+            count += len(batch)
+        sched.step()
+        v_loss, v_iou, v_ans = _evaluate(net, Xv, Y[val], weights, config, int(batch_size))
+        history.append(
+            {
+                "epoch": epoch + 1,
+                "loss": total / max(count, 1),
+                "val_loss": v_loss,
+                "val_iou": v_iou,
+                "val_answers": v_ans,
+            }
+        )
+        bar.set_postfix(loss=f"{history[-1]['loss']:.3f}", val=f"{v_loss:.3f}", iou=f"{v_iou:.2f}",
+                        right=f"{v_ans:.2f}")  # fmt: skip
+        os.makedirs(cache_dir, exist_ok=True)
+        tmp = ckpt + f".{os.getpid()}.tmp"
+        torch.save(
+            {"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+             "history": history, "epoch": epoch + 1},
+            tmp,
+        )  # fmt: skip
+        os.replace(tmp, ckpt)
+    bar.close()
+    meta = {
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "channels": list(CHANNELS),
+        "classes": list(CLASSES),
+        "resolution": list(resolution),
+        "mean": [float(v) for v in mean],
+        "std": [float(v) for v in std],
+        "arch": {"name": "unet3", "widths": [int(v) for v in widths]},
+        "trained": {
+            "samples": int(tr.sum()),
+            "held_out": int(val.sum()),
+            "epochs": int(epochs),
+            "seed": int(seed),
+            "base": run["base"],
+            "history": history[-1:] if history else [],
+        },
+    }
+    data = append_metadata(export_onnx(net, len(CHANNELS), resolution), META_KEY, json.dumps(meta))
+    return TrainedNet(data, history, int(tr.sum()), int(val.sum()))

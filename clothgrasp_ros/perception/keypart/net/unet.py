@@ -1,0 +1,119 @@
+"""The net itself, in torch (training only): a thin three-level U-Net, its ONNX export.
+
+Widths ``(w0, w1, w2, w3)``: two 3 x 3 convolutions with ReLU at each level
+(w0 at full resolution, w1 at 1/2, w2 at 1/4, w3 at 1/8), max pooling down,
+bilinear upsampling and concatenation with the level's features up, a 1 x 1
+convolution to the class scores.  No batch normalisation, so the ONNX
+graph's initializers are the torch parameters by name (what
+:func:`load_onnx_weights` reads back to fine-tune a net).  Three levels: the
+120 rows of a 160 x 120 input divide by 8.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["DEFAULT_WIDTHS", "build_unet", "export_onnx", "load_onnx_weights"]
+
+DEFAULT_WIDTHS = (8, 16, 32, 64)
+
+
+def build_unet(in_channels: int, n_classes: int, widths: Sequence[int] = DEFAULT_WIDTHS):
+    """A torch ``nn.Module``: (N, in_channels, h, w) float32 -> (N, n_classes, h, w) scores.
+
+    ``h`` and ``w`` must be multiples of 8.
+    """
+    # torch: the learn extra, training only (not on the inference path)
+    import torch
+    from torch import nn
+
+    def block(a, b):
+        return nn.Sequential(
+            nn.Conv2d(a, b, 3, padding=1), nn.ReLU(inplace=True),
+            nn.Conv2d(b, b, 3, padding=1), nn.ReLU(inplace=True),
+        )  # fmt: skip
+
+    w0, w1, w2, w3 = (int(v) for v in widths)
+
+    class UNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.enc0, self.enc1 = block(in_channels, w0), block(w0, w1)
+            self.enc2, self.mid = block(w1, w2), block(w2, w3)
+            self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
+            self.dec0 = block(w1 + w0, w0)
+            self.head = nn.Conv2d(w0, n_classes, 1)
+            self.pool = nn.MaxPool2d(2)
+            self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
+
+        def forward(self, x):
+            e0 = self.enc0(x)
+            e1 = self.enc1(self.pool(e0))
+            e2 = self.enc2(self.pool(e1))
+            m = self.mid(self.pool(e2))
+            d2 = self.dec2(torch.cat([self.up(m), e2], 1))
+            d1 = self.dec1(torch.cat([self.up(d2), e1], 1))
+            d0 = self.dec0(torch.cat([self.up(d1), e0], 1))
+            return self.head(d0)
+
+    return UNet()
+
+
+def export_onnx(model, in_channels: int, resolution) -> bytes:
+    """The serialized ONNX model (opset 17, weights embedded) of a torch net.
+
+    ``resolution``: (width, height) of its input.  The TorchScript exporter
+    (``dynamo=False``): the dynamo exporter's graphs break ``cv2.dnn``.
+    """
+    # torch: the learn extra, training only (not on the inference path)
+    import torch
+
+    model = model.eval()
+    x = torch.zeros(1, in_channels, resolution[1], resolution[0])
+    buf = io.BytesIO()
+    with warnings.catch_warnings():  # the TorchScript exporter's deprecation, on purpose
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            model,
+            (x,),
+            buf,
+            dynamo=False,
+            opset_version=17,
+            input_names=["channels"],
+            output_names=["scores"],
+            do_constant_folding=True,
+        )
+    return buf.getvalue()
+
+
+def load_onnx_weights(model, data: bytes) -> None:
+    """Set a torch net's parameters from the initializers of its ONNX export (by name).
+
+    Raises
+    ------
+    ValueError
+        A parameter is missing from the ONNX graph or has another shape.
+    """
+    # onnx and torch: the learn extra, training only
+    import onnx
+    import torch
+    from onnx import numpy_helper
+
+    inits = {
+        i.name: numpy_helper.to_array(i) for i in onnx.load_from_string(data).graph.initializer
+    }
+    state = model.state_dict()
+    for name, value in state.items():
+        if name not in inits:
+            raise ValueError(f"the base net has no weights for {name!r}")
+        arr = np.asarray(inits[name])
+        if tuple(arr.shape) != tuple(value.shape):
+            raise ValueError(
+                f"the base net's {name!r} has shape {arr.shape}, this net {tuple(value.shape)}"
+            )
+        state[name] = torch.from_numpy(arr.copy())
+    model.load_state_dict(state)

@@ -1,0 +1,318 @@
+"""The learned key-part detector, ``keypart_detector: net``: inference, model file, training.
+
+The training tests (and the export checks) need torch (the ``learn`` extra)
+and are skipped without it; the inference tests run the net through
+``cv2.dnn`` only, one of them in a process where torch cannot be imported.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from clothgrasp_ros.io.dataset import iter_dataset, load_sample
+from clothgrasp_ros.perception.config import GraspDetectorConfig
+from clothgrasp_ros.perception.keypart import detector as seam
+from clothgrasp_ros.perception.keypart.net import NetDetector
+from clothgrasp_ros.perception.keypart.net.channels import (
+    CHANNELS,
+    CLASSES,
+    frame_channels,
+    label_image,
+)
+from clothgrasp_ros.perception.keypart.net.detector import best_region
+from clothgrasp_ros.perception.keypart.net.model import (
+    META_KEY,
+    NetModel,
+    append_metadata,
+    bundled_net_path,
+    read_metadata,
+)
+from clothgrasp_ros.perception.pipeline import GraspDetector
+from clothgrasp_ros.synth.generator import generate_dataset
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    """Six procedural scenes (seed 11): shirts, t-shirts, pants, a textile, a hidden key part."""
+    out = tmp_path_factory.mktemp("net_scenes")
+    generate_dataset(str(out), count=6, seed=11, textiles=0.2, hidden=0.2)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny(scenes, tmp_path_factory):
+    """A net trained one epoch on the six scenes, and its cache folder."""
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.training import train_net
+
+    cache = tmp_path_factory.mktemp("net_cache")
+    paths = sorted(str(p) for p in scenes.glob("*.pcd"))
+    trained = train_net(
+        paths, GraspDetectorConfig(), loader=load_sample, epochs=1, batch_size=2,
+        cache_dir=str(cache),
+    )  # fmt: skip
+    path = tmp_path_factory.mktemp("net_model") / "tiny.onnx"
+    trained.save(path)
+    return trained, str(path), str(cache), paths
+
+
+def _with_meta(data: bytes, **change) -> bytes:
+    meta = json.loads(read_metadata(data)[META_KEY])
+    meta.update(change)
+    return append_metadata(data, META_KEY, json.dumps(meta))  # the last entry wins
+
+
+# -------------------------------------------------------------------- the region rule
+def _prob(h=30, w=40):
+    p = np.zeros((len(CLASSES), h, w), np.float32)
+    p[1] = 1.0  # garment everywhere
+    return p
+
+
+def _blob(p, k, rows, cols, value):
+    p[:, rows, cols] = (1.0 - value) / (len(CLASSES) - 1)
+    p[k, rows, cols] = value
+
+
+def test_best_region_takes_the_most_confident_key_part():
+    p = _prob()
+    _blob(p, CLASSES.index("waist"), slice(2, 8), slice(2, 10), 0.7)
+    _blob(p, CLASSES.index("neck_shirt"), slice(15, 22), slice(20, 30), 0.9)
+    label, region, conf = best_region(p, 0.5, 10)
+    assert label == "neck_shirt" and conf == pytest.approx(0.9)
+    assert region.sum() == 7 * 10 and region[15:22, 20:30].all()
+
+
+def test_no_region_passing_the_thresholds_is_no_detection():
+    p = _prob()
+    assert best_region(p, 0.5, 10) is None  # garment only: a textile
+    _blob(p, CLASSES.index("neck_tshirt"), slice(5, 12), slice(5, 12), 0.45)
+    assert best_region(p, 0.5, 10) is None  # not confident enough
+    assert best_region(p, 0.4, 10)[0] == "neck_tshirt"
+    _blob(p, CLASSES.index("waist"), slice(20, 22), slice(20, 22), 0.95)
+    assert best_region(p, 0.9, 10) is None  # confident but too small
+
+
+def test_labels_fill_the_visible_polygon_only():
+    garment = np.zeros((480, 640), bool)
+    garment[100:400, 100:500] = True
+    kp = {"label": "waist", "polygon_uv": [[200, 120], [400, 120], [400, 200], [200, 200]]}
+    y = label_image(kp, garment)
+    assert y.shape == (120, 160) and y.dtype == np.uint8
+    assert set(np.unique(y)) == {0, 1, CLASSES.index("waist")}
+    assert (y == CLASSES.index("waist")).sum() == pytest.approx(50 * 20, rel=0.1)
+    hidden = label_image(dict(kp, visible=False), garment)
+    assert set(np.unique(hidden)) == {0, 1}
+
+
+def test_channels_of_a_frame(scenes):
+    s = next(iter_dataset(scenes))
+    frame = GraspDetector().prepare(s.cloud)
+    x = frame_channels(frame)
+    assert x.shape == (len(CHANNELS), 120, 160) and x.dtype == np.float32
+    assert np.isfinite(x).all()
+    height, outline = x[CHANNELS.index("height")], x[CHANNELS.index("outline")]
+    assert height[outline > 0.9].mean() > height[outline < 0.1].mean() + 0.001
+    normals = x[1:4][:, outline > 0.99]
+    assert np.median(np.linalg.norm(normals, axis=0)) > 0.9
+
+
+# -------------------------------------------------------------------- export
+def test_onnx_equals_torch_and_onnxruntime_equals_cv2():
+    torch = pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.unet import build_unet, export_onnx
+
+    torch.manual_seed(3)
+    net = build_unet(len(CHANNELS), len(CLASSES)).eval()
+    x = np.random.default_rng(0).normal(size=(1, len(CHANNELS), 120, 160)).astype(np.float32)
+    with torch.no_grad():
+        want = net(torch.from_numpy(x)).numpy()
+    data = export_onnx(net, len(CHANNELS), (160, 120))
+    import cv2
+
+    cvnet = cv2.dnn.readNetFromONNX(np.frombuffer(data, np.uint8))
+    cvnet.setInput(x)
+    got = cvnet.forward()
+    np.testing.assert_allclose(got, want, atol=1e-4)
+    ort = pytest.importorskip("onnxruntime")
+    sess = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+    np.testing.assert_allclose(sess.run(None, {"channels": x})[0], got, atol=1e-4)
+
+
+# -------------------------------------------------------------------- training
+def test_tiny_training_lowers_the_loss_and_the_net_runs_in_detect(tiny, scenes):
+    torch = pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.training import examples
+    from clothgrasp_ros.perception.keypart.net.unet import (
+        build_unet,
+        export_onnx,
+        load_onnx_weights,
+    )
+
+    trained, path, cache, paths = tiny
+    _, X, Y = examples(paths, GraspDetectorConfig(), load_sample, cache_dir=cache)
+
+    def loss(model):
+        z = model.forward(model.normalise(X[0]))
+        for x in X[1:]:
+            z = np.concatenate([z, model.forward(model.normalise(x))])
+        return float(
+            torch.nn.functional.cross_entropy(torch.from_numpy(z), torch.from_numpy(Y).long())
+        )
+
+    torch.manual_seed(0)  # the trainer's initial weights (seed 0)
+    start = build_unet(len(CHANNELS), len(CLASSES))
+    meta = read_metadata(trained.data)[META_KEY]
+    first = NetModel(
+        append_metadata(export_onnx(start, len(CHANNELS), (160, 120)), META_KEY, meta), "initial"
+    )
+    assert loss(trained.model) < loss(first)
+    load_onnx_weights(start, trained.data)  # the weights read back by name (fine-tuning)
+    assert len(trained.history) == 1 and np.isfinite(trained.history[0]["loss"])
+
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=path))
+    assert isinstance(det.keypart_detector, NetDetector)
+    for s in iter_dataset(scenes):
+        got = det.detect(s.cloud)
+        assert got.keypart.mask.shape == s.cloud.shape
+        if got.label is not None:
+            assert got.keypart.mask.any() and len(got.contour_uv) >= 3
+            u, v = got.grasp_uv.T
+            assert got.garment[v, u].all() if len(u) else True
+        assert "keypart_net" in got.timings_ms
+
+
+def test_training_resumes_from_its_checkpoint_and_is_deterministic(tiny):
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.training import train_net
+
+    trained, _, cache, paths = tiny
+    ckpts = [f for f in os.listdir(cache) if f.startswith("run-")]
+    assert len(ckpts) == 1
+    again = train_net(
+        paths, GraspDetectorConfig(), loader=load_sample, epochs=1, batch_size=2, cache_dir=cache
+    )
+    assert again.data == trained.data
+    assert json.dumps(again.history) == json.dumps(trained.history)
+    with pytest.raises(TypeError):
+        train_net(paths, loader=load_sample, cache_dir=cache, max_negatives=1)
+
+
+def test_an_interrupted_training_resumes_where_it_stopped(tiny, tmp_path, monkeypatch):
+    pytest.importorskip("torch")
+    import shutil
+
+    from clothgrasp_ros.perception.keypart.net import training
+
+    _, _, cache, paths = tiny
+    for d in ("whole", "cut"):
+        shutil.copytree(cache, tmp_path / d)  # the scene cache, without the tiny run's checkpoint
+        for f in (tmp_path / d).glob("run-*"):
+            f.unlink()
+    kw = dict(loader=load_sample, epochs=2, batch_size=3)
+    calls, stop = [], [None]
+    real = training.augment
+
+    def counted(x, y, rng):
+        calls.append(1)
+        if stop[0] is not None and len(calls) > stop[0]:
+            raise KeyboardInterrupt
+        return real(x, y, rng)
+
+    monkeypatch.setattr(training, "augment", counted)
+    whole = training.train_net(paths, cache_dir=str(tmp_path / "whole"), **kw)
+    per_epoch = len(calls) // 2
+    calls.clear()
+    stop[0] = per_epoch  # interrupted in the second epoch
+    with pytest.raises(KeyboardInterrupt):
+        training.train_net(paths, cache_dir=str(tmp_path / "cut"), **kw)
+    calls.clear()
+    stop[0] = None
+    resumed = training.train_net(paths, cache_dir=str(tmp_path / "cut"), **kw)
+    assert len(calls) == per_epoch  # only the second epoch was run again
+    assert resumed.data == whole.data
+
+
+def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("torch")
+    from clothgrasp_ros import cli
+
+    _, path, cache, _ = tiny
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    out = tmp_path / "tuned.onnx"
+    argv = ["train", "--detector", "net", "--dataset", str(scenes), "--out", str(out)]
+    assert cli.main(argv + ["--base", path, "--epochs", "1", "--quiet"]) == 0
+    assert "net trained on" in capsys.readouterr().out
+    tuned = NetModel(out.read_bytes(), str(out))
+    base = NetModel(open(path, "rb").read(), path)
+    np.testing.assert_array_equal(tuned.mean, base.mean)  # fine-tuning keeps the normalisation
+    assert cli.main(argv + ["--max-negatives", "2", "--quiet"]) == 2
+    assert "takes no --max-negatives" in capsys.readouterr().err
+
+
+# -------------------------------------------------------------------- the model file
+def test_nets_of_other_channels_classes_or_version_are_refused(tiny, tmp_path):
+    trained, _, _, _ = tiny
+    cases = {
+        "channels": _with_meta(trained.data, channels=["height", "nx"]),
+        "classes": _with_meta(trained.data, classes=["table", "garment"]),
+        "version": _with_meta(trained.data, version=99),
+    }
+    for what, data in cases.items():
+        f = tmp_path / f"bad_{what}.onnx"
+        f.write_bytes(data)
+        config = GraspDetectorConfig(keypart_detector="net")
+        with pytest.raises(ValueError, match=rf"bad_{what}\.onnx: net (format )?{what}"):
+            seam.load_detector(config, str(f))
+    from clothgrasp_ros.perception.keypart.net.unet import build_unet, export_onnx
+
+    plain = tmp_path / "plain.onnx"
+    plain.write_bytes(export_onnx(build_unet(len(CHANNELS), len(CLASSES)), 8, (160, 120)))
+    with pytest.raises(ValueError, match=r"plain\.onnx: not a clothgrasp key-part net"):
+        seam.load_detector(GraspDetectorConfig(keypart_detector="net"), str(plain))
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"\xff\xff\xff")
+    with pytest.raises(ValueError, match=r"junk\.onnx: not an ONNX model"):
+        seam.load_detector(GraspDetectorConfig(keypart_detector="net"), str(junk))
+
+
+def test_inference_runs_with_torch_unimportable(tiny, scenes):
+    net = bundled_net_path() if os.path.isfile(bundled_net_path()) else tiny[1]
+    sample = sorted(str(p) for p in scenes.glob("*.pcd"))[0]
+    code = textwrap.dedent(
+        f"""
+        import sys
+        class Block:
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in ("torch", "onnx", "onnxruntime"):
+                    raise ImportError("blocked: " + name)
+        sys.meta_path.insert(0, Block())
+        from clothgrasp_ros.io.dataset import load_sample
+        from clothgrasp_ros.perception.config import GraspDetectorConfig
+        from clothgrasp_ros.perception.pipeline import GraspDetector
+        det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path={net!r}))
+        got = det.detect(load_sample({sample!r}).cloud)
+        assert "torch" not in sys.modules
+        print("ok", got.label)
+        """
+    )
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("ok")
+
+
+def test_no_bundled_net_or_the_bundled_net_loads():
+    config = GraspDetectorConfig(keypart_detector="net")
+    if os.path.isfile(bundled_net_path()):
+        assert isinstance(seam.load_detector(config), NetDetector)
+    else:
+        with pytest.raises(ValueError, match="no bundled key-part net"):
+            seam.load_detector(config)

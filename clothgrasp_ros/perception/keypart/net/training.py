@@ -34,7 +34,13 @@ from .cache import cached_example, default_cache_dir
 from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
 from .detector import best_region
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
-from .unet import DEFAULT_WIDTHS, build_unet, export_onnx, load_onnx_weights
+from .unet import (
+    DEFAULT_MID_DILATION,
+    DEFAULT_WIDTHS,
+    build_unet,
+    export_onnx,
+    load_onnx_weights,
+)
 
 __all__ = ["TrainedNet", "train_net", "examples", "answer_of"]
 
@@ -148,6 +154,7 @@ def train_net(
     batch_size: int = 16,
     lr: float = 3e-3,
     widths=DEFAULT_WIDTHS,
+    mid_dilation=DEFAULT_MID_DILATION,
     resolution=RESOLUTION,
     cache_dir: Optional[str] = None,
     threads: int = 1,
@@ -173,6 +180,8 @@ def train_net(
         Training settings (``lr``: Adam's, cosine-decayed to 5 % over the epochs).
     widths : 4 ints
         The U-Net's widths (ignored with ``base``: the base's).
+    mid_dilation : 2 ints
+        Dilations at 1/8 resolution (:func:`.unet.build_unet`; ignored with ``base``).
     resolution : (width, height)
         Multiples of 8 (ignored with ``base``: the base's).
     cache_dir : str, optional
@@ -212,6 +221,7 @@ def train_net(
         if not isinstance(base_net, NetModel):
             base_net = load_net(None if base == "bundled" else base)
         widths = tuple(base_net.meta["arch"]["widths"])
+        mid_dilation = tuple(base_net.meta["arch"].get("mid_dilation", (1, 1)))
         resolution = base_net.resolution
     resolution = (int(resolution[0]), int(resolution[1]))
     names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress)
@@ -230,7 +240,7 @@ def train_net(
 
     torch.set_num_threads(int(threads))
     torch.manual_seed(int(seed))
-    net = build_unet(len(CHANNELS), len(CLASSES), widths)
+    net = build_unet(len(CHANNELS), len(CLASSES), widths, mid_dilation)
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
     opt = torch.optim.Adam(net.parameters(), lr=float(lr))
@@ -243,6 +253,7 @@ def train_net(
         "lr": float(lr),
         "weight_power": float(weight_power),
         "widths": list(widths),
+        "mid_dilation": [int(v) for v in mid_dilation],
         "resolution": list(resolution),
         "base": hashlib.sha1(base_net.data).hexdigest() if base_net is not None else None,
     }
@@ -303,7 +314,11 @@ def train_net(
         "resolution": list(resolution),
         "mean": [float(v) for v in mean],
         "std": [float(v) for v in std],
-        "arch": {"name": "unet3", "widths": [int(v) for v in widths]},
+        "arch": {
+            "name": "unet3",
+            "widths": [int(v) for v in widths],
+            "mid_dilation": [int(v) for v in mid_dilation],
+        },
         "trained": {
             "samples": int(tr.sum()),
             "held_out": int(val.sum()),

@@ -1,7 +1,8 @@
 """The net itself, in torch (training only): a thin three-level U-Net, its ONNX export.
 
 Widths ``(w0, w1, w2, w3)``: two 3 x 3 convolutions with ReLU at each level
-(w0 at full resolution, w1 at 1/2, w2 at 1/4, w3 at 1/8), max pooling down,
+(w0 at full resolution, w1 at 1/2, w2 at 1/4, w3 at 1/8, those dilated 2
+and 4 for context), max pooling down,
 bilinear upsampling and concatenation with the level's features up, a 1 x 1
 convolution to the class scores.  No batch normalisation, so the ONNX
 graph's initializers are the torch parameters by name (what
@@ -20,21 +21,29 @@ import numpy as np
 __all__ = ["DEFAULT_WIDTHS", "build_unet", "export_onnx", "load_onnx_weights"]
 
 DEFAULT_WIDTHS = (8, 16, 32, 64)
+#: Dilations of the two convolutions at 1/8 resolution: the whole garment in view of each
+#: pixel (which key part a neck is depends on the garment around it).
+DEFAULT_MID_DILATION = (2, 4)
 
 
-def build_unet(in_channels: int, n_classes: int, widths: Sequence[int] = DEFAULT_WIDTHS):
+def build_unet(
+    in_channels: int,
+    n_classes: int,
+    widths: Sequence[int] = DEFAULT_WIDTHS,
+    mid_dilation: Sequence[int] = DEFAULT_MID_DILATION,
+):
     """A torch ``nn.Module``: (N, in_channels, h, w) float32 -> (N, n_classes, h, w) scores.
 
-    ``h`` and ``w`` must be multiples of 8.
+    ``h`` and ``w`` must be multiples of 8; ``mid_dilation``: of the two convolutions at 1/8.
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
     from torch import nn
 
-    def block(a, b):
+    def block(a, b, d=(1, 1)):
         return nn.Sequential(
-            nn.Conv2d(a, b, 3, padding=1), nn.ReLU(inplace=True),
-            nn.Conv2d(b, b, 3, padding=1), nn.ReLU(inplace=True),
+            nn.Conv2d(a, b, 3, padding=d[0], dilation=d[0]), nn.ReLU(inplace=True),
+            nn.Conv2d(b, b, 3, padding=d[1], dilation=d[1]), nn.ReLU(inplace=True),
         )  # fmt: skip
 
     w0, w1, w2, w3 = (int(v) for v in widths)
@@ -43,7 +52,7 @@ def build_unet(in_channels: int, n_classes: int, widths: Sequence[int] = DEFAULT
         def __init__(self):
             super().__init__()
             self.enc0, self.enc1 = block(in_channels, w0), block(w0, w1)
-            self.enc2, self.mid = block(w1, w2), block(w2, w3)
+            self.enc2, self.mid = block(w1, w2), block(w2, w3, tuple(int(v) for v in mid_dilation))
             self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
             self.dec0 = block(w1 + w0, w0)
             self.head = nn.Conv2d(w0, n_classes, 1)

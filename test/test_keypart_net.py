@@ -174,7 +174,11 @@ def test_tiny_training_lowers_the_loss_and_the_net_runs_in_detect(tiny, scenes):
         append_metadata(export_onnx(start, len(CHANNELS), (160, 120)), META_KEY, meta), "initial"
     )
     assert loss(trained.model) < loss(first)
-    load_onnx_weights(start, trained.data)  # the weights read back by name (fine-tuning)
+    load_onnx_weights(start, trained.data)  # read back (fine-tuning): the same net
+    x = trained.model.normalise(X[0])
+    with torch.no_grad():
+        again = start.eval()(torch.from_numpy(x)).numpy()
+    np.testing.assert_allclose(again, trained.model.forward(x), atol=1e-4)
     assert len(trained.history) == 1 and np.isfinite(trained.history[0]["loss"])
 
     det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=path))

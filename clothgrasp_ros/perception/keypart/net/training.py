@@ -3,7 +3,7 @@
 Each sample becomes an example (:mod:`.cache`: its channels and labels at
 the net's resolution, cached); one sample in ten (by a hash of its name)
 is held out for validation.  Training is a per-pixel cross-entropy with
-class weights (the inverse of each class's pixel share, at most 50, so the
+class weights (the inverse square root of each class's pixel share, so the
 small key parts count), Adam, on augmented examples (:mod:`.augment`),
 deterministic for a seed on one thread.  After each epoch a checkpoint
 (weights, optimiser, history) is written beside the cache, named by a hash
@@ -151,14 +151,14 @@ def train_net(
     progress: bool = False,
     epochs: int = 30,
     seed: int = 0,
-    batch_size: int = 16,
+    batch_size: int = 8,
     lr: float = 3e-3,
     widths=DEFAULT_WIDTHS,
     mid_dilation=DEFAULT_MID_DILATION,
     resolution=RESOLUTION,
     cache_dir: Optional[str] = None,
     threads: int = 1,
-    weight_power: float = 1.0,
+    weight_power: float = 0.5,
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -190,8 +190,9 @@ def train_net(
         torch threads (1: deterministic, and fair on shared cores).
     weight_power : float
         Class weights of the loss: each class's pixel share to the power ``-weight_power``,
-        relative to the largest class's, at most 50 (1: the key parts, about 0.5 % of the
-        pixels each, weigh 50 times a table pixel; 0.5 left them unlearnt).
+        relative to the largest class's, at most 50 (0.5: the key parts, about 0.5 % of
+        the pixels each, weigh about 11 times a table pixel; 1 made the net paint key parts
+        two to four times their size on the tuning samples).
 
     Returns
     -------
@@ -269,8 +270,12 @@ def train_net(
         history, start = state["history"], state["epoch"]
     idx = np.flatnonzero(tr)
     bar = tqdm(range(start, int(epochs)), desc="epochs", unit="epoch", disable=not progress)
+    bns = [m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)]
     for epoch in bar:
         net.train()
+        if base_net is not None:
+            for m in bns:
+                m.eval()  # fine-tuning: the base's (folded) normalisation is kept
         rng = np.random.default_rng([int(seed), epoch])
         order = rng.permutation(idx)
         total, count = 0.0, 0

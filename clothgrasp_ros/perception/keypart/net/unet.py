@@ -4,9 +4,9 @@ Widths ``(w0, w1, w2, w3)``: two 3 x 3 convolutions with ReLU at each level
 (w0 at full resolution, w1 at 1/2, w2 at 1/4, w3 at 1/8, those dilated 2
 and 4 for context), max pooling down,
 bilinear upsampling and concatenation with the level's features up, a 1 x 1
-convolution to the class scores.  No batch normalisation, so the ONNX
-graph's initializers are the torch parameters by name (what
-:func:`load_onnx_weights` reads back to fine-tune a net).  Three levels: the
+convolution to the class scores.  Each 3 x 3 convolution is followed by
+batch normalisation, which the ONNX export folds into it
+(:func:`load_onnx_weights` reads the folded weights back to fine-tune a net).  Three levels: the
 120 rows of a 160 x 120 input divide by 8.
 """
 
@@ -42,8 +42,10 @@ def build_unet(
 
     def block(a, b, d=(1, 1)):
         return nn.Sequential(
-            nn.Conv2d(a, b, 3, padding=d[0], dilation=d[0]), nn.ReLU(inplace=True),
-            nn.Conv2d(b, b, 3, padding=d[1], dilation=d[1]), nn.ReLU(inplace=True),
+            nn.Conv2d(a, b, 3, padding=d[0], dilation=d[0], bias=False), nn.BatchNorm2d(b),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(b, b, 3, padding=d[1], dilation=d[1], bias=False), nn.BatchNorm2d(b),
+            nn.ReLU(inplace=True),
         )  # fmt: skip
 
     w0, w1, w2, w3 = (int(v) for v in widths)
@@ -100,29 +102,49 @@ def export_onnx(model, in_channels: int, resolution) -> bytes:
 
 
 def load_onnx_weights(model, data: bytes) -> None:
-    """Set a torch net's parameters from the initializers of its ONNX export (by name).
+    """Set a torch net's weights from its ONNX export, to fine-tune it.
+
+    The export folds each batch normalisation into the convolution before it,
+    so each convolution (in graph order, the net's order) gets the folded
+    weights and bias, and its batch normalisation becomes the identity plus
+    that bias (mean 0, variance 1 - eps, scale 1): in eval mode the net is
+    the exported one, which is how :func:`.training.train_net` fine-tunes it
+    (batch normalisation frozen).
 
     Raises
     ------
     ValueError
-        A parameter is missing from the ONNX graph or has another shape.
+        The ONNX graph has another number of convolutions or other shapes.
     """
     # onnx and torch: the learn extra, training only
     import onnx
     import torch
     from onnx import numpy_helper
+    from torch import nn
 
-    inits = {
-        i.name: numpy_helper.to_array(i) for i in onnx.load_from_string(data).graph.initializer
-    }
-    state = model.state_dict()
-    for name, value in state.items():
-        if name not in inits:
-            raise ValueError(f"the base net has no weights for {name!r}")
-        arr = np.asarray(inits[name])
-        if tuple(arr.shape) != tuple(value.shape):
-            raise ValueError(
-                f"the base net's {name!r} has shape {arr.shape}, this net {tuple(value.shape)}"
-            )
-        state[name] = torch.from_numpy(arr.copy())
-    model.load_state_dict(state)
+    graph = onnx.load_from_string(data).graph
+    inits = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
+    onnx_convs = [n for n in graph.node if n.op_type == "Conv"]
+    layers = list(model.modules())
+    convs = [(i, m) for i, m in enumerate(layers) if isinstance(m, nn.Conv2d)]
+    if len(onnx_convs) != len(convs):
+        raise ValueError(f"the base net has {len(onnx_convs)} convolutions, this net {len(convs)}")
+    with torch.no_grad():
+        for node, (i, conv) in zip(onnx_convs, convs):
+            w = np.asarray(inits[node.input[1]])
+            b = np.asarray(inits[node.input[2]]) if len(node.input) > 2 else None
+            if tuple(w.shape) != tuple(conv.weight.shape):
+                raise ValueError(
+                    f"the base net's convolution {node.name!r} has weights {w.shape}, "
+                    f"this net {tuple(conv.weight.shape)}"
+                )
+            conv.weight.copy_(torch.from_numpy(w.copy()))
+            bn = layers[i + 1] if i + 1 < len(layers) else None
+            bias = torch.from_numpy(b.copy()) if b is not None else torch.zeros(w.shape[0])
+            if isinstance(bn, nn.BatchNorm2d):
+                bn.weight.fill_(1.0)
+                bn.bias.copy_(bias)
+                bn.running_mean.zero_()
+                bn.running_var.fill_(1.0 - bn.eps)
+            else:
+                conv.bias.copy_(bias)

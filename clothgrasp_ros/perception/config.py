@@ -131,7 +131,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_min_confidence: float = param(
-        0.5,
+        0.8,
         "net: least mean probability of its class over a key-part region for a detection "
         "(lower: more detections, more false ones)",
         low=0.0,
@@ -139,7 +139,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_min_area_px: int = param(
-        150,
+        400,
         "net: smallest key-part region kept (pixels of the 640 x 480 frame)",
         low=0,
         high=307200,

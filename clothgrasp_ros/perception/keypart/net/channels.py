@@ -75,32 +75,35 @@ def resize_valid(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -
 def _height(frame: Frame, outline: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """(H, W) float32 height above the table (m) and (H, W) bool where it is defined."""
     xyz = frame.cloud.xyz
-    valid = np.isfinite(xyz).all(axis=2)
+    valid = np.isfinite(xyz[..., 2])
+    flat = np.where(valid[..., None], xyz, 0).reshape(-1, 3)
     if frame.plane is not None:
         a, b, c, d = (float(v) for v in frame.plane)
-        with np.errstate(invalid="ignore"):
-            h = xyz[..., 0] * a + xyz[..., 1] * b + xyz[..., 2] * c + d
+        h = flat @ np.array([a, b, c], np.float32) + np.float32(d)
     else:
-        z = xyz[..., 2]
-        off = valid & ~outline
-        ref = float(np.median(z[off])) if off.any() else float(np.nanmax(np.where(valid, z, 0)))
-        h = ref - z
-    h = np.clip(np.nan_to_num(h, nan=0.0), 0.0, MAX_HEIGHT_M).astype(np.float32)
+        z = flat[:, 2]
+        off = (valid & ~outline).ravel()
+        ref = float(np.median(z[off])) if off.any() else float(z.max())
+        h = np.float32(ref) - z
+    h = np.clip(h.reshape(valid.shape), 0.0, MAX_HEIGHT_M).astype(np.float32)
     return h, valid
 
 
-def _relative_colour(frame: Frame, outline: np.ndarray) -> np.ndarray:
-    """(H, W, 3) float32 colour less the table's median colour, in [-1, 1] (0 without colour)."""
+def _relative_colour(frame: Frame, outline: np.ndarray, size: Tuple[int, int]) -> np.ndarray:
+    """(h, w, 3) float32 block-mean colour less the table's median colour, in [-1, 1].
+
+    The table's colour: the median of every 7th pixel off the outline (of all
+    pixels when fewer than 16 are off it); 0 without colour.
+    """
     rgb = frame.cloud.rgb
     if rgb is None:
-        return np.zeros(frame.shape + (3,), np.float32)
-    rgb = rgb.astype(np.float32) / 255.0
-    off = ~outline
-    if off.sum() >= 16:
-        table = np.median(rgb[off][::7], axis=0)
-    else:
-        table = np.median(rgb.reshape(-1, 3)[::7], axis=0)
-    return (rgb - table).astype(np.float32)
+        return np.zeros((size[1], size[0], 3), np.float32)
+    flat = rgb.reshape(-1, 3)
+    off = np.flatnonzero(~outline.ravel())
+    pick = off[::7] if len(off) >= 16 else np.arange(0, len(flat), 7)
+    table = np.median(flat[pick].astype(np.float32) / 255.0, axis=0)
+    small = cv2.resize(rgb.astype(np.float32) / 255.0, size, interpolation=cv2.INTER_AREA)
+    return (small - table).astype(np.float32)
 
 
 def frame_channels(frame: Frame, size: Tuple[int, int] = RESOLUTION) -> np.ndarray:
@@ -122,13 +125,11 @@ def frame_channels(frame: Frame, size: Tuple[int, int] = RESOLUTION) -> np.ndarr
     outline = np.asarray(frame.garment_outline, bool)
     height, valid = _height(frame, outline)
     normals = np.asarray(frame.normals, np.float32)
-    n_ok = np.isfinite(normals).all(axis=2) & outline
+    n_ok = np.isfinite(normals[..., 2]) & outline
     out = np.empty((len(CHANNELS), size[1], size[0]), np.float32)
     out[0] = resize_valid(height, valid, size)
-    out[1:4] = resize_valid(np.nan_to_num(normals), n_ok, size).transpose(2, 0, 1)
-    out[4:7] = cv2.resize(
-        _relative_colour(frame, outline), size, interpolation=cv2.INTER_AREA
-    ).transpose(2, 0, 1)
+    out[1:4] = resize_valid(normals, n_ok, size).transpose(2, 0, 1)
+    out[4:7] = _relative_colour(frame, outline, size).transpose(2, 0, 1)
     out[7] = cv2.resize(outline.astype(np.float32), size, interpolation=cv2.INTER_AREA)
     return out
 

@@ -8,7 +8,8 @@ of one key-part class: the pixels whose most probable class it is, grouped
 into connected regions, each scored by the mean probability of its class;
 the best region whose score reaches ``net_min_confidence`` and whose area
 (in frame pixels) reaches ``net_min_area_px`` is the answer, brought to the
-frame's resolution and kept on the garment outline.  No such region: no
+frame's resolution and kept on the garment (a neck on the raised mask, so
+that it encloses the opening, a waist on the outline).  No such region: no
 detection (how textiles and hidden key parts are rejected).
 """
 
@@ -20,6 +21,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from ... import labels as L
 from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
@@ -27,6 +29,8 @@ from .channels import CLASSES, KEYPART_CLASSES, frame_channels
 from .model import NetModel, load_net
 
 __all__ = ["NetDetector", "best_region"]
+
+NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 
 
 def best_region(prob: np.ndarray, min_confidence: float, min_area: float):
@@ -124,7 +128,11 @@ class NetDetector:
             return res
         label, region, conf = found
         up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        mask = (up >= 0.5) & np.asarray(frame.garment_outline, bool)
+        # A neck is kept on the raised mask, whose holes are the garment's openings: the
+        # region (trained to cover the opening) then encloses it, as grasp selection's
+        # neck rule reads it; a waist on the whole outline.
+        on = frame.garment if label in NECKS else frame.garment_outline
+        mask = (up >= 0.5) & np.asarray(on, bool)
         frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
         if not mask.any():
             res = empty_keypart(frame.shape)

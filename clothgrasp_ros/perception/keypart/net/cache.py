@@ -20,6 +20,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from ...config import GraspDetectorConfig
+from ...scene.prepare import prepare_cloud
 from .channels import CHANNELS, CLASSES, frame_channels, label_image
 
 __all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example"]
@@ -59,15 +60,15 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
 
 
-def make_example(detector, sample, resolution: Tuple[int, int]):
+def make_example(config: GraspDetectorConfig, sample, resolution: Tuple[int, int]):
     """(C, h, w) float32 channels and (h, w) uint8 labels of one labelled sample.
 
-    ``detector``: the :class:`~clothgrasp_ros.perception.pipeline.GraspDetector`
-    whose scene stages prepare the frame (segmented as at detection, not with
-    the dataset's mask); the labels' garment is the dataset's ``NAME_mask.png``
-    when there is one, else the frame's outline.
+    The scene stages of ``config`` prepare the frame as detection does
+    (:func:`~clothgrasp_ros.perception.scene.prepare.prepare_cloud`, segmented,
+    not with the dataset's mask); the labels' garment is the dataset's
+    ``NAME_mask.png`` when there is one, else the frame's outline.
     """
-    frame = detector.prepare(sample.cloud)
+    frame = prepare_cloud(config, sample.cloud)
     x = frame_channels(frame, resolution)
     garment = sample.mask if sample.mask is not None else frame.garment_outline
     y = label_image(sample.meta.get("keypart"), np.asarray(garment, bool), resolution)
@@ -75,7 +76,11 @@ def make_example(detector, sample, resolution: Tuple[int, int]):
 
 
 def cached_example(
-    detector, sample_or_path, loader, resolution: Tuple[int, int], cache_dir: Optional[str]
+    config: GraspDetectorConfig,
+    sample_or_path,
+    loader,
+    resolution: Tuple[int, int],
+    cache_dir: Optional[str],
 ):
     """:func:`make_example`, read from ``cache_dir`` when there (written there when not).
 
@@ -89,12 +94,12 @@ def cached_example(
         else (sample_or_path)
     )
     paths = sample.paths or None
-    key = scene_key(paths, detector.config, resolution) if (paths and cache_dir) else None
+    key = scene_key(paths, config, resolution) if (paths and cache_dir) else None
     entry = os.path.join(cache_dir, key + ".npz") if key else None
     if entry and os.path.isfile(entry):
         with np.load(entry) as z:
             return str(z["name"]), z["x"].astype(np.float32), z["y"]
-    x, y = make_example(detector, sample, resolution)
+    x, y = make_example(config, sample, resolution)
     x = x.astype(np.float16)  # what the cache keeps: a cached and a fresh example are the same
     if entry:
         os.makedirs(cache_dir, exist_ok=True)

@@ -28,7 +28,6 @@ import numpy as np
 from tqdm import tqdm
 
 from ...config import GraspDetectorConfig
-from ...pipeline import GraspDetector
 from .augment import augment
 from .cache import cached_example, default_cache_dir
 from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
@@ -47,10 +46,9 @@ __all__ = ["TrainedNet", "train_net", "examples", "answer_of"]
 
 def examples(samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False):
     """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8)`` of the samples (cached)."""
-    detector = GraspDetector(config)
     names, xs, ys = [], [], []
     for s in tqdm(samples, desc="scenes", unit="sample", disable=not progress):
-        name, x, y = cached_example(detector, s, loader, resolution, cache_dir)
+        name, x, y = cached_example(config, s, loader, resolution, cache_dir)
         names.append(name)
         xs.append(x)
         ys.append(y)

@@ -63,7 +63,8 @@ def resize_valid(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -
     (h, w) or (h, w, K) float32
         0 in blocks without a valid pixel.
     """
-    v = np.where(valid[..., None] if values.ndim == 3 else valid, values, 0).astype(np.float32)
+    v = np.where(valid[..., None] if values.ndim == 3 else valid, values, np.float32(0))
+    v = v.astype(np.float32, copy=False)
     w = valid.astype(np.float32)
     num = cv2.resize(v, size, interpolation=cv2.INTER_AREA)
     den = cv2.resize(w, size, interpolation=cv2.INTER_AREA)
@@ -76,16 +77,16 @@ def _height(frame: Frame, outline: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """(H, W) float32 height above the table (m) and (H, W) bool where it is defined."""
     xyz = frame.cloud.xyz
     valid = np.isfinite(xyz[..., 2])
-    flat = np.where(valid[..., None], xyz, 0).reshape(-1, 3)
     if frame.plane is not None:
         a, b, c, d = (float(v) for v in frame.plane)
-        h = flat @ np.array([a, b, c], np.float32) + np.float32(d)
+        h = xyz.reshape(-1, 3) @ np.array([a, b, c], np.float32) + np.float32(d)
     else:
-        z = flat[:, 2]
+        z = xyz[..., 2].ravel()
         off = (valid & ~outline).ravel()
-        ref = float(np.median(z[off])) if off.any() else float(z.max())
+        ref = float(np.median(z[off])) if off.any() else float(np.max(z[valid.ravel()], initial=0))
         h = np.float32(ref) - z
-    h = np.clip(h.reshape(valid.shape), 0.0, MAX_HEIGHT_M).astype(np.float32)
+    # NaN where there is no depth (resize_valid leaves those pixels out)
+    h = np.clip(h.reshape(valid.shape), 0.0, MAX_HEIGHT_M).astype(np.float32, copy=False)
     return h, valid
 
 

@@ -320,3 +320,20 @@ def test_no_bundled_net_or_the_bundled_net_loads():
     else:
         with pytest.raises(ValueError, match="no bundled key-part net"):
             seam.load_detector(config)
+
+
+def test_bundled_net_answers_the_six_scenes(scenes):
+    if not os.path.isfile(bundled_net_path()):
+        pytest.skip("no bundled net")
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net"))
+    answers = []
+    for s in iter_dataset(scenes):
+        kp = s.meta.get("keypart") or {}
+        want = kp.get("label") if kp.get("visible", True) and kp.get("label") != "none" else None
+        got = det.detect(s.cloud)
+        answers.append((want, got.label))
+        if want is not None:
+            u, v = got.grasp_uv.T
+            assert got.garment[v, u].all(), s.name
+    assert all(w == g for w, g in answers), answers
+    assert None in {w for w, _ in answers} and len({w for w, _ in answers}) == 4  # all kinds

@@ -25,6 +25,7 @@ from ... import labels as L
 from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
+from ..paper.openings import waist_band_region
 from .channels import CLASSES, KEYPART_CLASSES, frame_channels
 from .model import NetModel, load_net
 
@@ -133,6 +134,13 @@ class NetDetector:
         # neck rule reads it; a waist on the whole outline.
         on = frame.garment if label in NECKS else frame.garment_outline
         mask = (up >= 0.5) & np.asarray(on, bool)
+        if label == L.WAIST and self.config.waist_band_extend and mask.any():
+            # the net's waist region covers part of the band: the whole band, followed
+            # along the waist opening as the paper's chain does (grasp selection insets
+            # the region's ends)
+            band = waist_band_region(frame.garment, mask, gap_px=self.config.opening_gap_px)
+            if band is not None and (band & mask).any():
+                mask = band & np.asarray(frame.garment_outline, bool)
         frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
         if not mask.any():
             res = empty_keypart(frame.shape)

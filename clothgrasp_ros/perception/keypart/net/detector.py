@@ -9,7 +9,8 @@ into connected regions, each scored by the mean probability of its class;
 the best region whose score reaches ``net_min_confidence`` and whose area
 (in frame pixels) reaches ``net_min_area_px`` is the answer, brought to the
 frame's resolution and kept on the garment (a neck on the raised mask, so
-that it encloses the opening, a waist on the outline).  No such region: no
+that it encloses the opening, a waist on the outline, extended to the whole
+band with ``waist_band_extend``).  No such region: no
 detection (how textiles and hidden key parts are rejected).
 """
 

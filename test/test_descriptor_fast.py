@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from numba import njit
 
+from clothgrasp_ros.perception.keypart.openings import opening_map
 from clothgrasp_ros.perception.keypart.paper.contour import _evolve, snake_matrix
 from clothgrasp_ros.perception.keypart.paper.descriptor import (
     PROFILE_BINS_MM,
@@ -17,7 +18,6 @@ from clothgrasp_ros.perception.keypart.paper.descriptor import (
     opening_features,
     region_opening_id,
 )
-from clothgrasp_ros.perception.keypart.paper.openings import opening_map
 from clothgrasp_ros.types import CameraIntrinsics, OrganizedCloud, estimate_intrinsics
 
 # -- references (the code before the speed-ups) ----------------------------------------------

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.perception.keypart.geometry import mask_holes
-from clothgrasp_ros.perception.keypart.paper.openings import (
+from clothgrasp_ros.perception.keypart.openings import (
     hole_candidates,
     neck_ring_region,
     opening_map,
@@ -206,7 +206,7 @@ def test_waist_band_region_reaches_the_ends_when_the_opening_axis_is_tilted():
 
 def test_march_equals_the_array_loop():
     """The numba march is the former numpy loop, step for step (random masks, axes, gaps)."""
-    from clothgrasp_ros.perception.keypart.paper.openings import _march
+    from clothgrasp_ros.perception.keypart.openings import _march
 
     def reference(solid, centre, axis, sign, side_px, max_gap_px):
         H, W = solid.shape

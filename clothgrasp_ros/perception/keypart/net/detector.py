@@ -26,7 +26,7 @@ from ... import labels as L
 from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
-from ..paper.openings import waist_band_region
+from ..openings import waist_band_region
 from .channels import CLASSES, KEYPART_CLASSES, frame_channels
 from .model import NetModel, load_net
 

@@ -1,7 +1,7 @@
 """The paper's key-part detector, ``keypart_detector: paper`` (Martínez & Ruiz-del-Solar, Sec. 3.1).
 
 Orientation entropy of the normals (:mod:`.entropy`), candidates at its
-maxima and at the garment's openings (:mod:`.openings`), an active contour
+maxima and at the garment's openings (:mod:`..openings`), an active contour
 around each (:mod:`.contour`), the region's voxel grid, normals and VFH
 (:mod:`.voxel`, :mod:`.patch_normals`, :mod:`.vfh`) with shape and context
 features (:mod:`.descriptor`), the k-NN vote (:mod:`.classifier`,

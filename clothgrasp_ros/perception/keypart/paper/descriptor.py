@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .openings import opening_map
+from ..openings import opening_map
 from .patch_normals import estimate_patch_normals
 from .vfh import VFH_SIZE, compute_vfh
 from .voxel import voxel_grid_filter
@@ -127,7 +127,7 @@ def frame_shape_maps(
     Returns
     -------
     holes : (H, W) bool
-        The openings of :func:`~clothgrasp_ros.perception.keypart.paper.openings.opening_map`
+        The openings of :func:`~clothgrasp_ros.perception.keypart.openings.opening_map`
         (interior holes and narrow gaps of the garment mask).
     outside_dist : (H, W) float32
         Distance (pixels) of each pixel to the outside of the garment with its
@@ -302,7 +302,7 @@ def opening_features(
 
     Parameters
     ----------
-    opening : (H, W) bool, one opening (e.g. one label of :func:`~.openings.opening_map`)
+    opening : (H, W) bool, one opening (e.g. one label of :func:`~..openings.opening_map`)
     garment : (H, W) bool
     depth : (H, W) float, metres, NaN-free
     fx : float, focal length (pixels)
@@ -384,7 +384,7 @@ def _opening_features_box(box, origin, garment, depth, fx, base_mm) -> np.ndarra
 
 
 def region_opening_id(contour_rc: np.ndarray, opening_labels: np.ndarray) -> int:
-    """The opening (label of :func:`~.openings.opening_map`) with the most pixels inside the
+    """The opening (label of :func:`~..openings.opening_map`) with the most pixels inside the
     filled contour; 0 when none is inside."""
     lab = np.asarray(opening_labels)
     c = np.rint(np.asarray(contour_rc, np.float64).reshape(-1, 2)).astype(np.int64)
@@ -451,7 +451,7 @@ class ContextFeatures:
     ----------
     garment : (H, W) bool
     depth : (H, W) float, metres, NaN-free
-    opening_labels : (H, W) int, the labels of :func:`~.openings.opening_map`
+    opening_labels : (H, W) int, the labels of :func:`~..openings.opening_map`
     fx : float
     weights : (16,) float
     """

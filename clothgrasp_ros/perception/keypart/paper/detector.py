@@ -2,13 +2,13 @@
 
 Martínez & Ruiz-del-Solar (arXiv 1706.06694), Sec. 3.1: the orientation
 entropy of the normals (:mod:`.entropy`), its maxima as candidates (and, an
-addition, the garment's openings: :mod:`.openings`), an active contour around
+addition, the garment's openings: :mod:`..openings`), an active contour around
 each (:mod:`.contour`), the VFH of the region inside (:mod:`.vfh`, with shape
 and context features: :mod:`.descriptor`), the k-NN vote of each region
 (:mod:`.classifier`) and the choice among the candidates (:mod:`.vote`).
 A recognised neck region is made to enclose its opening and a waist region
-is extended to the whole band (:func:`.openings.neck_ring_region`,
-:func:`.openings.waist_band_region`).
+is extended to the whole band (:func:`..openings.neck_ring_region`,
+:func:`..openings.waist_band_region`).
 
 :class:`PaperDetector` owns these stages.  What one stage computes for
 another is passed on as a value: the garment's openings (made beside the
@@ -29,11 +29,11 @@ from ..._threads import StageTimer, one_blas_thread, submit
 from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
+from ..openings import hole_candidates, neck_ring_region, opening_map, waist_band_region
 from .contour import keypart_regions
 from .descriptor import ContextFeatures, frame_shape_maps, region_descriptor, region_shape_features
 from .entropy import entropy_candidates, orientation_entropy
 from .model import bundled_model_path, check_model, load_model
-from .openings import hole_candidates, neck_ring_region, opening_map, waist_band_region
 from .vote import choose_candidate
 
 __all__ = ["PaperDetector", "Candidates", "FrameMaps"]
@@ -120,7 +120,7 @@ class PaperDetector:
         )
 
     def opening_map(self, frame: Frame):
-        """:func:`.openings.opening_map` of the garment with the stages' settings."""
+        """:func:`..openings.opening_map` of the garment with the stages' settings."""
         return opening_map(
             frame.garment, crack_px=2, gap_px=self.config.opening_gap_px, min_area=30
         )

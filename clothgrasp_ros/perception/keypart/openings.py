@@ -1,4 +1,9 @@
-"""Openings of the garment mask as key-part candidates (an addition to stage 4).
+"""Openings of the garment mask: key-part candidates (an addition to stage 4) and regions.
+
+Shared by the key-part detectors: the paper's chain starts contours at the
+openings (:func:`hole_candidates`); both detectors make a recognised neck
+region enclose its opening (:func:`neck_ring_region`) and extend a waist
+region to the whole band (:func:`waist_band_region`).
 
 The paper's candidates are the maxima of the orientation entropy.  On the
 synthetic benchmark those rarely fall at the centre of the key part (the
@@ -26,7 +31,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from ..geometry import mask_holes
+from .geometry import mask_holes
 
 __all__ = ["opening_map", "hole_candidates", "waist_band_region", "neck_ring_region"]
 

@@ -85,6 +85,31 @@ def summary(recs) -> dict:
     }
 
 
+def session_crossval(samples, base_detector, detector_for, json_path=None) -> dict:
+    """Score every frame with ``base_detector`` and, session by session, with the detector
+    ``detector_for(train_samples)`` makes of the other sessions' frames; print the two
+    summaries and write them (with the records) to ``json_path`` when given."""
+    recs_base = [score(s, base_detector.detect(s.cloud)) for s in samples]
+    recs_cv = []
+    for held in sorted({session(s.name) for s in samples}):
+        det = detector_for([s for s in samples if session(s.name) != held])
+        recs_cv += [score(s, det.detect(s.cloud)) for s in samples if session(s.name) == held]
+    out = {
+        "base": summary(recs_base),
+        "session_cv": summary(recs_cv),
+        "records_base": recs_base,
+        "records_session_cv": recs_cv,
+    }
+    for key in ("base", "session_cv"):
+        print(key, json.dumps(out[key]))
+    if json_path:
+        os.makedirs(os.path.dirname(os.path.abspath(json_path)), exist_ok=True)
+        with open(json_path, "w", encoding="utf-8") as f:
+            json.dump(out, f, indent=1)
+            f.write("\n")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="bundled", help="base model (default: bundled)")
@@ -98,27 +123,14 @@ def main(argv=None) -> int:
     det0 = GraspDetector(model=base)
     # the regions of every frame, once (the base model does not change them)
     regions = {s.name: sample_examples(det0, s, max_negatives=None) for s in samples}
-    recs_base = [score(s, det0.detect(s.cloud)) for s in samples]
-    recs_cv = []
-    for held in sorted({session(s.name) for s in samples}):
-        X = [d for s in samples if session(s.name) != held for d in regions[s.name][0]]
-        y = [lab for s in samples if session(s.name) != held for lab in regions[s.name][1]]
+
+    def detector_for(train):
+        X = [d for s in train for d in regions[s.name][0]]
+        y = [lab for s in train for lab in regions[s.name][1]]
         model, _, _ = extend_model(base, np.array(X), y)
-        det = GraspDetector(model=model)
-        recs_cv += [score(s, det.detect(s.cloud)) for s in samples if session(s.name) == held]
-    out = {
-        "base": summary(recs_base),
-        "session_cv": summary(recs_cv),
-        "records_base": recs_base,
-        "records_session_cv": recs_cv,
-    }
-    for key in ("base", "session_cv"):
-        print(key, json.dumps(out[key]))
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(out, f, indent=1)
-            f.write("\n")
+        return GraspDetector(model=model)
+
+    session_crossval(samples, det0, detector_for, args.json)
     return 0
 
 

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
-import os
 import pathlib
 import sys
 
@@ -24,7 +22,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from realdata_crossval import FRAMES, LABELS, score, session, summary  # noqa: E402
+from realdata_crossval import FRAMES, LABELS, session_crossval  # noqa: E402
 
 from clothgrasp_ros.io.dataset import iter_dataset, load_sample  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
@@ -46,30 +44,21 @@ def main(argv=None) -> int:
     base = None if args.base == "bundled" else args.base
     samples = list(iter_dataset(FRAMES, LABELS))
     det0 = GraspDetector(config, model=base)
-    recs_base = [score(s, det0.detect(s.cloud)) for s in samples]
     loader = functools.partial(load_sample, labels=str(LABELS))
-    recs_cv = []
-    for held in sorted({session(s.name) for s in samples}):
-        train = [s.pcd_path for s in samples if session(s.name) != held]
+
+    def detector_for(train):
         tuned = train_net(
-            train, config, loader=loader, base=args.base, epochs=args.epochs, lr=args.lr
+            [s.pcd_path for s in train],
+            config,
+            loader=loader,
+            base=args.base,
+            epochs=args.epochs,
+            lr=args.lr,
         )
-        det = GraspDetector(config, model=tuned.model)
-        recs_cv += [score(s, det.detect(s.cloud)) for s in samples if session(s.name) == held]
-        print(held, tuned.summary().splitlines()[0], file=sys.stderr)
-    out = {
-        "base": summary(recs_base),
-        "session_cv": summary(recs_cv),
-        "records_base": recs_base,
-        "records_session_cv": recs_cv,
-    }
-    for key in ("base", "session_cv"):
-        print(key, json.dumps(out[key]))
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(out, f, indent=1)
-            f.write("\n")
+        print(tuned.summary().splitlines()[0], file=sys.stderr)
+        return GraspDetector(config, model=tuned.model)
+
+    session_crossval(samples, det0, detector_for, args.json)
     return 0
 
 

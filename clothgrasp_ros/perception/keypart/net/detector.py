@@ -16,13 +16,13 @@ detection (how textiles and hidden key parts are rejected).
 
 from __future__ import annotations
 
-import time
 from typing import Optional
 
 import cv2
 import numpy as np
 
 from ... import labels as L
+from ..._threads import StageTimer
 from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
@@ -114,36 +114,12 @@ class NetDetector:
 
     def detect(self, frame: Frame, pool=None) -> KeypartResult:
         """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
-        t0 = time.perf_counter()
+        with StageTimer(frame.timings_ms)("keypart_net"):
+            prob = self.probabilities(frame)
+            label, mask, conf = self._region(frame, prob)
         H, W = frame.shape
-        prob = self.probabilities(frame)
-        h, w = prob.shape[1:]
-        scale = (H * W) / float(h * w)
-        found = best_region(
-            prob, self.config.net_min_confidence, self.config.net_min_area_px / scale
-        )
         evidence = cv2.resize(prob[2:].max(axis=0), (W, H), interpolation=cv2.INTER_LINEAR)
-        if found is None:
-            res = empty_keypart(frame.shape)
-            res.entropy = evidence
-            frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
-            return res
-        label, region, conf = found
-        up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        # A neck is kept on the raised mask, whose holes are the garment's openings: the
-        # region (trained to cover the opening) then encloses it, as grasp selection's
-        # neck rule reads it; a waist on the whole outline.
-        on = frame.garment if label in NECKS else frame.garment_outline
-        mask = (up >= 0.5) & np.asarray(on, bool)
-        if label == L.WAIST and self.config.waist_band_extend and mask.any():
-            # the net's waist region covers part of the band: the whole band, followed
-            # along the waist opening as the paper's chain does (grasp selection insets
-            # the region's ends)
-            band = waist_band_region(frame.garment, mask, gap_px=self.config.opening_gap_px)
-            if band is not None and (band & mask).any():
-                mask = band & np.asarray(frame.garment_outline, bool)
-        frame.timings_ms["keypart_net"] = (time.perf_counter() - t0) * 1e3
-        if not mask.any():
+        if label is None:
             res = empty_keypart(frame.shape)
             res.entropy = evidence
             return res
@@ -158,3 +134,31 @@ class NetDetector:
             score=1.0 - conf,
             entropy=evidence,
         )
+
+    def _region(self, frame: Frame, prob: np.ndarray):
+        """(label, (H, W) bool region, confidence) of the best region, or (None, None, 0.0)."""
+        H, W = frame.shape
+        h, w = prob.shape[1:]
+        scale = (H * W) / float(h * w)
+        found = best_region(
+            prob, self.config.net_min_confidence, self.config.net_min_area_px / scale
+        )
+        if found is None:
+            return None, None, 0.0
+        label, region, conf = found
+        up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        # A neck is kept on the raised mask, whose holes are the garment's openings: the
+        # region (trained to cover the opening) then encloses it, as grasp selection's
+        # neck rule reads it; a waist on the whole outline.
+        on = frame.garment if label in NECKS else frame.garment_outline
+        mask = (up >= 0.5) & np.asarray(on, bool)
+        if label == L.WAIST and self.config.waist_band_extend and mask.any():
+            # the net's waist region covers part of the band: the whole band, followed
+            # along the waist opening as the paper's chain does (grasp selection insets
+            # the region's ends)
+            band = waist_band_region(frame.garment, mask, gap_px=self.config.opening_gap_px)
+            if band is not None and (band & mask).any():
+                mask = band & np.asarray(frame.garment_outline, bool)
+        if not mask.any():
+            return None, None, 0.0
+        return label, mask, conf

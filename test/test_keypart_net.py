@@ -313,13 +313,12 @@ def test_inference_runs_with_torch_unimportable(tiny, scenes):
     assert res.stdout.startswith("ok")
 
 
-def test_no_bundled_net_or_the_bundled_net_loads():
+def test_the_bundled_net_ships_and_loads():
     config = GraspDetectorConfig(keypart_detector="net")
-    if os.path.isfile(bundled_net_path()):
-        assert isinstance(seam.load_detector(config), NetDetector)
-    else:
-        with pytest.raises(ValueError, match="no bundled key-part net"):
-            seam.load_detector(config)
+    assert os.path.isfile(bundled_net_path())  # package_data: a user's install has it
+    det = seam.load_detector(config)
+    assert isinstance(det, NetDetector)
+    assert tuple(det.model.meta["classes"]) == tuple(CLASSES)
 
 
 def test_bundled_net_answers_the_six_scenes(scenes):

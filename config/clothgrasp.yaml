@@ -47,6 +47,8 @@
     net_min_confidence: 0.8
     # net: smallest key-part region kept (pixels of the 640 x 480 frame) [0 - 307200]
     net_min_area_px: 400
+    # net: what a key-part region is: class (connected pixels whose most probable class is one key-part class) or keypart (connected pixels whose key-part classes together outweigh the table and the garment, labelled by the largest of them) [one of: class, keypart]
+    net_region: class
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]
     entropy_radius_px: 6

@@ -100,6 +100,23 @@ def test_no_region_passing_the_thresholds_is_no_detection():
     assert best_region(p, 0.9, 10) is None  # confident but too small
 
 
+def test_merged_regions_join_a_key_part_split_between_classes():
+    p = _prob()
+    # one neck the net is unsure of: left half rather a shirt's, right half rather a waist
+    p[:, 10:20, 10:30] = 0.0
+    p[1, 10:20, 10:30] = 0.1
+    p[2, 10:20, 10:20], p[4, 10:20, 10:20] = 0.6, 0.3
+    p[2, 10:20, 20:30], p[4, 10:20, 20:30] = 0.35, 0.55
+    assert best_region(p, 0.6, 150) is None  # per class: two halves of 100 px, 0.6 / 0.55
+    label, region, conf = best_region(p, 0.6, 150, merge=True)
+    assert label == "neck_shirt"  # 0.6 + 0.35 summed beat 0.3 + 0.55
+    assert region.sum() == 200 and region[10:20, 10:30].all()
+    assert conf == pytest.approx(0.9)
+    # key parts together not above the garment: no region
+    p[1, 10:20, 10:30] = 0.95
+    assert best_region(p, 0.0, 1, merge=True) is None
+
+
 def test_labels_fill_the_visible_polygon_only():
     garment = np.zeros((480, 640), bool)
     garment[100:400, 100:500] = True
@@ -122,6 +139,18 @@ def test_channels_of_a_frame(scenes):
     assert height[outline > 0.9].mean() > height[outline < 0.1].mean() + 0.001
     normals = x[1:4][:, outline > 0.99]
     assert np.median(np.linalg.norm(normals, axis=0)) > 0.9
+
+
+def test_a_subset_of_channels_is_the_same_as_those_of_all(scenes):
+    det = GraspDetector()
+    frame = det.prepare(next(iter_dataset(scenes)).cloud)
+    full = frame_channels(frame)
+    some = ("outline", "height", "db")
+    np.testing.assert_array_equal(
+        frame_channels(frame, channels=some), full[[CHANNELS.index(c) for c in some]]
+    )
+    with pytest.raises(ValueError, match=r"channels: unknown \['ir'\]"):
+        frame_channels(frame, channels=("height", "ir"))
 
 
 # -------------------------------------------------------------------- export
@@ -261,11 +290,50 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     assert "takes no --max-negatives" in capsys.readouterr().err
 
 
+def test_train_command_takes_several_datasets_and_some_channels(
+    scenes, tmp_path, monkeypatch, capsys
+):
+    pytest.importorskip("torch")
+    from clothgrasp_ros import cli
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    cache = tmp_path / "xdg" / "clothgrasp" / "net"
+    # a second dataset: links to three of the scenes (a subset, as for a learning curve)
+    links = tmp_path / "subset"
+    links.mkdir()
+    for p in sorted(scenes.glob("*"))[:9]:
+        (links / p.name).symlink_to(p)
+    out = tmp_path / "some.onnx"
+    argv = ["train", "--detector", "net", "--dataset", str(scenes), "--out", str(out), "--quiet"]
+    assert cli.main(argv + ["--epochs", "1", "--channels", "height,outline"]) == 0
+    capsys.readouterr()
+    entries = sorted(f.name for f in cache.glob("*.npz"))
+    assert cli.main(argv + ["--dataset", str(links), "--epochs", "1"]) == 0
+    assert "trained on" in capsys.readouterr().out
+    # the linked samples are the same files: their cache entries are reused
+    assert sorted(f.name for f in cache.glob("*.npz")) == entries
+    model = NetModel(out.read_bytes(), str(out))
+    assert model.meta["trained"]["samples"] + model.meta["trained"]["held_out"] == 6 + 3
+    two = tmp_path / "two.onnx"
+    assert cli.main(argv[:-3] + ["--out", str(two), "--epochs", "1", "--quiet",
+                                 "--channels", "height,outline"]) == 0  # fmt: skip
+    assert NetModel(two.read_bytes(), str(two)).channels == ("height", "outline")
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(two)))
+    assert det.detect(next(iter_dataset(scenes)).cloud).keypart.mask.shape == (480, 640)
+    assert cli.main(argv + ["--dataset", str(links), "--labels", str(links)]) == 2
+    assert "--labels labels one --dataset" in capsys.readouterr().err
+    assert cli.main(argv + ["--channels", "height,ir"]) == 2
+    assert "channels must be distinct names" in capsys.readouterr().err
+    paper = ["train", "--detector", "paper", "--dataset", str(scenes), "--out", str(out)]
+    assert cli.main(paper + ["--channels", "height", "--quiet"]) == 2
+    assert "takes no --channels" in capsys.readouterr().err
+
+
 # -------------------------------------------------------------------- the model file
 def test_nets_of_other_channels_classes_or_version_are_refused(tiny, tmp_path):
     trained, _, _, _ = tiny
     cases = {
-        "channels": _with_meta(trained.data, channels=["height", "nx"]),
+        "channels": _with_meta(trained.data, channels=["height", "ir"]),
         "classes": _with_meta(trained.data, classes=["table", "garment"]),
         "version": _with_meta(trained.data, version=99),
     }
@@ -275,6 +343,13 @@ def test_nets_of_other_channels_classes_or_version_are_refused(tiny, tmp_path):
         config = GraspDetectorConfig(keypart_detector="net")
         with pytest.raises(ValueError, match=rf"bad_{what}\.onnx: net (format )?{what}"):
             seam.load_detector(config, str(f))
+    # known channels, but fewer than the graph takes: refused when loaded
+    few = tmp_path / "few.onnx"
+    few.write_bytes(_with_meta(trained.data, channels=["height", "nx"], mean=[0, 0], std=[1, 1]))
+    with pytest.raises(
+        ValueError, match=r"few\.onnx: the net's graph does not take .* 2 channels"
+    ):
+        seam.load_detector(GraspDetectorConfig(keypart_detector="net"), str(few))
     from clothgrasp_ros.perception.keypart.net.unet import build_unet, export_onnx
 
     plain = tmp_path / "plain.onnx"

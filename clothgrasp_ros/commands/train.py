@@ -24,8 +24,10 @@ def register(p):
     p.add_argument(
         "--dataset",
         required=True,
+        action="append",
         metavar="DIR",
-        help="labelled dataset folder (clothgrasp synth)",
+        help="labelled dataset folder (clothgrasp synth); repeat it to train on several "
+        "(e.g. procedural and physics scenes)",
     )
     p.add_argument(
         "--labels",
@@ -66,6 +68,12 @@ def register(p):
         help="training epochs (net; default 30)",
     )
     p.add_argument(
+        "--channels",
+        default=None,
+        metavar="NAMES",
+        help="net: comma-separated input channels (default all: height,nx,ny,nz,dr,dg,db,outline)",
+    )
+    p.add_argument(
         "--seed",
         type=int,
         default=None,
@@ -83,11 +91,15 @@ def run(args) -> int:
     if args.detector is not None:
         config = dataclasses.replace(config, keypart_detector=args.detector)
     trainer = detector_trainer(config.keypart_detector)
-    names = list_samples(args.dataset, args.labels)
-    samples = [os.path.join(args.dataset, name + ".pcd") for name in names]
-    if not samples:
-        where = args.labels or args.dataset
-        raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
+    if args.labels is not None and len(args.dataset) > 1:
+        raise ValueError("--labels labels one --dataset, got several")
+    samples = []
+    for folder in args.dataset:
+        names = list_samples(folder, args.labels)
+        if not names:
+            where = args.labels or folder
+            raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
+        samples += [os.path.join(folder, name + ".pcd") for name in names]
     options = {}
     if args.max_negatives is not None:
         if args.max_negatives == "all":
@@ -105,6 +117,8 @@ def run(args) -> int:
     for opt in ("epochs", "seed"):
         if getattr(args, opt) is not None:
             options[opt] = getattr(args, opt)
+    if args.channels is not None:
+        options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     base = args.base
     if base is not None and base != "bundled" and not os.path.isfile(base):
         raise ValueError(f"{base}: model file not found")

@@ -145,6 +145,14 @@ class GraspDetectorConfig:
         high=307200,
         stage="keypart",
     )
+    net_region: str = param(
+        "class",
+        "net: what a key-part region is: class (connected pixels whose most probable class "
+        "is one key-part class) or keypart (connected pixels whose key-part classes together "
+        "outweigh the table and the garment, labelled by the largest of them)",
+        choices=("class", "keypart"),
+        stage="keypart",
+    )
     # -- 3. entropy -------------------------------------------------------
     entropy_radius_px: int = param(
         6, "half-side of the square entropy window (pixels)", low=1, high=31, stage="entropy"

@@ -39,7 +39,9 @@ def _file_id(path) -> list:
     if not path or not os.path.isfile(path):
         return [None]
     st = os.stat(path)
-    return [os.path.abspath(path), st.st_size, st.st_mtime_ns]
+    # the real path: a folder of links to another dataset's samples (a subset of it)
+    # shares that dataset's cache entries
+    return [os.path.realpath(path), st.st_size, st.st_mtime_ns]
 
 
 def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, int]) -> str:

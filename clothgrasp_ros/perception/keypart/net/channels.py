@@ -18,7 +18,7 @@ toward 0.  The labels are :data:`CLASSES` codes: the filled key-part polygon
 
 from __future__ import annotations
 
-from typing import Optional, Tuple
+from typing import Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -107,7 +107,9 @@ def _relative_colour(frame: Frame, outline: np.ndarray, size: Tuple[int, int]) -
     return (small - table).astype(np.float32)
 
 
-def frame_channels(frame: Frame, size: Tuple[int, int] = RESOLUTION) -> np.ndarray:
+def frame_channels(
+    frame: Frame, size: Tuple[int, int] = RESOLUTION, channels: Sequence[str] = CHANNELS
+) -> np.ndarray:
     """The net's input of one frame, before normalisation.
 
     Parameters
@@ -116,22 +118,44 @@ def frame_channels(frame: Frame, size: Tuple[int, int] = RESOLUTION) -> np.ndarr
         The scene stages' output (any resolution, e.g. 640 x 480).
     size : (width, height) int
         The net's resolution.
+    channels : sequence of str
+        Names from :data:`CHANNELS`, in the order wanted (a net trained on some of
+        them: only those are computed).
 
     Returns
     -------
-    (C, h, w) float32
-        :data:`CHANNELS`, in their order (height in metres, normals and
-        colour unitless, outline 0-1).
+    (len(channels), h, w) float32
+        Height in metres, normals and colour unitless, outline 0-1.
+
+    Raises
+    ------
+    ValueError
+        ``channels`` names one that is not in :data:`CHANNELS`.
     """
+    unknown = [c for c in channels if c not in CHANNELS]
+    if unknown:
+        raise ValueError(f"channels: unknown {unknown}, known {list(CHANNELS)}")
+    want = set(channels)
     outline = np.asarray(frame.garment_outline, bool)
-    height, valid = _height(frame, outline)
-    normals = np.asarray(frame.normals, np.float32)
-    n_ok = np.isfinite(normals[..., 2]) & outline
-    out = np.empty((len(CHANNELS), size[1], size[0]), np.float32)
-    out[0] = resize_valid(height, valid, size)
-    out[1:4] = resize_valid(normals, n_ok, size).transpose(2, 0, 1)
-    out[4:7] = _relative_colour(frame, outline, size).transpose(2, 0, 1)
-    out[7] = cv2.resize(outline.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    have = {}
+    if "height" in want:
+        height, valid = _height(frame, outline)
+        have["height"] = resize_valid(height, valid, size)
+    if want & {"nx", "ny", "nz"}:
+        normals = np.asarray(frame.normals, np.float32)
+        n_ok = np.isfinite(normals[..., 2]) & outline
+        n = resize_valid(normals, n_ok, size)
+        have.update(nx=n[..., 0], ny=n[..., 1], nz=n[..., 2])
+    if want & {"dr", "dg", "db"}:
+        c = _relative_colour(frame, outline, size)
+        have.update(dr=c[..., 0], dg=c[..., 1], db=c[..., 2])
+    if "outline" in want:
+        have["outline"] = cv2.resize(
+            outline.astype(np.float32), size, interpolation=cv2.INTER_AREA
+        )
+    out = np.empty((len(channels), size[1], size[0]), np.float32)
+    for i, name in enumerate(channels):
+        out[i] = have[name]
     return out
 
 

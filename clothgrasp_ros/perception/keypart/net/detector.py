@@ -35,7 +35,7 @@ __all__ = ["NetDetector", "best_region"]
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 
 
-def best_region(prob: np.ndarray, min_confidence: float, min_area: float):
+def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge: bool = False):
     """The most confident connected key-part region of per-pixel class probabilities.
 
     Parameters
@@ -43,20 +43,35 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float):
     prob : (K, h, w) float32
         Class probabilities in :data:`.channels.CLASSES` order.
     min_confidence : float
-        Least mean probability of the region's class over the region.
+        Least mean probability over the region: of the region's class, or with
+        ``merge`` of the key-part classes together.
     min_area : float
         Least region area, in pixels of ``prob``.
+    merge : bool
+        False: a region is connected pixels whose most probable class is one
+        key-part class.  True: connected pixels whose key-part classes together
+        are more probable than the table and than the garment, labelled with the
+        key-part class of the largest summed probability over the region (a
+        neck the net is unsure whether of a shirt or a t-shirt, or of a waist,
+        is still one region).
 
     Returns
     -------
     (label str, region (h, w) bool, confidence float) or None
     """
-    arg = prob.argmax(axis=0)
+    first = len(CLASSES) - len(KEYPART_CLASSES)
+    if merge:
+        kp = prob[first:].sum(axis=0)
+        masks = [(None, (kp > prob[:first].max(axis=0)).astype(np.uint8), kp)]
+    else:
+        arg = prob.argmax(axis=0)
+        masks = [
+            (label, (arg == k).astype(np.uint8), prob[k])
+            for k, label in enumerate(CLASSES)
+            if label in KEYPART_CLASSES
+        ]
     best = None
-    for k, label in enumerate(CLASSES):
-        if label not in KEYPART_CLASSES:
-            continue
-        mask = (arg == k).astype(np.uint8)
+    for label, mask, score in masks:
         if not mask.any():
             continue
         n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
@@ -64,9 +79,13 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float):
             if stats[c, cv2.CC_STAT_AREA] < min_area:
                 continue
             region = comp == c
-            conf = float(prob[k][region].mean())
+            conf = float(score[region].mean())
             if conf >= min_confidence and (best is None or conf > best[2]):
-                best = (label, region, conf)
+                if label is None:
+                    sums = prob[first:, region].sum(axis=1)
+                    best = (KEYPART_CLASSES[int(np.argmax(sums))], region, conf)
+                else:
+                    best = (label, region, conf)
     return best
 
 
@@ -110,7 +129,9 @@ class NetDetector:
 
     def probabilities(self, frame: Frame) -> np.ndarray:
         """(K, h, w) float32 class probabilities of a frame at the net's resolution."""
-        return self.model.probabilities(frame_channels(frame, self.model.resolution))
+        return self.model.probabilities(
+            frame_channels(frame, self.model.resolution, self.model.channels)
+        )
 
     def detect(self, frame: Frame, pool=None) -> KeypartResult:
         """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
@@ -141,7 +162,10 @@ class NetDetector:
         h, w = prob.shape[1:]
         scale = (H * W) / float(h * w)
         found = best_region(
-            prob, self.config.net_min_confidence, self.config.net_min_area_px / scale
+            prob,
+            self.config.net_min_confidence,
+            self.config.net_min_area_px / scale,
+            merge=self.config.net_region == "keypart",
         )
         if found is None:
             return None, None, 0.0

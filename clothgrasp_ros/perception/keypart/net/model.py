@@ -3,15 +3,16 @@
 The file is one ONNX model (weights embedded, opset 17) whose
 ``metadata_props`` hold the key :data:`META_KEY` with a JSON object:
 ``format`` (:data:`FORMAT`), ``version`` (:data:`FORMAT_VERSION`),
-``channels`` and ``classes`` (names, in order), ``resolution`` ((width,
+``channels`` (the names of its inputs, in order: any distinct ones of
+:data:`.channels.CHANNELS`) and ``classes`` (names, in order), ``resolution`` ((width,
 height) of the input), ``mean`` and ``std`` (per channel: the input is
 ``(x - mean) / std``), ``arch`` (how the trainer rebuilds it) and
 ``trained`` (what it was trained on).  The metadata is read and written
 here with a few lines of protobuf (a repeated field appended to a message
 is part of it), so neither reading nor writing needs the ``onnx`` package.
 
-A file whose metadata names other channels, classes or version than this
-detector's is refused, naming the file and what differs.
+A file whose metadata names other classes or version than this detector's,
+or a channel it cannot compute, is refused, naming the file and what differs.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ __all__ = [
     "bundled_net_path",
     "read_metadata",
     "append_metadata",
+    "input_shape",
     "load_net",
 ]
 
@@ -111,6 +113,38 @@ def read_metadata(data: bytes) -> dict:
     return props
 
 
+def input_shape(data: bytes) -> Optional[tuple]:
+    """The dims of the first graph input of a serialized ONNX model (None where one has no
+    fixed value), or None when the model has no input with a shape.
+
+    (``cv2.dnn`` runs a graph on an input of the wrong number of channels without a word,
+    so the loader reads the declared shape.)
+    """
+    for num, wt, graph in _fields(data):
+        if num != 7 or wt != 2:  # ModelProto.graph
+            continue
+        for gnum, gwt, value_info in _fields(graph):
+            if gnum != 11 or gwt != 2:  # GraphProto.input
+                continue
+            for vnum, vwt, type_proto in _fields(value_info):
+                if vnum != 2 or vwt != 2:  # ValueInfoProto.type
+                    continue
+                for tnum, twt, tensor in _fields(type_proto):
+                    if tnum != 1 or twt != 2:  # TypeProto.tensor_type
+                        continue
+                    for snum, swt, shape in _fields(tensor):
+                        if snum != 2 or swt != 2:  # TypeProto.Tensor.shape
+                            continue
+                        dims = []
+                        for dnum, dwt, dim in _fields(shape):
+                            if dnum == 1 and dwt == 2:  # TensorShapeProto.dim
+                                vals = [v for n, w, v in _fields(dim) if n == 1 and w == 0]
+                                dims.append(int(vals[0]) if vals else None)
+                        return tuple(dims)
+            return None
+    return None
+
+
 def append_metadata(data: bytes, key: str, value: str) -> bytes:
     """``data`` (a serialized ONNX model) with the metadata entry ``key: value`` appended."""
 
@@ -137,6 +171,8 @@ class NetModel:
         The JSON metadata (see the module docstring).
     resolution : (int, int)
         (width, height) of the input.
+    channels : tuple of str
+        Its input channels, in order (what :func:`.channels.frame_channels` is asked for).
     mean, std : (C,) float32
 
     Raises
@@ -162,6 +198,7 @@ class NetModel:
         check_metadata(meta, source)
         self.meta = meta
         self.resolution = (int(meta["resolution"][0]), int(meta["resolution"][1]))
+        self.channels = tuple(meta["channels"])
         self.mean = np.asarray(meta["mean"], np.float32)
         self.std = np.asarray(meta["std"], np.float32)
         try:
@@ -169,6 +206,20 @@ class NetModel:
         except cv2.error as exc:
             raise ValueError(f"{source}: OpenCV cannot read the net ({exc})") from None
         self._lock = threading.Lock()  # a cv2.dnn.Net runs one forward pass at a time
+        # the graph's declared input, then one pass on zeros (a few ms): a net whose input
+        # or output is not what its metadata says is refused here, not on the first frame
+        w, h = self.resolution
+        declared = input_shape(self.data)
+        try:
+            got = self.forward(np.zeros((1, len(self.channels), h, w), np.float32)).shape
+        except cv2.error:
+            got = None
+        if declared != (1, len(self.channels), h, w) or got != (1, len(CLASSES), h, w):
+            raise ValueError(
+                f"{source}: the net's graph does not take its metadata's {len(self.channels)} "
+                f"channels at {w} x {h} to {len(CLASSES)} class scores (its input "
+                f"{declared}, its output {got})"
+            )
 
     def normalise(self, channels: np.ndarray) -> np.ndarray:
         """(1, C, h, w) float32 net input of (C, h, w) raw channels."""
@@ -198,12 +249,22 @@ def check_metadata(meta, source: str) -> None:
             f"{source}: net format version {meta.get('version')!r}, this detector reads "
             f"version {FORMAT_VERSION}"
         )
-    for key, want in (("channels", CHANNELS), ("classes", CLASSES)):
-        have = tuple(meta.get(key) or ())
-        if have != tuple(want):
-            raise ValueError(
-                f"{source}: net {key} {list(have)} differ from this detector's {list(want)}"
-            )
+    have = tuple(meta.get("classes") or ())
+    if have != tuple(CLASSES):
+        raise ValueError(
+            f"{source}: net classes {list(have)} differ from this detector's {list(CLASSES)}"
+        )
+    chans = meta.get("channels")
+    if not isinstance(chans, list) or not chans or not all(isinstance(c, str) for c in chans):
+        raise ValueError(
+            f"{source}: net channels must be a non-empty list of names, got {chans!r}"
+        )
+    unknown = [c for c in chans if c not in CHANNELS]
+    if unknown or len(set(chans)) != len(chans):
+        raise ValueError(
+            f"{source}: net channels {chans} are not distinct names of this detector's "
+            f"{list(CHANNELS)}" + (f" (unknown: {unknown})" if unknown else "")
+        )
     res = meta.get("resolution")
     if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) for v in res)):
         raise ValueError(f"{source}: net resolution must be [width, height], got {res!r}")
@@ -211,8 +272,10 @@ def check_metadata(meta, source: str) -> None:
         raise ValueError(f"{source}: net resolution {res} must be multiples of 8")
     for key in ("mean", "std"):
         vals = meta.get(key)
-        if not (isinstance(vals, list) and len(vals) == len(CHANNELS)):
-            raise ValueError(f"{source}: net {key} must have {len(CHANNELS)} values, got {vals!r}")
+        if not (isinstance(vals, list) and len(vals) == len(chans)):
+            raise ValueError(
+                f"{source}: net {key} must have {len(chans)} values (one a channel), got {vals!r}"
+            )
     if min(meta["std"]) <= 0:
         raise ValueError(f"{source}: net std must be > 0, got {meta['std']}")
 

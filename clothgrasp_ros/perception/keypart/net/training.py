@@ -132,7 +132,12 @@ def _evaluate(net, Xn, Y, weights, config, batch):
                 for j, k in enumerate(range(2, len(CLASSES))):
                     inter[j] += np.count_nonzero((arg == k) & (y == k))
                     union[j] += np.count_nonzero((arg == k) | (y == k))
-                found = best_region(p, config.net_min_confidence, config.net_min_area_px / scale)
+                found = best_region(
+                    p,
+                    config.net_min_confidence,
+                    config.net_min_area_px / scale,
+                    merge=config.net_region == "keypart",
+                )
                 right += (found[0] if found else None) == answer_of(y)
     present = union > 0
     iou = float((inter[present] / union[present]).mean()) if present.any() else float("nan")
@@ -157,6 +162,7 @@ def train_net(
     cache_dir: Optional[str] = None,
     threads: int = 1,
     weight_power: float = 0.5,
+    channels=CHANNELS,
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -191,6 +197,10 @@ def train_net(
         relative to the largest class's, at most 50 (0.5: the key parts, about 0.5 % of
         the pixels each, weigh about 11 times a table pixel; 1 made the net paint key parts
         two to four times their size on the tuning samples).
+    channels : sequence of str
+        The input channels, distinct names of :data:`.channels.CHANNELS` (ignored with
+        ``base``: the base's); the cache keeps all of them, so a net of other channels
+        reuses it.
 
     Returns
     -------
@@ -199,7 +209,8 @@ def train_net(
     Raises
     ------
     ValueError
-        No sample, samples given as paths without a loader, or a base net refused.
+        No sample, samples given as paths without a loader, unknown channels, or a base
+        net refused.
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
@@ -222,6 +233,14 @@ def train_net(
         widths = tuple(base_net.meta["arch"]["widths"])
         mid_dilation = tuple(base_net.meta["arch"].get("mid_dilation", (1, 1)))
         resolution = base_net.resolution
+        channels = base_net.channels
+    channels = tuple(channels)
+    unknown = [c for c in channels if c not in CHANNELS]
+    if not channels or unknown or len(set(channels)) != len(channels):
+        raise ValueError(
+            f"channels must be distinct names of {list(CHANNELS)}, got {list(channels)}"
+        )
+    pick = [CHANNELS.index(c) for c in channels]
     resolution = (int(resolution[0]), int(resolution[1]))
     names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress)
     val = np.array([_held_out(n) for n in names])
@@ -231,15 +250,18 @@ def train_net(
     if base_net is not None:
         mean, std = base_net.mean, base_net.std
     else:
-        mean = X[tr].mean(axis=(0, 2, 3)).astype(np.float32)
-        std = np.maximum(X[tr].std(axis=(0, 2, 3)), 1e-3).astype(np.float32)
-    norm = lambda a: (a - mean[:, None, None]) / std[:, None, None]  # noqa: E731
-    Xv = np.ascontiguousarray(norm(X[val]), np.float32)
+        # per channel, so that no copy of the whole training set is made
+        mean = np.array([X[tr, j].mean() for j in pick], np.float32)
+        std = np.array([max(float(X[tr, j].std()), 1e-3) for j in pick], np.float32)
+    norm = lambda a: (a[pick] - mean[:, None, None]) / std[:, None, None]  # noqa: E731
+    Xv = np.ascontiguousarray([norm(x) for x in X[val]], np.float32).reshape(
+        -1, len(pick), *X.shape[2:]
+    )
     weights = torch.from_numpy(_class_weights(Y[tr], weight_power))
 
     torch.set_num_threads(int(threads))
     torch.manual_seed(int(seed))
-    net = build_unet(len(CHANNELS), len(CLASSES), widths, mid_dilation)
+    net = build_unet(len(channels), len(CLASSES), widths, mid_dilation)
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
     opt = torch.optim.Adam(net.parameters(), lr=float(lr))
@@ -254,6 +276,7 @@ def train_net(
         "widths": list(widths),
         "mid_dilation": [int(v) for v in mid_dilation],
         "resolution": list(resolution),
+        "channels": list(channels),
         "base": hashlib.sha1(base_net.data).hexdigest() if base_net is not None else None,
     }
     run_key = hashlib.sha1(json.dumps(run, sort_keys=True).encode()).hexdigest()
@@ -312,7 +335,7 @@ def train_net(
     meta = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
-        "channels": list(CHANNELS),
+        "channels": list(channels),
         "classes": list(CLASSES),
         "resolution": list(resolution),
         "mean": [float(v) for v in mean],
@@ -331,5 +354,5 @@ def train_net(
             "history": history[-1:] if history else [],
         },
     }
-    data = append_metadata(export_onnx(net, len(CHANNELS), resolution), META_KEY, json.dumps(meta))
+    data = append_metadata(export_onnx(net, len(channels), resolution), META_KEY, json.dumps(meta))
     return TrainedNet(data, history, int(tr.sum()), int(val.sum()))

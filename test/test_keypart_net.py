@@ -222,6 +222,17 @@ def test_tiny_training_lowers_the_loss_and_the_net_runs_in_detect(tiny, scenes):
         assert "keypart_net" in got.timings_ms
 
 
+def test_scene_stages_in_two_processes_give_the_same_examples(scenes):
+    from clothgrasp_ros.perception.keypart.net.training import examples
+
+    paths = sorted(str(p) for p in scenes.glob("*.pcd"))[:4]
+    one = examples(paths, GraspDetectorConfig(), load_sample)
+    two = examples(paths, GraspDetectorConfig(), load_sample, jobs=2)
+    assert one[0] == two[0] == [os.path.basename(p)[:-4] for p in paths]
+    np.testing.assert_array_equal(one[1], two[1])
+    np.testing.assert_array_equal(one[2], two[2])
+
+
 def test_training_resumes_from_its_checkpoint_and_is_deterministic(tiny):
     pytest.importorskip("torch")
     from clothgrasp_ros.perception.keypart.net.training import train_net

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from concurrent.futures import ProcessPoolExecutor
 from typing import List, Optional
 
 import numpy as np
@@ -44,14 +45,39 @@ from .unet import (
 __all__ = ["TrainedNet", "train_net", "examples", "answer_of"]
 
 
-def examples(samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False):
-    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8)`` of the samples (cached)."""
+def _example(task):
+    config, sample, loader, resolution, cache_dir = task
+    return cached_example(config, sample, loader, resolution, cache_dir)
+
+
+def examples(
+    samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False, jobs=1
+):
+    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8)`` of the samples (cached).
+
+    ``jobs`` > 1: the scene stages of samples given as paths run in that many processes
+    (the same examples, in the same order).
+    """
     names, xs, ys = [], [], []
-    for s in tqdm(samples, desc="scenes", unit="sample", disable=not progress):
-        name, x, y = cached_example(config, s, loader, resolution, cache_dir)
-        names.append(name)
-        xs.append(x)
-        ys.append(y)
+    tasks = [(config, s, loader, resolution, cache_dir) for s in samples]
+    bar = tqdm(total=len(tasks), desc="scenes", unit="sample", disable=not progress)
+    paths = all(isinstance(s, (str, os.PathLike)) for s in samples)
+    if int(jobs) > 1 and paths and len(tasks) > 1:
+        with ProcessPoolExecutor(int(jobs)) as pool:
+            results = pool.map(_example, tasks, chunksize=4)
+            for name, x, y in results:
+                names.append(name)
+                xs.append(x)
+                ys.append(y)
+                bar.update()
+    else:
+        for task in tasks:
+            name, x, y = _example(task)
+            names.append(name)
+            xs.append(x)
+            ys.append(y)
+            bar.update()
+    bar.close()
     return names, np.stack(xs), np.stack(ys)
 
 
@@ -177,7 +203,8 @@ def train_net(
     base : str or None
         A net file or ``"bundled"`` to fine-tune; None: start from random weights.
     jobs : int
-        Unused (one process: the scene stages are cached once).
+        Processes for the scene stages of samples not yet cached (training itself runs
+        in one, on ``threads`` torch threads).
     progress : bool
         tqdm bars on stderr: the scenes, then each epoch with its loss and validation.
     epochs, seed, batch_size, lr : int, int, int, float
@@ -242,7 +269,7 @@ def train_net(
         )
     pick = [CHANNELS.index(c) for c in channels]
     resolution = (int(resolution[0]), int(resolution[1]))
-    names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress)
+    names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress, jobs)
     val = np.array([_held_out(n) for n in names])
     if val.all():
         val[:] = False  # too few samples to hold one out

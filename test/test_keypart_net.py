@@ -153,6 +153,28 @@ def test_a_subset_of_channels_is_the_same_as_those_of_all(scenes):
         frame_channels(frame, channels=("height", "ir"))
 
 
+def test_augmentation_keeps_labels_heights_and_is_seeded():
+    from clothgrasp_ros.perception.keypart.net.augment import augment
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(0, 0.1, (len(CHANNELS), 120, 160)).astype(np.float32)
+    x[CHANNELS.index("height")] = np.abs(x[0])
+    y = np.zeros((120, 160), np.uint8)
+    y[30:90, 40:120] = 1
+    y[50:60, 70:80] = CLASSES.index("waist")
+    x0, y0 = x.copy(), y.copy()
+    for seed in range(20):
+        xa, ya = augment(x, y, np.random.default_rng(seed))
+        assert xa.shape == x.shape and xa.dtype == np.float32 and ya.shape == y.shape
+        assert set(np.unique(ya)) <= {0, 1, CLASSES.index("waist")}
+        assert (xa[CHANNELS.index("height")] >= 0).all()
+        xb, yb = augment(x, y, np.random.default_rng(seed))
+        np.testing.assert_array_equal(xa, xb)
+        np.testing.assert_array_equal(ya, yb)
+    np.testing.assert_array_equal(x, x0)  # the input is not changed
+    np.testing.assert_array_equal(y, y0)
+
+
 # -------------------------------------------------------------------- export
 def test_onnx_equals_torch_and_onnxruntime_equals_cv2():
     torch = pytest.importorskip("torch")

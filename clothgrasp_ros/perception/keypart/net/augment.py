@@ -5,8 +5,11 @@ What the sensor and the table justify: a rotation about the image centre
 1 / 0.7 of the scene's size at 1 m, kept to 0.8-1.25), horizontal and
 vertical flips, the normals turned and flipped with the image, Kinect-like
 depth noise (a few mm, growing with the zoom-out) and dropout (blocks of
-missing height and normals), and colour jitter (brightness, contrast and
-a per-channel offset of the colour relative to the table's).
+missing height and normals), colour jitter (brightness, contrast and
+a per-channel offset of the colour relative to the table's), and the colour
+shifted sideways against the depth: on the real re-projected frames the
+depth lies 5-25 px (of 640) left of the colour (``data/realdata_labels/README.md``),
+where every synthetic scene has them in register.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ __all__ = ["augment"]
 
 _H, _NX, _NY = CHANNELS.index("height"), CHANNELS.index("nx"), CHANNELS.index("ny")
 _NZ, _C0, _OUT = CHANNELS.index("nz"), CHANNELS.index("dr"), CHANNELS.index("outline")
+#: Largest sideways shift of the colour against the depth, as a share of the width (25 / 640).
+MAX_COLOUR_SHIFT = 25.0 / 640.0
 
 
 def augment(x: np.ndarray, y: np.ndarray, rng: np.random.Generator):
@@ -39,6 +44,15 @@ def augment(x: np.ndarray, y: np.ndarray, rng: np.random.Generator):
         New arrays.
     """
     C, h, w = x.shape
+    # the colour against the depth, in the camera's rows (before the rotation): up to
+    # 25 px of 640 either way (flips turn one side into the other)
+    dx = rng.uniform(-1.0, 1.0) * MAX_COLOUR_SHIFT * w
+    if abs(dx) >= 0.5:
+        shift_m = np.float32([[1, 0, dx], [0, 1, 0]])
+        colour = np.ascontiguousarray(x[_C0 : _C0 + 3].transpose(1, 2, 0))
+        moved = cv2.warpAffine(colour, shift_m, (w, h), borderMode=cv2.BORDER_REPLICATE)
+        x = x.copy()
+        x[_C0 : _C0 + 3] = moved.transpose(2, 0, 1)
     angle = rng.uniform(-180.0, 180.0)
     zoom = rng.uniform(0.8, 1.25)
     shift = rng.uniform(-0.08, 0.08, 2) * (w, h)

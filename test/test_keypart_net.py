@@ -141,6 +141,23 @@ def test_channels_of_a_frame(scenes):
     assert np.median(np.linalg.norm(normals, axis=0)) > 0.9
 
 
+def test_block_means_leave_out_invalid_pixels():
+    from clothgrasp_ros.perception.keypart.net.channels import resize_valid
+
+    v = np.arange(4 * 8 * 3, dtype=np.float32).reshape(4, 8, 3)
+    ok = np.ones((4, 8), bool)
+    ok[0, 0] = False
+    v[0, 0] = np.nan  # left out, not spread
+    ok[2:, 4:] = False  # a block with no valid pixel: 0
+    got = resize_valid(v, ok, (2, 1))
+    assert got.shape == (1, 2, 3) and np.isfinite(got).all()
+    # the left block: the mean over its 15 valid pixels; the right one over the top half
+    np.testing.assert_allclose(got[0, 0], v[:, :4][ok[:, :4]].mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(got[0, 1], v[:2, 4:].reshape(-1, 3).mean(axis=0), rtol=1e-6)
+    ok[:] = False
+    np.testing.assert_array_equal(resize_valid(v, ok, (2, 1)), 0)
+
+
 def test_a_subset_of_channels_is_the_same_as_those_of_all(scenes):
     det = GraspDetector()
     frame = det.prepare(next(iter_dataset(scenes)).cloud)

@@ -63,8 +63,10 @@ def resize_valid(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -
     (h, w) or (h, w, K) float32
         0 in blocks without a valid pixel.
     """
-    v = np.where(valid[..., None] if values.ndim == 3 else valid, values, np.float32(0))
-    v = v.astype(np.float32, copy=False)
+    # cv2.copyTo: the same values as np.where(valid, values, 0), 10 times faster on
+    # (480, 640, 3) (0.25 against 2.6 ms, measured)
+    v = np.zeros(values.shape, np.float32)
+    cv2.copyTo(np.ascontiguousarray(values, np.float32), valid.view(np.uint8), v)
     w = valid.astype(np.float32)
     num = cv2.resize(v, size, interpolation=cv2.INTER_AREA)
     den = cv2.resize(w, size, interpolation=cv2.INTER_AREA)

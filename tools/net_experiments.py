@@ -16,12 +16,13 @@ Markdown table on stdout: the figures of every run.
 Runs (name: training data, channels, epochs):
 
 * ``curve_N`` for N in 100, 250, 500, 1000: the first N physics scenes, all
-  channels, 15 epochs (the learning curve);
+  channels, 16,000 examples seen (:data:`BUDGET`: 160 epochs of 100 scenes,
+  16 of 1000; the learning curve);
 * ``depth``, ``depth_normals``, ``depth_colour``: the first 500 physics scenes
-  with those channels (with the outline), 15 epochs (the ablation; ``curve_500``
-  is its "all channels");
+  with those channels (with the outline), the same budget (the ablation;
+  ``curve_500`` is its "all channels");
 * ``mix``: the 1000 physics and the 1000 procedural scenes, all channels,
-  25 epochs (the bundled net's recipe).
+  20 epochs (the bundled net's recipe).
 
 Training runs on one torch thread, so ``--parallel 2`` trains two at a time on
 two cores.  Seeds: the training sets' (2026, 1) are not the reporting sets' (7).
@@ -40,6 +41,7 @@ import json
 import pathlib
 import subprocess
 import sys
+import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "realdata"
@@ -55,21 +57,38 @@ DATASETS = {
 }  # fmt: skip
 
 DEPTH = "height,outline"
+#: Examples seen by each learning-curve and ablation run (epochs = this / scenes): the same
+#: number of gradient steps whatever the number of scenes (15 epochs of 100 scenes, 170
+#: steps, learnt no key part: validation key-part IoU 0.002).
+BUDGET = 16000
 RUNS = {
-    **{f"curve_{n}": {"data": [("phys", n)], "epochs": 15} for n in (100, 250, 500, 1000)},
-    "depth": {"data": [("phys", 500)], "epochs": 15, "channels": DEPTH},
-    "depth_normals": {"data": [("phys", 500)], "epochs": 15, "channels": DEPTH + ",nx,ny,nz"},
-    "depth_colour": {"data": [("phys", 500)], "epochs": 15, "channels": DEPTH + ",dr,dg,db"},
-    "mix": {"data": [("phys", 1000), ("proc", 1000)], "epochs": 25},
+    **{
+        f"curve_{n}": {"data": [("phys", n)], "epochs": BUDGET // n} for n in (100, 250, 500, 1000)
+    },
+    "depth": {"data": [("phys", 500)], "epochs": BUDGET // 500, "channels": DEPTH},
+    "depth_normals": {
+        "data": [("phys", 500)],
+        "epochs": BUDGET // 500,
+        "channels": DEPTH + ",nx,ny,nz",
+    },
+    "depth_colour": {
+        "data": [("phys", 500)],
+        "epochs": BUDGET // 500,
+        "channels": DEPTH + ",dr,dg,db",
+    },
+    "mix": {"data": [("phys", 1000), ("proc", 1000)], "epochs": 20},
 }
 
 
 def subset(data: pathlib.Path, name: str, n: int) -> pathlib.Path:
     """A folder of links to the first ``n`` samples of ``data/name`` (all their files)."""
     src = data / name
-    names = sorted(p.stem for p in src.glob("*.pcd"))
-    if len(names) < n:
-        raise SystemExit(f"{src}: {len(names)} samples, {n} wanted")
+    while True:  # a dataset still being made (its JSON is written last): wait for it
+        names = sorted(p.stem for p in src.glob("*.json") if not p.name.startswith("."))
+        if len(names) >= n:
+            break
+        print(f"{src}: {len(names)} samples of the {n} wanted, waiting", file=sys.stderr)
+        time.sleep(60)
     dst = data / "subsets" / f"{name}_{n}"
     dst.mkdir(parents=True, exist_ok=True)
     for stem in names[:n]:
@@ -124,7 +143,9 @@ def figures(js: pathlib.Path) -> dict:
         "rejected": [rej["all"]["rejected"], rej["all"]["samples"]],
         "textiles": [rej["textiles"]["rejected"], rej["textiles"]["samples"]],
         "hidden": [rej["hidden"]["rejected"], rej["hidden"]["samples"]],
-        "recognised_pct": {k: round(t1[k][k], 1) for k in ("NS", "NTS", "W") if k in t1},
+        "recognised_pct": {
+            k: round(t1[k][k], 1) for k in ("NS", "NTS", "W") if t1.get(k, {}).get(k) is not None
+        },
     }
 
 

@@ -325,6 +325,30 @@ def test_collar_is_stiff_and_still_stands_after_settling():
 
 
 @needs_mujoco
+def test_stiff_parts_mujoco_cannot_bend_together_go_soft_one_by_one():
+    import mujoco
+
+    from clothgrasp_ros.synth.generator import sample_seed
+    from clothgrasp_ros.synth.physics.mesh import build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+    from clothgrasp_ros.synth.physics.sim import SimSettings, _compile, _mjcf
+
+    # sample 320 of seed 2026 (pants): MuJoCo refuses its two waistband flexes together,
+    # and builds each alone
+    st = SimSettings()
+    rng = np.random.default_rng(int(sample_seed(2026, 320)))
+    m = build_mesh(make_pattern("pants", rng), 0.04, 2.0 * st.radius + 0.0015)
+    with pytest.raises(ValueError, match="rank-deficient"):
+        mujoco.MjModel.from_xml_string(_mjcf(m, st, st.timestep, 0.3))
+    model, soft = _compile(mujoco, m, st, st.timestep, 0.3)
+    assert soft == ["waistband_front"] and model.nflex == 2  # the cloth, the back band
+    # a mesh MuJoCo builds whole: nothing goes soft
+    k = build_mesh(make_pattern("pants", np.random.default_rng(1)), 0.06, 0.0065)
+    model, soft = _compile(mujoco, k, st, st.timestep, 0.3)
+    assert soft == [] and model.nflex == 3
+
+
+@needs_mujoco
 def test_part_labels_follow_the_hit_triangles(dataset):
     from clothgrasp_ros.synth.physics.parts import PART_LABELS, load_parts
 

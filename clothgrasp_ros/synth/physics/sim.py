@@ -296,7 +296,7 @@ def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):
     return {"vertex": int(k), "path": path, "until": t_up + t_move, "length": length}
 
 
-def _stiff_flexes(mesh, settings) -> str:
+def _stiff_flexes(mesh, settings, skip=()) -> str:
     """Bending-only flexes over the stiff parts (collar, rib neck, waistband), on the cloth's bodies.
 
     They share the cloth's vertex bodies (``cloth_i``) and add plate bending
@@ -319,7 +319,7 @@ def _stiff_flexes(mesh, settings) -> str:
     for name, code in PART_CODES.items():
         e = young.get(name.split("_")[0], 0.0)
         tris = mesh.tris[mesh.tri_part == code]
-        if code == PART_CODES["body"] or e <= 0 or len(tris) < 2:
+        if code == PART_CODES["body"] or e <= 0 or len(tris) < 2 or name in skip:
             continue
         ids, local = np.unique(tris, return_inverse=True)
         bodies = " ".join(f"cloth_{int(i)}" for i in ids)
@@ -338,7 +338,7 @@ def _stiff_flexes(mesh, settings) -> str:
     return "  <deformable>\n" + "\n".join(out) + "\n  </deformable>"
 
 
-def _mjcf(mesh, settings, timestep, mass):
+def _mjcf(mesh, settings, timestep, mass, skip=()):
     pts = " ".join(f"{x:.6f}" for x in mesh.verts.ravel())
     elems = " ".join(str(int(i)) for i in mesh.tris.ravel())
     return f"""<mujoco model="cloth">
@@ -353,8 +353,37 @@ def _mjcf(mesh, settings, timestep, mass):
       <edge equality="true" solref="0.008 1"/>
     </flexcomp>
   </worldbody>
-{_stiff_flexes(mesh, settings)}
+{_stiff_flexes(mesh, settings, skip)}
 </mujoco>"""
+
+
+def _compile(mujoco, mesh, settings, timestep, mass):
+    """The MuJoCo model of the cloth, and the stiff parts left soft to build it.
+
+    MuJoCo refuses some pairs of bending flexes that share vertices ("constant metric
+    factor is rank-deficient": a pants' front and back waistband meeting at the side
+    seams, 1 scene in about 300; each alone compiles). Then the first part (in
+    :data:`~.mesh.PART_CODES` order) whose removal lets the model compile goes soft,
+    else every stiff part: deterministic, and the scenes that compile are unchanged.
+    """
+    try:
+        return mujoco.MjModel.from_xml_string(_mjcf(mesh, settings, timestep, mass)), []
+    except ValueError as exc:
+        if "rank-deficient" not in str(exc) or mesh.tri_part is None:
+            raise
+    present = [
+        name for name, code in PART_CODES.items()
+        if code != PART_CODES["body"] and np.count_nonzero(mesh.tri_part == code) >= 2
+    ]  # fmt: skip
+    for name in present:
+        try:
+            xml = _mjcf(mesh, settings, timestep, mass, skip=(name,))
+            return mujoco.MjModel.from_xml_string(xml), [name]
+        except ValueError as exc:
+            if "rank-deficient" not in str(exc):
+                raise
+    xml = _mjcf(mesh, settings, timestep, mass, skip=tuple(present))
+    return mujoco.MjModel.from_xml_string(xml), present
 
 
 def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = None, pose="drop"):
@@ -379,7 +408,8 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
         Settled positions, metres, table at z = 0.
     info : dict
         ``steps`` run, ``timestep``, ``settled`` (whether the settle test stopped
-        it before ``duration``), ``max_speed`` at the end (m/s).
+        it before ``duration``), ``max_speed`` at the end (m/s), and ``soft_parts``
+        where MuJoCo could not build a stiff part's bending (:func:`_compile`).
 
     Raises
     ------
@@ -392,7 +422,7 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     if start.shape != mesh.verts.shape:
         raise ValueError(f"start must have shape {mesh.verts.shape}, got {start.shape}")
     dt = st.fold_timestep if pose in ("fold1", "fold2", "hide") else st.timestep
-    model = mujoco.MjModel.from_xml_string(_mjcf(mesh, st, dt, MASS.get(kind, 0.2)))
+    model, soft_parts = _compile(mujoco, mesh, st, dt, MASS.get(kind, 0.2))
     data = mujoco.MjData(model)
     n = len(mesh.verts)
     data.qpos[:] = (start - mesh.verts).ravel()
@@ -428,4 +458,7 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
     if not np.all(np.isfinite(verts)):
         raise SimulationDiverged("the cloth simulation diverged (non-finite positions)")
-    return verts, {"steps": done, "timestep": dt, "settled": settled, "max_speed": round(speed, 4)}
+    info = {"steps": done, "timestep": dt, "settled": settled, "max_speed": round(speed, 4)}
+    if soft_parts:
+        info["soft_parts"] = soft_parts  # only then: the other scenes' bytes are unchanged
+    return verts, info

@@ -5,8 +5,8 @@
 # page's browser test) and a virtual environment .venv with
 # `pip install -e '.[ros,test,physics,learn]'` (physics: MuJoCo, for `synth --engine physics`
 # and its tests; learn: torch, onnx and onnxruntime, for `train --detector net` and the
-# net's export tests).  torch is pinned to the CPU build 2.13.0 first: with a local wheel
-# folder (pip's find-links) that is its +cpu wheel, about 2 minutes with onnx and
+# net's export tests).  torch is pinned to the CPU build 2.13.0+cpu first: from a local
+# wheel folder (pip's find-links) or PyTorch's CPU index, about 2 minutes with onnx and
 # onnxruntime on two cores; a plain `pip install torch` from PyPI pulls a CUDA build with
 # about 3 GB of nvidia packages.  Safe to run again.
 set -euo pipefail
@@ -24,5 +24,10 @@ fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q torch==2.13.0
+# torch's CPU build: the local wheel folder's, else PyTorch's CPU index; only then PyPI's
+# default build (CUDA, about 3 GB)
+if ! .venv/bin/python -m pip install -q 'torch==2.13.0+cpu' 2>/dev/null; then
+  .venv/bin/python -m pip install -q torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu \
+    || .venv/bin/python -m pip install -q torch==2.13.0
+fi
 .venv/bin/python -m pip install -q -e '.[ros,test,physics,learn]'

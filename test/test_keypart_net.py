@@ -288,6 +288,21 @@ def test_training_resumes_from_its_checkpoint_and_is_deterministic(tiny):
         train_net(paths, loader=load_sample, cache_dir=cache, max_negatives=1)
 
 
+def test_default_epochs_give_a_small_dataset_enough_examples(tiny, monkeypatch):
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net import training
+
+    _, path, cache, paths = tiny
+    monkeypatch.setattr(training, "DEFAULT_EPOCHS", 1)
+    monkeypatch.setattr(training, "MIN_EXAMPLES", 12)
+    kw = dict(loader=load_sample, batch_size=3, cache_dir=cache)
+    scratch = training.train_net(paths, **kw)
+    n = scratch.n_train
+    assert len(scratch.history) == -(-12 // n) > 1  # from scratch: at least 12 examples
+    tuned = training.train_net(paths, base=path, **kw)
+    assert len(tuned.history) == 1  # fine-tuning: the default epochs
+
+
 def test_an_interrupted_training_resumes_where_it_stopped(tiny, tmp_path, monkeypatch):
     pytest.importorskip("torch")
     import shutil

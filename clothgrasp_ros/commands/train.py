@@ -65,7 +65,8 @@ def register(p):
         type=int,
         default=None,
         metavar="N",
-        help="training epochs (net; default 30)",
+        help="training epochs (net; default 30, more for a net from scratch on fewer than "
+        "534 samples: at least 16,000 examples)",
     )
     p.add_argument(
         "--channels",

@@ -42,7 +42,12 @@ from .unet import (
     load_onnx_weights,
 )
 
-__all__ = ["TrainedNet", "train_net", "examples", "answer_of"]
+__all__ = ["TrainedNet", "train_net", "examples", "answer_of", "DEFAULT_EPOCHS", "MIN_EXAMPLES"]
+
+#: Epochs of a training without ``epochs``.
+DEFAULT_EPOCHS = 30
+#: Least number of (augmented) examples a net trained from scratch sees by default.
+MIN_EXAMPLES = 16000
 
 
 def _example(task):
@@ -178,7 +183,7 @@ def train_net(
     base=None,
     jobs: int = 1,
     progress: bool = False,
-    epochs: int = 30,
+    epochs: Optional[int] = None,
     seed: int = 0,
     batch_size: int = 8,
     lr: float = 3e-3,
@@ -207,7 +212,12 @@ def train_net(
         in one, on ``threads`` torch threads).
     progress : bool
         tqdm bars on stderr: the scenes, then each epoch with its loss and validation.
-    epochs, seed, batch_size, lr : int, int, int, float
+    epochs : int, optional
+        Default: 30, or, for a net trained from scratch on fewer than 534 training
+        samples, as many as make :data:`MIN_EXAMPLES` examples (fewer did not learn:
+        15 epochs of 91 physics scenes, about 170 steps, gave a validation key-part IoU
+        of 0.002); a fine-tuning (``base``) keeps 30.
+    seed, batch_size, lr : int, int, float
         Training settings (``lr``: Adam's, cosine-decayed to 5 % over the epochs).
     widths : 4 ints
         The U-Net's widths (ignored with ``base``: the base's).
@@ -249,7 +259,7 @@ def train_net(
         raise ValueError("train_net: no samples")
     if loader is None and any(isinstance(s, (str, os.PathLike)) for s in samples):
         raise ValueError("train_net: samples given as paths need a loader (path -> Sample)")
-    if int(epochs) < 1:
+    if epochs is not None and int(epochs) < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs!r}")
     cache_dir = cache_dir or default_cache_dir()
     base_net = None
@@ -274,6 +284,13 @@ def train_net(
     if val.all():
         val[:] = False  # too few samples to hold one out
     tr = ~val
+    if epochs is None:
+        n_tr = max(int(tr.sum()), 1)
+        epochs = (
+            DEFAULT_EPOCHS
+            if base_net is not None
+            else max(DEFAULT_EPOCHS, -(-MIN_EXAMPLES // n_tr))
+        )
     if base_net is not None:
         mean, std = base_net.mean, base_net.std
     else:

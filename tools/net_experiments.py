@@ -38,6 +38,7 @@ rejected, both sets together.
 import argparse
 import concurrent.futures
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -149,7 +150,41 @@ def figures(js: pathlib.Path) -> dict:
     }
 
 
-def summary(out: pathlib.Path, names) -> dict:
+def keypart_iou(net: pathlib.Path, folder, labels=None) -> float:
+    """Mean over the key-part classes of the pixel IoU on a set, at the net's resolution.
+
+    Threshold-free (each pixel's most probable class), so nets trained differently
+    compare without a threshold chosen for each; the examples come from the training
+    cache (:func:`~clothgrasp_ros.perception.keypart.net.training.examples`).
+    """
+    sys.path.insert(0, str(ROOT))
+    import functools
+
+    import numpy as np
+
+    from clothgrasp_ros.io.dataset import list_samples, load_sample
+    from clothgrasp_ros.perception.config import GraspDetectorConfig
+    from clothgrasp_ros.perception.keypart.net.cache import default_cache_dir
+    from clothgrasp_ros.perception.keypart.net.channels import CHANNELS
+    from clothgrasp_ros.perception.keypart.net.model import load_net
+    from clothgrasp_ros.perception.keypart.net.training import examples
+
+    model = load_net(str(net))
+    paths = [os.path.join(folder, n + ".pcd") for n in list_samples(folder, labels)]
+    loader = functools.partial(load_sample, labels=labels)
+    _, X, Y = examples(paths, GraspDetectorConfig(), loader, model.resolution, default_cache_dir())
+    pick = [CHANNELS.index(c) for c in model.channels]
+    inter, union = np.zeros(3), np.zeros(3)
+    for x, y in zip(X, Y):
+        arg = model.probabilities(x[pick]).argmax(axis=0)
+        for j, k in enumerate((2, 3, 4)):
+            inter[j] += np.count_nonzero((arg == k) & (y == k))
+            union[j] += np.count_nonzero((arg == k) | (y == k))
+    ok = union > 0
+    return float((inter[ok] / union[ok]).mean()) if ok.any() else float("nan")
+
+
+def summary(out: pathlib.Path, names, data=None) -> dict:
     rows = {}
     for name in names:
         rows[name] = {
@@ -157,6 +192,17 @@ def summary(out: pathlib.Path, names) -> dict:
             for what in ("phys_held", "proc_held", "real")
             if (out / f"{name}.{what}.json").exists()
         }
+        net = out / f"{name}.onnx"
+        if data is not None and net.exists():
+            iou = out / f"{name}.iou.json"
+            if not iou.exists():
+                sets = {"phys_held": (data / "phys_held", None)}
+                if REAL.is_dir():
+                    sets["real"] = (REAL, str(LABELS))
+                iou.write_text(
+                    json.dumps({k: keypart_iou(net, str(f), lab) for k, (f, lab) in sets.items()})
+                )
+            rows[name]["keypart_iou"] = json.loads(iou.read_text())
     return rows
 
 
@@ -240,7 +286,7 @@ def main(argv=None):
         futures = [pool.submit(one, n, RUNS[n], args.data, args.out) for n in names]
         for f in concurrent.futures.as_completed(futures):
             print(f"done: {f.result()}", file=sys.stderr)
-    rows = summary(args.out, names)
+    rows = summary(args.out, names, args.data)
     (args.out / "summary.json").write_text(json.dumps(rows, indent=1))
     print("| run | physics located | physics rejected | real collars | real textiles "
           "| real hidden | procedural NS / NTS / W % |")  # fmt: skip

@@ -8,7 +8,7 @@
 (physics, seed 7, 100) and ``proc_held`` (procedural, seed 7, 200).  Each
 run trains a net (``clothgrasp train --detector net``) on the first N samples
 of a training set (folders of links, so that they share the scene cache),
-then evaluates it (``clothgrasp evaluate``) on the reporting sets and, where
+then evaluates it (``clothgrasp evaluate``, at :data:`EVAL_PARAMS`) on the reporting sets and, where
 ``../shared/realdata`` is, on the real frames.  A run whose files exist is
 not run again (an interrupted call resumes).  ``RUNS/summary.json`` and a
 Markdown table on stdout: the figures of every run.
@@ -81,6 +81,18 @@ RUNS = {
 }
 
 
+#: The thresholds every run is evaluated at (the first net's; fixed, so that the runs compare:
+#: ``--tune`` chooses the shipped ones), beside the threshold-free key-part IoU.
+EVAL_PARAMS = [
+    "-p",
+    "net_region:=class",
+    "-p",
+    "net_min_confidence:=0.8",
+    "-p",
+    "net_min_area_px:=400",
+]
+
+
 def subset(data: pathlib.Path, name: str, n: int) -> pathlib.Path:
     """A folder of links to the first ``n`` samples of ``data/name`` (all their files)."""
     src = data / name
@@ -129,8 +141,8 @@ def evaluate(net, name, data, out, log):
         js = out / f"{name}.{what}.json"
         if js.exists():
             continue
-        cmd = CLI + ["evaluate", "--dataset", *args, "--model", net]
-        run(cmd + ["-p", "keypart_detector:=net", "--json", js], log)
+        cmd = CLI + ["evaluate", "--dataset", *args, "--model", net, "--json", js]
+        run(cmd + ["-p", "keypart_detector:=net", *EVAL_PARAMS], log)
 
 
 def figures(js: pathlib.Path) -> dict:

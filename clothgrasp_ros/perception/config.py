@@ -131,7 +131,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_min_confidence: float = param(
-        0.8,
+        0.7,
         "net: least mean probability of its class over a key-part region for a detection "
         "(lower: more detections, more false ones)",
         low=0.0,
@@ -146,7 +146,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_region: str = param(
-        "class",
+        "keypart",
         "net: what a key-part region is: class (connected pixels whose most probable class "
         "is one key-part class) or keypart (connected pixels whose key-part classes together "
         "outweigh the table and the garment, labelled by the largest of them)",

@@ -303,6 +303,22 @@ def test_default_epochs_give_a_small_dataset_enough_examples(tiny, monkeypatch):
     assert len(tuned.history) == 1  # fine-tuning: the default epochs
 
 
+def test_the_papers_protocol_trains_and_evaluates_a_net(scenes, tmp_path, monkeypatch):
+    pytest.importorskip("torch")
+    from clothgrasp_ros import cli
+    from clothgrasp_ros.perception.keypart.net import training
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setattr(training, "DEFAULT_EPOCHS", 1)
+    monkeypatch.setattr(training, "MIN_EXAMPLES", 1)
+    out = tmp_path / "eval.json"
+    argv = ["evaluate", "--dataset", str(scenes), "--train-split", "0.5", "--quiet"]
+    assert cli.main(argv + ["-p", "keypart_detector:=net", "--json", str(out)]) == 0
+    got = json.loads(out.read_text())
+    assert got["protocol"]["train_samples"] + got["protocol"]["test_samples"] == 6
+    assert len(got["records"]) == got["protocol"]["test_samples"]
+
+
 def test_an_interrupted_training_resumes_where_it_stopped(tiny, tmp_path, monkeypatch):
     pytest.importorskip("torch")
     import shutil

@@ -144,6 +144,11 @@ class _LazySample:
     def mask(self):
         return getattr(self._sample(), "mask", None)
 
+    @property
+    def paths(self):
+        """The sample's files (what the net trainer's cache is keyed by)."""
+        return getattr(self._sample(), "paths", None)
+
 
 def _write(path, text):
     parent = os.path.dirname(os.path.abspath(path))

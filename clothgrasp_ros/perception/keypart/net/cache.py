@@ -95,7 +95,7 @@ def cached_example(
         if isinstance(sample_or_path, (str, os.PathLike))
         else (sample_or_path)
     )
-    paths = sample.paths or None
+    paths = getattr(sample, "paths", None) or None
     key = scene_key(paths, config, resolution) if (paths and cache_dir) else None
     entry = os.path.join(cache_dir, key + ".npz") if key else None
     if entry and os.path.isfile(entry):

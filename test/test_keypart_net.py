@@ -401,8 +401,14 @@ def test_train_command_takes_several_datasets_and_some_channels(
     assert NetModel(two.read_bytes(), str(two)).channels == ("height", "outline")
     det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(two)))
     assert det.detect(next(iter_dataset(scenes)).cloud).keypart.mask.shape == (480, 640)
-    assert cli.main(argv + ["--dataset", str(links), "--labels", str(links)]) == 2
-    assert "--labels labels one --dataset" in capsys.readouterr().err
+    # --labels labels the first --dataset (one's own frames), the others carry their own
+    mixed = tmp_path / "mixed.onnx"
+    first = ["train", "--detector", "net", "--dataset", str(links), "--labels", str(links)]
+    assert cli.main(first + ["--dataset", str(scenes), "--out", str(mixed), "--epochs", "1",
+                             "--quiet"]) == 0  # fmt: skip
+    meta = NetModel(mixed.read_bytes(), str(mixed)).meta["trained"]
+    assert meta["samples"] + meta["held_out"] == 3 + 6
+    capsys.readouterr()
     assert cli.main(argv + ["--channels", "height,ir"]) == 2
     assert "channels must be distinct names" in capsys.readouterr().err
     paper = ["train", "--detector", "paper", "--dataset", str(scenes), "--out", str(out)]

@@ -8,13 +8,20 @@ sessions, and the held-out session's frames are detected with it.  The same
 frames are also scored with the base net alone.  Needs torch (the ``learn``
 extra).
 
-    python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR] [--json OUT.json]
+    python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR]
+        [--mix DIR:N ...] [--json OUT.json]
+
+``--mix DIR:N``: the first N labelled samples of the synthetic dataset DIR
+join every fine-tuning (as ``clothgrasp train --dataset FRAMES --labels
+LABELS --dataset DIR`` does), so that the net keeps what its base learnt
+from them (without them, a session's held-out towels and blankets, which
+no other session has, were lost: 5 of 15 textiles rejected).
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
+import os
 import pathlib
 import sys
 
@@ -24,7 +31,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from realdata_crossval import FRAMES, LABELS, session_crossval  # noqa: E402
 
-from clothgrasp_ros.io.dataset import iter_dataset, load_sample  # noqa: E402
+from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.training import train_net  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
@@ -35,6 +42,13 @@ def main(argv=None) -> int:
     ap.add_argument("--base", default="bundled", help="base net (default: bundled)")
     ap.add_argument("--epochs", type=int, default=15, help="fine-tuning epochs (default 15)")
     ap.add_argument("--lr", type=float, default=1e-3, help="fine-tuning learning rate")
+    ap.add_argument(
+        "--mix",
+        action="append",
+        default=[],
+        metavar="DIR:N",
+        help="add the first N samples of this synthetic dataset to each fine-tuning",
+    )
     ap.add_argument("--json", help="write the per-frame records and the summary here")
     args = ap.parse_args(argv)
     if not FRAMES.is_dir():
@@ -44,11 +58,20 @@ def main(argv=None) -> int:
     base = None if args.base == "bundled" else args.base
     samples = list(iter_dataset(FRAMES, LABELS))
     det0 = GraspDetector(config, model=base)
-    loader = functools.partial(load_sample, labels=str(LABELS))
+    mixed = []
+    for item in args.mix:
+        folder, _, n = item.rpartition(":")
+        if not folder or not n.isdigit():
+            ap.error(f"--mix takes DIR:N, got {item!r}")
+        mixed += [os.path.join(folder, m + ".pcd") for m in list_samples(folder)[: int(n)]]
+    real = {s.pcd_path for s in samples}
+
+    def loader(path):
+        return load_sample(path, labels=str(LABELS) if path in real else None)
 
     def detector_for(train):
         tuned = train_net(
-            [s.pcd_path for s in train],
+            [s.pcd_path for s in train] + mixed,
             config,
             loader=loader,
             base=args.base,

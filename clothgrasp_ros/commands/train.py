@@ -32,8 +32,9 @@ def register(p):
     p.add_argument(
         "--labels",
         metavar="LABELS",
-        help="folder of the NAME.json (+ NAME_mask.png) labels, when not beside the frames "
-        "(clothgrasp annotate --labels)",
+        help="folder of the NAME.json (+ NAME_mask.png) labels of the first --dataset, when "
+        "not beside its frames (clothgrasp annotate --labels); e.g. your labelled frames "
+        "first, then a synthetic dataset to keep what the base learnt from it",
     )
     p.add_argument(
         "--out",
@@ -86,21 +87,28 @@ def register(p):
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _load(labels_of: dict, path):
+    """The sample at ``path``, its labels from ``labels_of[path]`` when there (picklable)."""
+    return load_sample(path, labels=labels_of.get(path))
+
+
 def run(args) -> int:
     check_at_least(args, jobs=1)
     config = config_from_args(args)
     if args.detector is not None:
         config = dataclasses.replace(config, keypart_detector=args.detector)
     trainer = detector_trainer(config.keypart_detector)
-    if args.labels is not None and len(args.dataset) > 1:
-        raise ValueError("--labels labels one --dataset, got several")
-    samples = []
-    for folder in args.dataset:
-        names = list_samples(folder, args.labels)
+    samples, labels_of = [], {}
+    for i, folder in enumerate(args.dataset):
+        labels = args.labels if i == 0 else None  # --labels labels the first --dataset
+        names = list_samples(folder, labels)
         if not names:
-            where = args.labels or folder
+            where = labels or folder
             raise ValueError(f"{where}: no samples (NAME.pcd + NAME.json) found")
-        samples += [os.path.join(folder, name + ".pcd") for name in names]
+        for name in names:
+            samples.append(os.path.join(folder, name + ".pcd"))
+            if labels is not None:
+                labels_of[samples[-1]] = labels
     options = {}
     if args.max_negatives is not None:
         if args.max_negatives == "all":
@@ -127,7 +135,7 @@ def run(args) -> int:
         trained = trainer(
             samples,
             config,
-            loader=functools.partial(load_sample, labels=args.labels),
+            loader=functools.partial(_load, labels_of),
             base=base,
             jobs=args.jobs,
             progress=not args.quiet,

@@ -12,13 +12,23 @@ bin=.venv/bin
 out=${1:-demo}
 mkdir -p "$out"
 echo "== clothgrasp synth --engine physics: 4 simulated scenes (MuJoCo cloth: a standing collar, folds; a few s each)"
-"$bin/clothgrasp" synth --engine physics --out "$out/physics" --count 4 --seed 2026 --quiet \
+"$bin/clothgrasp" synth --engine physics --out "$out/physics" --count 4 --seed 7 --quiet \
   --preview "$out/physics_preview.png" --preview-count 4
-echo "   $out/physics_preview.png: what the learned detector trains on; the bundled model (trained on"
-echo "   the procedural scenes) does not find their key parts yet, so it is scored on those below"
+echo "== clothgrasp detect -p keypart_detector:=net: the learned detector on them (seed 7: not trained on;"
+echo "   it finds 66 % of such key parts, the paper's chain 9 %: docs/accuracy.md)"
+"$bin/clothgrasp" detect "$out"/physics/*.pcd --json -p keypart_detector:=net > "$out/physics_detections.jsonl"
+"$bin/python" - "$out/physics_detections.jsonl" <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    d = json.loads(line)
+    truth = json.load(open(d["file"][:-4] + ".json"))
+    kp = truth.get("keypart") or {}
+    want = kp.get("label") if kp.get("visible", True) and kp.get("label") != "none" else None
+    print(f"{d['file'].split('/')[-1]:<20} {truth['class']:<7} labelled {str(want):<12} net {d['label']}")
+PY
 echo "== clothgrasp synth: 12 labelled scenes (shirts, t-shirts, pants; 15 % textiles, 10 % hidden key parts)"
 "$bin/clothgrasp" synth --out "$out/data" --count 12 --seed 2026 --wrinkle medium --preview "$out/preview.png"
-echo "== clothgrasp detect (bundled model)"
+echo "== clothgrasp detect (the default detector, the paper's chain, bundled model)"
 "$bin/clothgrasp" detect "$out"/data/*.pcd --json --figure "$out/figures/detect.png" > "$out/detections.jsonl"
 "$bin/python" - "$out/detections.jsonl" <<'PY'
 import json, sys
@@ -30,4 +40,5 @@ PY
 echo "== clothgrasp evaluate (bundled model, all 12 scenes)"
 "$bin/clothgrasp" evaluate --dataset "$out/data" --model bundled --json "$out/evaluation.json" \
   --markdown "$out/evaluation.md" --figures "$out/figures" --quiet
-echo "demo written to $out/: physics_preview.png, preview.png, detections.jsonl, figures/, evaluation.md"
+echo "demo written to $out/: physics_preview.png, physics_detections.jsonl, preview.png, detections.jsonl,"
+echo "   figures/, evaluation.md"

@@ -23,6 +23,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from clothgrasp_ros.commands._common import _parse_overrides  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
@@ -78,10 +79,7 @@ def main(argv=None):
         f"{near} on it within {args.border_px:g} px of its border"
     )
     if args.dataset:
-        params = {}
-        for p in args.param:
-            name, _, value = p.partition(":=")
-            params[name] = json.loads(value) if value[:1] in "0123456789-[tf" else value
+        params = _parse_overrides(args.param)
         ms, n = keypart_stage_ms(args.dataset, args.labels, params)
         print(f"key-part stage median: {ms:.1f} ms over {n} frames")
     return 0

@@ -28,6 +28,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from clothgrasp_ros.commands._common import _parse_overrides  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.channels import CLASSES, KEYPART_CLASSES  # noqa: E402
@@ -51,10 +52,8 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     params = {"keypart_detector": "net", "model_path": args.model}
-    for p in args.param:
-        name, _, value = p.partition(":=")
-        params[name] = json.loads(value) if value[:1] in "0123456789-[{tf" else value
-    config = config_from_dict(params)
+    params.update(_parse_overrides(args.param))
+    config = config_from_dict(params, source="-p")
     det = GraspDetector(config)
     net = det.keypart_detector
     rows = []

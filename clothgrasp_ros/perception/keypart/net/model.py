@@ -113,6 +113,11 @@ def read_metadata(data: bytes) -> dict:
     return props
 
 
+def _first(buf: bytes, number: int) -> Optional[bytes]:
+    """The first length-delimited field ``number`` of a protobuf message, or None."""
+    return next((bytes(v) for n, w, v in _fields(buf) if n == number and w == 2), None)
+
+
 def input_shape(data: bytes) -> Optional[tuple]:
     """The dims of the first graph input of a serialized ONNX model (None where one has no
     fixed value), or None when the model has no input with a shape.
@@ -120,29 +125,19 @@ def input_shape(data: bytes) -> Optional[tuple]:
     (``cv2.dnn`` runs a graph on an input of the wrong number of channels without a word,
     so the loader reads the declared shape.)
     """
-    for num, wt, graph in _fields(data):
-        if num != 7 or wt != 2:  # ModelProto.graph
-            continue
-        for gnum, gwt, value_info in _fields(graph):
-            if gnum != 11 or gwt != 2:  # GraphProto.input
-                continue
-            for vnum, vwt, type_proto in _fields(value_info):
-                if vnum != 2 or vwt != 2:  # ValueInfoProto.type
-                    continue
-                for tnum, twt, tensor in _fields(type_proto):
-                    if tnum != 1 or twt != 2:  # TypeProto.tensor_type
-                        continue
-                    for snum, swt, shape in _fields(tensor):
-                        if snum != 2 or swt != 2:  # TypeProto.Tensor.shape
-                            continue
-                        dims = []
-                        for dnum, dwt, dim in _fields(shape):
-                            if dnum == 1 and dwt == 2:  # TensorShapeProto.dim
-                                vals = [v for n, w, v in _fields(dim) if n == 1 and w == 0]
-                                dims.append(int(vals[0]) if vals else None)
-                        return tuple(dims)
+    # ModelProto.graph (7) -> GraphProto.input (11) -> ValueInfoProto.type (2)
+    # -> TypeProto.tensor_type (1) -> Tensor.shape (2)
+    msg = data
+    for number in (7, 11, 2, 1, 2):
+        msg = _first(msg, number)
+        if msg is None:
             return None
-    return None
+    dims = []
+    for n, w, dim in _fields(msg):
+        if n == 1 and w == 2:  # TensorShapeProto.dim: dim_value (1, varint) or dim_param
+            vals = [v for k, t, v in _fields(dim) if k == 1 and t == 0]
+            dims.append(int(vals[0]) if vals else None)
+    return tuple(dims)
 
 
 def append_metadata(data: bytes, key: str, value: str) -> bytes:

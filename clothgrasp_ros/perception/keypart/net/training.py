@@ -19,6 +19,7 @@ its architecture and input normalisation.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -65,24 +66,15 @@ def examples(
     """
     names, xs, ys = [], [], []
     tasks = [(config, s, loader, resolution, cache_dir) for s in samples]
-    bar = tqdm(total=len(tasks), desc="scenes", unit="sample", disable=not progress)
     paths = all(isinstance(s, (str, os.PathLike)) for s in samples)
-    if int(jobs) > 1 and paths and len(tasks) > 1:
-        with ProcessPoolExecutor(int(jobs)) as pool:
-            results = pool.map(_example, tasks, chunksize=4)
-            for name, x, y in results:
-                names.append(name)
-                xs.append(x)
-                ys.append(y)
-                bar.update()
-    else:
-        for task in tasks:
-            name, x, y = _example(task)
+    parallel = int(jobs) > 1 and paths and len(tasks) > 1
+    with ProcessPoolExecutor(int(jobs)) if parallel else contextlib.nullcontext() as pool:
+        results = pool.map(_example, tasks, chunksize=4) if parallel else map(_example, tasks)
+        for name, x, y in tqdm(results, total=len(tasks), desc="scenes", unit="sample",
+                               disable=not progress):  # fmt: skip
             names.append(name)
             xs.append(x)
             ys.append(y)
-            bar.update()
-    bar.close()
     return names, np.stack(xs), np.stack(ys)
 
 

@@ -141,6 +141,29 @@ def test_channels_of_a_frame(scenes):
     assert np.median(np.linalg.norm(normals, axis=0)) > 0.9
 
 
+def test_colour_is_relative_to_the_table_blocks_off_the_outline():
+    from types import SimpleNamespace
+
+    from clothgrasp_ros.perception.keypart.net.channels import _relative_colour
+
+    rgb = np.zeros((48, 64, 3), np.uint8)
+    rgb[:] = (200, 100, 50)  # the table
+    rgb[:6, :8] = (0, 0, 0)  # a dark corner of the table, one block in 80: not the median
+    rgb[24:, 32:] = (10, 110, 250)  # the garment, a quarter of the frame
+    outline = np.zeros((48, 64), np.float32)
+    outline[24:, 32:] = 1.0
+    small_outline = outline.reshape(8, 6, 8, 8).mean(axis=(1, 3))
+    frame = SimpleNamespace(cloud=SimpleNamespace(rgb=rgb))
+    c = _relative_colour(frame, small_outline, (8, 8))
+    assert c.shape == (8, 8, 3) and c.dtype == np.float32
+    np.testing.assert_allclose(c[6, 6], np.array([-190, 10, 200]) / 255.0, atol=1e-6)
+    np.testing.assert_allclose(c[2, 2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(c[0, 0], -np.array([200, 100, 50]) / 255.0, atol=1e-6)
+    # no colour: zeros
+    frame = SimpleNamespace(cloud=SimpleNamespace(rgb=None))
+    np.testing.assert_array_equal(_relative_colour(frame, small_outline, (8, 8)), 0)
+
+
 def test_block_means_leave_out_invalid_pixels():
     from clothgrasp_ros.perception.keypart.net.channels import resize_valid
 

@@ -57,7 +57,7 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
         "channels": CHANNELS,
         "classes": CLASSES,
         "resolution": list(resolution),
-        "version": 1,
+        "version": 2,  # 2: the colour channels of block means (channels.py)
     }
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
 

@@ -1,5 +1,6 @@
 """Table plane (RANSAC) and garment segmentation on hand-built scenes and real frames."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -164,3 +165,21 @@ def test_real_frames_plane_matches_open3d(realdata):
         # the mask is what stands above the table, except filled dropouts / tiny holes
         with np.errstate(invalid="ignore"):
             assert (height_above_plane(cloud, plane)[mask] > 0.008).mean() > 0.95
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_label_components_equals_opencv_with_stats(connectivity):
+    from clothgrasp_ros.perception.scene.segmentation import label_components
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        m = cv2.GaussianBlur(rng.random((60, 90)).astype(np.float32), (0, 0), 2.0) > 0.5
+        n, labels, areas = label_components(m, connectivity)
+        n2, labels2, stats, _ = cv2.connectedComponentsWithStats(
+            m.view(np.uint8), connectivity=connectivity
+        )
+        assert n == n2
+        np.testing.assert_array_equal(labels, labels2)
+        np.testing.assert_array_equal(areas, stats[:, cv2.CC_STAT_AREA])
+    n, labels, areas = label_components(np.zeros((4, 5), bool))
+    assert n == 1 and areas.tolist() == [20]

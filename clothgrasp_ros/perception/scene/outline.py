@@ -40,7 +40,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .segmentation import _valid, _xyz_of, fit_table_plane, height_above_plane
+from .segmentation import _valid, _xyz_of, fit_table_plane, height_above_plane, label_components
 from .table_colour import colour_evidence, rgb_to_lab, table_colour_model
 
 __all__ = ["table_plane", "segment_garment_rgbd", "components_within", "inner_mask"]
@@ -291,11 +291,10 @@ def _segment(
     raised = cv2.morphologyEx(raised.view(np.uint8), cv2.MORPH_OPEN, k9).view(bool)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(5 / scale),) * 2)
     like = cv2.morphologyEx((coloured | raised).view(np.uint8), cv2.MORPH_OPEN, k)
-    n, lab_ids, stats, _ = cv2.connectedComponentsWithStats(like, connectivity=8)
+    n, lab_ids, area = label_components(like, 8)
     if n <= 1:
         return empty
     on = like > 0
-    area = stats[:, cv2.CC_STAT_AREA]
     keep = np.bincount(lab_ids[seeds & on], minlength=n) > 0
     n_tall = np.bincount(lab_ids[tall & on], minlength=n)
     keep &= n_tall >= np.maximum(100, min_tall_fraction * area)
@@ -307,13 +306,12 @@ def _segment(
     mask = keep[lab_ids]
     mask = cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_CLOSE, k).astype(bool)
     # holes (4-connected background components not reaching the image border)
-    nh, hl, hstats, _ = cv2.connectedComponentsWithStats((~mask).view(np.uint8), connectivity=4)
+    nh, hl, harea = label_components(~mask, 4)
     if nh > 1:
         border = np.unique(np.concatenate([hl[0], hl[-1], hl[:, 0], hl[:, -1]]))
         bg = ~mask
         n_valid = np.bincount(hl[valid & bg], minlength=nh)
         ev_sum = np.bincount(hl[bg], weights=ev[bg], minlength=nh)
-        harea = hstats[:, cv2.CC_STAT_AREA]
         table_coloured = ev_sum < colour_support * harea
         # a hole standing above the table is cloth (a shaded crease), not an opening
         h_sum = np.bincount(hl[valid & bg], weights=hs[valid & bg], minlength=nh)
@@ -352,10 +350,7 @@ def components_within(mask, outline, min_inside=0.5):
     # Every component lies in the mask's bounding box: label that box only.
     cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
     box = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
-    n, ids, stats, _ = cv2.connectedComponentsWithStats(
-        np.ascontiguousarray(mask[box]).view(np.uint8), connectivity=8
-    )
-    total = stats[:, cv2.CC_STAT_AREA]
+    n, ids, total = label_components(mask[box], 8)
     inside = np.bincount(ids[outline[box]], minlength=n)
     keep = inside >= min_inside * np.maximum(total, 1)
     keep[0] = False

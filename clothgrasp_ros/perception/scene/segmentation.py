@@ -120,6 +120,27 @@ def height_above_plane(xyz, plane):
     return h
 
 
+def label_components(mask: np.ndarray, connectivity: int = 8):
+    """Connected components of a (H, W) uint8 or bool mask and their areas.
+
+    ``cv2.connectedComponents`` and a ``bincount``: the same labels and areas
+    as ``cv2.connectedComponentsWithStats``, in about half its time on the
+    scene stages' 640 x 480 masks (its other statistics are not computed;
+    measured on the real frames).
+
+    Returns
+    -------
+    n : int
+        Labels, the background's 0 included.
+    labels : (H, W) int32
+    areas : (n,) int64
+        Pixels of each label.
+    """
+    img = np.ascontiguousarray(mask).view(np.uint8)
+    n, labels = cv2.connectedComponents(img, connectivity=connectivity)
+    return n, labels, np.bincount(labels.ravel(), minlength=n)
+
+
 def fit_table_plane(
     cloud_or_xyz,
     distance=0.01,
@@ -298,10 +319,10 @@ def segment_garment(
     if open_radius > 0:
         k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * open_radius + 1, 2 * open_radius + 1))
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
-    nlab, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    nlab, lab, all_areas = label_components(m, 8)
     if nlab <= 1:
         return empty
-    areas = stats[1:, cv2.CC_STAT_AREA]
+    areas = all_areas[1:]
     keep = (areas >= min_area) & (areas >= min_fraction * areas.max())
     if not keep.any():
         return empty
@@ -310,13 +331,12 @@ def segment_garment(
     # holes: background components (4-connected) inside the mask's bounding box
     # that do not touch the box's border (the box is surrounded by background,
     # so touching its border means touching the outside); the box alone is labelled
-    st = stats[1:][keep]
-    r0 = int(st[:, cv2.CC_STAT_TOP].min())
-    c0 = int(st[:, cv2.CC_STAT_LEFT].min())
-    r1 = int((st[:, cv2.CC_STAT_TOP] + st[:, cv2.CC_STAT_HEIGHT]).max())
-    c1 = int((st[:, cv2.CC_STAT_LEFT] + st[:, cv2.CC_STAT_WIDTH]).max())
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    c0, c1 = int(cols[0]), int(cols[-1]) + 1
     box = mask[r0:r1, c0:c1]
-    nh, hl, hstats, _ = cv2.connectedComponentsWithStats((~box).view(np.uint8), connectivity=4)
+    nh, hl, hareas = label_components(~box, 4)
     if nh > 1:
         valid = (
             cloud.valid[r0:r1, c0:c1]
@@ -325,7 +345,7 @@ def segment_garment(
         )
         border = np.unique(np.concatenate([hl[0], hl[-1], hl[:, 0], hl[:, -1]]))
         has_valid = np.bincount(hl[valid & ~box].ravel(), minlength=nh) > 0
-        fill = (hstats[:, cv2.CC_STAT_AREA] <= max_hole_area) | ~has_valid
+        fill = (hareas <= max_hole_area) | ~has_valid
         fill[border] = False
         fill[0] = False  # label 0 of the inverted box is the mask itself
         if fill.any():

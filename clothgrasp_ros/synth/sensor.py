@@ -24,6 +24,7 @@ __all__ = [
     "apply_depth_noise",
     "quantise_depth",
     "projector_shadow",
+    "thin_runs_removed",
     "shade_rgb",
     "frame_statistics",
 ]
@@ -49,6 +50,10 @@ class SensorModel:
         Fraction of dark-cloth pixels (albedo luminance < 0.1) lost.
     edge_dropout : float
         Probability that a pixel at a depth jump of more than 15 mm is lost.
+    shadow_min_px : int
+        Runs of the projector's shadow along a row narrower than this many
+        pixels keep their depth (the sensor matches its pattern over a window
+        some pixels wide and fills a thin shadow); 0: every shadow pixel is lost.
     """
 
     def __init__(
@@ -64,6 +69,7 @@ class SensorModel:
         dark_dropout=0.002,
         edge_dropout=0.3,
         rgb_noise=2.0,
+        shadow_min_px=0,
     ):
         self.inv_depth_step = inv_depth_step
         self.noise_iid = noise_iid
@@ -76,6 +82,7 @@ class SensorModel:
         self.dark_dropout = dark_dropout
         self.edge_dropout = edge_dropout
         self.rgb_noise = rgb_noise
+        self.shadow_min_px = shadow_min_px
 
     def as_dict(self) -> dict:
         return dict(vars(self))
@@ -120,6 +127,18 @@ def projector_shadow(depth, fx, baseline) -> np.ndarray:
     run_min = np.minimum.accumulate(up[:, ::-1], axis=1)[:, ::-1]
     nxt = np.concatenate([run_min[:, 1:], np.full((h, 1), np.inf, np.float32)], axis=1)
     return up > nxt + 0.5
+
+
+def thin_runs_removed(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """(H, W) bool ``mask`` less its runs along a row narrower than ``min_px`` pixels.
+
+    A morphological opening with a (1, ``min_px``) line; ``min_px`` <= 1 returns
+    ``mask`` unchanged.
+    """
+    if min_px <= 1 or not mask.any():
+        return mask
+    kernel = np.ones((1, int(min_px)), np.uint8)
+    return cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
 
 
 def depth_dropout(depth, dark, rng, model: SensorModel) -> np.ndarray:

@@ -29,11 +29,13 @@ __all__ = [
     "make_physics_scene",
     "TEXTILES",
     "ENGINE_VERSION",
+    "PHYSICS_SENSOR",
+    "physics_sensor",
 ]
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 5
+ENGINE_VERSION = 6
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. The real frames' garments
@@ -48,6 +50,33 @@ POSE_ODDS = {
     "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.2, 0.3, 0.1)),
     "textile": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.25, 0.25, 0.3, 0.15)),
 }
+
+
+#: The physics engine's sensor settings, where they differ from the procedural engine's
+#: (:class:`~clothgrasp_ros.synth.sensor.SensorModel`'s defaults). Chosen on the 24 scenes of
+#: seed 2026 against the 14 real garment frames (``tools/realism_compare.py --only
+#: garments``; docs/synth_physics.md, "Realism, measured"): the real garment frames lose
+#: no pixel but the 7 border columns (1.09 %), so no pixel is lost at the folds' depth jumps
+#: and thin shadow runs keep their depth (version 5: 1.21 %); their disparity step reads
+#: 0.0031 (version 5's 0.0030 read 0.00297); their table noise 2.65 mm at 1 m (version 5:
+#: 2.24) and their normals smoother (entropy 4.44 nats, version 5 4.59): less per-pixel and
+#: more column-band noise. Of the 13 settings tried, the one closer to real on all 10 garment
+#: measures that kept the collar basin of version 5 (5 of the 7 shirts; larger, stronger
+#: correlated noise smoothed the normals further but made basins of its own: 2-4 of 7).
+PHYSICS_SENSOR = dict(
+    inv_depth_step=0.00315,
+    edge_dropout=0.0,
+    shadow_min_px=3,
+    noise_iid=0.0003,
+    noise_blob=0.0018,
+    noise_band=0.0024,
+    blob_px=2.5,
+)
+
+
+def physics_sensor() -> SensorModel:
+    """The sensor model of the physics scenes (:data:`PHYSICS_SENSOR`)."""
+    return SensorModel(**PHYSICS_SENSOR)
 
 
 @dataclass
@@ -74,6 +103,7 @@ class PhysicsConfig:
         Camera height above the table, metres.
     max_tilt_deg : float
     sensor : SensorModel
+        Default :func:`physics_sensor`.
     """
 
     spacing: float = 0.04
@@ -84,7 +114,7 @@ class PhysicsConfig:
     camera: CameraIntrinsics = CameraIntrinsics()
     height_range: tuple = (0.8, 1.2)
     max_tilt_deg: float = 15.0
-    sensor: SensorModel = field(default_factory=SensorModel)
+    sensor: SensorModel = field(default_factory=physics_sensor)
 
     def as_dict(self) -> dict:
         return {

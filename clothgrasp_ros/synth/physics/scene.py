@@ -60,9 +60,11 @@ POSE_ODDS = {
 #: and thin shadow runs keep their depth (version 5: 1.21 %); their disparity step reads
 #: 0.0031 (version 5's 0.0030 read 0.00297); their table noise 2.65 mm at 1 m (version 5:
 #: 2.24) and their normals smoother (entropy 4.44 nats, version 5 4.59): less per-pixel and
-#: more column-band noise. Of the 13 settings tried, the one closer to real on all 10 garment
-#: measures that kept the collar basin of version 5 (5 of the 7 shirts; larger, stronger
-#: correlated noise smoothed the normals further but made basins of its own: 2-4 of 7).
+#: more column-band noise. Of the 13 settings tried, one that brought all four sensor
+#: measures closer to real than version 5 and kept its collar basin (5 of the 7 shirts;
+#: larger, stronger correlated noise smoothed the normals further but made basins of its
+#: own: 2-4 of 7); against the procedural engine, closer on 9 of the 10 garment measures
+#: on this seed (10 of 10 on the held-out seed 7).
 PHYSICS_SENSOR = dict(
     inv_depth_step=0.00315,
     edge_dropout=0.0,

@@ -67,6 +67,11 @@ def test_files_in_the_dataset_format(dataset):
         # the sensor model: disparity steps and the invalid band at the left border
         assert np.isnan(s.cloud.depth[:, :7]).all()
         assert np.isfinite(s.cloud.depth[:, 20:]).mean() > 0.9
+        # the physics engine's own sensor settings, recorded with the sample
+        from clothgrasp_ros.synth.physics.scene import PHYSICS_SENSOR
+
+        for k, v in PHYSICS_SENSOR.items():
+            assert gen["sensor"][k] == pytest.approx(v), k
     towel = samples[1]
     assert towel.meta["keypart"] == {"label": "none", "polygon_uv": [], "visible": False}
     assert towel.meta["grasp_points"] == []

@@ -302,8 +302,14 @@ def train_net(
         load_onnx_weights(net, base_net.data)
     opt = torch.optim.Adam(net.parameters(), lr=float(lr))
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, int(epochs), eta_min=0.05 * lr)
+    # The examples' content too, not only their names: datasets made again (another engine
+    # version, other settings) keep their sample names, and a checkpoint of the old ones must
+    # not be resumed (a 1000-scene dataset's 1.2 GB hash in about a second).
+    content = hashlib.sha1(np.ascontiguousarray(X).data)
+    content.update(np.ascontiguousarray(Y).data)
     run = {
         "names": names,
+        "examples": content.hexdigest(),
         "seed": int(seed),
         "epochs": int(epochs),
         "batch": int(batch_size),

@@ -183,3 +183,12 @@ def test_label_components_equals_opencv_with_stats(connectivity):
         np.testing.assert_array_equal(areas, stats[:, cv2.CC_STAT_AREA])
     n, labels, areas = label_components(np.zeros((4, 5), bool))
     assert n == 1 and areas.tolist() == [20]
+
+
+def test_bounding_box_of_a_mask():
+    from clothgrasp_ros.perception.scene.segmentation import bounding_box
+
+    m = np.zeros((6, 9), bool)
+    assert bounding_box(m) is None
+    m[2, 3] = m[4, 7] = True
+    assert bounding_box(m) == (2, 5, 3, 8)

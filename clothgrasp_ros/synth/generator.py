@@ -199,7 +199,7 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
 
     # Depth: noise, disparity quantisation, invalid pixels.
     depth = quantise_depth(apply_depth_noise(rr.depth, rng, sensor), sensor)
-    invalid = projector_shadow(rr.depth, cam.fx, sensor.baseline)
+    invalid = projector_shadow(rr.depth, cam.fx, sensor.baseline, sensor.shadow_min_px)
     invalid |= depth_dropout(rr.depth, rr.garment & (rgb_lin.mean(-1) < 0.1), rng, sensor)
     depth[invalid] = np.nan
     xyz = cam.backproject(u, v, depth)

@@ -114,19 +114,21 @@ def quantise_depth(depth, model: SensorModel):
     return (np.round(z * 1000.0) / 1000.0).astype(np.float32)
 
 
-def projector_shadow(depth, fx, baseline) -> np.ndarray:
+def projector_shadow(depth, fx, baseline, min_run_px=0) -> np.ndarray:
     """(H, W) bool: pixels the projector cannot light (hidden behind a nearer surface).
 
     With the projector ``baseline`` metres toward +x, a surface point at column
     u and depth z is lit from projector column ``u - fx b / z``; a pixel is in
     shadow when some pixel to its right maps to a smaller projector column.
+    Runs of shadow along a row narrower than ``min_run_px`` are left out
+    (:func:`thin_runs_removed`; ``SensorModel.shadow_min_px``).
     """
     h, w = depth.shape
     up = np.arange(w, dtype=np.float32)[None, :] - np.float32(fx * baseline) / depth
     up = np.where(np.isfinite(up), up, np.inf)
     run_min = np.minimum.accumulate(up[:, ::-1], axis=1)[:, ::-1]
     nxt = np.concatenate([run_min[:, 1:], np.full((h, 1), np.inf, np.float32)], axis=1)
-    return up > nxt + 0.5
+    return thin_runs_removed(up > nxt + 0.5, min_run_px)
 
 
 def thin_runs_removed(mask: np.ndarray, min_px: int) -> np.ndarray:

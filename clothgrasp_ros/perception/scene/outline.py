@@ -40,7 +40,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .segmentation import _valid, _xyz_of, fit_table_plane, height_above_plane, label_components
+from .segmentation import (
+    _valid,
+    _xyz_of,
+    bounding_box,
+    fit_table_plane,
+    height_above_plane,
+    label_components,
+)
 from .table_colour import colour_evidence, rgb_to_lab, table_colour_model
 
 __all__ = ["table_plane", "segment_garment_rgbd", "components_within", "inner_mask"]
@@ -344,12 +351,11 @@ def components_within(mask, outline, min_inside=0.5):
         raise ValueError(
             f"mask and outline must have one shape, got {mask.shape} and {outline.shape}"
         )
-    rows = np.flatnonzero(mask.any(axis=1))
-    if rows.size == 0:
+    bbox = bounding_box(mask)
+    if bbox is None:
         return mask.copy()
     # Every component lies in the mask's bounding box: label that box only.
-    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
-    box = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+    box = (slice(bbox[0], bbox[1]), slice(bbox[2], bbox[3]))
     n, ids, total = label_components(mask[box], 8)
     inside = np.bincount(ids[outline[box]], minlength=n)
     keep = inside >= min_inside * np.maximum(total, 1)

@@ -141,6 +141,16 @@ def label_components(mask: np.ndarray, connectivity: int = 8):
     return n, labels, np.bincount(labels.ravel(), minlength=n)
 
 
+def bounding_box(mask: np.ndarray):
+    """``(r0, r1, c0, c1)``, the rows [r0, r1) and columns [c0, c1) holding every True pixel
+    of a (H, W) mask; None when it has none."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
 def fit_table_plane(
     cloud_or_xyz,
     distance=0.01,
@@ -331,10 +341,7 @@ def segment_garment(
     # holes: background components (4-connected) inside the mask's bounding box
     # that do not touch the box's border (the box is surrounded by background,
     # so touching its border means touching the outside); the box alone is labelled
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(axis=0))
-    r0, r1 = int(rows[0]), int(rows[-1]) + 1
-    c0, c1 = int(cols[0]), int(cols[-1]) + 1
+    r0, r1, c0, c1 = bounding_box(mask)  # not None: some component is kept
     box = mask[r0:r1, c0:c1]
     nh, hl, hareas = label_components(~box, 4)
     if nh > 1:

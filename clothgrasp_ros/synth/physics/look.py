@@ -24,7 +24,6 @@ from ..sensor import (
     projector_shadow,
     quantise_depth,
     shade_rgb,
-    thin_runs_removed,
 )
 from .mesh import LAYER_CODES, pixel_key
 from .raycast import CLOTH, Hits, occluded
@@ -201,8 +200,8 @@ def sensor_depth(depth, lin, cloth, rng, sensor: SensorModel, fx: float) -> np.n
     """
     clean = np.where(np.isfinite(depth), depth, 10.0).astype(np.float32)
     out = quantise_depth(apply_depth_noise(clean, rng, sensor), sensor)
-    shadow = projector_shadow(clean, fx, sensor.baseline)
-    invalid = thin_runs_removed(shadow, sensor.shadow_min_px) | ~np.isfinite(depth)
+    invalid = projector_shadow(clean, fx, sensor.baseline, sensor.shadow_min_px)
+    invalid |= ~np.isfinite(depth)
     invalid |= depth_dropout(clean, cloth & (lin.mean(-1) < 0.1), rng, sensor)
     out[invalid] = np.nan
     return out

@@ -478,3 +478,26 @@ def test_a_start_that_diverges_at_any_step_goes_soft(monkeypatch):
     dt = cfg.sim.timestep
     assert [s[0] for s in seen] == [dt, dt / 4, dt] and seen[-1][1] == 0.0
     assert meta["generator"]["sim"]["soft"] is True
+
+
+@needs_mujoco
+def test_a_blown_up_simulation_raises_and_mujoco_prints_nothing(capfd):
+    # MuJoCo resets a simulation whose velocity passes 1e10 to its rest state and goes on: that
+    # returned a flat cloth as if settled. It is a divergence, and MuJoCo's own warning text goes
+    # to the logger, not to stderr.
+    from clothgrasp_ros.synth.physics.mesh import build_mesh
+    from clothgrasp_ros.synth.physics.patterns import make_pattern
+    from clothgrasp_ros.synth.physics.sim import SimSettings, SimulationDiverged, simulate
+
+    mesh = build_mesh(make_pattern("napkin", np.random.default_rng(0)), 0.08)
+    start = mesh.verts + [0.0, 0.0, 0.003]
+    vel = np.zeros_like(start)
+    vel[0] = [1e12, 0.0, 0.0]
+    with pytest.raises(SimulationDiverged, match="diverged"):
+        simulate(mesh, "napkin", start, vel, None, SimSettings(duration=0.2))
+    assert "WARNING" not in capfd.readouterr().err
+    # and the handler is put back: the next simulation of a sane start runs as before
+    v, info = simulate(
+        mesh, "napkin", start, np.zeros_like(start), None, SimSettings(duration=0.2)
+    )
+    assert np.isfinite(v).all() and info["steps"] > 0

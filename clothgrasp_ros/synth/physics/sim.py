@@ -40,6 +40,8 @@ state give the same bytes.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,8 +62,29 @@ POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide")
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
 
 
+_LOG = logging.getLogger(__name__)
+
+
+@contextlib.contextmanager
+def _warnings_to_log(mujoco):
+    """MuJoCo's warnings go to this module's logger (debug) instead of stderr, meanwhile.
+
+    A divergence is read from ``data.warning`` and the scene simulated again
+    (:mod:`.scene`), so MuJoCo's own text ("Nan, Inf or huge value in QACC ...
+    The simulation is unstable") only alarmed the user: ``synth`` printed 24 of
+    them for 300 scenes that all came out whole. The handler is process-wide;
+    the previous one is put back.
+    """
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda text: _LOG.debug("MuJoCo: %s", text.strip()))
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 class SimulationDiverged(RuntimeError):
-    """The simulation blew up (non-finite state, or MuJoCo's bad-acceleration warning)."""
+    """The simulation blew up (non-finite state, or MuJoCo's bad position, velocity or acceleration warning)."""
 
 
 def require_mujoco():
@@ -435,25 +458,31 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     window = int(round(st.settle_window / dt)) if st.settle_window > 0 else 0
     first = int(np.ceil((until + st.min_settle) / dt))
     last, settled, done = None, False, steps
-    for i in range(steps):
-        t = i * dt
-        if grip and t < until:
-            k = grip["vertex"]
-            target = grip["path"](t + dt)
-            qvel[k] = (target - grip["path"](t)) / dt
-            qpos[k] = grip["path"](t) - mesh.verts[k]
-        mujoco.mj_step(model, data)
-        # MuJoCo resets an unstable simulation to its rest state and goes on (a flat cloth,
-        # silently): a bad-acceleration warning is a divergence here.
-        if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-            raise SimulationDiverged(f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})")
-        if window and i + 1 >= first - window and (i + 1 - first) % window == 0:
-            if last is not None:
-                moved = np.linalg.norm(qpos - last, axis=1)
-                if np.percentile(moved, 90) < st.settle_tol:
-                    settled, done = True, i + 1
-                    break
-            last = qpos.copy()
+    w = mujoco.mjtWarning
+    bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
+    with _warnings_to_log(mujoco):
+        for i in range(steps):
+            t = i * dt
+            if grip and t < until:
+                k = grip["vertex"]
+                target = grip["path"](t + dt)
+                qvel[k] = (target - grip["path"](t)) / dt
+                qpos[k] = grip["path"](t) - mesh.verts[k]
+            mujoco.mj_step(model, data)
+            # MuJoCo resets an unstable simulation to its rest state and goes on (a flat cloth,
+            # silently): a bad position, velocity or acceleration warning is a divergence here
+            # (a velocity past 1e10 m/s is caught as such before any acceleration is).
+            if any(data.warning[w].number for w in bad):
+                raise SimulationDiverged(
+                    f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})"
+                )
+            if window and i + 1 >= first - window and (i + 1 - first) % window == 0:
+                if last is not None:
+                    moved = np.linalg.norm(qpos - last, axis=1)
+                    if np.percentile(moved, 90) < st.settle_tol:
+                        settled, done = True, i + 1
+                        break
+                last = qpos.copy()
     verts = mesh.verts + data.qpos.reshape(n, 3)
     speed = float(np.linalg.norm(data.qvel.reshape(n, 3), axis=1).max())
     if not np.all(np.isfinite(verts)):

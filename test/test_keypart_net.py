@@ -181,6 +181,39 @@ def test_block_means_leave_out_invalid_pixels():
     np.testing.assert_array_equal(resize_valid(v, ok, (2, 1)), 0)
 
 
+def test_block_means_over_the_valid_box_are_the_full_frames_bit_for_bit():
+    from clothgrasp_ros.perception.keypart.net.channels import _block_mean, resize_valid
+
+    rng = np.random.default_rng(5)
+    for trial in range(20):
+        v = rng.standard_normal((480, 640, 3)).astype(np.float32)
+        ok = np.zeros((480, 640), bool)
+        r0, c0 = rng.integers(0, 400), rng.integers(0, 560)
+        r1, c1 = r0 + rng.integers(1, 80), c0 + rng.integers(1, 80)  # any alignment to blocks
+        ok[r0:r1, c0:c1] = rng.random((r1 - r0, c1 - c0)) < 0.8
+        v[~ok] = np.nan  # what lies outside is never read
+        got = resize_valid(v, ok, (160, 120))
+        np.testing.assert_array_equal(got, _block_mean(v, ok, (160, 120)))
+        assert np.isfinite(got).all() and got.any()
+        # one channel too (the height)
+        np.testing.assert_array_equal(
+            resize_valid(v[..., 0], ok, (160, 120)), _block_mean(v[..., 0], ok, (160, 120))
+        )
+
+
+def test_median_of_levels_is_numpys():
+    from clothgrasp_ros.perception.keypart.net.channels import _median_levels
+
+    rng = np.random.default_rng(6)
+    for n in list(range(1, 12)) + [100, 101, 19200]:
+        for lo, hi in ((0, 256), (120, 124)):  # spread, and many ties
+            u = rng.integers(lo, hi, (n, 3)).astype(np.uint8)
+            want = np.median(u.astype(np.float32) * np.float32(1.0 / 255.0), axis=0)
+            got = _median_levels(u)
+            assert got.dtype == np.float32
+            np.testing.assert_array_equal(got, want)
+
+
 def test_a_subset_of_channels_is_the_same_as_those_of_all(scenes):
     det = GraspDetector()
     frame = det.prepare(next(iter_dataset(scenes)).cloud)

@@ -25,6 +25,7 @@ import numpy as np
 
 from ... import labels as L
 from ...results import Frame
+from ...scene.segmentation import bounding_box
 
 __all__ = [
     "CHANNELS",
@@ -63,6 +64,30 @@ def resize_valid(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -
     (h, w) or (h, w, K) float32
         0 in blocks without a valid pixel.
     """
+    w, h = size
+    H, W = valid.shape
+    if H % h == 0 and W % w == 0 and (H, W) != (h, w):
+        # Whole blocks (a 640 x 480 frame at 160 x 120): INTER_AREA is each block's mean, so
+        # only the blocks over the valid pixels' bounding box need it (the normals: the
+        # garment's box), the others are 0; bit for bit the full frame's, measured.
+        box = bounding_box(valid)
+        if box is None:
+            return np.zeros((h, w) + values.shape[2:], np.float32)
+        by, bx = H // h, W // w
+        r0, r1 = box[0] // by, -(-box[1] // by)
+        c0, c1 = box[2] // bx, -(-box[3] // bx)
+        if (r1 - r0) * (c1 - c0) < h * w:
+            out = np.zeros((h, w) + values.shape[2:], np.float32)
+            rows, cols = slice(r0 * by, r1 * by), slice(c0 * bx, c1 * bx)
+            out[r0:r1, c0:c1] = _block_mean(
+                values[rows, cols], valid[rows, cols], (c1 - c0, r1 - r0)
+            )
+            return out
+    return _block_mean(values, valid, size)
+
+
+def _block_mean(values: np.ndarray, valid: np.ndarray, size: Tuple[int, int]) -> np.ndarray:
+    """:func:`resize_valid` over the whole of ``values``."""
     # cv2.copyTo: the same values as np.where(valid, values, 0), 10 times faster on
     # (480, 640, 3) (0.25 against 2.6 ms, measured)
     v = np.zeros(values.shape, np.float32)
@@ -107,11 +132,32 @@ def _relative_colour(frame: Frame, outline_small: np.ndarray, size: Tuple[int, i
     if rgb is None:
         return np.zeros((size[1], size[0], 3), np.float32)
     small = cv2.resize(np.ascontiguousarray(rgb, np.uint8), size, interpolation=cv2.INTER_AREA)
-    small = small.astype(np.float32) * np.float32(1.0 / 255.0)
     off = outline_small.ravel() <= 0.0
     flat = small.reshape(-1, 3)
-    table = np.median(flat[off] if off.sum() >= 16 else flat, axis=0)
-    return (small - table).astype(np.float32)
+    table = _median_levels(flat[off] if np.count_nonzero(off) >= 16 else flat)
+    return (small.astype(np.float32) * _LEVEL - table).astype(np.float32)
+
+
+_LEVEL = np.float32(1.0 / 255.0)
+
+
+def _median_levels(levels: np.ndarray) -> np.ndarray:
+    """(3,) float32 median of (N, 3) uint8 levels, as ``np.median(levels * (1/255), axis=0)``.
+
+    From each channel's histogram instead of a sort: the same float32 values (the
+    two middle levels' scaled mean for an even N; checked against ``np.median``
+    on random sets), 0.8 -> 0.35 ms on 19,200 blocks, measured.
+    """
+    n = len(levels)
+    out = np.empty(3, np.float32)
+    for c in range(3):
+        cdf = np.cumsum(np.bincount(levels[:, c], minlength=256))
+        lo = int(np.searchsorted(cdf, (n - 1) // 2, side="right"))
+        hi = int(np.searchsorted(cdf, n // 2, side="right"))
+        a = np.float32(lo) * _LEVEL
+        # np.median's mean of the two middle values, in float32 as it takes it
+        out[c] = a if lo == hi else np.mean(np.array([a, np.float32(hi) * _LEVEL], np.float32))
+    return out
 
 
 def frame_channels(

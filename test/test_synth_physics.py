@@ -287,7 +287,11 @@ def test_collar_band_is_a_closed_ring_that_stands():
     assert set(np.unique(m.tri_part[collar])) == {
         PART_CODES[f"collar_{a}_{b}"] for a in ("stand", "fall") for b in ("front", "back")
     }
-    assert not m.tri_part[~collar].any()
+    # off the collar: the body, and the hems and cuffs (the triangles that touch one)
+    hems = {PART_CODES["hem_front"], PART_CODES["hem_back"]}
+    assert set(np.unique(m.tri_part[~collar])) == {PART_CODES["body"]} | hems
+    on_hem = m.hem_dist[m.tris].min(1) < 0.02
+    np.testing.assert_array_equal(np.isin(m.tri_part, list(hems)), on_hem & ~collar)
     # closed: every edge of the band's outer rim is used by one triangle and the rim is a loop
     t = m.tris[collar]
     edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), 1)
@@ -316,41 +320,43 @@ def test_collar_is_stiff_and_still_stands_after_settling():
     m = build_mesh(make_pattern("shirt", np.random.default_rng(0)), 0.06, 0.0065)
     st = SimSettings(duration=0.6)
     model = mujoco.MjModel.from_xml_string(_mjcf(m, st, st.timestep, 0.2))
-    assert model.nflex == 5  # the cloth and the collar's four bending flexes
+    assert model.nflex == 7  # the cloth, the collar's four bending flexes, the hems' two
     assert np.abs(model.flex_bending).sum() > 0
-    soft = SimSettings(duration=0.6, collar_young=0.0)
+    soft = SimSettings(duration=0.6, collar_young=0.0, hem_young=0.0)
     assert mujoco.MjModel.from_xml_string(_mjcf(m, soft, st.timestep, 0.2)).nflex == 1
-    # the waistband of pants and the rib neck of a t-shirt: one stiff flex per layer
+    # the waistband of pants, the rib neck of a t-shirt and the hems: one stiff flex per layer
     for kind in ("pants", "tshirt"):
         k = build_mesh(make_pattern(kind, np.random.default_rng(1)), 0.06, 0.0065)
-        assert mujoco.MjModel.from_xml_string(_mjcf(k, st, st.timestep, 0.2)).nflex == 3, kind
+        assert mujoco.MjModel.from_xml_string(_mjcf(k, st, st.timestep, 0.2)).nflex == 5, kind
+        no_hem = SimSettings(hem_young=0.0)
+        assert mujoco.MjModel.from_xml_string(_mjcf(k, no_hem, 0.008, 0.2)).nflex == 3, kind
     v, info = simulate(m, "shirt", m.verts + [0, 0, 0.003], np.zeros_like(m.verts), None, st)
     collar = np.unique(m.tris[m.tri_part > 0])
     assert np.percentile(v[collar, 2], 90) > 0.018  # lying flat, the band stands 2 cm high
 
 
 @needs_mujoco
-def test_stiff_parts_mujoco_cannot_bend_together_go_soft_one_by_one():
+def test_stiff_parts_mujoco_cannot_bend_together_go_soft_one_by_one(monkeypatch):
     import mujoco
 
     from clothgrasp_ros.synth.generator import sample_seed
+    from clothgrasp_ros.synth.physics import sim
     from clothgrasp_ros.synth.physics.mesh import build_mesh
     from clothgrasp_ros.synth.physics.patterns import make_pattern
-    from clothgrasp_ros.synth.physics.sim import SimSettings, _compile, _mjcf
 
-    # sample 320 of seed 2026 (pants): MuJoCo refuses its two waistband flexes together,
-    # and builds each alone
-    st = SimSettings()
+    # sample 320 of seed 2026 (pants): with its slivers in the bending flexes (as before engine
+    # version 7), MuJoCo refuses its two waistband flexes together and builds each alone
+    st = sim.SimSettings()
     rng = np.random.default_rng(int(sample_seed(2026, 320)))
     m = build_mesh(make_pattern("pants", rng), 0.04, 2.0 * st.radius + 0.0015)
+    model, soft = sim._compile(mujoco, m, st, st.timestep, 0.3)
+    assert soft == [] and model.nflex == 5  # the slivers left out: it builds whole
+    monkeypatch.setattr(sim, "MIN_STIFF_AREA", 0.0)
     with pytest.raises(ValueError, match="rank-deficient"):
-        mujoco.MjModel.from_xml_string(_mjcf(m, st, st.timestep, 0.3))
-    model, soft = _compile(mujoco, m, st, st.timestep, 0.3)
-    assert soft == ["waistband_front"] and model.nflex == 2  # the cloth, the back band
-    # a mesh MuJoCo builds whole: nothing goes soft
-    k = build_mesh(make_pattern("pants", np.random.default_rng(1)), 0.06, 0.0065)
-    model, soft = _compile(mujoco, k, st, st.timestep, 0.3)
-    assert soft == [] and model.nflex == 3
+        mujoco.MjModel.from_xml_string(sim._mjcf(m, st, st.timestep, 0.3))
+    model, soft = sim._compile(mujoco, m, st, st.timestep, 0.3)
+    # the cloth, the back band, the hems' two
+    assert soft == ["waistband_front"] and model.nflex == 4
 
 
 @needs_mujoco

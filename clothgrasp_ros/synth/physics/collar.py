@@ -14,8 +14,8 @@ __all__ = ["PART_CODES", "collar_band"]
 #: the part-label image reads its parts per pixel, :mod:`.parts`). The collar's stand and
 #: fall along the front's and the back's neckline apart, a stiff flex each, so that no
 #: bending hinge spans the corner where the two necklines meet at a shoulder, nor the fold
-#: between stand and fall; a t-shirt's rib neck and the waistband of pants, each layer apart
-#: (a hinge across the side seam, where the layers meet, starts folded flat).
+#: between stand and fall; a t-shirt's rib neck, the waistband of pants and the hems and cuffs,
+#: each layer apart (a hinge across the side seam, where the layers meet, starts folded flat).
 PART_CODES = {
     "body": 0,
     "collar_stand_front": 1,
@@ -26,6 +26,8 @@ PART_CODES = {
     "neckband_back": 6,
     "waistband_front": 7,
     "waistband_back": 8,
+    "hem_front": 9,
+    "hem_back": 10,
 }
 
 

@@ -71,8 +71,9 @@ class ClothMesh:
     spacing : float
         Edge length the mesh was built with, metres.
     tri_part : (T,) int8
-        :data:`~.collar.PART_CODES`: the collar's stand and fall, a t-shirt's rib neck and
-        the waistband of pants, each layer apart (stiffer, :mod:`.sim`).
+        :data:`~.collar.PART_CODES`: the collar's stand and fall, a t-shirt's rib neck,
+        the waistband of pants and the hems and cuffs, each layer apart (stiffer,
+        :mod:`.sim`).
     hem_dist : (N,) float64
         Distance on the pattern to the nearest hem or cuff opening, metres (capped at
         1; the hem is where it is below :data:`HEM_BAND`, :func:`pixel_hem`).
@@ -274,6 +275,12 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         inband = (key_dist[tris] < pattern.band).any(1) & ~behind[tris].any(1)
         for layer in ("front", "back"):
             parts[inband & (layers == LAYER_CODES[layer])] = PART_CODES[f"{rib}_{layer}"]
+    # Hems and cuffs: a turned-up double layer, stiffer than the body (:mod:`.sim`): the
+    # triangles that reach into the hem band, layer by layer, where no other part is.
+    inhem = (hem_dist[tris] < HEM_BAND).any(1) & (parts == PART_CODES["body"])
+    inhem &= layers != LAYER_CODES["collar"]
+    for layer in ("front", "back"):
+        parts[inhem & (layers == LAYER_CODES[layer])] = PART_CODES[f"hem_{layer}"]
     # Drop the points no triangle kept (an outline point beside a sliver the centroid test
     # removed): MuJoCo's flexcomp leaves them out, and its vertices must be the mesh's.
     used = np.unique(tris)

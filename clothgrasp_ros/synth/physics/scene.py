@@ -35,7 +35,7 @@ __all__ = [
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 6
+ENGINE_VERSION = 7
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. The real frames' garments
@@ -135,6 +135,7 @@ class PhysicsConfig:
             "collar_young": self.sim.collar_young,
             "rib_young": self.sim.rib_young,
             "waistband_young": self.sim.waistband_young,
+            "hem_young": self.sim.hem_young,
             "collar_thickness": self.sim.collar_thickness,
             "height_range": list(self.height_range),
             "max_tilt_deg": self.max_tilt_deg,
@@ -229,7 +230,9 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
         except SimulationDiverged:
             # A fold across a stiff part starts it bent by 180 degrees around the rod (MuJoCo's
             # bending rests flat): that start diverges at any step; the part goes soft then.
-            soft = replace(cfg.sim, collar_young=0.0, rib_young=0.0, waistband_young=0.0)
+            soft = replace(
+                cfg.sim, collar_young=0.0, rib_young=0.0, waistband_young=0.0, hem_young=0.0
+            )
             settled, sim_info = simulate(mesh, kind, start, vel, grip, soft, pose)
             sim_info["soft"] = True
         sim_info["retried"] = True

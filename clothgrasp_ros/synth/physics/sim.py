@@ -64,6 +64,10 @@ MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.
 
 _LOG = logging.getLogger(__name__)
 
+#: Least area of a triangle in a stiff part's bending flex, m^2 (1 mm^2; a triangle of the
+#: 4 cm mesh has about 700 mm^2).
+MIN_STIFF_AREA = 1e-6
+
 
 @contextlib.contextmanager
 def _warnings_to_log(mujoco):
@@ -125,9 +129,9 @@ class SimSettings:
     collar_young : float
         Young's modulus of the collar's stand and fall, Pa (plate bending only, MuJoCo's
         ``elastic2d="bend"`` on a second flex over their triangles; 0: none).
-    rib_young, waistband_young : float
-        The same for a t-shirt's rib neck and for the waistband of pants (a stiff double
-        layer), Pa.
+    rib_young, waistband_young, hem_young : float
+        The same for a t-shirt's rib neck, for the waistband of pants (a stiff double
+        layer) and for the hems and cuffs (a turned-up double layer), Pa.
     collar_thickness : float
         The stiff parts' thickness for the bending rigidity ``E t^3 / (12 (1 - nu^2))``,
         metres (two layers and an interlining).
@@ -143,6 +147,7 @@ class SimSettings:
     collar_young: float = 2.0e5
     rib_young: float = 1.0e5
     waistband_young: float = 2.0e5
+    hem_young: float = 1.0e5
     collar_thickness: float = 0.002
 
 
@@ -228,7 +233,7 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     vel = np.zeros_like(v)
     info = {"pose": pose}
     grip = None
-    # A hand takes the body, not a stiff part (the collar band, a rib neck, a waistband): a
+    # A hand takes the body, not a stiff part (the collar band, a rib neck, a waistband, a hem): a
     # vertex moved by the hand there would bend the part around one point.
     body = (
         np.unique(mesh.tris[mesh.tri_part == 0])
@@ -320,7 +325,7 @@ def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):
 
 
 def _stiff_flexes(mesh, settings, skip=()) -> str:
-    """Bending-only flexes over the stiff parts (collar, rib neck, waistband), on the cloth's bodies.
+    """Bending-only flexes over the stiff parts (collar, rib neck, waistband, hems), on the cloth's bodies.
 
     They share the cloth's vertex bodies (``cloth_i``) and add plate bending
     to their triangles alone (no contact, no mass, no edge constraints: the
@@ -337,11 +342,17 @@ def _stiff_flexes(mesh, settings, skip=()) -> str:
         "collar": settings.collar_young,
         "neckband": settings.rib_young,
         "waistband": settings.waistband_young,
+        "hem": settings.hem_young,
     }
+    # Slivers (the body's mesh has a few along its outline, of no area) bend nothing and
+    # made the bending diverge at the first step (a hem strip): they stay in the cloth only.
+    p = mesh.verts[mesh.tris]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    part = np.where(area > MIN_STIFF_AREA, mesh.tri_part, PART_CODES["body"])
     out = []
     for name, code in PART_CODES.items():
         e = young.get(name.split("_")[0], 0.0)
-        tris = mesh.tris[mesh.tri_part == code]
+        tris = mesh.tris[part == code]
         if code == PART_CODES["body"] or e <= 0 or len(tris) < 2 or name in skip:
             continue
         ids, local = np.unique(tris, return_inverse=True)
@@ -385,7 +396,8 @@ def _compile(mujoco, mesh, settings, timestep, mass):
 
     MuJoCo refuses some pairs of bending flexes that share vertices ("constant metric
     factor is rank-deficient": a pants' front and back waistband meeting at the side
-    seams, 1 scene in about 300; each alone compiles). Then the first part (in
+    seams, 1 scene in about 300 while the flexes held the mesh's slivers, which they no
+    longer do; each alone compiled). Then the first part (in
     :data:`~.mesh.PART_CODES` order) whose removal lets the model compile goes soft,
     else every stiff part: deterministic, and the scenes that compile are unchanged.
     """

@@ -89,7 +89,7 @@ class PhysicsConfig:
     ----------
     spacing : float
         Mesh edge length for the simulation, metres (4 cm: about 600 vertices
-        for a t-shirt; a scene takes about 3.4 s on one core, docs/synth_physics.md).
+        for a t-shirt; a scene takes about 2.8 s on one core, docs/synth_physics.md).
     sim : SimSettings
     smooth : int
         Taubin iterations on the settled mesh and after each subdivision (half that

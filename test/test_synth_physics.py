@@ -340,7 +340,7 @@ def test_stiff_parts_mujoco_cannot_bend_together_go_soft_one_by_one(monkeypatch)
     import mujoco
 
     from clothgrasp_ros.synth.generator import sample_seed
-    from clothgrasp_ros.synth.physics import sim
+    from clothgrasp_ros.synth.physics import sim, stiff
     from clothgrasp_ros.synth.physics.mesh import build_mesh
     from clothgrasp_ros.synth.physics.patterns import make_pattern
 
@@ -351,7 +351,7 @@ def test_stiff_parts_mujoco_cannot_bend_together_go_soft_one_by_one(monkeypatch)
     m = build_mesh(make_pattern("pants", rng), 0.04, 2.0 * st.radius + 0.0015)
     model, soft = sim._compile(mujoco, m, st, st.timestep, 0.3)
     assert soft == [] and model.nflex == 5  # the slivers left out: it builds whole
-    monkeypatch.setattr(sim, "MIN_STIFF_AREA", 0.0)
+    monkeypatch.setattr(stiff, "MIN_STIFF_AREA", 0.0)
     with pytest.raises(ValueError, match="rank-deficient"):
         mujoco.MjModel.from_xml_string(sim._mjcf(m, st, st.timestep, 0.3))
     model, soft = sim._compile(mujoco, m, st, st.timestep, 0.3)

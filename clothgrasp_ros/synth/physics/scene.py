@@ -230,10 +230,7 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
         except SimulationDiverged:
             # A fold across a stiff part starts it bent by 180 degrees around the rod (MuJoCo's
             # bending rests flat): that start diverges at any step; the part goes soft then.
-            soft = replace(
-                cfg.sim, collar_young=0.0, rib_young=0.0, waistband_young=0.0, hem_young=0.0
-            )
-            settled, sim_info = simulate(mesh, kind, start, vel, grip, soft, pose)
+            settled, sim_info = simulate(mesh, kind, start, vel, grip, cfg.sim.soft(), pose)
             sim_info["soft"] = True
         sim_info["retried"] = True
 

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -72,7 +72,7 @@ def _warnings_to_log(mujoco):
 
     A divergence is read from ``data.warning`` and the scene simulated again
     (:mod:`.scene`), so MuJoCo's own text ("Nan, Inf or huge value in QACC ...
-    The simulation is unstable") only alarmed the user: ``synth`` printed 24 of
+    The simulation is unstable") only alarmed the user: ``synth`` printed 30 of
     them for 300 scenes that all came out whole. The handler is process-wide;
     the previous one is put back.
     """
@@ -146,6 +146,10 @@ class SimSettings:
     waistband_young: float = 2.0e5
     hem_young: float = 1.0e5
     collar_thickness: float = 0.002
+
+    def soft(self) -> "SimSettings":
+        """These settings with every stiff part soft (the four Young's moduli above set to 0)."""
+        return replace(self, collar_young=0.0, rib_young=0.0, waistband_young=0.0, hem_young=0.0)
 
 
 def _rod_fold(p, n, c, rod):
@@ -419,8 +423,8 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     window = int(round(st.settle_window / dt)) if st.settle_window > 0 else 0
     first = int(np.ceil((until + st.min_settle) / dt))
     last, settled, done = None, False, steps
-    w = mujoco.mjtWarning
-    bad = (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
+    kinds = mujoco.mjtWarning
+    bad = (kinds.mjWARN_BADQPOS, kinds.mjWARN_BADQVEL, kinds.mjWARN_BADQACC)
     with _warnings_to_log(mujoco):
         for i in range(steps):
             t = i * dt
@@ -433,7 +437,7 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
             # MuJoCo resets an unstable simulation to its rest state and goes on (a flat cloth,
             # silently): a bad position, velocity or acceleration warning is a divergence here
             # (a velocity past 1e10 m/s is caught as such before any acceleration is).
-            if any(data.warning[w].number for w in bad):
+            if any(data.warning[k].number for k in bad):
                 raise SimulationDiverged(
                     f"the cloth simulation diverged at t = {t:.3f} s (dt {dt})"
                 )

@@ -222,7 +222,7 @@ GRID = [
     (region, conf, area)
     for region in ("class", "keypart")
     for conf in (0.6, 0.7, 0.8)
-    for area in (200, 400)
+    for area in (400, 1000, 2000, 3000, 4000, 5000)
 ]
 
 

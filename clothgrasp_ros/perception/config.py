@@ -131,7 +131,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_min_confidence: float = param(
-        0.7,
+        0.6,
         "net: least mean probability of its class over a key-part region for a detection "
         "(lower: more detections, more false ones)",
         low=0.0,
@@ -139,7 +139,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_min_area_px: int = param(
-        400,
+        3000,
         "net: smallest key-part region kept (pixels of the 640 x 480 frame)",
         low=0,
         high=307200,

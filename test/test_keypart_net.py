@@ -441,6 +441,38 @@ def test_an_interrupted_training_resumes_where_it_stopped(tiny, tmp_path, monkey
     assert resumed.data == whole.data
 
 
+def test_own_frames_are_repeated_to_their_share_of_an_epoch():
+    from clothgrasp_ros.perception.keypart.net.training import epoch_indices
+
+    train = np.ones(220, bool)
+    own = np.arange(220) < 20
+    idx = epoch_indices(train, own, 0.5)  # 20 own frames beside 200 scenes: each 10 times
+    assert np.array_equal(np.bincount(idx, minlength=220), np.where(own, 10, 1))
+    third = np.bincount(epoch_indices(train, own, 0.25), minlength=220)
+    assert third[0] == 3 and third[20] == 1  # 60 of 260 examples: round(1/3 * 200 / 20)
+    train[:18] = False  # held-out frames are not repeated; a share below 1 each stays 1
+    idx = epoch_indices(train, own, 0.01)
+    assert np.array_equal(np.bincount(idx, minlength=220), train.astype(int))
+    assert np.array_equal(epoch_indices(train), np.flatnonzero(train))
+    assert np.array_equal(epoch_indices(train, np.ones(220, bool), 0.5), np.flatnonzero(train))
+
+
+def test_train_net_refuses_a_bad_own_share(tiny):
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.training import train_net
+
+    _, _, cache, paths = tiny
+    kw = dict(loader=load_sample, epochs=1, cache_dir=cache)
+    for share, own, match in (
+        (1.0, [True] + [False] * 5, "own_share must be a number in"),
+        (0.5, None, "own_share needs own"),
+        (0.5, [True] * 2, "one bool per sample"),
+        (0.5, [False] * 6, "both the own frames and other samples"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            train_net(paths, own=own, own_share=share, **kw)
+
+
 def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monkeypatch, capsys):
     pytest.importorskip("torch")
     from clothgrasp_ros import cli
@@ -495,7 +527,12 @@ def test_train_command_takes_several_datasets_and_some_channels(
                              "--quiet"]) == 0  # fmt: skip
     meta = NetModel(mixed.read_bytes(), str(mixed)).meta["trained"]
     assert meta["samples"] + meta["held_out"] == 3 + 6
+    # the own frames repeated to half of each epoch: trains, and needs a second dataset
+    assert cli.main(first + ["--dataset", str(scenes), "--out", str(mixed), "--epochs", "1",
+                             "--own-share", "0.5", "--quiet"]) == 0  # fmt: skip
     capsys.readouterr()
+    assert cli.main(first + ["--out", str(mixed), "--own-share", "0.5", "--quiet"]) == 2
+    assert "--own-share needs a second --dataset" in capsys.readouterr().err
     assert cli.main(argv + ["--channels", "height,ir"]) == 2
     assert "channels must be distinct names" in capsys.readouterr().err
     paper = ["train", "--detector", "paper", "--dataset", str(scenes), "--out", str(out)]

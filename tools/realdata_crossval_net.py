@@ -9,13 +9,16 @@ frames are also scored with the base net alone.  Needs torch (the ``learn``
 extra).
 
     python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR]
-        [--mix DIR:N ...] [--json OUT.json]
+        [--mix DIR:N ...] [--own-share S] [--json OUT.json]
 
 ``--mix DIR:N``: the first N labelled samples of the synthetic dataset DIR
 join every fine-tuning (as ``clothgrasp train --dataset FRAMES --labels
 LABELS --dataset DIR`` does), so that the net keeps what its base learnt
 from them (without them, a session's held-out towels and blankets, which
-no other session has, were lost: 5 of 15 textiles rejected).
+no other session has, were lost: 5 of 15 textiles rejected).  ``--own-share
+S``: the real frames are repeated to make that share of each epoch's
+examples (``clothgrasp train --own-share``), so that 20 of them still weigh
+against the 200 synthetic scenes.
 """
 
 from __future__ import annotations
@@ -49,6 +52,14 @@ def main(argv=None) -> int:
         metavar="DIR:N",
         help="add the first N samples of this synthetic dataset to each fine-tuning",
     )
+    ap.add_argument(
+        "--own-share",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --mix: share of each epoch's examples that are the real frames "
+        "(clothgrasp train --own-share)",
+    )
     ap.add_argument("--json", help="write the per-frame records and the summary here")
     args = ap.parse_args(argv)
     if not FRAMES.is_dir():
@@ -69,14 +80,16 @@ def main(argv=None) -> int:
     def loader(path):
         return load_sample(path, labels=str(LABELS) if path in real else None)
 
+    if args.own_share is not None and not mixed:
+        ap.error("--own-share needs --mix")
+
     def detector_for(train):
+        paths = [s.pcd_path for s in train] + mixed
+        share = {}
+        if args.own_share is not None:
+            share = {"own": [p in real for p in paths], "own_share": args.own_share}
         tuned = train_net(
-            [s.pcd_path for s in train] + mixed,
-            config,
-            loader=loader,
-            base=args.base,
-            epochs=args.epochs,
-            lr=args.lr,
+            paths, config, loader=loader, base=args.base, epochs=args.epochs, lr=args.lr, **share
         )
         print(tuned.summary().splitlines()[0], file=sys.stderr)
         return GraspDetector(config, model=tuned.model)

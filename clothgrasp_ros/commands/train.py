@@ -76,6 +76,15 @@ def register(p):
         help="net: comma-separated input channels (default all: height,nx,ny,nz,dr,dg,db,outline)",
     )
     p.add_argument(
+        "--own-share",
+        type=float,
+        default=None,
+        metavar="S",
+        help="net: share of each epoch's examples taken from the first --dataset (your "
+        "labelled frames, repeated) when other datasets follow it (e.g. 0.5: your 20 frames "
+        "weigh as much as 200 synthetic scenes; default: every sample once an epoch)",
+    )
+    p.add_argument(
         "--seed",
         type=int,
         default=None,
@@ -98,7 +107,7 @@ def run(args) -> int:
     if args.detector is not None:
         config = dataclasses.replace(config, keypart_detector=args.detector)
     trainer = detector_trainer(config.keypart_detector)
-    samples, labels_of = [], {}
+    samples, labels_of, first = [], {}, 0
     for i, folder in enumerate(args.dataset):
         labels = args.labels if i == 0 else None  # --labels labels the first --dataset
         names = list_samples(folder, labels)
@@ -109,6 +118,8 @@ def run(args) -> int:
             samples.append(os.path.join(folder, name + ".pcd"))
             if labels is not None:
                 labels_of[samples[-1]] = labels
+        if i == 0:
+            first = len(samples)
     options = {}
     if args.max_negatives is not None:
         if args.max_negatives == "all":
@@ -126,6 +137,11 @@ def run(args) -> int:
     for opt in ("epochs", "seed"):
         if getattr(args, opt) is not None:
             options[opt] = getattr(args, opt)
+    if args.own_share is not None:
+        if len(args.dataset) < 2:
+            raise ValueError("--own-share needs a second --dataset (e.g. synthetic scenes)")
+        options["own_share"] = args.own_share
+        options["own"] = [i < first for i in range(len(samples))]
     if args.channels is not None:
         options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     base = args.base

@@ -43,7 +43,15 @@ from .unet import (
     load_onnx_weights,
 )
 
-__all__ = ["TrainedNet", "train_net", "examples", "answer_of", "DEFAULT_EPOCHS", "MIN_EXAMPLES"]
+__all__ = [
+    "TrainedNet",
+    "train_net",
+    "examples",
+    "answer_of",
+    "epoch_indices",
+    "DEFAULT_EPOCHS",
+    "MIN_EXAMPLES",
+]
 
 #: Epochs of a training without ``epochs``.
 DEFAULT_EPOCHS = 30
@@ -82,6 +90,36 @@ def answer_of(y: np.ndarray) -> Optional[str]:
     """The key-part label of a label image (its key-part class with the most pixels), or None."""
     counts = [np.count_nonzero(y == CLASSES.index(k)) for k in KEYPART_CLASSES]
     return KEYPART_CLASSES[int(np.argmax(counts))] if max(counts) > 0 else None
+
+
+def epoch_indices(train: np.ndarray, own=None, own_share: Optional[float] = None) -> np.ndarray:
+    """The sample indices of one epoch (before shuffling).
+
+    Parameters
+    ----------
+    train : (N,) bool
+        The training samples (not held out).
+    own : (N,) bool, optional
+        A robot owner's own frames.
+    own_share : float in (0, 1), optional
+        Their share of the epoch: each own training sample is repeated
+        ``round(own_share / (1 - own_share) * others / owns)`` times (at least once),
+        the others once.  None, or no own or no other training sample: each once.
+
+    Returns
+    -------
+    (M,) int64
+        E.g. 20 own and 200 other samples at 0.5: the 200, then each own one 10 times.
+    """
+    idx = np.flatnonzero(np.asarray(train, bool))
+    if own_share is None or own is None:
+        return idx
+    own = np.asarray(own, bool)
+    mine, other = idx[own[idx]], idx[~own[idx]]
+    if not len(mine) or not len(other):
+        return idx
+    reps = max(1, int(round(own_share / (1.0 - own_share) * len(other) / len(mine))))
+    return np.concatenate([other, np.repeat(mine, reps)])
 
 
 def _held_out(name: str) -> bool:
@@ -186,6 +224,8 @@ def train_net(
     threads: int = 1,
     weight_power: float = 0.5,
     channels=CHANNELS,
+    own=None,
+    own_share: Optional[float] = None,
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -230,6 +270,14 @@ def train_net(
         The input channels, distinct names of :data:`.channels.CHANNELS` (ignored with
         ``base``: the base's); the cache keeps all of them, so a net of other channels
         reuses it.
+    own : sequence of bool, optional
+        Per sample (``samples``' order): True for a robot owner's own labelled frames,
+        False for the synthetic scenes trained beside them (used with ``own_share``).
+    own_share : float in (0, 1), optional
+        The share of each epoch's examples that are the ``own`` samples: they are
+        repeated (each time augmented anew) so that a few real frames beside hundreds of
+        synthetic scenes, which keep what the base learnt from them, still weigh this
+        much.  None: every training sample once an epoch.
 
     Returns
     -------
@@ -253,6 +301,20 @@ def train_net(
         raise ValueError("train_net: samples given as paths need a loader (path -> Sample)")
     if epochs is not None and int(epochs) < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs!r}")
+    if own_share is not None:
+        if not (isinstance(own_share, (int, float)) and 0.0 < float(own_share) < 1.0):
+            raise ValueError(f"own_share must be a number in (0, 1), got {own_share!r}")
+        if own is None or len(own) != len(samples):
+            raise ValueError(
+                f"own_share needs own, one bool per sample ({len(samples)}), got "
+                f"{None if own is None else len(own)}"
+            )
+        own = np.asarray(own, bool)
+        if own.all() or not own.any():
+            raise ValueError(
+                "own_share needs both the own frames and other samples (e.g. a synthetic "
+                "--dataset after the labelled frames)"
+            )
     cache_dir = cache_dir or default_cache_dir()
     base_net = None
     if base is not None:
@@ -276,6 +338,7 @@ def train_net(
     if val.all():
         val[:] = False  # too few samples to hold one out
     tr = ~val
+    idx = epoch_indices(tr, own, own_share)
     if epochs is None:
         n_tr = max(int(tr.sum()), 1)
         epochs = (
@@ -321,6 +384,8 @@ def train_net(
         "channels": list(channels),
         "base": hashlib.sha1(base_net.data).hexdigest() if base_net is not None else None,
     }
+    if own_share is not None:  # (only then: the runs of before keep their checkpoints' names)
+        run["epoch_samples"] = np.bincount(idx, minlength=len(names)).tolist()
     run_key = hashlib.sha1(json.dumps(run, sort_keys=True).encode()).hexdigest()
     ckpt = os.path.join(cache_dir, f"run-{run_key}.pt")
     history: List[dict] = []
@@ -331,7 +396,6 @@ def train_net(
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])
         history, start = state["history"], state["epoch"]
-    idx = np.flatnonzero(tr)
     bar = tqdm(range(start, int(epochs)), desc="epochs", unit="epoch", disable=not progress)
     bns = [m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)]
     for epoch in bar:

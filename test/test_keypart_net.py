@@ -30,6 +30,7 @@ from clothgrasp_ros.perception.keypart.net.model import (
     NetModel,
     append_metadata,
     bundled_net_path,
+    load_net,
     read_metadata,
 )
 from clothgrasp_ros.perception.pipeline import GraspDetector
@@ -115,6 +116,39 @@ def test_merged_regions_join_a_key_part_split_between_classes():
     # key parts together not above the garment: no region
     p[1, 10:20, 10:30] = 0.95
     assert best_region(p, 0.0, 1, merge=True) is None
+
+
+def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch):
+    import types
+
+    from clothgrasp_ros.perception.keypart.net import detector as net_detector
+
+    det = NetDetector(GraspDetectorConfig(keypart_detector="net"), model=load_net())
+    p = np.zeros((len(CLASSES), 120, 160), np.float32)
+    p[1] = 1.0
+    _blob(p, CLASSES.index("waist"), slice(20, 30), slice(100, 140), 0.9)  # 40 x 160 px
+    garment = np.zeros((480, 640), bool)
+    garment[60:400, 100:600] = True
+    frame = types.SimpleNamespace(shape=(480, 640), garment=garment, garment_outline=garment)
+    net_region = np.zeros((480, 640), bool)  # the blob at the frame's scale (bilinear,
+    net_region[80:120, 400:560] = True  # which leaves out its four corner pixels)
+    for r, c in ((80, 400), (80, 559), (119, 400), (119, 559)):
+        net_region[r, c] = False
+    bands = {}
+    monkeypatch.setattr(net_detector, "waist_band_region", lambda g, m, gap_px: bands["band"])
+    # a band along another opening (the gap between flat legs), 2.5 % over the net's waist
+    far = np.zeros((480, 640), bool)
+    far[110:130, 100:416] = True
+    bands["band"] = far
+    label, mask, _ = det._region(frame, p)
+    assert label == "waist" and np.array_equal(mask, net_region)
+    # the band through the net's waist (covering all of it) is the region
+    through = np.zeros((480, 640), bool)
+    through[70:130, 300:600] = True
+    bands["band"] = through
+    assert np.array_equal(det._region(frame, p)[1], through)
+    bands["band"] = None  # no band found: the net's region
+    assert np.array_equal(det._region(frame, p)[1], net_region)
 
 
 def test_labels_fill_the_visible_polygon_only():

@@ -10,7 +10,8 @@ the best region whose score reaches ``net_min_confidence`` and whose area
 (in frame pixels) reaches ``net_min_area_px`` is the answer, brought to the
 frame's resolution and kept on the garment (a neck on the raised mask, so
 that it encloses the opening, a waist on the outline, extended to the whole
-band with ``waist_band_extend``).  No such region: no
+band with ``waist_band_extend`` when that band covers at least
+:data:`BAND_MIN_SHARE` of the net's region).  No such region: no
 detection (how textiles and hidden key parts are rejected).
 """
 
@@ -33,6 +34,13 @@ from .model import NetModel, load_net
 __all__ = ["NetDetector", "best_region"]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
+#: Least share of the net's waist region that the waistband found from it must cover to
+#: replace it: the band search may follow another opening of the garment (the gap between
+#: flat pants' legs) far from where the net put the waist.  Chosen on the training seeds'
+#: held-out scenes (docs/accuracy.md): 0.25 locates as many waists as no band at all (22
+#: of 29 physics, 24 of 25 procedural, against 9 and 22 with any overlap) and keeps the
+#: procedural pants' grasp points (both right 80 %; 16 % at 0.5 and without the band).
+BAND_MIN_SHARE = 0.25
 
 
 def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge: bool = False):
@@ -181,7 +189,8 @@ class NetDetector:
             # along the waist opening as the paper's chain does (grasp selection insets
             # the region's ends)
             band = waist_band_region(frame.garment, mask, gap_px=self.config.opening_gap_px)
-            if band is not None and (band & mask).any():
+            covered = 0 if band is None else np.count_nonzero(band & mask)
+            if covered and covered >= BAND_MIN_SHARE * np.count_nonzero(mask):
                 mask = band & np.asarray(frame.garment_outline, bool)
         if not mask.any():
             return None, None, 0.0

@@ -151,6 +151,27 @@ def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch
     assert np.array_equal(det._region(frame, p)[1], net_region)
 
 
+def test_the_least_area_is_a_share_of_the_view_at_any_resolution():
+    import types
+
+    det = NetDetector(GraspDetectorConfig(keypart_detector="net"), model=load_net())
+    p = np.zeros((len(CLASSES), 120, 160), np.float32)
+    p[1] = 1.0
+    _blob(p, CLASSES.index("neck_shirt"), slice(40, 60), slice(60, 70), 0.9)  # 200 net px
+    for rows, cols in ((480, 640), (240, 320), (960, 1280)):
+        garment = np.ones((rows, cols), bool)
+        frame = types.SimpleNamespace(shape=(rows, cols), garment=garment, garment_outline=garment)
+        # 200 of 160 x 120 net pixels: 3,200 pixels of a 640 x 480 frame, over the 3,000
+        assert det._region(frame, p)[0] == "neck_shirt", (rows, cols)
+    small = np.zeros_like(p)
+    small[1] = 1.0
+    _blob(small, CLASSES.index("neck_shirt"), slice(40, 58), slice(60, 70), 0.9)  # 180 px
+    for rows, cols in ((480, 640), (240, 320)):
+        garment = np.ones((rows, cols), bool)
+        frame = types.SimpleNamespace(shape=(rows, cols), garment=garment, garment_outline=garment)
+        assert det._region(frame, small)[0] is None  # 2,880 of 640 x 480: under 3,000
+
+
 def test_labels_fill_the_visible_polygon_only():
     garment = np.zeros((480, 640), bool)
     garment[100:400, 100:500] = True

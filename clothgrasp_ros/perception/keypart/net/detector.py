@@ -41,6 +41,8 @@ NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 #: of 29 physics, 24 of 25 procedural, against 9 and 22 with any overlap) and keeps the
 #: procedural pants' grasp points (both right 80 %; 16 % at 0.5 and without the band).
 BAND_MIN_SHARE = 0.25
+#: The frame size (pixels) in which ``net_min_area_px`` is counted: the Kinect's 640 x 480.
+AREA_FRAME_PX = 640 * 480
 
 
 def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge: bool = False):
@@ -168,11 +170,12 @@ class NetDetector:
         """(label, (H, W) bool region, confidence) of the best region, or (None, None, 0.0)."""
         H, W = frame.shape
         h, w = prob.shape[1:]
-        scale = (H * W) / float(h * w)
+        # net_min_area_px is in pixels of a 640 x 480 frame: the same share of the view
+        # whatever the camera's resolution (as training's validation reads it)
         found = best_region(
             prob,
             self.config.net_min_confidence,
-            self.config.net_min_area_px / scale,
+            self.config.net_min_area_px * (h * w) / float(AREA_FRAME_PX),
             merge=self.config.net_region == "keypart",
         )
         if found is None:

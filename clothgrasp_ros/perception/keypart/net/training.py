@@ -33,7 +33,7 @@ from ...config import GraspDetectorConfig
 from .augment import augment
 from .cache import cached_example, default_cache_dir
 from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
-from .detector import best_region
+from .detector import AREA_FRAME_PX, best_region
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
 from .unet import (
     DEFAULT_MID_DILATION,
@@ -181,7 +181,7 @@ def _evaluate(net, Xn, Y, weights, config, batch):
         return float("nan"), float("nan"), float("nan")
     net.eval()
     loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
-    scale = 640 * 480 / float(Y.shape[1] * Y.shape[2])
+    scale = AREA_FRAME_PX / float(Y.shape[1] * Y.shape[2])
     with torch.no_grad():
         for i in range(0, len(Xn), batch):
             xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])

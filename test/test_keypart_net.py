@@ -593,6 +593,8 @@ def test_train_command_takes_several_datasets_and_some_channels(
     paper = ["train", "--detector", "paper", "--dataset", str(scenes), "--out", str(out)]
     assert cli.main(paper + ["--channels", "height", "--quiet"]) == 2
     assert "takes no --channels" in capsys.readouterr().err
+    assert cli.main(paper + ["--dataset", str(links), "--own-share", "0.5", "--quiet"]) == 2
+    assert "takes no --own-share" in capsys.readouterr().err
 
 
 # -------------------------------------------------------------------- the model file

@@ -118,9 +118,14 @@ def test_merged_regions_join_a_key_part_split_between_classes():
     assert best_region(p, 0.0, 1, merge=True) is None
 
 
-def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch):
+def _flat_frame(garment):
+    """The fields of a Frame that the net detector's region step reads."""
     import types
 
+    return types.SimpleNamespace(shape=garment.shape, garment=garment, garment_outline=garment)
+
+
+def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch):
     from clothgrasp_ros.perception.keypart.net import detector as net_detector
 
     det = NetDetector(GraspDetectorConfig(keypart_detector="net"), model=load_net())
@@ -129,7 +134,7 @@ def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch
     _blob(p, CLASSES.index("waist"), slice(20, 30), slice(100, 140), 0.9)  # 40 x 160 px
     garment = np.zeros((480, 640), bool)
     garment[60:400, 100:600] = True
-    frame = types.SimpleNamespace(shape=(480, 640), garment=garment, garment_outline=garment)
+    frame = _flat_frame(garment)
     net_region = np.zeros((480, 640), bool)  # the blob at the frame's scale (bilinear,
     net_region[80:120, 400:560] = True  # which leaves out its four corner pixels)
     for r, c in ((80, 400), (80, 559), (119, 400), (119, 559)):
@@ -152,23 +157,19 @@ def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch
 
 
 def test_the_least_area_is_a_share_of_the_view_at_any_resolution():
-    import types
-
     det = NetDetector(GraspDetectorConfig(keypart_detector="net"), model=load_net())
     p = np.zeros((len(CLASSES), 120, 160), np.float32)
     p[1] = 1.0
     _blob(p, CLASSES.index("neck_shirt"), slice(40, 60), slice(60, 70), 0.9)  # 200 net px
     for rows, cols in ((480, 640), (240, 320), (960, 1280)):
-        garment = np.ones((rows, cols), bool)
-        frame = types.SimpleNamespace(shape=(rows, cols), garment=garment, garment_outline=garment)
+        frame = _flat_frame(np.ones((rows, cols), bool))
         # 200 of 160 x 120 net pixels: 3,200 pixels of a 640 x 480 frame, over the 3,000
         assert det._region(frame, p)[0] == "neck_shirt", (rows, cols)
     small = np.zeros_like(p)
     small[1] = 1.0
     _blob(small, CLASSES.index("neck_shirt"), slice(40, 58), slice(60, 70), 0.9)  # 180 px
     for rows, cols in ((480, 640), (240, 320)):
-        garment = np.ones((rows, cols), bool)
-        frame = types.SimpleNamespace(shape=(rows, cols), garment=garment, garment_outline=garment)
+        frame = _flat_frame(np.ones((rows, cols), bool))
         assert det._region(frame, small)[0] is None  # 2,880 of 640 x 480: under 3,000
 
 
@@ -582,9 +583,21 @@ def test_train_command_takes_several_datasets_and_some_channels(
                              "--quiet"]) == 0  # fmt: skip
     meta = NetModel(mixed.read_bytes(), str(mixed)).meta["trained"]
     assert meta["samples"] + meta["held_out"] == 3 + 6
-    # the own frames repeated to half of each epoch: trains, and needs a second dataset
+    # the own frames repeated to half of each epoch: the first dataset's samples are the own
+    # ones, and it needs a second dataset
+    from clothgrasp_ros.perception.keypart.net import training
+
+    calls = []
+    real_epoch_indices = training.epoch_indices
+
+    def recorded(train, own=None, own_share=None):
+        calls.append((list(own), own_share))
+        return real_epoch_indices(train, own, own_share)
+
+    monkeypatch.setattr(training, "epoch_indices", recorded)
     assert cli.main(first + ["--dataset", str(scenes), "--out", str(mixed), "--epochs", "1",
                              "--own-share", "0.5", "--quiet"]) == 0  # fmt: skip
+    assert calls == [([True] * 3 + [False] * 6, 0.5)]
     capsys.readouterr()
     assert cli.main(first + ["--out", str(mixed), "--own-share", "0.5", "--quiet"]) == 2
     assert "--own-share needs a second --dataset" in capsys.readouterr().err

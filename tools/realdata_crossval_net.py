@@ -62,6 +62,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--json", help="write the per-frame records and the summary here")
     args = ap.parse_args(argv)
+    if args.own_share is not None and not args.mix:
+        ap.error("--own-share needs --mix")
     if not FRAMES.is_dir():
         print(f"{FRAMES}: the real frames are not here (shared/ folder)", file=sys.stderr)
         return 2
@@ -79,9 +81,6 @@ def main(argv=None) -> int:
 
     def loader(path):
         return load_sample(path, labels=str(LABELS) if path in real else None)
-
-    if args.own_share is not None and not mixed:
-        ap.error("--own-share needs --mix")
 
     def detector_for(train):
         paths = [s.pcd_path for s in train] + mixed

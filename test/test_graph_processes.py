@@ -2,8 +2,10 @@
 
 import os
 import pathlib
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -133,6 +135,65 @@ def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
                 proc.kill()
                 proc.wait()
     assert proc.returncode == 0
+
+
+class _StuckGraph(GraphProcesses):
+    """Children that ignore SIGINT and wait in ``stuck_here`` (stop's SIGUSR1 path)."""
+
+    def command(self, name):
+        code = (
+            "import faulthandler, signal, time\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "faulthandler.register(signal.SIGUSR1, all_threads=True)\n"
+            "def stuck_here():\n"
+            "    print('ready', flush=True)\n"
+            "    time.sleep(120)\n"
+            "stuck_here()\n"
+        )
+        return [sys.executable, "-c", code]
+
+
+def test_stop_kills_a_stuck_child_and_keeps_its_stacks(tmp_path):
+    graph = _StuckGraph("unused.pcd", 1.0, 0, "f", str(tmp_path))
+    p = graph.start("wrinkle_node")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and "ready" not in graph.log_tail("wrinkle_node"):
+        time.sleep(0.05)
+    t0 = time.monotonic()
+    assert graph.stop(timeout=0.5) == {"wrinkle_node": None}
+    assert p.poll() is not None and time.monotonic() - t0 < 10
+    assert "stuck_here" in graph.hung_logs["wrinkle_node"], graph.hung_logs
+
+
+def test_executable_prints_its_stacks_on_sigusr1_and_goes_on(tmp_path):
+    """``kill -USR1`` on a node: every thread's stack on stderr; it keeps running; Ctrl-C exits 0."""
+    log = tmp_path / "wrinkle_node.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "clothgrasp_ros.nodes.wrinkle_node"],
+            env=_env(),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and "listening" not in log.read_text():
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGUSR1)
+        while time.monotonic() < deadline and "spin" not in log.read_text():
+            time.sleep(0.1)
+        assert "Current thread" in log.read_text() and "spin" in log.read_text(), log.read_text()
+        assert proc.poll() is None
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 0, log.read_text()
 
 
 def test_startup_errors_one_line_no_traceback(tmp_path, model_path):

@@ -130,11 +130,13 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
     finally:
         if driver is not None and driver.poll() is None:
             driver.kill()
-        status = graph.stop()
+        # 20 s: Ctrl-C's clean exit under the load of a whole test run; a child still running
+        # then is killed, and its threads' stacks (SIGUSR1) are in the message
+        status = graph.stop(timeout=20.0)
         ex.shutdown()
         probe.node.destroy_node()
         rclpy.try_shutdown(context=context)
-        assert status == {n: 0 for n in NODES}, status
+        assert status == {n: 0 for n in NODES}, (status, graph.hung_logs)
 
 
 def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(

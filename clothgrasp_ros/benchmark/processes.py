@@ -150,6 +150,8 @@ class GraphProcesses:
         self._logs = {}
         #: name -> exit status of the last :meth:`stop` (None: killed after the timeout).
         self.exit_status: Dict[str, Optional[int]] = {}
+        #: name -> the end of the log (with its threads' stacks) of each child :meth:`stop` killed.
+        self.hung_logs: Dict[str, str] = {}
 
     def env(self) -> dict:
         env = dict(os.environ)
@@ -227,7 +229,13 @@ class GraphProcesses:
         return " | ".join(text[-lines:])
 
     def stop(self, timeout: float = 10.0) -> Dict[str, Optional[int]]:
-        """SIGINT every child, wait up to ``timeout`` s, then SIGKILL; returns name -> exit status."""
+        """SIGINT every child, wait up to ``timeout`` s, then SIGKILL; returns name -> exit status.
+
+        A child still running after ``timeout`` is first sent SIGUSR1 (the
+        executables print every thread's stack on it, see
+        :mod:`~clothgrasp_ros.nodes.lifecycle`); the end of its log is kept in
+        :attr:`hung_logs` for the caller's error message.
+        """
         for p in self.procs.values():
             if p.poll() is None:
                 try:
@@ -236,13 +244,23 @@ class GraphProcesses:
                     pass
         deadline = time.monotonic() + timeout
         status = {}
+        self.hung_logs = {}
         for name, p in self.procs.items():
             try:
                 status[name] = p.wait(timeout=max(deadline - time.monotonic(), 0.1))
             except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
                 status[name] = None
+        for name, p in self.procs.items():
+            if status[name] is None and p.poll() is None:
+                try:
+                    p.send_signal(signal.SIGUSR1)
+                    p.wait(timeout=2.0)  # the stacks are printed; the child goes on waiting
+                except (OSError, subprocess.TimeoutExpired):
+                    pass
+                self.hung_logs[name] = self.log_tail(name, lines=80)
+                if p.poll() is None:
+                    p.kill()
+                p.wait()
         for log in self._logs.values():
             log.close()
         self.exit_status = dict(status)

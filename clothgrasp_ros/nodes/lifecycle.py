@@ -15,10 +15,17 @@ needed for a tested behaviour:
   ``KeyboardInterrupt`` wherever the main thread is, and inside rclpy's
   ``take_message`` it surfaces as a pybind11 ``RuntimeError`` (a traceback,
   exit 1).
+
+Each executable also registers :mod:`faulthandler` on SIGUSR1: ``kill -USR1 PID``
+prints every thread's Python stack to the node's stderr (a node that does not
+stop on Ctrl-C shows where it waits; :meth:`GraphProcesses.stop
+<clothgrasp_ros.benchmark.processes.GraphProcesses.stop>` asks for it before it
+kills a child).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import threading
@@ -57,6 +64,8 @@ def init_rclpy(
         signal.signal(
             signal.SIGINT, lambda signum, frame: None
         )  # rclpy's handler alone stops the executor
+        if hasattr(signal, "SIGUSR1"):
+            faulthandler.register(signal.SIGUSR1, all_threads=True)
     try:
         rclpy.init(args=args)
     except Exception as exc:  # rclpy's RCLError: unparsable --ros-args, a params file rcl refuses

@@ -45,7 +45,7 @@
     model_path: ""
     # net: least mean probability of its class over a key-part region for a detection (lower: more detections, more false ones) [0.0 - 1.0]
     net_min_confidence: 0.6
-    # net: smallest key-part region kept (pixels of a 640 x 480 frame: the same share of the view at other resolutions) [0 - 307200]
+    # net: smallest key-part region kept (pixels of a 640 x 480 frame with the table 1 m from the camera: the same area on the table at other distances and resolutions) [0 - 307200]
     net_min_area_px: 3000
     # net: what a key-part region is: class (connected pixels whose most probable class is one key-part class) or keypart (connected pixels whose key-part classes together outweigh the table and the garment, labelled by the largest of them) [one of: class, keypart]
     net_region: keypart

@@ -118,11 +118,13 @@ def test_merged_regions_join_a_key_part_split_between_classes():
     assert best_region(p, 0.0, 1, merge=True) is None
 
 
-def _flat_frame(garment):
+def _flat_frame(garment, plane=None):
     """The fields of a Frame that the net detector's region step reads."""
     import types
 
-    return types.SimpleNamespace(shape=garment.shape, garment=garment, garment_outline=garment)
+    return types.SimpleNamespace(
+        shape=garment.shape, garment=garment, garment_outline=garment, plane=plane
+    )
 
 
 def test_a_waistband_replaces_the_nets_waist_only_where_it_covers_it(monkeypatch):
@@ -171,6 +173,37 @@ def test_the_least_area_is_a_share_of_the_view_at_any_resolution():
     for rows, cols in ((480, 640), (240, 320)):
         frame = _flat_frame(np.ones((rows, cols), bool))
         assert det._region(frame, small)[0] is None  # 2,880 of 640 x 480: under 3,000
+
+
+def test_the_least_area_is_the_same_on_the_table_at_any_distance():
+    from clothgrasp_ros.perception.keypart.net.detector import min_region_px
+
+    # 3000 px of a 640 x 480 frame at 1 m: 187.5 px of the 160 x 120 net output
+    assert min_region_px(3000, (120, 160)) == pytest.approx(187.5)
+    assert min_region_px(3000, (120, 160), (0.0, 0.0, -1.0, 1.0)) == pytest.approx(187.5)
+    assert min_region_px(3000, (120, 160), (0.0, 0.0, -1.0, 2.0)) == pytest.approx(187.5 / 4)
+    assert min_region_px(3000, (120, 160), (0.0, 0.0, 2.0, -1.0)) == pytest.approx(187.5 * 4)
+    # a tilted table: the distance along its unit normal, whatever the coefficients' scale
+    n = np.array([0.6, 0.0, -0.8]) * 3.0
+    assert min_region_px(3000, (120, 160), (*n, 3.0 * 1.25)) == pytest.approx(187.5 / 1.25**2)
+    # no sensible table distance: bounded to 0.3-3 m
+    assert min_region_px(3000, (120, 160), (0.0, 0.0, -1.0, 0.0)) == pytest.approx(187.5 / 0.09)
+    assert min_region_px(3000, (60, 80), (0.0, 0.0, -1.0, 9.0)) == pytest.approx(187.5 / 4 / 9)
+
+    det = NetDetector(GraspDetectorConfig(keypart_detector="net"), model=load_net())
+    p = np.zeros((len(CLASSES), 120, 160), np.float32)
+    p[1] = 1.0
+    _blob(p, CLASSES.index("neck_shirt"), slice(40, 58), slice(60, 70), 0.9)  # 180 net px
+    garment = np.ones((480, 640), bool)
+    assert det._region(_flat_frame(garment, (0.0, 0.0, -1.0, 1.0)), p)[0] is None
+    # the same region seen from 1.2 m covers 1.44 times the table: kept
+    assert det._region(_flat_frame(garment, (0.0, 0.0, -1.0, 1.2)), p)[0] == "neck_shirt"
+    big = np.zeros_like(p)
+    big[1] = 1.0
+    _blob(big, CLASSES.index("neck_shirt"), slice(40, 60), slice(60, 70), 0.9)  # 200 net px
+    assert det._region(_flat_frame(garment, (0.0, 0.0, -1.0, 1.0)), big)[0] == "neck_shirt"
+    # from 0.8 m the same pixels are 0.64 of that area: under the least
+    assert det._region(_flat_frame(garment, (0.0, 0.0, -1.0, 0.8)), big)[0] is None
 
 
 def test_labels_fill_the_visible_polygon_only():

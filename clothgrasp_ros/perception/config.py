@@ -140,8 +140,8 @@ class GraspDetectorConfig:
     )
     net_min_area_px: int = param(
         3000,
-        "net: smallest key-part region kept (pixels of a 640 x 480 frame: the same share "
-        "of the view at other resolutions)",
+        "net: smallest key-part region kept (pixels of a 640 x 480 frame with the table "
+        "1 m from the camera: the same area on the table at other distances and resolutions)",
         low=0,
         high=307200,
         stage="keypart",

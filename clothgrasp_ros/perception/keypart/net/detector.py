@@ -7,7 +7,8 @@ neck_tshirt, waist).  The key part is the most confident connected region
 of one key-part class: the pixels whose most probable class it is, grouped
 into connected regions, each scored by the mean probability of its class;
 the best region whose score reaches ``net_min_confidence`` and whose area
-(in frame pixels) reaches ``net_min_area_px`` is the answer, brought to the
+reaches ``net_min_area_px`` (pixels of a 640 x 480 frame with the table 1 m
+away: :func:`min_region_px`) is the answer, brought to the
 frame's resolution and kept on the garment (a neck on the raised mask, so
 that it encloses the opening, a waist on the outline, extended to the whole
 band with ``waist_band_extend`` when that band covers at least
@@ -31,7 +32,7 @@ from ..openings import waist_band_region
 from .channels import CLASSES, KEYPART_CLASSES, frame_channels
 from .model import NetModel, load_net
 
-__all__ = ["NetDetector", "best_region"]
+__all__ = ["NetDetector", "best_region", "min_region_px"]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 #: Least share of the net's waist region that the waistband found from it must cover to
@@ -43,6 +44,45 @@ NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 BAND_MIN_SHARE = 0.25
 #: The frame size (pixels) in which ``net_min_area_px`` is counted: the Kinect's 640 x 480.
 AREA_FRAME_PX = 640 * 480
+#: The camera's distance to the table (m) at which ``net_min_area_px`` is counted: the same
+#: area on the table at any distance (a region's pixel count falls with the distance squared).
+AREA_TABLE_DISTANCE_M = 1.0
+#: Table distances (m) beyond which the area is scaled as at these bounds (a plane fitted
+#: through the camera or past the sensor's range is not a table).
+_TABLE_DISTANCE_RANGE_M = (0.3, 3.0)
+
+
+def min_region_px(min_area_px: float, net_shape, plane=None) -> float:
+    """``net_min_area_px`` in pixels of the net's output for a frame of table ``plane``.
+
+    Parameters
+    ----------
+    min_area_px : float
+        Pixels of a 640 x 480 frame (:data:`AREA_FRAME_PX`) with the table
+        :data:`AREA_TABLE_DISTANCE_M` from the camera.
+    net_shape : (int, int)
+        (h, w) of the net's output.
+    plane : (4,) float, optional
+        The frame's table plane ``a x + b y + c z + d = 0``
+        (:attr:`.results.Frame.plane`, camera frame, metres): the camera's
+        distance to it is ``|d| / |(a, b, c)|``.
+        None: the area is counted as at :data:`AREA_TABLE_DISTANCE_M`.
+
+    Returns
+    -------
+    float
+        The same share of the view at any resolution, and the same area on the
+        table at any distance: (AREA_TABLE_DISTANCE_M / distance)^2 of it.
+    """
+    h, w = net_shape
+    px = float(min_area_px) * (h * w) / float(AREA_FRAME_PX)
+    if plane is not None:
+        a, b, c, d = (float(v) for v in plane)
+        norm = np.sqrt(a * a + b * b + c * c)
+        distance = abs(d) / norm if norm > 0 else AREA_TABLE_DISTANCE_M
+        distance = float(np.clip(distance, *_TABLE_DISTANCE_RANGE_M))
+        px *= (AREA_TABLE_DISTANCE_M / distance) ** 2
+    return px
 
 
 def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge: bool = False):
@@ -170,12 +210,12 @@ class NetDetector:
         """(label, (H, W) bool region, confidence) of the best region, or (None, None, 0.0)."""
         H, W = frame.shape
         h, w = prob.shape[1:]
-        # net_min_area_px is in pixels of a 640 x 480 frame: the same share of the view
-        # whatever the camera's resolution (as training's validation reads it)
+        # net_min_area_px: pixels of a 640 x 480 frame with the table 1 m away, the same
+        # share of the view at any resolution and the same area on the table at any distance
         found = best_region(
             prob,
             self.config.net_min_confidence,
-            self.config.net_min_area_px * (h * w) / float(AREA_FRAME_PX),
+            min_region_px(self.config.net_min_area_px, (h, w), frame.plane),
             merge=self.config.net_region == "keypart",
         )
         if found is None:

@@ -181,6 +181,8 @@ def _evaluate(net, Xn, Y, weights, config, batch):
         return float("nan"), float("nan"), float("nan")
     net.eval()
     loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
+    # the area as seen: the cache keeps no table distance (the detector scales
+    # net_min_area_px by it, :func:`.detector.min_region_px`)
     scale = AREA_FRAME_PX / float(Y.shape[1] * Y.shape[2])
     with torch.no_grad():
         for i in range(0, len(Xn), batch):

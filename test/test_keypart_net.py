@@ -479,6 +479,30 @@ def test_default_epochs_give_a_small_dataset_enough_examples(tiny, monkeypatch):
     assert len(tuned.history) == 1  # fine-tuning: the default epochs
 
 
+def test_a_fine_tuning_starts_at_its_own_learning_rate(tiny, monkeypatch):
+    torch = pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net import training
+
+    _, path, cache, paths = tiny
+    rates = []
+    real_adam = torch.optim.Adam
+
+    def adam(params, lr):
+        rates.append(lr)
+        return real_adam(params, lr=lr)
+
+    monkeypatch.setattr(torch.optim, "Adam", adam)
+    kw = dict(loader=load_sample, batch_size=3, cache_dir=cache, epochs=1)
+    training.train_net(paths, **kw)
+    training.train_net(paths, base=path, **kw)
+    training.train_net(paths, base=path, lr=2e-4, **kw)
+    assert rates == [training.LR_SCRATCH, training.LR_FINE_TUNE, 2e-4]
+    assert training.LR_FINE_TUNE < training.LR_SCRATCH
+    for bad in (0, -1e-3, 1.5, float("nan"), "fast"):
+        with pytest.raises(ValueError, match="lr must be"):
+            training.train_net(paths, lr=bad, **kw)
+
+
 def test_the_papers_protocol_trains_and_evaluates_a_net(scenes, tmp_path, monkeypatch):
     pytest.importorskip("torch")
     from clothgrasp_ros import cli
@@ -577,6 +601,8 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     np.testing.assert_array_equal(tuned.mean, base.mean)  # fine-tuning keeps the normalisation
     assert cli.main(argv + ["--max-negatives", "2", "--quiet"]) == 2
     assert "takes no --max-negatives" in capsys.readouterr().err
+    assert cli.main(argv + ["--base", path, "--epochs", "1", "--lr", "0", "--quiet"]) == 2
+    assert "lr must be a number in (0, 1), got 0.0" in capsys.readouterr().err
 
 
 def test_train_command_takes_several_datasets_and_some_channels(
@@ -641,6 +667,8 @@ def test_train_command_takes_several_datasets_and_some_channels(
     assert "takes no --channels" in capsys.readouterr().err
     assert cli.main(paper + ["--dataset", str(links), "--own-share", "0.5", "--quiet"]) == 2
     assert "takes no --own-share" in capsys.readouterr().err
+    assert cli.main(paper + ["--lr", "1e-3", "--quiet"]) == 2
+    assert "takes no --lr" in capsys.readouterr().err
 
 
 # -------------------------------------------------------------------- the model file

@@ -36,7 +36,7 @@ from realdata_crossval import FRAMES, LABELS, session_crossval  # noqa: E402
 
 from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample  # noqa: E402
 from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.training import train_net  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.training import LR_FINE_TUNE, train_net  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 
@@ -44,7 +44,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="bundled", help="base net (default: bundled)")
     ap.add_argument("--epochs", type=int, default=15, help="fine-tuning epochs (default 15)")
-    ap.add_argument("--lr", type=float, default=1e-3, help="fine-tuning learning rate")
+    ap.add_argument(
+        "--lr",
+        type=float,
+        default=LR_FINE_TUNE,
+        help=f"fine-tuning learning rate (default {LR_FINE_TUNE:g}, clothgrasp train --base's)",
+    )
     ap.add_argument(
         "--mix",
         action="append",

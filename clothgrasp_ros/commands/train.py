@@ -70,6 +70,14 @@ def register(p):
         "534 samples: at least 16,000 examples)",
     )
     p.add_argument(
+        "--lr",
+        type=float,
+        default=None,
+        metavar="LR",
+        help="net: Adam's learning rate, cosine-decayed over the epochs (default 3e-3 from "
+        "scratch, 1e-3 with --base: a fine-tuning keeps what the base learnt)",
+    )
+    p.add_argument(
         "--channels",
         default=None,
         metavar="NAMES",
@@ -134,7 +142,7 @@ def run(args) -> int:
                     f"--max-negatives must be a number >= 0 or all, got {args.max_negatives!r}"
                 )
             options["max_negatives"] = max_neg
-    for opt in ("epochs", "seed"):
+    for opt in ("epochs", "seed", "lr"):
         if getattr(args, opt) is not None:
             options[opt] = getattr(args, opt)
     if args.own_share is not None:

@@ -57,6 +57,14 @@ __all__ = [
 DEFAULT_EPOCHS = 30
 #: Least number of (augmented) examples a net trained from scratch sees by default.
 MIN_EXAMPLES = 16000
+#: Adam's learning rate of a net trained from scratch (the bundled net's).
+LR_SCRATCH = 3e-3
+#: Adam's learning rate of a fine-tuning (``base``): the session cross-validation's
+#: (``tools/realdata_crossval_net.py``).  The rate from scratch undoes much of the base at
+#: once: the bundled net continued at 3e-3 on engine version 7's and the procedural training
+#: scenes read a validation loss of 0.335 after one epoch, where a net trained from scratch
+#: on them ended at 0.151.
+LR_FINE_TUNE = 1e-3
 
 
 def _example(task):
@@ -218,7 +226,7 @@ def train_net(
     epochs: Optional[int] = None,
     seed: int = 0,
     batch_size: int = 8,
-    lr: float = 3e-3,
+    lr: Optional[float] = None,
     widths=DEFAULT_WIDTHS,
     mid_dilation=DEFAULT_MID_DILATION,
     resolution=RESOLUTION,
@@ -251,8 +259,11 @@ def train_net(
         samples, as many as make :data:`MIN_EXAMPLES` examples (fewer did not learn:
         15 epochs of 91 physics scenes, about 170 steps, gave a validation key-part IoU
         of 0.002); a fine-tuning (``base``) keeps 30.
-    seed, batch_size, lr : int, int, float
-        Training settings (``lr``: Adam's, cosine-decayed to 5 % over the epochs).
+    seed, batch_size : int
+        Training settings.
+    lr : float, optional
+        Adam's learning rate, cosine-decayed to 5 % over the epochs; default
+        :data:`LR_SCRATCH` from scratch, :data:`LR_FINE_TUNE` with ``base``.
     widths : 4 ints
         The U-Net's widths (ignored with ``base``: the base's).
     mid_dilation : 2 ints
@@ -301,6 +312,8 @@ def train_net(
         raise ValueError("train_net: no samples")
     if loader is None and any(isinstance(s, (str, os.PathLike)) for s in samples):
         raise ValueError("train_net: samples given as paths need a loader (path -> Sample)")
+    if lr is not None and not (isinstance(lr, (int, float)) and 0 < float(lr) < 1):
+        raise ValueError(f"lr must be a number in (0, 1), got {lr!r}")
     if epochs is not None and int(epochs) < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs!r}")
     if own_share is not None:
@@ -348,6 +361,8 @@ def train_net(
             if base_net is not None
             else max(DEFAULT_EPOCHS, -(-MIN_EXAMPLES // n_tr))
         )
+    if lr is None:
+        lr = LR_FINE_TUNE if base_net is not None else LR_SCRATCH
     if base_net is not None:
         mean, std = base_net.mean, base_net.std
     else:

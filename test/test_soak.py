@@ -135,7 +135,9 @@ def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
     )
     assert report["failure"] is None
     assert report["alive_at_end"] == {n: True for n in NODES}
-    assert report["exit_status"] == {n: 0 for n in NODES}  # SIGINT: clean stop
+    # SIGINT: clean stop (a node killed instead would leave its threads' stacks in hung_logs)
+    assert report["exit_status"] == {n: 0 for n in NODES}, report["hung_logs"]
+    assert report["hung_logs"] == {}
     samples = report["samples"]
     assert len(samples) >= 8 and samples[0]["t_s"] < 1.0 and samples[-1]["t_s"] >= 8.0
     assert all(b["t_s"] > a["t_s"] for a, b in zip(samples, samples[1:]))

@@ -170,7 +170,9 @@ def run_graph_benchmark(
         ``rss_mib``, and the node's /diagnostics counters), ``alive_at_end``
         (process name -> still running when the window ended),
         ``exit_status`` (process name -> exit status after the final SIGINT;
-        0 is a clean stop, None killed after 10 s), ``failure`` (None, or
+        0 is a clean stop, None killed after 10 s), ``hung_logs`` (process name
+        -> the end of its log with its threads' stacks, for each one killed),
+        ``failure`` (None, or
         which node exited), and ``samples`` when ``sample_period_s`` > 0: a
         list of ``{"t_s", "load_average", "rss_mib": {process: MiB},
         "cpu_s": {process: s}, "diagnostics": {node: frame counters},
@@ -345,6 +347,7 @@ def run_graph_benchmark(
                 diag = dict(probe.diag)
                 graph.stop()
                 exit_status = dict(graph.exit_status)
+                hung_logs = dict(graph.hung_logs)
         finally:
             ex.shutdown()
             probe.node.destroy_node()
@@ -389,6 +392,7 @@ def run_graph_benchmark(
         "bringup": bool(bringup),
         "alive_at_end": alive,
         "exit_status": exit_status,
+        "hung_logs": hung_logs,
         "failure": failure,
         **(
             {"samples": samples, "sample_period_s": sample_period_s} if sample_period_s > 0 else {}

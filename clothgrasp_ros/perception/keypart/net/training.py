@@ -33,7 +33,7 @@ from ...config import GraspDetectorConfig
 from .augment import augment
 from .cache import cached_example, default_cache_dir
 from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
-from .detector import AREA_FRAME_PX, best_region
+from .detector import best_region, min_region_px
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
 from .unet import (
     DEFAULT_MID_DILATION,
@@ -189,9 +189,8 @@ def _evaluate(net, Xn, Y, weights, config, batch):
         return float("nan"), float("nan"), float("nan")
     net.eval()
     loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
-    # the area as seen: the cache keeps no table distance (the detector scales
-    # net_min_area_px by it, :func:`.detector.min_region_px`)
-    scale = AREA_FRAME_PX / float(Y.shape[1] * Y.shape[2])
+    # the area as seen (no plane: as at 1 m): the cache keeps no table distance
+    min_area = min_region_px(config.net_min_area_px, Y.shape[1:])
     with torch.no_grad():
         for i in range(0, len(Xn), batch):
             xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])
@@ -206,7 +205,7 @@ def _evaluate(net, Xn, Y, weights, config, batch):
                 found = best_region(
                     p,
                     config.net_min_confidence,
-                    config.net_min_area_px / scale,
+                    min_area,
                     merge=config.net_region == "keypart",
                 )
                 right += (found[0] if found else None) == answer_of(y)

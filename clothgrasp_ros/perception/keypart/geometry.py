@@ -21,6 +21,8 @@ __all__ = [
     "region_contour",
     "mask_holes",
     "opening_frame",
+    "padded_box",
+    "frame_centroids_rc",
 ]
 
 
@@ -163,14 +165,72 @@ def mask_holes(mask: np.ndarray, min_area: int = 1):
     if isinstance(min_area, bool) or not isinstance(min_area, (int, np.integer)) or min_area < 1:
         raise ValueError(f"min_area must be an integer >= 1, got {min_area!r}")
     H, W = m.shape
-    n, lab, stats, cen = cv2.connectedComponentsWithStats((~m).view(np.uint8), connectivity=4)
+    labels = np.zeros((H, W), np.int32)
+    box = padded_box(m, 1)
+    if box is None:  # no mask pixel: the background is one component, on the border
+        return labels, np.zeros(0, np.int64), np.zeros((0, 2), np.float64)
+    # Labelled on the mask's bounding box grown by one pixel (a key part is a small share of
+    # the frame: 4.4 -> 0.3 ms on the real frames' neck regions).  The same holes: every
+    # pixel outside the box is background that reaches the image border without entering
+    # the box, so a component that touches the crop's border (its one-pixel frame, or the
+    # image border where the box is clipped) is the outside in the whole frame too, and the
+    # components inside the crop are the whole frame's, in the same raster order.
+    r0, c0 = box[0].start, box[1].start
+    crop = m[box]
+    ch, cw = crop.shape
+    n, lab, stats, cen = cv2.connectedComponentsWithStats((~crop).view(np.uint8), connectivity=4)
     x, y, w, h, a = (stats[:, i] for i in range(5))
-    keep = (x > 0) & (y > 0) & (x + w < W) & (y + h < H) & (a >= int(min_area))
+    keep = (x > 0) & (y > 0) & (x + w < cw) & (y + h < ch) & (a >= int(min_area))
     keep[0] = False  # label 0: the pixels of the mask itself
     idx = np.flatnonzero(keep)
     lut = np.zeros(n, np.int32)
     lut[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
-    return lut[lab], a[idx].astype(np.int64), cen[idx][:, ::-1].astype(np.float64)
+    labels[box] = lut[lab]
+    area = a[idx].astype(np.int64)
+    return labels, area, frame_centroids_rc(cen[idx], area, r0, c0)
+
+
+def frame_centroids_rc(centroids_xy, areas, r0, c0):
+    """The frame's (row, col) centroids of components that OpenCV labelled on a crop.
+
+    ``cv2.connectedComponentsWithStats`` divides an integer sum of
+    coordinates by the area: the crop's sums (exact integers, recovered from
+    its centroids) moved by the crop's origin ``(r0, c0)`` give the bits that
+    labelling the whole frame gives.
+
+    Parameters
+    ----------
+    centroids_xy : (K, 2) float64, (x, y) = (col, row) on the crop, as OpenCV returns them
+    areas : (K,) int, pixels
+    r0, c0 : int, the crop's first row and column in the frame
+
+    Returns
+    -------
+    (K, 2) float64 (row, col) in the frame
+    """
+    area = np.asarray(areas, np.int64)[:, None]
+    sums = np.rint(np.asarray(centroids_xy, np.float64) * area) + np.array([c0, r0]) * area
+    return (sums / area)[:, ::-1].astype(np.float64)
+
+
+def padded_box(mask: np.ndarray, pad: int):
+    """Slices (rows, cols) of the bounding box of ``mask``'s True pixels grown by ``pad``
+    pixels on every side, its first row and column moved back to an even index, and
+    clipped to the image; None when ``mask`` has none.
+
+    The even start keeps OpenCV's 8-connected labelling, which scans 2 x 2 blocks from the
+    image's corner, numbering a crop's components in the whole frame's order.
+    """
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    H, W = mask.shape
+    r0, c0 = max(int(rows[0]) - pad, 0), max(int(cols[0]) - pad, 0)
+    return (
+        slice(r0 - r0 % 2, min(int(rows[-1]) + 1 + pad, H)),
+        slice(c0 - c0 % 2, min(int(cols[-1]) + 1 + pad, W)),
+    )
 
 
 def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
@@ -198,7 +258,8 @@ def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
     if len(areas) == 0:
         return None
     k = int(np.argmax(areas))
-    pts = np.argwhere(lab == k + 1).astype(np.float64)
+    box = padded_box(m, 1)  # the holes lie in the mask's bounding box
+    pts = (np.argwhere(lab[box] == k + 1) + [box[0].start, box[1].start]).astype(np.float64)
     centre = pts.mean(axis=0)
     cov = np.cov((pts - centre).T)
     w, v = np.linalg.eigh(cov)

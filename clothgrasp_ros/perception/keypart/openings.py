@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .geometry import mask_holes
+from .geometry import frame_centroids_rc, mask_holes, padded_box
 
 __all__ = ["opening_map", "hole_candidates", "waist_band_region", "neck_ring_region"]
 
@@ -63,6 +63,17 @@ def opening_map(garment_mask: np.ndarray, crack_px: int = 2, gap_px: int = 7, mi
     m = np.asarray(garment_mask)
     if m.ndim != 2 or m.dtype != bool:
         raise ValueError(f"garment_mask must be a 2-D bool array, got {m.dtype} {m.shape}")
+    labels = np.zeros(m.shape, np.int32)
+    # All on the mask's bounding box grown by twice the larger closing's reach and a pixel
+    # (the garment is about 60 % of a real frame: 6.6 -> 4 ms): a closing (a dilation, then
+    # an erosion) adds nothing farther than its reach from the mask, and the erosion, whose
+    # border OpenCV leaves neutral, sees only the dilation's zeros near the crop's edge, as
+    # it does in the whole frame; the holes and the components are the frame's
+    # (:func:`.geometry.mask_holes`, :func:`.geometry.frame_centroids_rc`).
+    box = padded_box(m, 2 * max(int(crack_px), int(gap_px)) + 1)
+    if box is None:
+        return labels, np.zeros(0, np.int64), np.zeros((0, 2), np.float64)
+    m = m[box]
     g1 = m
     if crack_px > 0:
         k = 2 * int(crack_px) + 1
@@ -84,7 +95,9 @@ def opening_map(garment_mask: np.ndarray, crack_px: int = 2, gap_px: int = 7, mi
     idx = np.flatnonzero(keep)
     lut = np.zeros(n, np.int32)
     lut[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
-    return lut[lab], a[idx].astype(np.int64), cen[idx][:, ::-1].astype(np.float64)
+    labels[box] = lut[lab]
+    area = a[idx].astype(np.int64)
+    return labels, area, frame_centroids_rc(cen[idx], area, box[0].start, box[1].start)
 
 
 def _openings(garment_mask, crack_px, gap_px, min_area, openings=None):

@@ -120,8 +120,10 @@
     grasp_method: improved
     # width of the ring around the key part where grasp candidates are taken (pixels) [1 - 200]
     ring_px: 20
-    # grasp points lie at least this far inside the garment's outer outline (pixels; more moves the neck points of a shirt lying flat off the neckline, which is on the outline) [0 - 50]
-    grasp_margin_px: 2
+    # grasp points lie at least this far inside the garment's outer outline (pixels; 12, the least that keeps them 10 px inside the labelled garment on the tuning scenes; less moves them less off a key part on the garment's edge, such as a shirt's neckline) [0 - 50]
+    grasp_margin_px: 12
+    # where an improved grasp point off the garment (or inside its margin) goes: nearest_candidate (the nearest wrinkle candidate on it) or nearest_pixel (the nearest pixel on it, the least move) [one of: nearest_candidate, nearest_pixel]
+    grasp_inside: nearest_pixel
 
 replay_node:
   ros__parameters:

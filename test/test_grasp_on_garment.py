@@ -7,7 +7,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from clothgrasp_ros.perception import labels as L
-from clothgrasp_ros.perception.grasp.select import BORDER_PX, keep_on_garment, select_grasps
+from clothgrasp_ros.perception.grasp.select import (
+    BORDER_PX,
+    keep_on_garment,
+    move_inside,
+    select_grasps,
+)
 
 H, W = 120, 160
 
@@ -25,6 +30,45 @@ def test_keep_on_garment_moves_only_the_bad_points():
     # without a garment mask only the border band counts
     out = keep_on_garment(np.array([[3, 80], [60, 140]]), cand, (H, W), None)
     np.testing.assert_array_equal(out, [[50, 40], [60, 140]])
+
+
+def test_move_inside_moves_the_bad_points_the_least():
+    allowed = np.zeros((H, W), bool)
+    allowed[20:100, 30:130] = True
+    pts = np.array([[50, 35], [50, 25], [60, 140], [2, 60], [10, 20]])
+    out = move_inside(pts, (H, W), allowed)
+    # on it: kept; 5 px left of it: its left column; beyond its right side: its last
+    # column; above it: its first row; beyond its corner: the corner
+    np.testing.assert_array_equal(out, [[50, 35], [50, 30], [60, 129], [20, 60], [20, 30]])
+    # without a garment mask only the border band counts
+    out = move_inside(np.array([[3, 80], [60, 155], [60, 80]]), (H, W), None)
+    np.testing.assert_array_equal(out, [[BORDER_PX, 80], [60, W - 1 - BORDER_PX], [60, 80]])
+    # nothing allowed: unchanged
+    out = move_inside(pts, (H, W), np.zeros((H, W), bool))
+    np.testing.assert_array_equal(out, pts)
+
+
+def test_improved_points_off_the_garment_move_to_its_nearest_pixel():
+    """A neck as wide as the garment: the improved rule's points (the opening's frame)
+    fall beyond the garment's top corners; nearest_pixel moves them 4 px (the margin)
+    inside the corners, nearest_candidate onto the wrinkles 50 px below."""
+    garment = np.zeros((H, W), bool)
+    garment[40:110, 62:98] = True
+    label_mask = np.zeros((H, W), np.uint8)
+    label_mask[42:62, 62:98] = L.LABEL_CODES[L.NECK_SHIRT]
+    label_mask[46:56, 66:94] = 0  # the opening
+    rc = np.array([[95, 70], [95, 90], [100, 80]])
+    xyz = np.column_stack([rc[:, 1] * 1e-3, rc[:, 0] * 1e-3, np.ones(3)]).astype(np.float32)
+    normals = np.tile(np.float32([0, 0, -1]), (3, 1))
+    scores = np.ones(3, np.float32)
+    args = (label_mask, rc, scores, xyz, normals)
+    far = select_grasps(*args, allowed=garment, margin_px=4)
+    near = select_grasps(*args, allowed=garment, margin_px=4, inside="nearest_pixel")
+    np.testing.assert_array_equal(far.rc, [[95, 70], [95, 90]])
+    np.testing.assert_array_equal(near.rc, [[44, 66], [44, 93]])
+    assert np.isfinite(near.xyz).all()  # 3D from the nearest candidates, as before
+    with pytest.raises(ValueError, match="inside must be one of"):
+        select_grasps(*args, inside="nearest")
 
 
 def _scene(rng):
@@ -45,11 +89,17 @@ def _scene(rng):
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), method=st.sampled_from(["improved", "paper"]))
-def test_grasp_points_always_on_the_garment_and_off_the_border(seed, method):
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    method=st.sampled_from(["improved", "paper"]),
+    inside=st.sampled_from(["nearest_candidate", "nearest_pixel"]),
+)
+def test_grasp_points_always_on_the_garment_and_off_the_border(seed, method, inside):
     rng = np.random.default_rng(seed)
     garment, label_mask, rc, scores, xyz, normals = _scene(rng)
-    g = select_grasps(label_mask, rc, scores, xyz, normals, method=method, allowed=garment)
+    g = select_grasps(
+        label_mask, rc, scores, xyz, normals, method=method, allowed=garment, inside=inside
+    )
     assert len(g.rc) in (0, 2)
     for r, c in g.rc:
         assert BORDER_PX <= r < H - BORDER_PX and BORDER_PX <= c < W - BORDER_PX, (r, c)

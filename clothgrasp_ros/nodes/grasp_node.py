@@ -395,6 +395,7 @@ class GraspNode(DetectorNode):
             method=self.params["grasp_method"],
             allowed=garment,
             margin_px=self.params["grasp_margin_px"],
+            inside=self.params["grasp_inside"],
         )
         codes = mask[mask > 0]
         label = L.CODE_LABELS[int(codes[0])] if codes.size else None

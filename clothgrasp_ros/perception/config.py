@@ -377,12 +377,21 @@ class GraspDetectorConfig:
     )
 
     grasp_margin_px: int = param(
-        2,
+        12,
         "grasp points lie at least this far inside the garment's outer outline (pixels; "
-        "more moves the neck points of a shirt lying flat off the neckline, which is on the "
-        "outline)",
+        "12, the least that keeps them 10 px inside the labelled garment on the tuning "
+        "scenes; less moves them less off a key part on the garment's edge, such as a "
+        "shirt's neckline)",
         low=0,
         high=50,
+        stage="grasp",
+    )
+    grasp_inside: str = param(
+        "nearest_pixel",
+        "where an improved grasp point off the garment (or inside its margin) goes: "
+        "nearest_candidate (the nearest wrinkle candidate on it) or nearest_pixel "
+        "(the nearest pixel on it, the least move)",
+        choices=("nearest_candidate", "nearest_pixel"),
         stage="grasp",
     )
 

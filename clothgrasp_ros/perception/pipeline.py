@@ -248,6 +248,7 @@ class GraspDetector:
                 method=self.config.grasp_method,
                 allowed=frame.garment_outline,
                 margin_px=self.config.grasp_margin_px,
+                inside=self.config.grasp_inside,
             )
         frame.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(

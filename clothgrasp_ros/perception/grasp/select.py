@@ -24,6 +24,7 @@ from .paper import select_grasp_neck, select_grasp_waist
 __all__ = [
     "select_grasps",
     "keep_on_garment",
+    "move_inside",
     "grasp_points_3d",
     "grasp_orientations",
     "GRASP_METHODS",
@@ -32,6 +33,8 @@ __all__ = [
 
 #: Values of ``grasp_method`` (:func:`select_grasps`).
 GRASP_METHODS = ("improved", "paper")
+#: Values of ``grasp_inside`` (:func:`select_grasps`'s ``inside``).
+GRASP_INSIDE = ("nearest_candidate", "nearest_pixel")
 
 
 # --------------------------------------------------------------- 3D points
@@ -195,6 +198,87 @@ def keep_on_garment(points_rc, candidates_rc, shape, allowed=None, border_px=BOR
     return pts
 
 
+def move_inside(points_rc, shape, allowed=None, border_px=BORDER_PX):
+    """Move each point outside ``allowed`` or in the border band to the nearest pixel that is neither.
+
+    The improved rule's points are placed from the key part's geometry and may
+    fall just off the garment or inside its margin; moving them the least
+    distance keeps them where the geometry put them (the nearest wrinkle
+    candidate, :func:`keep_on_garment`, lay a median 12 px and up to 85 px away
+    on the procedural tuning scenes).
+
+    Parameters
+    ----------
+    points_rc : (k, 2) int ndarray
+        Pixels (row, col).
+    shape : (int, int)
+        (H, W) of the image.
+    allowed : (H, W) bool ndarray or None
+        Where a point may lie; None: anywhere out of the border band.
+    border_px : int
+        Width of the image's border band, pixels.
+
+    Returns
+    -------
+    (k, 2) int ndarray
+        Each point unchanged when allowed, else the allowed pixel nearest to
+        it (Euclidean; the first in row-major order on a tie); unchanged when
+        no pixel is allowed.  Two points moved onto one pixel stay there (the
+        caller checks).
+    """
+    pts = np.array(points_rc, int).reshape(-1, 2)
+    ok = _allowed_at(pts, shape, allowed, border_px)
+    if ok.all():
+        return pts
+    h, w = shape
+    b = int(border_px)
+    band = np.zeros((h, w), bool)
+    band[b : h - b, b : w - b] = True
+    if allowed is not None:
+        band &= np.asarray(allowed, bool)
+    free = np.argwhere(band)
+    if len(free) == 0:
+        return pts
+    for i in np.flatnonzero(~ok):
+        d2 = ((free - pts[i]) ** 2).sum(axis=1)
+        pts[i] = free[int(np.argmin(d2))]
+    return pts
+
+
+def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, border_px, margin_px):
+    """The improved rule's points moved the least into the margin (``inside="nearest_pixel"``).
+
+    The points come from the key part's geometry; each one off the garment's
+    inner part (``margin_px`` inside its outline, out of the border band) goes
+    to its nearest pixel there (:func:`move_inside`).  Their 3D points come
+    from the wrinkle candidates on the whole garment: the candidates within the
+    margin are as good for that, and on physics scenes the vesselness maxima
+    crowd at the garment's edge (26 of a pair of pants' 27 candidates within
+    6 px of its outline), so leaving them out lost the grasp.  None where the
+    geometry is missing, fewer than two candidates lie on the garment, or both
+    points land on one pixel (the caller's rules then apply).
+    """
+    on = _allowed_at(rc, mask.shape, allowed, border_px)
+    if on.sum() < 2:
+        return None
+    rc, xyz, normals = rc[on], np.asarray(xyz)[on], np.asarray(normals)[on]
+    targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
+    if targets is None:
+        return None
+    H, W = mask.shape
+    t_rc = np.rint(targets).astype(int)
+    t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
+    t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
+    inner = inner_mask(allowed, margin_px) if allowed is not None and margin_px else allowed
+    t_rc = move_inside(t_rc, mask.shape, inner, border_px)
+    if not _allowed_at(t_rc, mask.shape, inner, border_px).all():
+        return None  # nothing inside the margin
+    if len(np.unique(t_rc, axis=0)) < len(t_rc):
+        return None
+    p, n = points_from_candidates(t_rc, rc, xyz, normals)
+    return GraspResult(rc=t_rc, xyz=p, normals=n, indices=())
+
+
 def select_grasps(
     label_mask: np.ndarray,
     rc: np.ndarray,
@@ -206,6 +290,7 @@ def select_grasps(
     allowed: Optional[np.ndarray] = None,
     border_px: int = BORDER_PX,
     margin_px: int = 0,
+    inside: str = "nearest_candidate",
 ) -> GraspResult:
     """Grasp selection of grasp_node: Algorithm 2 (necks) or 3 (waist).
 
@@ -235,6 +320,11 @@ def select_grasps(
     margin_px : int
         The points lie at least this many pixels inside ``allowed``'s outer
         boundary (:func:`..scene.outline.inner_mask`; its holes keep their rim).
+    inside : {"nearest_candidate", "nearest_pixel"}
+        Where the improved rule's point that is not allowed goes: the nearest
+        wrinkle candidate that is (:func:`keep_on_garment`), or the nearest
+        allowed pixel (:func:`move_inside`), its 3D point then from the
+        candidates on the whole garment (:func:`_improved_nearest_pixel`).
 
     Returns
     -------
@@ -249,6 +339,8 @@ def select_grasps(
     """
     if method not in GRASP_METHODS:
         raise ValueError(f"method must be 'improved' or 'paper', got {method!r}")
+    if inside not in GRASP_INSIDE:
+        raise ValueError(f"inside must be one of {GRASP_INSIDE}, got {inside!r}")
     empty = empty_grasp()
     label_mask = np.asarray(label_mask)
     codes = np.unique(label_mask[label_mask > 0])
@@ -257,6 +349,12 @@ def select_grasps(
     label = L.CODE_LABELS.get(int(codes[0]))
     mask = label_mask == codes[0]
     rc = np.asarray(rc).reshape(-1, 2)
+    if method == "improved" and inside == "nearest_pixel":
+        found = _improved_nearest_pixel(
+            mask, label, rc, xyz, normals, allowed, border_px, margin_px
+        )
+        if found is not None:
+            return found
     if allowed is not None and margin_px:
         allowed = inner_mask(allowed, margin_px)
     ok = _allowed_at(rc, mask.shape, allowed, border_px)

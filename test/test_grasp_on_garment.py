@@ -48,6 +48,34 @@ def test_move_inside_moves_the_bad_points_the_least():
     np.testing.assert_array_equal(out, pts)
 
 
+def test_move_inside_equals_the_whole_frame_search():
+    """The window searched first gives the whole frame's nearest pixel, ties included."""
+    import cv2
+
+    from clothgrasp_ros.perception.grasp.select import _allowed_at
+
+    rng = np.random.default_rng(11)
+    for k in range(200):
+        h, w = int(rng.integers(20, 300)), int(rng.integers(20, 400))
+        m = np.zeros((h, w), np.uint8)
+        for _ in range(int(rng.integers(0, 4))):
+            centre = (int(rng.integers(0, w)), int(rng.integers(0, h)))
+            axes = (int(rng.integers(2, 150)), int(rng.integers(2, 120)))
+            cv2.ellipse(m, centre, axes, float(rng.integers(0, 180)), 0, 360, 1, -1)
+        allowed = m.view(bool) if k % 5 else None
+        pts = np.column_stack([rng.integers(0, h, 3), rng.integers(0, w, 3)])
+        b = int(rng.integers(0, 12))
+        band = np.zeros((h, w), bool)
+        band[b : h - b, b : w - b] = True
+        if allowed is not None:
+            band &= allowed
+        free, ref = np.argwhere(band), pts.copy()
+        for i in np.flatnonzero(~_allowed_at(pts, (h, w), allowed, b)):
+            if len(free):
+                ref[i] = free[int(np.argmin(((free - pts[i]) ** 2).sum(1)))]
+        np.testing.assert_array_equal(move_inside(pts, (h, w), allowed, b), ref)
+
+
 def test_improved_points_off_the_garment_move_to_its_nearest_pixel():
     """A neck as wide as the garment: the improved rule's points (the opening's frame)
     fall beyond the garment's top corners; nearest_pixel moves them 4 px (the margin)

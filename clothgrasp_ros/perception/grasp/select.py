@@ -236,13 +236,29 @@ def move_inside(points_rc, shape, allowed=None, border_px=BORDER_PX):
     band[b : h - b, b : w - b] = True
     if allowed is not None:
         band &= np.asarray(allowed, bool)
-    free = np.argwhere(band)
-    if len(free) == 0:
-        return pts
+    free = None
     for i in np.flatnonzero(~ok):
+        r, c = pts[i]
+        # The window of radius _NEAR_PX first: an allowed pixel at most that far in it is the
+        # nearest of the frame (any pixel outside is farther), and its row-major order is the
+        # frame's; the whole frame otherwise.
+        r0, c0 = max(r - _NEAR_PX, 0), max(c - _NEAR_PX, 0)
+        win = np.argwhere(band[r0 : r + _NEAR_PX + 1, c0 : c + _NEAR_PX + 1]) + [r0, c0]
+        d2 = ((win - pts[i]) ** 2).sum(axis=1)
+        if len(win) and d2.min() <= _NEAR_PX**2:
+            pts[i] = win[int(np.argmin(d2))]
+            continue
+        if free is None:
+            free = np.argwhere(band)
+            if len(free) == 0:
+                return pts
         d2 = ((free - pts[i]) ** 2).sum(axis=1)
         pts[i] = free[int(np.argmin(d2))]
     return pts
+
+
+#: Radius (pixels) of the window :func:`move_inside` searches first.
+_NEAR_PX = 32
 
 
 def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, border_px, margin_px):

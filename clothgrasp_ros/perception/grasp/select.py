@@ -261,7 +261,11 @@ def move_inside(points_rc, shape, allowed=None, border_px=BORDER_PX):
 _NEAR_PX = 32
 
 
-def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, border_px, margin_px):
+#: :func:`_improved_nearest_pixel`'s answer when the key part has no such geometry.
+_NO_GEOMETRY = "no geometry"
+
+
+def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, inner, border_px):
     """The improved rule's points moved the least into the margin (``inside="nearest_pixel"``).
 
     The points come from the key part's geometry; each one off the garment's
@@ -271,8 +275,10 @@ def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, border_px, m
     margin are as good for that, and on physics scenes the vesselness maxima
     crowd at the garment's edge (26 of a pair of pants' 27 candidates within
     6 px of its outline), so leaving them out lost the grasp.  None where the
-    geometry is missing, fewer than two candidates lie on the garment, or both
-    points land on one pixel (the caller's rules then apply).
+    geometry is missing (then :data:`_NO_GEOMETRY`: whether a neck has an opening does
+    not depend on the candidates), fewer than two candidates lie on the garment, or both
+    points land on one pixel (the caller's rules then apply).  ``inner``: ``allowed``
+    less its margin.
     """
     on = _allowed_at(rc, mask.shape, allowed, border_px)
     if on.sum() < 2:
@@ -280,12 +286,11 @@ def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, border_px, m
     rc, xyz, normals = rc[on], np.asarray(xyz)[on], np.asarray(normals)[on]
     targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
     if targets is None:
-        return None
+        return _NO_GEOMETRY
     H, W = mask.shape
     t_rc = np.rint(targets).astype(int)
     t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
     t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
-    inner = inner_mask(allowed, margin_px) if allowed is not None and margin_px else allowed
     t_rc = move_inside(t_rc, mask.shape, inner, border_px)
     if not _allowed_at(t_rc, mask.shape, inner, border_px).all():
         return None  # nothing inside the margin
@@ -365,21 +370,21 @@ def select_grasps(
     label = L.CODE_LABELS.get(int(codes[0]))
     mask = label_mask == codes[0]
     rc = np.asarray(rc).reshape(-1, 2)
-    if method == "improved" and inside == "nearest_pixel":
-        found = _improved_nearest_pixel(
-            mask, label, rc, xyz, normals, allowed, border_px, margin_px
-        )
-        if found is not None:
+    inner = inner_mask(allowed, margin_px) if allowed is not None and margin_px else allowed
+    geometry = method == "improved"
+    if geometry and inside == "nearest_pixel":
+        found = _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, inner, border_px)
+        if isinstance(found, GraspResult):
             return found
-    if allowed is not None and margin_px:
-        allowed = inner_mask(allowed, margin_px)
+        geometry = found is None  # no geometry: the paper's rule below, without asking again
+    allowed = inner
     ok = _allowed_at(rc, mask.shape, allowed, border_px)
     if not ok.all():
         rc, scores = rc[ok], np.asarray(scores)[ok] if scores is not None else None
         xyz, normals = np.asarray(xyz)[ok], np.asarray(normals)[ok]
         if len(rc) < 2:
             return empty
-    if method == "improved":
+    if geometry:
         targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
         if targets is not None:
             H, W = mask.shape

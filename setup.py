@@ -82,8 +82,11 @@ setup(
             "ruff>=0.5",  # the linter .ci/run runs (ruff.toml)
             "selenium>=4.15",  # the annotation page in Debian's chromium (test_annotate_browser)
         ],
-        # `clothgrasp synth --engine physics`: MuJoCo's flex cloth, CPU only; docs/synth_physics.md
-        "physics": ["mujoco>=4.0"],
+        # `clothgrasp synth --engine physics`: MuJoCo's flex cloth, CPU only; docs/synth_physics.md.
+        # Pinned: a scene is the same bytes only with the same MuJoCo, and 4.2.0 makes other
+        # scenes (seed 7's first 100: 77 visible key parts against 76) and accepts the
+        # stiff flexes that 4.1 refuses together (test_synth_physics)
+        "physics": ["mujoco==4.1.0"],
         # `clothgrasp train --detector net` (torch, CPU; tools/setup.sh installs the CPU wheel
         # torch==2.13.0: a plain `pip install torch` pulls a CUDA build) and its export checks
         "learn": ["torch>=2.4", "onnx>=1.16", "onnxruntime>=1.18"],

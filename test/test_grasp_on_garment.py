@@ -141,3 +141,19 @@ def test_no_allowed_candidate_no_grasp():
     assert len(g.rc) == 0
     with pytest.raises(ValueError, match="allowed must have shape"):
         select_grasps(label_mask, rc, scores, xyz, normals, allowed=np.zeros((2, 2), bool))
+
+
+def test_without_an_opening_both_rules_give_the_papers_points():
+    """A neck region with no hole has no improved geometry: either rule falls back to
+    Algorithm 2 on the candidates inside the margin, with the same answer."""
+    rng = np.random.default_rng(8)
+    pairs = 0
+    for _ in range(20):
+        garment, label_mask, rc, scores, xyz, normals = _scene(rng)
+        args = (label_mask, rc, scores, xyz, normals)
+        a = select_grasps(*args, allowed=garment, margin_px=12, inside="nearest_candidate")
+        b = select_grasps(*args, allowed=garment, margin_px=12, inside="nearest_pixel")
+        np.testing.assert_array_equal(a.rc, b.rc)
+        assert a.indices == b.indices
+        pairs += len(b.rc) == 2
+    assert pairs >= 10  # most scenes give a pair: the comparison is not of empty answers

@@ -274,11 +274,14 @@ def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, inner, borde
     from the wrinkle candidates on the whole garment: the candidates within the
     margin are as good for that, and on physics scenes the vesselness maxima
     crowd at the garment's edge (26 of a pair of pants' 27 candidates within
-    6 px of its outline), so leaving them out lost the grasp.  None where the
-    geometry is missing (then :data:`_NO_GEOMETRY`: whether a neck has an opening does
-    not depend on the candidates), fewer than two candidates lie on the garment, or both
-    points land on one pixel (the caller's rules then apply).  ``inner``: ``allowed``
-    less its margin.
+    6 px of its outline), so leaving them out lost the grasp.  ``inner`` is
+    ``allowed`` less its margin.
+
+    Returns the GraspResult; :data:`_NO_GEOMETRY` when the key part has no such
+    geometry (whether a neck has an opening does not depend on the candidates, so
+    the caller does not ask again); None when fewer than two candidates lie on the
+    garment, no pixel lies inside the margin, or both points land on one pixel (the
+    caller's rules then apply).
     """
     on = _allowed_at(rc, mask.shape, allowed, border_px)
     if on.sum() < 2:

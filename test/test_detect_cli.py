@@ -50,7 +50,8 @@ def test_detect_finds_the_ground_truth_of_synthetic_scenes(scenes, capsys, tmp_p
         # points 12 px inside that outline, 15-21 px from the truth (both match at a margin of
         # 6 px; at 2 px with nearest_candidate, the rule before, one did)
         matched = [max(box_iou(t, f) for f in found) > 0.5 for t in truth]
-        assert sum(matched) >= (0 if i == 4 else 2), (i, truth, found)
+        if i != 4:
+            assert sum(matched) >= 2, (i, truth, found)
         for p in d["grasp_points"]:
             assert (
                 0.5 < p["xyz"][2] < 1.5 and p["normal"][2] < 0

@@ -102,9 +102,7 @@ def select_grasp_neck(candidates_rc, keypart_mask, ring_px=15, scores=None, min_
     # dilated on the region's box grown by the kernel's reach only (the same pixels:
     # OpenCV's dilation ignores what lies beyond the image border); 3.9 -> 0.4 ms on the
     # real frames' neck regions
-    box = padded_box(region, int(ring_px))
-    if box is None:
-        return None
+    box = padded_box(region, int(ring_px))  # region holds the mask: not empty
     crop = region[box]
     ring[box] = cv2.dilate(crop, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))) & (1 - crop)
     H, W = m.shape

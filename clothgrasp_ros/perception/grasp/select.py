@@ -261,6 +261,15 @@ def move_inside(points_rc, shape, allowed=None, border_px=BORDER_PX):
 _NEAR_PX = 32
 
 
+def _target_pixels(targets, shape):
+    """(k, 2) int: the improved rule's (row, col) targets rounded and clipped to the image."""
+    H, W = shape
+    t_rc = np.rint(targets).astype(int)
+    t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
+    t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
+    return t_rc
+
+
 #: :func:`_improved_nearest_pixel`'s answer when the key part has no such geometry.
 _NO_GEOMETRY = "no geometry"
 
@@ -290,11 +299,7 @@ def _improved_nearest_pixel(mask, label, rc, xyz, normals, allowed, inner, borde
     targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
     if targets is None:
         return _NO_GEOMETRY
-    H, W = mask.shape
-    t_rc = np.rint(targets).astype(int)
-    t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
-    t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
-    t_rc = move_inside(t_rc, mask.shape, inner, border_px)
+    t_rc = move_inside(_target_pixels(targets, mask.shape), mask.shape, inner, border_px)
     if not _allowed_at(t_rc, mask.shape, inner, border_px).all():
         return None  # nothing inside the margin
     if len(np.unique(t_rc, axis=0)) < len(t_rc):
@@ -390,11 +395,9 @@ def select_grasps(
     if geometry:
         targets = waist_targets(mask) if label == L.WAIST else neck_targets(mask, label, rc)
         if targets is not None:
-            H, W = mask.shape
-            t_rc = np.rint(targets).astype(int)
-            t_rc[:, 0] = np.clip(t_rc[:, 0], 0, H - 1)
-            t_rc[:, 1] = np.clip(t_rc[:, 1], 0, W - 1)
-            t_rc = keep_on_garment(t_rc, rc, mask.shape, allowed, border_px)
+            t_rc = keep_on_garment(
+                _target_pixels(targets, mask.shape), rc, mask.shape, allowed, border_px
+            )
             p, n = points_from_candidates(t_rc, rc, xyz, normals)
             return GraspResult(rc=t_rc, xyz=p, normals=n, indices=())
     if label == L.WAIST:

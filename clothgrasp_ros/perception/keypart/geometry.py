@@ -13,6 +13,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..scene.segmentation import bounding_box
+
 __all__ = [
     "as_bool_mask",
     "outer_contour",
@@ -221,15 +223,14 @@ def padded_box(mask: np.ndarray, pad: int):
     The even start keeps OpenCV's 8-connected labelling, which scans 2 x 2 blocks from the
     image's corner, numbering a crop's components in the whole frame's order.
     """
-    rows = np.flatnonzero(mask.any(axis=1))
-    if rows.size == 0:
+    box = bounding_box(mask)
+    if box is None:
         return None
-    cols = np.flatnonzero(mask.any(axis=0))
     H, W = mask.shape
-    r0, c0 = max(int(rows[0]) - pad, 0), max(int(cols[0]) - pad, 0)
+    r0, c0 = max(box[0] - pad, 0), max(box[2] - pad, 0)
     return (
-        slice(r0 - r0 % 2, min(int(rows[-1]) + 1 + pad, H)),
-        slice(c0 - c0 % 2, min(int(cols[-1]) + 1 + pad, W)),
+        slice(r0 - r0 % 2, min(box[1] + pad, H)),
+        slice(c0 - c0 % 2, min(box[3] + pad, W)),
     )
 
 

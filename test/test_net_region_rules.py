@@ -1,0 +1,76 @@
+"""tools/net_region_rules.py: the rules' answers on hand-built records, and a dump of real scenes."""
+
+import pytest
+from tool_loader import load_tool
+
+from clothgrasp_ros.io.dataset import load_sample
+from clothgrasp_ros.perception.pipeline import GraspDetector
+from clothgrasp_ros.synth.generator import generate_dataset
+
+
+@pytest.fixture(scope="module")
+def tool():
+    return load_tool("net_region_rules")
+
+
+def _region(label, conf, area, dist=0.01, edge=0.1, empty=False):
+    return dict(label=label, conf=conf, area=area, dist=dist, edge=edge, empty=empty, shares=[])
+
+
+def test_the_most_confident_region_passing_the_thresholds_answers(tool):
+    rec = dict(
+        truth="neck_shirt",
+        regions=[
+            _region("waist", 0.95, 2000, dist=0.3),  # below 3000 px: not a candidate
+            _region("neck_shirt", 0.7, 4000),
+            _region("neck_tshirt", 0.65, 5000, dist=0.01),
+        ],
+    )
+    assert tool.answer(rec, keep=lambda r: True) == ("loc", True)
+    # at a lower area the waist, more confident and 30 cm away, answers
+    assert tool.answer(rec, keep=lambda r: True, area=1500) == ("loc", False)
+    # the right label but 6 cm away is not located
+    rec["regions"][1]["dist"] = 0.06
+    assert tool.answer(rec, keep=lambda r: True) == ("loc", False)
+
+
+def test_rejection_and_the_rules_that_veto(tool):
+    rec = dict(truth="none", solidity=0.98, regions=[_region("neck_tshirt", 0.8, 3500, edge=0.0)])
+    assert tool.answer(rec, **tool.RULES["the detector (0.6, 3000 px)"]) == ("rej", False)
+    inside = tool.RULES["a region touches the outline or an opening (edge >= 0.03)"]
+    assert tool.answer(rec, **inside) == ("rej", True)
+    convex = tool.RULES["no detection on a convex outline (solidity >= 0.97)"]
+    assert tool.answer(rec, **convex) == ("rej", True)
+    rec["solidity"] = 0.9
+    assert tool.answer(rec, **convex) == ("rej", False)
+    conflict = tool.RULES["no detection when a neck and a waist both stand (0.8, 1000 px)"]
+    assert tool.answer(rec, **conflict) == ("rej", False)
+    rec["regions"].append(_region("waist", 0.8, 1000))
+    assert tool.answer(rec, **conflict) == ("rej", True)
+    # an empty region (nothing of it on the garment) is no detection
+    rec = dict(truth="none", regions=[_region("waist", 0.9, 5000, empty=True)])
+    assert tool.answer(rec, keep=lambda r: True) == ("rej", True)
+
+
+def test_dump_agrees_with_the_detector(tool, tmp_path):
+    generate_dataset(str(tmp_path), count=4, seed=11, textiles=0.25, hidden=0.0)
+    recs = tool.dump(str(tmp_path), None, {})
+    assert len(recs) == 4
+    # three garments whose key part the net finds, a textile it rejects
+    assert [tool.answer(r, keep=lambda r: True) for r in recs] == [("loc", True)] * 3 + [
+        ("rej", True)
+    ]
+    det = GraspDetector(GraspDetector().config.replace(keypart_detector="net"))
+    for rec in recs:
+        for r in rec["regions"]:
+            assert r["area"] >= tool.DUMP_MIN_AREA and 0.0 <= r["edge"] <= 1.0
+            assert sum(r["shares"]) == pytest.approx(1.0)
+        # the rule of the detector's thresholds gives the detector's answer
+        s = load_sample(str(tmp_path / (rec["name"] + ".pcd")))
+        d = det.detect(s.cloud)
+        kind, ok = tool.answer(rec, keep=lambda r: True)
+        if rec["truth"] == "none":
+            assert ok == (d.label is None), rec["name"]
+        else:
+            best = [r for r in rec["regions"] if r["conf"] >= 0.6 and r["area"] >= 3000]
+            assert (d.label is None) == (not best or max(best, key=lambda r: r["conf"])["empty"])

@@ -1,0 +1,206 @@
+"""Rules on the net's candidate regions, measured without running the net again.
+
+    python tools/net_region_rules.py dump DATASET [--labels LABELS] --json OUT.json [-p NAME:=VALUE ...]
+    python tools/net_region_rules.py score OUT.json [OUT2.json ...]
+
+``dump``: every connected key-part region of the net on each frame
+(``net_region: keypart``, the detector's grouping; regions of at least 500
+px at 1 m, :func:`min_region_px`), after the scene stages the detector runs
+(the garment segmented, as ``clothgrasp evaluate`` does), with what a rule may
+read: its key-part label and mean confidence, its area (pixels of a 640 x 480
+frame at 1 m, as ``net_min_area_px`` counts it), its share of each key-part
+class, ``edge`` (the share of its pixels, at the net's resolution, off the
+garment outline eroded by one pixel: 0 for a region wholly inside the
+garment), the garment outline's solidity (area over its convex hull's), and
+its 3-D distance from the labelled key part (``evaluate``'s
+``keypart_distance_m``, after the detector's own neck and waist rules).
+
+``score``: key parts located (right label, within 5 cm) plus samples rejected
+(textiles and hidden key parts given no detection) for each rule below, each
+dump and in all: the figure the net's thresholds were chosen by
+(``tools/net_experiments.py --tune``).  Choose on the training seeds'
+held-out tenths, then read the reporting sets.
+"""
+
+import argparse
+import json
+import pathlib
+import sys
+
+import cv2
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from clothgrasp_ros.commands._common import _parse_overrides  # noqa: E402
+from clothgrasp_ros.evaluation import metrics  # noqa: E402
+from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
+from clothgrasp_ros.perception import labels as L  # noqa: E402
+from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
+    BAND_MIN_SHARE,
+    NECKS,
+    min_region_px,
+)
+from clothgrasp_ros.perception.keypart.openings import waist_band_region  # noqa: E402
+from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
+from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
+
+#: Least region area dumped (pixels of a 640 x 480 frame at 1 m).
+DUMP_MIN_AREA = 500
+
+
+def _solidity(outline):
+    cs, _ = cv2.findContours(outline.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not cs:
+        return None
+    c = max(cs, key=cv2.contourArea)
+    return float(cv2.contourArea(c) / max(cv2.contourArea(cv2.convexHull(c)), 1.0))
+
+
+def _final_mask(frame, region, label, config):
+    """The detector's region at the frame's resolution (``NetDetector._region``'s rules)."""
+    H, W = frame.shape
+    up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+    m = (up >= 0.5) & np.asarray(frame.garment if label in NECKS else frame.garment_outline, bool)
+    if label == L.WAIST and config.waist_band_extend and m.any():
+        band = waist_band_region(frame.garment, m, gap_px=config.opening_gap_px)
+        covered = 0 if band is None else np.count_nonzero(band & m)
+        if covered and covered >= BAND_MIN_SHARE * np.count_nonzero(m):
+            m = band & np.asarray(frame.garment_outline, bool)
+    return m
+
+
+def dump(dataset, labels, params):
+    det = GraspDetector(config_from_dict({"keypart_detector": "net", **params}))
+    kd = det.keypart_detector
+    out = []
+    for s in iter_dataset(dataset, labels):
+        kp = (s.meta or {}).get("keypart") or {}
+        visible = bool(kp.get("visible", True)) and kp.get("label") in KEYPART_CLASSES
+        rec = dict(name=s.name, truth=kp.get("label") if visible else "none", regions=[])
+        out.append(rec)
+        frame = det.prepare(s.cloud)
+        if not frame.garment.any():
+            continue
+        rec["solidity"] = _solidity(np.asarray(frame.garment_outline, bool))
+        prob = kd.probabilities(frame)
+        h, w = prob.shape[1:]
+        unit = min_region_px(1.0, (h, w), frame.plane)
+        kpp = prob[2:].sum(axis=0)
+        n, comp = cv2.connectedComponents((kpp > prob[:2].max(axis=0)).astype(np.uint8), 8)
+        small = cv2.resize(
+            np.asarray(frame.garment_outline, np.float32), (w, h), interpolation=cv2.INTER_AREA
+        )
+        inner = cv2.erode((small > 0.5).astype(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+        poly = kp.get("polygon_uv") or []
+        truth = polygon_mask(poly, frame.shape) if visible and len(poly) >= 3 else None
+        for c in range(1, n):
+            region = comp == c
+            area = float(np.count_nonzero(region)) / unit
+            if area < DUMP_MIN_AREA:
+                continue
+            sums = prob[2:, region].sum(axis=1)
+            label = KEYPART_CLASSES[int(np.argmax(sums))]
+            m = _final_mask(frame, region, label, kd.config)
+            dist = None
+            if truth is not None and m.any():
+                dist = metrics.keypart_distance(s.cloud.xyz, m, truth)
+            rec["regions"].append(
+                dict(
+                    label=label,
+                    conf=float(kpp[region].mean()),
+                    area=area,
+                    shares=(sums / sums.sum()).tolist(),
+                    edge=float(np.count_nonzero(region & ~inner)) / np.count_nonzero(region),
+                    empty=not m.any(),
+                    dist=dist,
+                )
+            )
+    return out
+
+
+def answer(rec, keep, conf=0.6, area=3000.0, veto=None):
+    """(kind, right): 'loc' for a visible key part (located?), 'rej' otherwise (rejected?)."""
+    cands = [r for r in rec["regions"] if r["conf"] >= conf and r["area"] >= area and keep(r)]
+    best = max(cands, key=lambda r: r["conf"]) if cands else None
+    if best is not None and (best["empty"] or (veto is not None and veto(rec, best))):
+        best = None
+    if rec["truth"] == "none":
+        return "rej", best is None
+    ok = best is not None and best["label"] == rec["truth"]
+    return "loc", bool(
+        ok and best["dist"] is not None and best["dist"] <= metrics.LOCATE_DISTANCE_M
+    )
+
+
+def _conflict(rec, best):
+    """Another region of another key-part kind (neck against waist) at 0.8 and 1000 px."""
+    kind = best["label"].startswith("neck")
+    return any(
+        r is not best and r["conf"] >= 0.8 and r["area"] >= 1000
+        and r["label"].startswith("neck") != kind
+        for r in rec["regions"]
+    )  # fmt: skip
+
+
+RULES = {
+    "the detector (0.6, 3000 px)": dict(keep=lambda r: True),
+    "a region touches the outline or an opening (edge >= 0.03)": dict(
+        keep=lambda r: r["edge"] >= 0.03
+    ),
+    "neck_tshirt from 1500 px (others 3000)": dict(
+        keep=lambda r: r["label"] == L.NECK_TSHIRT or r["area"] >= 3000, area=1500
+    ),
+    "no detection on a convex outline (solidity >= 0.97)": dict(
+        keep=lambda r: True, veto=lambda rec, b: (rec.get("solidity") or 0) >= 0.97
+    ),
+    "no detection when a neck and a waist both stand (0.8, 1000 px)": dict(
+        keep=lambda r: True, veto=_conflict
+    ),
+}
+
+
+def score(dumps):
+    for name, rule in RULES.items():
+        parts, total = [], 0
+        for path, recs in dumps.items():
+            got = [answer(r, **rule) for r in recs]
+            loc = [ok for k, ok in got if k == "loc"]
+            rej = [ok for k, ok in got if k == "rej"]
+            parts.append(
+                f"{pathlib.Path(path).stem} {sum(loc)}/{len(loc)} + {sum(rej)}/{len(rej)}"
+            )
+            total += sum(loc) + sum(rej)
+        print(f"{name}: {total}  ({'; '.join(parts)})")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("dump")
+    d.add_argument("dataset")
+    d.add_argument("--labels")
+    d.add_argument("--json", required=True)
+    d.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE")
+    s = sub.add_parser("score")
+    s.add_argument("dumps", nargs="+")
+    args = ap.parse_args(argv)
+    if args.cmd == "dump":
+        recs = dump(args.dataset, args.labels, _parse_overrides(args.param))
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(recs, fh)
+        print(f"{args.json}: {len(recs)} samples")
+    else:
+        dumps = {}
+        for p in args.dumps:
+            with open(p, encoding="utf-8") as fh:
+                dumps[p] = json.load(fh)
+        score(dumps)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

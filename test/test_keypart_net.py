@@ -669,6 +669,28 @@ def test_train_command_takes_several_datasets_and_some_channels(
     assert "takes no --own-share" in capsys.readouterr().err
     assert cli.main(paper + ["--lr", "1e-3", "--quiet"]) == 2
     assert "takes no --lr" in capsys.readouterr().err
+    assert cli.main(paper + ["--widths", "8,16,32,64", "--quiet"]) == 2
+    assert "takes no --widths" in capsys.readouterr().err
+
+
+def test_train_command_widths(scenes, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("torch")
+    from clothgrasp_ros import cli
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    out = tmp_path / "wide.onnx"
+    argv = ["train", "--detector", "net", "--dataset", str(scenes), "--out", str(out), "--quiet"]
+    assert cli.main(argv + ["--epochs", "1", "--widths", "16,16,32,32"]) == 0
+    model = NetModel(out.read_bytes(), str(out))
+    assert model.meta["arch"]["widths"] == [16, 16, 32, 32]
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(out)))
+    assert det.detect(next(iter_dataset(scenes)).cloud).keypart.mask.shape == (480, 640)
+    capsys.readouterr()
+    for bad in ("8,16,32", "8,16,32,0", "8,16,x,64"):
+        assert cli.main(argv + ["--widths", bad]) == 2
+        assert "--widths must be four positive integers" in capsys.readouterr().err
+    assert cli.main(argv + ["--widths", "8,16,32,64", "--base", "bundled"]) == 2
+    assert "keeps its --base net's widths" in capsys.readouterr().err
 
 
 # -------------------------------------------------------------------- the model file

@@ -84,6 +84,13 @@ def register(p):
         help="net: comma-separated input channels (default all: height,nx,ny,nz,dr,dg,db,outline)",
     )
     p.add_argument(
+        "--widths",
+        default=None,
+        metavar="W0,W1,W2,W3",
+        help="net from scratch: the U-Net's channels at full, 1/2, 1/4 and 1/8 resolution "
+        "(default 8,16,32,64, the bundled net's; a fine-tuning keeps its base's)",
+    )
+    p.add_argument(
         "--own-share",
         type=float,
         default=None,
@@ -107,6 +114,19 @@ def register(p):
 def _load(labels_of: dict, path):
     """The sample at ``path``, its labels from ``labels_of[path]`` when there (picklable)."""
     return load_sample(path, labels=labels_of.get(path))
+
+
+def _widths(text: str, base) -> tuple:
+    """``--widths``: four positive integers, refused with ``--base`` (its architecture is kept)."""
+    try:
+        widths = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        widths = ()
+    if len(widths) != 4 or min(widths) < 1:
+        raise ValueError(f"--widths must be four positive integers W0,W1,W2,W3, got {text!r}")
+    if base is not None:
+        raise ValueError("--widths: a fine-tuning keeps its --base net's widths")
+    return widths
 
 
 def run(args) -> int:
@@ -150,6 +170,8 @@ def run(args) -> int:
             raise ValueError("--own-share needs a second --dataset (e.g. synthetic scenes)")
         options["own_share"] = args.own_share
         options["own"] = [i < first for i in range(len(samples))]
+    if args.widths is not None:
+        options["widths"] = _widths(args.widths, args.base)
     if args.channels is not None:
         options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     base = args.base

@@ -5,6 +5,7 @@ and are skipped without it; the inference tests run the net through
 ``cv2.dnn`` only, one of them in a process where torch cannot be imported.
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -35,6 +36,7 @@ from clothgrasp_ros.perception.keypart.net.model import (
 )
 from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.synth.generator import generate_dataset
+from clothgrasp_ros.types import OrganizedCloud
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -228,6 +230,23 @@ def test_channels_of_a_frame(scenes):
     assert height[outline > 0.9].mean() > height[outline < 0.1].mean() + 0.001
     normals = x[1:4][:, outline > 0.99]
     assert np.median(np.linalg.norm(normals, axis=0)) > 0.9
+
+
+def test_a_point_with_depth_but_no_x_has_no_height(scenes):
+    # Before, the height's validity was z's alone: such a point's NaN height reached the net.
+    s = next(iter_dataset(scenes))
+    xyz = s.cloud.xyz.copy()
+    xyz[100, 100, 0] = np.nan
+    xyz[300, 300, 1] = np.nan
+    cloud = OrganizedCloud(xyz=xyz, rgb=s.cloud.rgb, intrinsics=s.cloud.intrinsics)
+    frame = GraspDetector().prepare(s.cloud)
+    ref = frame_channels(frame)
+    x = frame_channels(dataclasses.replace(frame, cloud=cloud))  # the same plane and masks
+    assert np.isfinite(x).all()
+    # the two blocks lose one pixel of 16; every other block is the intact cloud's
+    h = CHANNELS.index("height")
+    differ = np.argwhere(x[h] != ref[h])
+    assert set(map(tuple, differ)) <= {(25, 25), (75, 75)}
 
 
 def test_colour_is_relative_to_the_table_blocks_off_the_outline():

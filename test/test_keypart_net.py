@@ -249,6 +249,86 @@ def test_a_point_with_depth_but_no_x_has_no_height(scenes):
     assert set(map(tuple, differ)) <= {(25, 25), (75, 75)}
 
 
+def test_a_frame_of_another_aspect_ratio_is_seen_at_a_4_3_frames_scale():
+    from clothgrasp_ros.perception.keypart.net.channels import content_box
+
+    # (top, left, rows, cols, input rows, input cols) at 160 x 120
+    assert content_box((480, 640)) == (0, 0, 120, 160, 120, 160)
+    assert content_box((240, 320)) == (0, 0, 120, 160, 120, 160)
+    assert content_box((480, 832)) == (0, 0, 120, 208, 120, 208)  # 4 px a net pixel
+    assert content_box((480, 854)) == (0, 1, 120, 214, 120, 216)  # 213.5 rounded, then to 8
+    assert content_box((720, 1280)) == (0, 1, 120, 213, 120, 216)
+    assert content_box((576, 640)) == (0, 0, 144, 160, 144, 160)  # taller: the width fills
+    assert content_box((424, 512)) == (2, 0, 132, 160, 136, 160)  # a Kinect v2's depth
+
+
+def _widened(cloud, top, left, rows, cols):
+    """The cloud in a larger frame of no depth (its colour the nearest edge's)."""
+    H, W = cloud.shape
+    xyz = np.full((rows, cols, 3), np.nan, np.float32)
+    xyz[top : top + H, left : left + W] = cloud.xyz
+    pad = ((top, rows - H - top), (left, cols - W - left), (0, 0))
+    rgb = np.pad(cloud.rgb, pad, mode="edge")
+    return OrganizedCloud(xyz=xyz, rgb=rgb, intrinsics=cloud.intrinsics)
+
+
+def test_a_16_9_or_taller_frame_finds_the_key_part_where_the_4_3_one_does(scenes):
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net"))
+    samples = [s for s in iter_dataset(scenes) if (s.meta.get("keypart") or {}).get("visible")]
+    assert samples
+    for s in samples:
+        ref = det.detect(s.cloud)
+        assert ref.label == s.meta["keypart"]["label"], s.name
+        ref_rc = np.argwhere(ref.keypart.mask).mean(axis=0)
+        for top, left, rows, cols in ((0, 96, 480, 832), (48, 0, 576, 640)):
+            wide = _widened(s.cloud, top, left, rows, cols)
+            prob = det.keypart_detector.probabilities(det.prepare(wide))
+            assert prob.shape == ((5, 120, 208) if cols == 832 else (5, 144, 160))
+            d = det.detect(wide)
+            assert d.label == ref.label and d.keypart.mask.shape == (rows, cols), s.name
+            rc = np.argwhere(d.keypart.mask).mean(axis=0) - (top, left)
+            assert np.abs(rc - ref_rc).max() < 12, (s.name, rc, ref_rc)
+
+
+def test_examples_of_another_size_are_cut_around_the_garment_or_padded():
+    from clothgrasp_ros.perception.keypart.net.channels import fit_size
+
+    x = np.arange(2 * 4 * 12, dtype=np.float32).reshape(2, 4, 12)
+    y = np.zeros((4, 12), np.uint8)
+    y[1:3, 7:11] = 1  # the garment: columns 7-10, centre 9
+    xo, yo = fit_size(x, y, (8, 4))
+    np.testing.assert_array_equal(xo, x[:, :, 4:12])  # 5:13 kept within the example
+    np.testing.assert_array_equal(yo, y[:, 4:12])
+    y[:] = 0
+    y[1:3, 2:4] = 2  # a key part at the left: columns 0-7
+    np.testing.assert_array_equal(fit_size(x, y, (8, 4))[0], x[:, :, 0:8])
+    # narrower and taller than (8, 4): padded with the table (0) on both sides, cut in rows
+    x6 = np.ones((2, 6, 6), np.float32)
+    y6 = np.zeros((6, 6), np.uint8)
+    y6[4:6] = 1  # the garment's rows 4-5: the last four rows kept
+    xo, yo = fit_size(x6, y6, (8, 4))
+    assert xo.shape == (2, 4, 8) and yo.shape == (4, 8)
+    np.testing.assert_array_equal(xo[:, :, [0, 7]], 0)
+    np.testing.assert_array_equal(xo[:, :, 1:7], 1)
+    np.testing.assert_array_equal(yo[:, 1:7], y6[2:6])
+    # the training size itself: unchanged
+    assert fit_size(x, y, (12, 4))[0] is x
+
+
+def test_a_training_example_of_a_16_9_frame_has_the_nets_size(scenes, tmp_path):
+    from clothgrasp_ros.perception.keypart.net.cache import make_example
+
+    s = next(iter_dataset(scenes))
+    s.cloud = _widened(s.cloud, 0, 96, 480, 832)
+    s.mask = None  # the labels' garment: the frame's outline
+    s.meta = dict(s.meta)
+    poly = np.asarray(s.meta["keypart"]["polygon_uv"], float) + (96, 0)
+    s.meta["keypart"] = dict(s.meta["keypart"], polygon_uv=poly.tolist())
+    x, y = make_example(GraspDetectorConfig(), s, (160, 120))
+    assert x.shape == (len(CHANNELS), 120, 160) and y.shape == (120, 160)
+    assert (y >= 2).any() and (y == 1).any()
+
+
 def test_colour_is_relative_to_the_table_blocks_off_the_outline():
     from types import SimpleNamespace
 

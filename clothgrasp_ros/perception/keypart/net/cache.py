@@ -21,7 +21,7 @@ import numpy as np
 
 from ...config import GraspDetectorConfig
 from ...scene.prepare import prepare_cloud
-from .channels import CHANNELS, CLASSES, frame_channels, label_image
+from .channels import CHANNELS, CLASSES, fit_size, frame_channels, label_image
 
 __all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example"]
 
@@ -57,7 +57,9 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
         "channels": CHANNELS,
         "classes": CLASSES,
         "resolution": list(resolution),
-        "version": 2,  # 2: the colour channels of block means (channels.py)
+        # 2: the colour channels of block means (channels.py); 3: frames of another aspect
+        # ratio than the net's at its rows' scale, not squeezed (channels.content_box)
+        "version": 3,
     }
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
 
@@ -74,7 +76,9 @@ def make_example(config: GraspDetectorConfig, sample, resolution: Tuple[int, int
     x = frame_channels(frame, resolution)
     garment = sample.mask if sample.mask is not None else frame.garment_outline
     y = label_image(sample.meta.get("keypart"), np.asarray(garment, bool), resolution)
-    return x, y
+    # a frame of another aspect ratio, at the scale detection sees it, cut (around the
+    # garment) or padded to the training examples' size
+    return fit_size(x, y, resolution)
 
 
 def cached_example(

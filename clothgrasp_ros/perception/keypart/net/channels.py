@@ -13,7 +13,9 @@ The channels are what a Kinect gives robustly, all computed from the
 Each is averaged over the pixels of a block where it is defined
 (``cv2.INTER_AREA`` of value and validity), so dropouts do not pull a block
 toward 0.  The labels are :data:`CLASSES` codes: the filled key-part polygon
-(when visible), the garment, the table.
+(when visible), the garment, the table.  A frame of another aspect ratio
+than the net's 4:3 is seen at the scale of a 4:3 frame, its longer side
+longer (:func:`content_box`; the net is fully convolutional), not squeezed.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ __all__ = [
     "CLASSES",
     "KEYPART_CLASSES",
     "RESOLUTION",
+    "content_box",
+    "fit_size",
     "frame_channels",
     "label_image",
     "resize_valid",
@@ -162,6 +166,91 @@ def _median_levels(levels: np.ndarray) -> np.ndarray:
     return out
 
 
+def content_box(shape: Tuple[int, int], size: Tuple[int, int] = RESOLUTION):
+    """Where a frame lies in the net's input: at the scale of a 4:3 frame, its proportions kept.
+
+    The net was trained on 4:3 frames (the Kinect's 640 x 480) at ``size``
+    (160 x 120: 4 frame pixels a net pixel).  A frame of another aspect
+    ratio (a 16:9 camera's 848 x 480 or 1280 x 720, a Kinect v2's 512 x 424)
+    is scaled as a 4:3 frame of its width or its height would be, whichever
+    is the larger scale, so that its shorter side fills the net's, and the
+    input grows along the other side (rounded up to a multiple of 8, the
+    net's three levels, with empty rows or columns on both sides: all
+    channels 0, as a block without a valid pixel).  Measured on the tuning
+    tenths made 16:9 by empty columns (docs/accuracy.md): this located 77 of
+    83 procedural and 45 of 89 physics key parts (78 and 48 at 4:3), where
+    squeezing the frame into 160 x 120 located 73 and 36.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (H, W) of the frame, pixels.
+    size : (width, height) int
+        The net's resolution (a multiple of 8 each).
+
+    Returns
+    -------
+    (top, left, rows, cols, input_rows, input_cols) int
+        The frame's rows ``top:top + rows`` and columns ``left:left + cols``
+        of an input ``input_rows`` x ``input_cols``; a 4:3 frame fills ``size``.
+    """
+    H, W = (int(v) for v in shape)
+    w, h = (int(v) for v in size)
+    if H * w == W * h:
+        return 0, 0, h, w, h, w
+    if W * h > H * w:  # wider than the net: its rows at the net's
+        rows, cols = h, max(1, int(round(W * h / H)))
+    else:  # taller: its columns at the net's
+        rows, cols = max(1, int(round(H * w / W))), w
+    in_rows, in_cols = 8 * -(-rows // 8), 8 * -(-cols // 8)
+    return (in_rows - rows) // 2, (in_cols - cols) // 2, rows, cols, in_rows, in_cols
+
+
+def _placed(shape, size, make, fill=0):
+    """``make((cols, rows))`` placed where :func:`content_box` puts the frame."""
+    top, left, rows, cols, in_rows, in_cols = content_box(shape, size)
+    inner = make((cols, rows))
+    if (rows, cols) == (in_rows, in_cols):
+        return inner
+    out = np.full(inner.shape[:-2] + (in_rows, in_cols), fill, inner.dtype)
+    out[..., top : top + rows, left : left + cols] = inner
+    return out
+
+
+def fit_size(x: np.ndarray, y: np.ndarray, size: Tuple[int, int]):
+    """An example of another size cut or padded to the training examples', for training.
+
+    Parameters
+    ----------
+    x : (C, h', w') float32
+        :func:`frame_channels` of a frame of another aspect ratio.
+    y : (h', w') uint8
+        Its :func:`label_image`.
+    size : (width, height) int
+        The training examples' size (the net's resolution).
+
+    Returns
+    -------
+    (C, h, w) float32, (h, w) uint8
+        Along a longer side, the ``w`` (or ``h``) pixels centred on the labelled
+        garment (code > 0; the middle without one), kept within the example;
+        along a shorter side, centred with empty pixels (0, the table) on both
+        sides.
+    """
+    for axis, n in ((-1, int(size[0])), (-2, int(size[1]))):
+        m = x.shape[axis]
+        if m < n:
+            pad = [(0, 0)] * y.ndim
+            pad[axis] = ((n - m) // 2, n - m - (n - m) // 2)
+            x, y = np.pad(x, [(0, 0)] + pad), np.pad(y, pad)
+        elif m > n:
+            along = np.flatnonzero((y > 0).any(axis=1 if axis == -2 else 0))
+            centre = (along[0] + along[-1] + 1) / 2.0 if len(along) else m / 2.0
+            a = int(np.clip(round(centre - n / 2.0), 0, m - n))
+            x, y = np.take(x, range(a, a + n), axis=axis), np.take(y, range(a, a + n), axis=axis)
+    return np.ascontiguousarray(x), np.ascontiguousarray(y)
+
+
 def frame_channels(
     frame: Frame, size: Tuple[int, int] = RESOLUTION, channels: Sequence[str] = CHANNELS
 ) -> np.ndarray:
@@ -180,7 +269,8 @@ def frame_channels(
     Returns
     -------
     (len(channels), h, w) float32
-        Height in metres, normals and colour unitless, outline 0-1.
+        Height in metres, normals and colour unitless, outline 0-1; (h, w)
+        :func:`content_box`'s input size (``size`` for a 4:3 frame).
 
     Raises
     ------
@@ -190,6 +280,11 @@ def frame_channels(
     unknown = [c for c in channels if c not in CHANNELS]
     if unknown:
         raise ValueError(f"channels: unknown {unknown}, known {list(CHANNELS)}")
+    return _placed(frame.shape, size, lambda fit: _channels(frame, fit, channels))
+
+
+def _channels(frame: Frame, size: Tuple[int, int], channels: Sequence[str]) -> np.ndarray:
+    """:func:`frame_channels` of a frame resized to ``size`` whole."""
     want = set(channels)
     outline = np.asarray(frame.garment_outline, bool)
     outline_small = cv2.resize(outline.astype(np.float32), size, interpolation=cv2.INTER_AREA)
@@ -230,7 +325,8 @@ def label_image(
     -------
     (h, w) uint8
         Codes into :data:`CLASSES`: 0 table, 1 garment, 2-4 the key part
-        (its whole filled polygon, the neck's opening included).
+        (its whole filled polygon, the neck's opening included); of
+        :func:`frame_channels`' input size, the table in its empty pixels.
     """
     full = garment.astype(np.uint8)
     keypart = keypart or {}
@@ -241,4 +337,6 @@ def label_image(
             poly = np.zeros_like(full)
             cv2.fillPoly(poly, [pts.reshape(-1, 1, 2)], 1)
             full[poly.astype(bool)] = CLASSES.index(label)
-    return cv2.resize(full, size, interpolation=cv2.INTER_NEAREST)
+    return _placed(
+        full.shape, size, lambda fit: cv2.resize(full, fit, interpolation=cv2.INTER_NEAREST)
+    )

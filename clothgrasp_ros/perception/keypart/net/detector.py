@@ -29,7 +29,7 @@ from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
 from ..openings import waist_band_region
-from .channels import CLASSES, KEYPART_CLASSES, frame_channels
+from .channels import CLASSES, KEYPART_CLASSES, content_box, frame_channels
 from .model import NetModel, load_net
 
 __all__ = ["NetDetector", "best_region", "min_region_px"]
@@ -61,7 +61,8 @@ def min_region_px(min_area_px: float, net_shape, plane=None) -> float:
         Pixels of a 640 x 480 frame (:data:`AREA_FRAME_PX`) with the table
         :data:`AREA_TABLE_DISTANCE_M` from the camera.
     net_shape : (int, int)
-        (h, w) of the net's output.
+        (h, w) of the net's resolution (a frame of another aspect ratio is
+        seen at the scale of a 4:3 frame of that size: the same threshold).
     plane : (4,) float, optional
         The frame's table plane ``a x + b y + c z + d = 0``
         (:attr:`.results.Frame.plane`, camera frame, metres): the camera's
@@ -71,7 +72,7 @@ def min_region_px(min_area_px: float, net_shape, plane=None) -> float:
     Returns
     -------
     float
-        The same share of the view at any resolution, and the same area on the
+        The same share of a 4:3 view at any resolution, and the same area on the
         table at any distance: (AREA_TABLE_DISTANCE_M / distance)^2 of it.
     """
     h, w = net_shape
@@ -178,10 +179,19 @@ class NetDetector:
         return cls(config, model)
 
     def probabilities(self, frame: Frame) -> np.ndarray:
-        """(K, h, w) float32 class probabilities of a frame at the net's resolution."""
-        return self.model.probabilities(
+        """(K, h, w) float32 class probabilities of a frame, at the net's scale.
+
+        (h, w) is the net's resolution for a 4:3 frame; a frame of another
+        aspect ratio at the scale of a 4:3 one, its longer side longer
+        (:func:`.channels.content_box`).
+        """
+        top, left, rows, cols, in_rows, in_cols = content_box(frame.shape, self.model.resolution)
+        prob = self.model.probabilities(
             frame_channels(frame, self.model.resolution, self.model.channels)
         )
+        if (rows, cols) == (in_rows, in_cols):
+            return prob
+        return np.ascontiguousarray(prob[:, top : top + rows, left : left + cols])
 
     def detect(self, frame: Frame, pool=None) -> KeypartResult:
         """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
@@ -209,9 +219,10 @@ class NetDetector:
     def _region(self, frame: Frame, prob: np.ndarray):
         """(label, (H, W) bool region, confidence) of the best region, or (None, None, 0.0)."""
         H, W = frame.shape
-        h, w = prob.shape[1:]
+        w, h = self.model.resolution
         # net_min_area_px: pixels of a 640 x 480 frame with the table 1 m away, the same
-        # share of the view at any resolution and the same area on the table at any distance
+        # share of a 4:3 view at any resolution (a frame of another aspect ratio is seen at
+        # the scale of a 4:3 one) and the same area on the table at any distance
         found = best_region(
             prob,
             self.config.net_min_confidence,

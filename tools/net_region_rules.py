@@ -88,7 +88,8 @@ def dump(dataset, labels, params):
         rec["solidity"] = _solidity(np.asarray(frame.garment_outline, bool))
         prob = kd.probabilities(frame)
         h, w = prob.shape[1:]
-        unit = min_region_px(1.0, (h, w), frame.plane)
+        res_w, res_h = kd.model.resolution  # the detector's threshold at any aspect ratio
+        unit = min_region_px(1.0, (res_h, res_w), frame.plane)
         kpp = prob[2:].sum(axis=0)
         n, comp = cv2.connectedComponents((kpp > prob[:2].max(axis=0)).astype(np.uint8), 8)
         small = cv2.resize(

@@ -172,9 +172,9 @@ def content_box(shape: Tuple[int, int], size: Tuple[int, int] = RESOLUTION):
     The net was trained on 4:3 frames (the Kinect's 640 x 480) at ``size``
     (160 x 120: 4 frame pixels a net pixel).  A frame of another aspect
     ratio (a 16:9 camera's 848 x 480 or 1280 x 720, a Kinect v2's 512 x 424)
-    is scaled as a 4:3 frame of its width or its height would be, whichever
-    is the larger scale, so that its shorter side fills the net's, and the
-    input grows along the other side (rounded up to a multiple of 8, the
+    is scaled as a 4:3 frame of its height (a wider frame) or of its width
+    (a taller one) would be, whichever is the larger scale: that side fills
+    the net's, and the input grows along the other (rounded up to a multiple of 8, the
     net's three levels, with empty rows or columns on both sides: all
     channels 0, as a block without a valid pixel).  Measured on the tuning
     tenths made 16:9 by empty columns (docs/accuracy.md): this located 77 of

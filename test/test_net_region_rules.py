@@ -1,5 +1,6 @@
 """tools/net_region_rules.py: the rules' answers on hand-built records, and a dump of real scenes."""
 
+import numpy as np
 import pytest
 from tool_loader import load_tool
 
@@ -74,3 +75,19 @@ def test_dump_agrees_with_the_detector(tool, tmp_path):
         else:
             best = [r for r in rec["regions"] if r["conf"] >= 0.6 and r["area"] >= 3000]
             assert (d.label is None) == (not best or max(best, key=lambda r: r["conf"])["empty"])
+
+
+def test_a_widened_frame_keeps_the_cloud_and_the_answers(tool, tmp_path):
+    generate_dataset(str(tmp_path), count=4, seed=11, textiles=0.25, hidden=0.0)
+    s = load_sample(str(tmp_path / "synth_000000.pcd"))
+    wide, (top, left) = tool.widened(s.cloud, 480, 832)
+    assert (top, left) == (0, 96) and wide.shape == (480, 832)
+    np.testing.assert_array_equal(wide.xyz[:, 96:736], s.cloud.xyz)
+    assert np.isnan(wide.xyz[:, :96]).all() and np.isnan(wide.xyz[:, 736:]).all()
+    np.testing.assert_array_equal(wide.rgb[:, :96], np.repeat(s.cloud.rgb[:, :1], 96, axis=1))
+    with pytest.raises(ValueError, match="smaller than the frames"):
+        tool.widened(s.cloud, 400, 832)
+    recs = tool.dump(str(tmp_path), None, {}, (480, 832))
+    assert [tool.answer(r, keep=lambda r: True) for r in recs] == [("loc", True)] * 3 + [
+        ("rej", True)
+    ]

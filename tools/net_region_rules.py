@@ -1,6 +1,7 @@
 """Rules on the net's candidate regions, measured without running the net again.
 
     python tools/net_region_rules.py dump DATASET [--labels LABELS] --json OUT.json [-p NAME:=VALUE ...]
+        [--frame ROWSxCOLS]
     python tools/net_region_rules.py score OUT.json [OUT2.json ...]
 
 ``dump``: every connected key-part region of the net on each frame
@@ -14,6 +15,11 @@ garment outline eroded by one pixel: 0 for a region wholly inside the
 garment), the garment outline's solidity (area over its convex hull's), and
 its 3-D distance from the labelled key part (``evaluate``'s
 ``keypart_distance_m``, after the detector's own neck and waist rules).
+
+``--frame 480x854``: each frame first centred in a larger one of no depth
+(its colour the nearest edge's), as a camera of the same focal length and
+another sensor shape sees it (docs/accuracy.md, "Frames of other aspect
+ratios").
 
 ``score``: key parts located (right label, within 5 cm) plus samples rejected
 (textiles and hidden key parts given no detection) for each rule below, each
@@ -47,6 +53,7 @@ from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
 from clothgrasp_ros.perception.keypart.openings import waist_band_region  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
+from clothgrasp_ros.types import OrganizedCloud  # noqa: E402
 
 #: Least region area dumped (pixels of a 640 x 480 frame at 1 m).
 DUMP_MIN_AREA = 500
@@ -73,7 +80,22 @@ def _final_mask(frame, region, label, config):
     return m
 
 
-def dump(dataset, labels, params):
+def widened(cloud, rows, cols):
+    """(cloud centred in a rows x cols frame of no depth, (top, left) of it)."""
+    H, W = cloud.shape
+    if rows < H or cols < W:
+        raise ValueError(f"--frame {rows}x{cols} is smaller than the frames ({H}x{W})")
+    top, left = (rows - H) // 2, (cols - W) // 2
+    xyz = np.full((rows, cols, 3), np.nan, np.float32)
+    xyz[top : top + H, left : left + W] = cloud.xyz
+    rgb = None
+    if cloud.rgb is not None:
+        pad = ((top, rows - H - top), (left, cols - W - left), (0, 0))
+        rgb = np.pad(cloud.rgb, pad, mode="edge")
+    return OrganizedCloud(xyz=xyz, rgb=rgb, intrinsics=cloud.intrinsics), (top, left)
+
+
+def dump(dataset, labels, params, frame_size=None):
     det = GraspDetector(config_from_dict({"keypart_detector": "net", **params}))
     kd = det.keypart_detector
     out = []
@@ -82,7 +104,10 @@ def dump(dataset, labels, params):
         visible = bool(kp.get("visible", True)) and kp.get("label") in KEYPART_CLASSES
         rec = dict(name=s.name, truth=kp.get("label") if visible else "none", regions=[])
         out.append(rec)
-        frame = det.prepare(s.cloud)
+        cloud, (top, left) = (
+            (s.cloud, (0, 0)) if frame_size is None else widened(s.cloud, *frame_size)
+        )
+        frame = det.prepare(cloud)
         if not frame.garment.any():
             continue
         rec["solidity"] = _solidity(np.asarray(frame.garment_outline, bool))
@@ -96,7 +121,7 @@ def dump(dataset, labels, params):
             np.asarray(frame.garment_outline, np.float32), (w, h), interpolation=cv2.INTER_AREA
         )
         inner = cv2.erode((small > 0.5).astype(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
-        poly = kp.get("polygon_uv") or []
+        poly = [(u + left, v + top) for u, v in kp.get("polygon_uv") or []]
         truth = polygon_mask(poly, frame.shape) if visible and len(poly) >= 3 else None
         for c in range(1, n):
             region = comp == c
@@ -108,7 +133,7 @@ def dump(dataset, labels, params):
             m = _final_mask(frame, region, label, kd.config)
             dist = None
             if truth is not None and m.any():
-                dist = metrics.keypart_distance(s.cloud.xyz, m, truth)
+                dist = metrics.keypart_distance(cloud.xyz, m, truth)
             rec["regions"].append(
                 dict(
                     label=label,
@@ -186,11 +211,20 @@ def main(argv=None):
     d.add_argument("--labels")
     d.add_argument("--json", required=True)
     d.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE")
+    d.add_argument("--frame", metavar="ROWSxCOLS", help="widen each frame to this size first")
     s = sub.add_parser("score")
     s.add_argument("dumps", nargs="+")
     args = ap.parse_args(argv)
     if args.cmd == "dump":
-        recs = dump(args.dataset, args.labels, _parse_overrides(args.param))
+        size = None
+        if args.frame:
+            try:
+                size = tuple(int(v) for v in args.frame.lower().split("x"))
+            except ValueError:
+                size = ()
+            if len(size) != 2:
+                ap.error(f"--frame takes ROWSxCOLS (e.g. 480x854), got {args.frame!r}")
+        recs = dump(args.dataset, args.labels, _parse_overrides(args.param), size)
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(recs, fh)
         print(f"{args.json}: {len(recs)} samples")

@@ -179,7 +179,7 @@ def content_box(shape: Tuple[int, int], size: Tuple[int, int] = RESOLUTION):
     channels 0, as a block without a valid pixel).  Measured on the tuning
     tenths made 16:9 by empty columns (docs/accuracy.md): this located 77 of
     83 procedural and 45 of 89 physics key parts (78 and 48 at 4:3), where
-    squeezing the frame into 160 x 120 located 73 and 36.
+    squeezing the frame into 160 x 120 located 73 and 38.
 
     Parameters
     ----------

@@ -262,14 +262,11 @@ def test_a_frame_of_another_aspect_ratio_is_seen_at_a_4_3_frames_scale():
     assert content_box((424, 512)) == (2, 0, 132, 160, 136, 160)  # a Kinect v2's depth
 
 
-def _widened(cloud, top, left, rows, cols):
-    """The cloud in a larger frame of no depth (its colour the nearest edge's)."""
-    H, W = cloud.shape
-    xyz = np.full((rows, cols, 3), np.nan, np.float32)
-    xyz[top : top + H, left : left + W] = cloud.xyz
-    pad = ((top, rows - H - top), (left, cols - W - left), (0, 0))
-    rgb = np.pad(cloud.rgb, pad, mode="edge")
-    return OrganizedCloud(xyz=xyz, rgb=rgb, intrinsics=cloud.intrinsics)
+def _widened(cloud, rows, cols):
+    """The cloud centred in a larger frame of no depth (``tools/net_region_rules.py``'s)."""
+    from tool_loader import load_tool
+
+    return load_tool("net_region_rules").widened(cloud, rows, cols)[0]
 
 
 def test_a_16_9_or_taller_frame_finds_the_key_part_where_the_4_3_one_does(scenes):
@@ -281,7 +278,7 @@ def test_a_16_9_or_taller_frame_finds_the_key_part_where_the_4_3_one_does(scenes
         assert ref.label == s.meta["keypart"]["label"], s.name
         ref_rc = np.argwhere(ref.keypart.mask).mean(axis=0)
         for top, left, rows, cols in ((0, 96, 480, 832), (48, 0, 576, 640)):
-            wide = _widened(s.cloud, top, left, rows, cols)
+            wide = _widened(s.cloud, rows, cols)
             prob = det.keypart_detector.probabilities(det.prepare(wide))
             assert prob.shape == ((5, 120, 208) if cols == 832 else (5, 144, 160))
             d = det.detect(wide)
@@ -319,7 +316,7 @@ def test_a_training_example_of_a_16_9_frame_has_the_nets_size(scenes, tmp_path):
     from clothgrasp_ros.perception.keypart.net.cache import make_example
 
     s = next(iter_dataset(scenes))
-    s.cloud = _widened(s.cloud, 0, 96, 480, 832)
+    s.cloud = _widened(s.cloud, 480, 832)
     s.mask = None  # the labels' garment: the frame's outline
     s.meta = dict(s.meta)
     poly = np.asarray(s.meta["keypart"]["polygon_uv"], float) + (96, 0)

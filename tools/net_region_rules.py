@@ -14,7 +14,7 @@ class, ``edge`` (the share of its pixels, at the net's resolution, off the
 garment outline eroded by one pixel: 0 for a region wholly inside the
 garment), the garment outline's solidity (area over its convex hull's), and
 its 3-D distance from the labelled key part (``evaluate``'s
-``keypart_distance_m``, after the detector's own neck and waist rules).
+``keypart_distance_m``, of the region as the detector keeps it: ``NetDetector.frame_region``).
 
 ``--frame 480x854``: each frame first centred in a larger one of no depth
 (its colour the nearest edge's), as a camera of the same focal length and
@@ -45,12 +45,7 @@ from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
-    BAND_MIN_SHARE,
-    NECKS,
-    min_region_px,
-)
-from clothgrasp_ros.perception.keypart.openings import waist_band_region  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.detector import min_region_px  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 from clothgrasp_ros.types import OrganizedCloud  # noqa: E402
@@ -65,19 +60,6 @@ def _solidity(outline):
         return None
     c = max(cs, key=cv2.contourArea)
     return float(cv2.contourArea(c) / max(cv2.contourArea(cv2.convexHull(c)), 1.0))
-
-
-def _final_mask(frame, region, label, config):
-    """The detector's region at the frame's resolution (``NetDetector._region``'s rules)."""
-    H, W = frame.shape
-    up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-    m = (up >= 0.5) & np.asarray(frame.garment if label in NECKS else frame.garment_outline, bool)
-    if label == L.WAIST and config.waist_band_extend and m.any():
-        band = waist_band_region(frame.garment, m, gap_px=config.opening_gap_px)
-        covered = 0 if band is None else np.count_nonzero(band & m)
-        if covered and covered >= BAND_MIN_SHARE * np.count_nonzero(m):
-            m = band & np.asarray(frame.garment_outline, bool)
-    return m
 
 
 def widened(cloud, rows, cols):
@@ -130,7 +112,7 @@ def dump(dataset, labels, params, frame_size=None):
                 continue
             sums = prob[2:, region].sum(axis=1)
             label = KEYPART_CLASSES[int(np.argmax(sums))]
-            m = _final_mask(frame, region, label, kd.config)
+            m = kd.frame_region(frame, label, region)
             dist = None
             if truth is not None and m.any():
                 dist = metrics.keypart_distance(cloud.xyz, m, truth)

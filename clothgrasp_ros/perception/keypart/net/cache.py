@@ -58,7 +58,7 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
         "classes": CLASSES,
         "resolution": list(resolution),
         # 2: the colour channels of block means (channels.py); 3: frames of another aspect
-        # ratio than the net's at its rows' scale, not squeezed (channels.content_box)
+        # ratio than the net's at a 4:3 frame's scale, not squeezed (channels.content_box)
         "version": 3,
     }
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()

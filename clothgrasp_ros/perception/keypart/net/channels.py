@@ -37,6 +37,7 @@ __all__ = [
     "content_box",
     "fit_size",
     "frame_channels",
+    "frame_part",
     "label_image",
     "resize_valid",
 ]
@@ -215,6 +216,18 @@ def _placed(shape, size, make, fill=0):
     out = np.full(inner.shape[:-2] + (in_rows, in_cols), fill, inner.dtype)
     out[..., top : top + rows, left : left + cols] = inner
     return out
+
+
+def frame_part(a: np.ndarray, shape, size: Tuple[int, int] = RESOLUTION) -> np.ndarray:
+    """The frame's part of a net-sized array (:func:`_placed`'s inverse; ``a`` itself at 4:3).
+
+    ``a``: (..., input_rows, input_cols), e.g. the net's (K, h, w) output for
+    a frame of (H, W) ``shape``.
+    """
+    top, left, rows, cols, in_rows, in_cols = content_box(shape, size)
+    if (rows, cols) == (in_rows, in_cols):
+        return a
+    return np.ascontiguousarray(a[..., top : top + rows, left : left + cols])
 
 
 def fit_size(x: np.ndarray, y: np.ndarray, size: Tuple[int, int]):

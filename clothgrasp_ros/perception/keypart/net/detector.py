@@ -29,7 +29,7 @@ from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
 from ..openings import waist_band_region
-from .channels import CLASSES, KEYPART_CLASSES, content_box, frame_channels
+from .channels import CLASSES, KEYPART_CLASSES, frame_channels, frame_part
 from .model import NetModel, load_net
 
 __all__ = ["NetDetector", "best_region", "min_region_px"]
@@ -185,13 +185,9 @@ class NetDetector:
         aspect ratio at the scale of a 4:3 one, its longer side longer
         (:func:`.channels.content_box`).
         """
-        top, left, rows, cols, in_rows, in_cols = content_box(frame.shape, self.model.resolution)
-        prob = self.model.probabilities(
-            frame_channels(frame, self.model.resolution, self.model.channels)
-        )
-        if (rows, cols) == (in_rows, in_cols):
-            return prob
-        return np.ascontiguousarray(prob[:, top : top + rows, left : left + cols])
+        size = self.model.resolution
+        prob = self.model.probabilities(frame_channels(frame, size, self.model.channels))
+        return frame_part(prob, frame.shape, size)
 
     def detect(self, frame: Frame, pool=None) -> KeypartResult:
         """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
@@ -232,6 +228,19 @@ class NetDetector:
         if found is None:
             return None, None, 0.0
         label, region, conf = found
+        mask = self.frame_region(frame, label, region)
+        if not mask.any():
+            return None, None, 0.0
+        return label, mask, conf
+
+    def frame_region(self, frame: Frame, label: str, region: np.ndarray) -> np.ndarray:
+        """(H, W) bool: a region of the net's output brought to the frame and kept on the garment.
+
+        A neck on the raised mask, a waist on the outline (the whole band with
+        ``waist_band_extend``, see the module docstring); empty when nothing of it
+        lies there.
+        """
+        H, W = frame.shape
         up = cv2.resize(region.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         # A neck is kept on the raised mask, whose holes are the garment's openings: the
         # region (trained to cover the opening) then encloses it, as grasp selection's
@@ -246,6 +255,4 @@ class NetDetector:
             covered = 0 if band is None else np.count_nonzero(band & mask)
             if covered and covered >= BAND_MIN_SHARE * np.count_nonzero(mask):
                 mask = band & np.asarray(frame.garment_outline, bool)
-        if not mask.any():
-            return None, None, 0.0
-        return label, mask, conf
+        return mask

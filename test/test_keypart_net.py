@@ -466,7 +466,7 @@ def test_tiny_training_lowers_the_loss_and_the_net_runs_in_detect(tiny, scenes):
     )
 
     trained, path, cache, paths = tiny
-    _, X, Y = examples(paths, GraspDetectorConfig(), load_sample, cache_dir=cache)
+    _, X, Y, _ = examples(paths, GraspDetectorConfig(), load_sample, cache_dir=cache)
 
     def loss(model):
         z = model.forward(model.normalise(X[0]))
@@ -511,6 +511,7 @@ def test_scene_stages_in_two_processes_give_the_same_examples(scenes):
     assert one[0] == two[0] == [os.path.basename(p)[:-4] for p in paths]
     np.testing.assert_array_equal(one[1], two[1])
     np.testing.assert_array_equal(one[2], two[2])
+    np.testing.assert_array_equal(one[3], two[3])
 
 
 def test_training_resumes_from_its_checkpoint_and_is_deterministic(tiny):

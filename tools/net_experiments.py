@@ -184,7 +184,9 @@ def keypart_iou(net: pathlib.Path, folder, labels=None) -> float:
     model = load_net(str(net))
     paths = [os.path.join(folder, n + ".pcd") for n in list_samples(folder, labels)]
     loader = functools.partial(load_sample, labels=labels)
-    _, X, Y = examples(paths, GraspDetectorConfig(), loader, model.resolution, default_cache_dir())
+    _, X, Y, _ = examples(
+        paths, GraspDetectorConfig(), loader, model.resolution, default_cache_dir()
+    )
     pick = [CHANNELS.index(c) for c in model.channels]
     inter, union = np.zeros(3), np.zeros(3)
     for x, y in zip(X, Y):

@@ -91,6 +91,13 @@ def register(p):
         "(default 8,16,32,64, the bundled net's; a fine-tuning keeps its base's)",
     )
     p.add_argument(
+        "--garment-head",
+        action="store_true",
+        help="net from scratch: a second output, the whole garment's class (textile, shirt, "
+        "t-shirt, pants), learnt from the samples' class; read as net_garment_head says "
+        "(a fine-tuning keeps its base's)",
+    )
+    p.add_argument(
         "--own-share",
         type=float,
         default=None,
@@ -172,6 +179,10 @@ def run(args) -> int:
         options["own"] = [i < first for i in range(len(samples))]
     if args.widths is not None:
         options["widths"] = _widths(args.widths, args.base)
+    if args.garment_head:
+        if args.base is not None:
+            raise ValueError("--garment-head: a fine-tuning keeps its --base net's outputs")
+        options["garment_head"] = True
     if args.channels is not None:
         options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     base = args.base

@@ -154,6 +154,15 @@ class GraspDetectorConfig:
         choices=("class", "keypart"),
         stage="keypart",
     )
+    net_garment_head: str = param(
+        "both",
+        "net: how the answer of a net with a garment head (the whole garment's class) is "
+        "used: label (the key part is the one of the most probable garment), reject (no "
+        "detection when a textile is the most probable), both, or off (the regions alone; "
+        "a net without the head is always read so)",
+        choices=("off", "label", "reject", "both"),
+        stage="keypart",
+    )
     # -- 3. entropy -------------------------------------------------------
     entropy_radius_px: int = param(
         6, "half-side of the square entropy window (pixels)", low=1, high=31, stage="entropy"

@@ -3,10 +3,11 @@
 Making a training example runs the scene stages (segmentation, normals) on
 the full frame, most of the time of a training run's first epoch; the
 result (:func:`.channels.frame_channels` as float16, the labels as uint8,
-about 50 KB compressed at 160 x 120) is kept in one ``.npz`` file per sample,
-named by a hash of the sample's files (path, size, modification time), the
-scene stages' parameters, the channels and the resolution, so a changed
-label or parameter makes a new entry and retraining skips the scene stage.
+the sample's garment class as :func:`garment_code`, about 50 KB compressed at
+160 x 120) is kept in one ``.npz`` file per sample, named by a hash of the
+sample's files (path, size, modification time), the scene stages'
+parameters, the channels and the resolution, so a changed label or
+parameter makes a new entry and retraining skips the scene stage.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ import numpy as np
 
 from ...config import GraspDetectorConfig
 from ...scene.prepare import prepare_cloud
-from .channels import CHANNELS, CLASSES, fit_size, frame_channels, label_image
+from .channels import CHANNELS, CLASSES, GARMENTS, fit_size, frame_channels, label_image
 
-__all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example"]
+__all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example", "garment_code"]
 
 #: The config stages whose parameters change a frame's channels.
 SCENE_STAGES = ("segmentation", "normals")
@@ -58,10 +59,18 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
         "classes": CLASSES,
         "resolution": list(resolution),
         # 2: the colour channels of block means (channels.py); 3: frames of another aspect
-        # ratio than the net's at a 4:3 frame's scale, not squeezed (channels.content_box)
-        "version": 3,
+        # ratio than the net's at a 4:3 frame's scale, not squeezed (channels.content_box);
+        # 4: the sample's garment class beside its labels (garment_code)
+        "version": 4,
     }
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
+
+
+def garment_code(meta: dict) -> int:
+    """The index in :data:`.channels.GARMENTS` of a sample's ``class`` (its JSON's), -1 when
+    it names none of them (the garment head's loss leaves such a sample out)."""
+    garment = (meta or {}).get("class")
+    return GARMENTS.index(garment) if garment in GARMENTS else -1
 
 
 def make_example(config: GraspDetectorConfig, sample, resolution: Tuple[int, int]):
@@ -92,7 +101,8 @@ def cached_example(
 
     ``sample_or_path``: a ``Sample`` (not cached without ``paths``) or a PCD path read by
     ``loader`` (reading it is cheap beside the scene stages; its ``paths`` give the key).
-    ``cache_dir`` None: no cache.  Returns ``(name, x, y)``.
+    ``cache_dir`` None: no cache.  Returns ``(name, x, y, garment)``, ``garment`` the
+    sample's :func:`garment_code`.
     """
     sample = (
         loader(sample_or_path)
@@ -104,12 +114,13 @@ def cached_example(
     entry = os.path.join(cache_dir, key + ".npz") if key else None
     if entry and os.path.isfile(entry):
         with np.load(entry) as z:
-            return str(z["name"]), z["x"].astype(np.float32), z["y"]
+            return str(z["name"]), z["x"].astype(np.float32), z["y"], int(z["garment"])
     x, y = make_example(config, sample, resolution)
+    g = garment_code(sample.meta)
     x = x.astype(np.float16)  # what the cache keeps: a cached and a fresh example are the same
     if entry:
         os.makedirs(cache_dir, exist_ok=True)
         tmp = entry + f".{os.getpid()}.tmp.npz"
-        np.savez_compressed(tmp, name=sample.name, x=x, y=y)
+        np.savez_compressed(tmp, name=sample.name, x=x, y=y, garment=g)
         os.replace(tmp, entry)
-    return sample.name, x.astype(np.float32), y
+    return sample.name, x.astype(np.float32), y, g

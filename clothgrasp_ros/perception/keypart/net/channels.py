@@ -32,6 +32,7 @@ from ...scene.segmentation import bounding_box
 __all__ = [
     "CHANNELS",
     "CLASSES",
+    "GARMENTS",
     "KEYPART_CLASSES",
     "RESOLUTION",
     "content_box",
@@ -48,6 +49,9 @@ CHANNELS = ("height", "nx", "ny", "nz", "dr", "dg", "db", "outline")
 CLASSES = ("table", "garment", L.NECK_SHIRT, L.NECK_TSHIRT, L.WAIST)
 #: The classes that are key parts (codes 2, 3, 4).
 KEYPART_CLASSES = CLASSES[2:]
+#: The garment head's classes (a net with one, :mod:`.unet`), in its output order: what
+#: lies on the table, a sample's ``class`` (``none``: a textile, no key part at all).
+GARMENTS = (L.NONE,) + tuple(L.GARMENT_OF_LABEL[k] for k in L.KEYPART_LABELS)
 #: Default training resolution (width, height): a quarter of the Kinect's 640 x 480.
 RESOLUTION = (160, 120)
 #: Heights above this (m) are clipped: a garment on a table stands a few cm at most.

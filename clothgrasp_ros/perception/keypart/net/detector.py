@@ -14,6 +14,12 @@ that it encloses the opening, a waist on the outline, extended to the whole
 band with ``waist_band_extend`` when that band covers at least
 :data:`BAND_MIN_SHARE` of the net's region).  No such region: no
 detection (how textiles and hidden key parts are rejected).
+
+A net with a garment head also gives the whole garment's class (a
+textile, a shirt, a t-shirt, pants): with ``net_garment_head`` the key
+part is the one of the most probable garment (``label``) and a frame whose
+most probable class is a textile gets no detection (``reject``):
+:func:`garment_answer`.
 """
 
 from __future__ import annotations
@@ -29,10 +35,10 @@ from ...config import GraspDetectorConfig
 from ...results import Frame, KeypartResult, empty_keypart
 from ..geometry import region_contour
 from ..openings import waist_band_region
-from .channels import CLASSES, KEYPART_CLASSES, frame_channels, frame_part
+from .channels import CLASSES, GARMENTS, KEYPART_CLASSES, frame_channels, frame_part
 from .model import NetModel, load_net
 
-__all__ = ["NetDetector", "best_region", "min_region_px"]
+__all__ = ["NetDetector", "best_region", "garment_answer", "min_region_px"]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 #: Least share of the net's waist region that the waistband found from it must cover to
@@ -140,6 +146,38 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge:
     return best
 
 
+def garment_answer(found, garment: Optional[np.ndarray], use: str = "both"):
+    """:func:`best_region`'s answer read with the garment head's probabilities.
+
+    Parameters
+    ----------
+    found : (label, region, confidence) or None
+        :func:`best_region`'s answer.
+    garment : (G,) float or None
+        The garment head's probabilities in :data:`.channels.GARMENTS` order;
+        None (a net without the head): ``found`` itself.
+    use : {"off", "label", "reject", "both"}
+        ``label``: the region's label is the key part of the most probable of
+        the garments (shirt, t-shirt, pants); ``reject``: None when the most
+        probable class of all is a textile (``none``); ``both``; ``off``:
+        ``found`` itself.
+
+    Returns
+    -------
+    (label str, region, confidence float) or None
+    """
+    if garment is None or use == "off" or found is None:
+        return found
+    garment = np.asarray(garment, np.float64)
+    if use in ("reject", "both") and GARMENTS[int(np.argmax(garment))] == L.NONE:
+        return None
+    if use in ("label", "both"):
+        kinds = [k for k, g in enumerate(GARMENTS) if g != L.NONE]
+        best = GARMENTS[kinds[int(np.argmax(garment[kinds]))]]
+        return (L.LABEL_OF_GARMENT[best],) + tuple(found[1:])
+    return found
+
+
 class NetDetector:
     """``keypart_detector: net`` (see the module docstring).
 
@@ -185,15 +223,20 @@ class NetDetector:
         aspect ratio at the scale of a 4:3 one, its longer side longer
         (:func:`.channels.content_box`).
         """
+        return self.outputs(frame)[0]
+
+    def outputs(self, frame: Frame):
+        """``(prob, garment)``: :meth:`probabilities`, and the garment head's (G,)
+        probabilities in :data:`.channels.GARMENTS` order (None: a net without one)."""
         size = self.model.resolution
-        prob = self.model.probabilities(frame_channels(frame, size, self.model.channels))
-        return frame_part(prob, frame.shape, size)
+        prob, garment = self.model.outputs(frame_channels(frame, size, self.model.channels))
+        return frame_part(prob, frame.shape, size), garment
 
     def detect(self, frame: Frame, pool=None) -> KeypartResult:
         """The key part of ``frame`` (see the module docstring); ``pool`` is not used."""
         with StageTimer(frame.timings_ms)("keypart_net"):
-            prob = self.probabilities(frame)
-            label, mask, conf = self._region(frame, prob)
+            prob, garment = self.outputs(frame)
+            label, mask, conf = self._region(frame, prob, garment)
         H, W = frame.shape
         evidence = cv2.resize(prob[2:].max(axis=0), (W, H), interpolation=cv2.INTER_LINEAR)
         if label is None:
@@ -212,7 +255,7 @@ class NetDetector:
             entropy=evidence,
         )
 
-    def _region(self, frame: Frame, prob: np.ndarray):
+    def _region(self, frame: Frame, prob: np.ndarray, garment: Optional[np.ndarray] = None):
         """(label, (H, W) bool region, confidence) of the best region, or (None, None, 0.0)."""
         H, W = frame.shape
         w, h = self.model.resolution
@@ -225,6 +268,7 @@ class NetDetector:
             min_region_px(self.config.net_min_area_px, (h, w), frame.plane),
             merge=self.config.net_region == "keypart",
         )
+        found = garment_answer(found, garment, self.config.net_garment_head)
         if found is None:
             return None, None, 0.0
         label, region, conf = found

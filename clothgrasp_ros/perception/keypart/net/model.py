@@ -6,7 +6,8 @@ The file is one ONNX model (weights embedded, opset 17) whose
 ``channels`` (the names of its inputs, in order: any distinct ones of
 :data:`.channels.CHANNELS`) and ``classes`` (names, in order), ``resolution`` ((width,
 height) of the input), ``mean`` and ``std`` (per channel: the input is
-``(x - mean) / std``), ``arch`` (how the trainer rebuilds it) and
+``(x - mean) / std``), optionally ``garments`` (a net with a garment head:
+the names of its second output ``garment``, :data:`.channels.GARMENTS`), ``arch`` (how the trainer rebuilds it) and
 ``trained`` (what it was trained on).  The metadata is read and written
 here with a few lines of protobuf (a repeated field appended to a message
 is part of it), so neither reading nor writing needs the ``onnx`` package.
@@ -26,7 +27,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from .channels import CHANNELS, CLASSES
+from .channels import CHANNELS, CLASSES, GARMENTS
 
 __all__ = [
     "FORMAT",
@@ -196,6 +197,9 @@ class NetModel:
         self.channels = tuple(meta["channels"])
         self.mean = np.asarray(meta["mean"], np.float32)
         self.std = np.asarray(meta["std"], np.float32)
+        #: The garment head's class names (:data:`.channels.GARMENTS`), () without one.
+        self.garments = tuple(meta.get("garments") or ())
+        self._outputs = ["scores"] + (["garment"] if self.garments else [])
         try:
             self.net = cv2.dnn.readNetFromONNX(np.frombuffer(self.data, np.uint8))
         except cv2.error as exc:
@@ -205,15 +209,19 @@ class NetModel:
         # or output is not what its metadata says is refused here, not on the first frame
         w, h = self.resolution
         declared = input_shape(self.data)
+        want = [(1, len(CLASSES), h, w)] + ([(1, len(GARMENTS))] if self.garments else [])
         try:
-            got = self.forward(np.zeros((1, len(self.channels), h, w), np.float32)).shape
+            with self._lock:
+                self.net.setInput(np.zeros((1, len(self.channels), h, w), np.float32))
+                got = [tuple(o.shape) for o in self.net.forward(self._outputs)]
         except cv2.error:
             got = None
-        if declared != (1, len(self.channels), h, w) or got != (1, len(CLASSES), h, w):
+        if declared != (1, len(self.channels), h, w) or got != want:
             raise ValueError(
                 f"{source}: the net's graph does not take its metadata's {len(self.channels)} "
-                f"channels at {w} x {h} to {len(CLASSES)} class scores (its input "
-                f"{declared}, its output {got})"
+                f"channels at {w} x {h} to {len(CLASSES)} class scores"
+                + (f" and {len(GARMENTS)} garment scores" if self.garments else "")
+                + f" (its input {declared}, its outputs {got})"
             )
 
     def normalise(self, channels: np.ndarray) -> np.ndarray:
@@ -223,16 +231,32 @@ class NetModel:
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """(1, K, h, w) float32 class scores (logits) of a normalised (1, C, h, w) input."""
+        return self.forward_all(x)[0]
+
+    def forward_all(self, x: np.ndarray):
+        """``[scores]``, or ``[scores, garment]`` for a net with a garment head: the (1, K,
+        h, w) class and (1, G) garment scores (logits) of a normalised (1, C, h, w) input."""
         with self._lock:
             self.net.setInput(x)
-            return np.asarray(self.net.forward(), np.float32)
+            return [np.asarray(o, np.float32) for o in self.net.forward(self._outputs)]
 
     def probabilities(self, channels: np.ndarray) -> np.ndarray:
         """(K, h, w) float32 softmax of the scores of (C, h, w) raw channels."""
-        z = self.forward(self.normalise(channels))[0]
-        z = z - z.max(axis=0, keepdims=True)
-        e = np.exp(z)
-        return e / e.sum(axis=0, keepdims=True)
+        return self.outputs(channels)[0]
+
+    def outputs(self, channels: np.ndarray):
+        """``(prob, garment)`` of (C, h, w) raw channels: the (K, h, w) float32 softmax of
+        the class scores, and the (G,) float32 softmax of the garment scores (None for a
+        net without a garment head)."""
+        outs = self.forward_all(self.normalise(channels))
+        prob = _softmax(outs[0][0], axis=0)
+        return prob, (_softmax(outs[1][0], axis=0) if len(outs) > 1 else None)
+
+
+def _softmax(z: np.ndarray, axis: int) -> np.ndarray:
+    z = z - z.max(axis=axis, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=axis, keepdims=True)
 
 
 def check_metadata(meta, source: str) -> None:
@@ -273,6 +297,12 @@ def check_metadata(meta, source: str) -> None:
             )
     if min(meta["std"]) <= 0:
         raise ValueError(f"{source}: net std must be > 0, got {meta['std']}")
+    garments = meta.get("garments")
+    if garments is not None and tuple(garments) != tuple(GARMENTS):
+        raise ValueError(
+            f"{source}: net garment classes {garments!r} differ from this detector's "
+            f"{list(GARMENTS)}"
+        )
 
 
 def load_net(path: Optional[str] = None) -> NetModel:

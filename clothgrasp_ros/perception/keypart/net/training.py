@@ -11,7 +11,11 @@ of the run's settings and samples, so running the same command again
 resumes where an interrupted run stopped.  The validation figures per
 epoch: the loss, the mean IoU of the key-part classes, and the share of
 held-out samples whose answer (key part or none,
-:func:`.detector.best_region`) is right.
+:func:`.detector.best_region`) is right.  With ``garment_head`` the net
+also learns each sample's garment class (:data:`.channels.GARMENTS`, from
+its ``class``): a cross-entropy on the whole image, weighed
+:data:`GARMENT_LOSS_WEIGHT` beside the pixels' (and the share of held-out
+samples whose garment it names right, per epoch).
 
 ``base``: a net to start from (a file, or ``"bundled"``): fine-tuning keeps
 its architecture and input normalisation.
@@ -32,8 +36,8 @@ from tqdm import tqdm
 from ...config import GraspDetectorConfig
 from .augment import augment
 from .cache import cached_example, default_cache_dir
-from .channels import CHANNELS, CLASSES, KEYPART_CLASSES, RESOLUTION
-from .detector import best_region, min_region_px
+from .channels import CHANNELS, CLASSES, GARMENTS, KEYPART_CLASSES, RESOLUTION
+from .detector import best_region, garment_answer, min_region_px
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
 from .unet import (
     DEFAULT_MID_DILATION,
@@ -65,6 +69,9 @@ LR_SCRATCH = 3e-3
 #: scenes read a validation loss of 0.335 after one epoch, where a net trained from scratch
 #: on them ended at 0.151.
 LR_FINE_TUNE = 1e-3
+#: Weight of the garment head's loss (one cross-entropy per image) beside the pixels' (their
+#: mean cross-entropy): about a third of it at the start, where the pixels' is larger.
+GARMENT_LOSS_WEIGHT = 0.2
 
 
 def _example(task):
@@ -75,23 +82,25 @@ def _example(task):
 def examples(
     samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False, jobs=1
 ):
-    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8)`` of the samples (cached).
+    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8, G (N,) int64)`` of the
+    samples (cached); ``G`` their :func:`.cache.garment_code`.
 
     ``jobs`` > 1: the scene stages of samples given as paths run in that many processes
     (the same examples, in the same order).
     """
-    names, xs, ys = [], [], []
+    names, xs, ys, gs = [], [], [], []
     tasks = [(config, s, loader, resolution, cache_dir) for s in samples]
     paths = all(isinstance(s, (str, os.PathLike)) for s in samples)
     parallel = int(jobs) > 1 and paths and len(tasks) > 1
     with ProcessPoolExecutor(int(jobs)) if parallel else contextlib.nullcontext() as pool:
         results = pool.map(_example, tasks, chunksize=4) if parallel else map(_example, tasks)
-        for name, x, y in tqdm(results, total=len(tasks), desc="scenes", unit="sample",
-                               disable=not progress):  # fmt: skip
+        for name, x, y, g in tqdm(results, total=len(tasks), desc="scenes", unit="sample",
+                                  disable=not progress):  # fmt: skip
             names.append(name)
             xs.append(x)
             ys.append(y)
-    return names, np.stack(xs), np.stack(ys)
+            gs.append(g)
+    return names, np.stack(xs), np.stack(ys), np.asarray(gs, np.int64)
 
 
 def answer_of(y: np.ndarray) -> Optional[str]:
@@ -144,7 +153,8 @@ class TrainedNet:
     data : bytes
         Its ONNX file.
     history : list of dict
-        Per epoch: ``epoch``, ``loss``, ``val_loss``, ``val_iou``, ``val_answers``.
+        Per epoch: ``epoch``, ``loss``, ``val_loss``, ``val_iou``, ``val_answers`` (and
+        ``val_garments`` for a net with a garment head).
     n_train, n_val : int
     """
 
@@ -169,6 +179,11 @@ class TrainedNet:
             lines.append(
                 f"last epoch: loss {last['loss']:.4f}, validation loss {last['val_loss']:.4f}, "
                 f"key-part IoU {last['val_iou']:.3f}, answers right {last['val_answers']:.3f}"
+                + (
+                    f", garments right {last['val_garments']:.3f}"
+                    if "val_garments" in last
+                    else ""
+                )
             )
         return "\n".join(lines)
 
@@ -180,24 +195,32 @@ def _class_weights(Y: np.ndarray, power: float) -> np.ndarray:
     return (w / w.min()).clip(max=50.0).astype(np.float32)
 
 
-def _evaluate(net, Xn, Y, weights, config, batch):
+def _split(out):
+    """(pixel scores, garment scores or None) of the net's output."""
+    return out if isinstance(out, tuple) else (out, None)
+
+
+def _evaluate(net, Xn, Y, G, weights, config, batch):
+    """(loss, key-part IoU, answers right, garments right or nan) on the held-out samples."""
     # torch: the learn extra, training only
     import torch
     import torch.nn.functional as F
 
     if len(Xn) == 0:
-        return float("nan"), float("nan"), float("nan")
+        return float("nan"), float("nan"), float("nan"), float("nan")
     net.eval()
     loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
+    g_right, g_count = 0, 0
     # the area as seen (no plane: as at 1 m): the cache keeps no table distance
     min_area = min_region_px(config.net_min_area_px, Y.shape[1:])
     with torch.no_grad():
         for i in range(0, len(Xn), batch):
             xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])
-            z = net(xb)
+            z, gz = _split(net(xb))
             loss += float(F.cross_entropy(z, yb.long(), weight=weights, reduction="sum"))
             prob = torch.softmax(z, 1).numpy()
-            for p, y in zip(prob, Y[i : i + batch]):
+            gprob = torch.softmax(gz, 1).numpy() if gz is not None else [None] * len(prob)
+            for p, y, gp, g in zip(prob, Y[i : i + batch], gprob, G[i : i + batch]):
                 arg = p.argmax(0)
                 for j, k in enumerate(range(2, len(CLASSES))):
                     inter[j] += np.count_nonzero((arg == k) & (y == k))
@@ -208,10 +231,15 @@ def _evaluate(net, Xn, Y, weights, config, batch):
                     min_area,
                     merge=config.net_region == "keypart",
                 )
+                found = garment_answer(found, gp, config.net_garment_head)
                 right += (found[0] if found else None) == answer_of(y)
+                if gp is not None and g >= 0:
+                    g_right += int(np.argmax(gp)) == int(g)
+                    g_count += 1
     present = union > 0
     iou = float((inter[present] / union[present]).mean()) if present.any() else float("nan")
-    return loss / Y.size, iou, right / len(Xn)
+    garments = g_right / g_count if g_count else float("nan")
+    return loss / Y.size, iou, right / len(Xn), garments
 
 
 def train_net(
@@ -235,6 +263,7 @@ def train_net(
     channels=CHANNELS,
     own=None,
     own_share: Optional[float] = None,
+    garment_head: bool = False,
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -290,6 +319,9 @@ def train_net(
         repeated (each time augmented anew) so that a few real frames beside hundreds of
         synthetic scenes, which keep what the base learnt from them, still weigh this
         much.  None: every training sample once an epoch.
+    garment_head : bool
+        A second output, the whole garment's class (:func:`.unet.build_unet`), learnt
+        from the samples' ``class`` (ignored with ``base``: the base's).
 
     Returns
     -------
@@ -339,6 +371,8 @@ def train_net(
         mid_dilation = tuple(base_net.meta["arch"].get("mid_dilation", (1, 1)))
         resolution = base_net.resolution
         channels = base_net.channels
+        garment_head = bool(base_net.garments)
+    garment_head = bool(garment_head)
     channels = tuple(channels)
     unknown = [c for c in channels if c not in CHANNELS]
     if not channels or unknown or len(set(channels)) != len(channels):
@@ -347,7 +381,7 @@ def train_net(
         )
     pick = [CHANNELS.index(c) for c in channels]
     resolution = (int(resolution[0]), int(resolution[1]))
-    names, X, Y = examples(samples, config, loader, resolution, cache_dir, progress, jobs)
+    names, X, Y, G = examples(samples, config, loader, resolution, cache_dir, progress, jobs)
     val = np.array([_held_out(n) for n in names])
     if val.all():
         val[:] = False  # too few samples to hold one out
@@ -376,7 +410,9 @@ def train_net(
 
     torch.set_num_threads(int(threads))
     torch.manual_seed(int(seed))
-    net = build_unet(len(channels), len(CLASSES), widths, mid_dilation)
+    net = build_unet(
+        len(channels), len(CLASSES), widths, mid_dilation, len(GARMENTS) if garment_head else 0
+    )
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
     opt = torch.optim.Adam(net.parameters(), lr=float(lr))
@@ -402,6 +438,9 @@ def train_net(
     }
     if own_share is not None:  # (only then: the runs of before keep their checkpoints' names)
         run["epoch_samples"] = np.bincount(idx, minlength=len(names)).tolist()
+    if garment_head:  # (the same)
+        run["garment_head"] = True
+        run["garments"] = hashlib.sha1(G.tobytes()).hexdigest()
     run_key = hashlib.sha1(json.dumps(run, sort_keys=True).encode()).hexdigest()
     ckpt = os.path.join(cache_dir, f"run-{run_key}.pt")
     history: List[dict] = []
@@ -426,14 +465,21 @@ def train_net(
             batch = [augment(X[j], Y[j], rng) for j in order[i : i + int(batch_size)]]
             xb = torch.from_numpy(np.stack([norm(b[0]) for b in batch]).astype(np.float32))
             yb = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.int64))
-            loss = F.cross_entropy(net(xb), yb, weight=weights)
+            z, gz = _split(net(xb))
+            loss = F.cross_entropy(z, yb, weight=weights)
+            gb = torch.from_numpy(G[order[i : i + int(batch_size)]])
+            if gz is not None and bool((gb >= 0).any()):
+                # the whole image's garment class (a sample of no known class left out)
+                loss = loss + GARMENT_LOSS_WEIGHT * F.cross_entropy(gz, gb, ignore_index=-1)
             opt.zero_grad()
             loss.backward()
             opt.step()
             total += loss.item() * len(batch)
             count += len(batch)
         sched.step()
-        v_loss, v_iou, v_ans = _evaluate(net, Xv, Y[val], weights, config, int(batch_size))
+        v_loss, v_iou, v_ans, v_gar = _evaluate(
+            net, Xv, Y[val], G[val], weights, config, int(batch_size)
+        )
         history.append(
             {
                 "epoch": epoch + 1,
@@ -443,8 +489,11 @@ def train_net(
                 "val_answers": v_ans,
             }
         )
+        if garment_head:
+            history[-1]["val_garments"] = v_gar
         bar.set_postfix(loss=f"{history[-1]['loss']:.3f}", val=f"{v_loss:.3f}", iou=f"{v_iou:.2f}",
-                        right=f"{v_ans:.2f}")  # fmt: skip
+                        right=f"{v_ans:.2f}",
+                        **({"garments": f"{v_gar:.2f}"} if garment_head else {}))  # fmt: skip
         os.makedirs(cache_dir, exist_ok=True)
         tmp = ckpt + f".{os.getpid()}.tmp"
         torch.save(
@@ -462,6 +511,7 @@ def train_net(
         "resolution": list(resolution),
         "mean": [float(v) for v in mean],
         "std": [float(v) for v in std],
+        **({"garments": list(GARMENTS)} if garment_head else {}),
         "arch": {
             "name": "unet3",
             "widths": [int(v) for v in widths],

@@ -4,7 +4,11 @@ Widths ``(w0, w1, w2, w3)``: two 3 x 3 convolutions with ReLU at each level
 (w0 at full resolution, w1 at 1/2, w2 at 1/4, w3 at 1/8, those dilated 2
 and 4 for context), max pooling down,
 bilinear upsampling and concatenation with the level's features up, a 1 x 1
-convolution to the class scores.  Each 3 x 3 convolution is followed by
+convolution to the class scores.  With ``garment_head``, a second output:
+the garment's class (:data:`.channels.GARMENTS`: a textile, a shirt, a
+t-shirt or pants) from the 1/8 level's features averaged and maximised over
+the whole input, one linear layer (what a neck is depends on the whole
+garment, sleeves or legs, and a textile is a textile everywhere).  Each 3 x 3 convolution is followed by
 batch normalisation, which the ONNX export folds into it
 (:func:`load_onnx_weights` reads the folded weights back to fine-tune a net).  Three levels: the
 120 rows of a 160 x 120 input divide by 8.
@@ -31,10 +35,13 @@ def build_unet(
     n_classes: int,
     widths: Sequence[int] = DEFAULT_WIDTHS,
     mid_dilation: Sequence[int] = DEFAULT_MID_DILATION,
+    garment_head: int = 0,
 ):
     """A torch ``nn.Module``: (N, in_channels, h, w) float32 -> (N, n_classes, h, w) scores.
 
     ``h`` and ``w`` must be multiples of 8; ``mid_dilation``: of the two convolutions at 1/8.
+    ``garment_head`` > 0: the module returns ``(scores, garment)``, ``garment`` (N,
+    garment_head) scores of the whole input's garment class.
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
@@ -58,6 +65,8 @@ def build_unet(
             self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
             self.dec0 = block(w1 + w0, w0)
             self.head = nn.Conv2d(w0, n_classes, 1)
+            # the 1/8 features' mean and maximum over the input, to the garment's class
+            self.garment = nn.Linear(2 * w3, int(garment_head)) if garment_head else None
             self.pool = nn.MaxPool2d(2)
             self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
 
@@ -69,7 +78,10 @@ def build_unet(
             d2 = self.dec2(torch.cat([self.up(m), e2], 1))
             d1 = self.dec1(torch.cat([self.up(d2), e1], 1))
             d0 = self.dec0(torch.cat([self.up(d1), e0], 1))
-            return self.head(d0)
+            if self.garment is None:
+                return self.head(d0)
+            pooled = torch.cat([m.mean(dim=(2, 3)), m.amax(dim=(2, 3))], 1)
+            return self.head(d0), self.garment(pooled)
 
     return UNet()
 
@@ -77,7 +89,8 @@ def build_unet(
 def export_onnx(model, in_channels: int, resolution) -> bytes:
     """The serialized ONNX model (opset 17, weights embedded) of a torch net.
 
-    ``resolution``: (width, height) of its input.  The TorchScript exporter
+    ``resolution``: (width, height) of its input.  Outputs ``scores``, and
+    ``garment`` for a net with a garment head.  The TorchScript exporter
     (``dynamo=False``): the dynamo exporter's graphs break ``cv2.dnn``.
     """
     # torch: the learn extra, training only (not on the inference path)
@@ -95,7 +108,8 @@ def export_onnx(model, in_channels: int, resolution) -> bytes:
             dynamo=False,
             opset_version=17,
             input_names=["channels"],
-            output_names=["scores"],
+            output_names=["scores"]
+            + (["garment"] if getattr(model, "garment", None) is not None else []),
             do_constant_folding=True,
         )
     return buf.getvalue()
@@ -109,12 +123,14 @@ def load_onnx_weights(model, data: bytes) -> None:
     weights and bias, and its batch normalisation becomes the identity plus
     that bias (mean 0, variance 1 - eps, scale 1): in eval mode the net is
     the exported one, which is how :func:`.training.train_net` fine-tunes it
-    (batch normalisation frozen).
+    (batch normalisation frozen).  A garment head's linear layer is the graph's
+    ``Gemm``.
 
     Raises
     ------
     ValueError
-        The ONNX graph has another number of convolutions or other shapes.
+        The ONNX graph has another number of convolutions or other shapes, or a
+        garment head where the net has none (or none where it has one).
     """
     # onnx and torch: the learn extra, training only
     import onnx
@@ -125,10 +141,17 @@ def load_onnx_weights(model, data: bytes) -> None:
     graph = onnx.load_from_string(data).graph
     inits = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
     onnx_convs = [n for n in graph.node if n.op_type == "Conv"]
+    onnx_gemms = [n for n in graph.node if n.op_type == "Gemm"]
     layers = list(model.modules())
     convs = [(i, m) for i, m in enumerate(layers) if isinstance(m, nn.Conv2d)]
     if len(onnx_convs) != len(convs):
         raise ValueError(f"the base net has {len(onnx_convs)} convolutions, this net {len(convs)}")
+    head = getattr(model, "garment", None)
+    if len(onnx_gemms) != (head is not None):
+        raise ValueError(
+            f"the base net has {'a' if onnx_gemms else 'no'} garment head, this net "
+            f"{'one' if head is not None else 'none'}"
+        )
     with torch.no_grad():
         for node, (i, conv) in zip(onnx_convs, convs):
             w = np.asarray(inits[node.input[1]])
@@ -148,3 +171,12 @@ def load_onnx_weights(model, data: bytes) -> None:
                 bn.running_var.fill_(1.0 - bn.eps)
             else:
                 conv.bias.copy_(bias)
+        for node in onnx_gemms:  # the garment head: (out, in) weights (transB), its bias
+            w, b = (np.asarray(inits[node.input[k]]) for k in (1, 2))
+            if tuple(w.shape) != tuple(head.weight.shape):
+                raise ValueError(
+                    f"the base net's garment head has weights {w.shape}, this net "
+                    f"{tuple(head.weight.shape)}"
+                )
+            head.weight.copy_(torch.from_numpy(w.copy()))
+            head.bias.copy_(torch.from_numpy(b.copy()))

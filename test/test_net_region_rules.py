@@ -53,6 +53,27 @@ def test_rejection_and_the_rules_that_veto(tool):
     assert tool.answer(rec, keep=lambda r: True) == ("rej", True)
 
 
+def test_the_garment_head_relabels_and_rejects(tool):
+    region = dict(
+        _region("waist", 0.8, 4000, dist=0.2),
+        empty_neck=False, dist_neck=0.01, empty_waist=False, dist_waist=0.2,
+    )  # fmt: skip
+    shirt = dict(truth="neck_shirt", garment=[0.1, 0.7, 0.1, 0.1], regions=[region])
+    assert tool.answer(shirt, keep=lambda r: True) == ("loc", False)  # head off: a waist
+    label = tool.RULES["garment head: the key part of the most probable garment (label)"]
+    # read as the shirt's neck, the region kept as a neck lies 1 cm from the label
+    assert tool.answer(shirt, **label) == ("loc", True)
+    assert tool.answer(shirt, **tool.RULES["garment head: both"]) == ("loc", True)
+    textile = dict(truth="none", garment=[0.6, 0.2, 0.1, 0.1], regions=[region])
+    assert tool.answer(textile, **label) == ("rej", False)
+    assert tool.answer(textile, **tool.RULES["garment head: both"]) == ("rej", True)
+    reject = tool.RULES["garment head: no detection for a textile (reject)"]
+    assert tool.answer(textile, **reject) == ("rej", True)
+    assert tool.answer(shirt, **reject) == ("loc", False)  # a garment: its own label
+    # no head dumped (the bundled net): the regions' answer
+    assert tool.answer(dict(shirt, garment=None), **label) == ("loc", False)
+
+
 def test_dump_agrees_with_the_detector(tool, tmp_path):
     generate_dataset(str(tmp_path), count=4, seed=11, textiles=0.25, hidden=0.0)
     recs = tool.dump(str(tmp_path), None, {})

@@ -14,7 +14,9 @@ class, ``edge`` (the share of its pixels, at the net's resolution, off the
 garment outline eroded by one pixel: 0 for a region wholly inside the
 garment), the garment outline's solidity (area over its convex hull's), and
 its 3-D distance from the labelled key part (``evaluate``'s
-``keypart_distance_m``, of the region as the detector keeps it: ``NetDetector.frame_region``).
+``keypart_distance_m``, of the region as the detector keeps it: ``NetDetector.frame_region``;
+also as a neck and as a waist, which a garment head may make it).  A net with
+a garment head: each frame's garment probabilities too (``garment``).
 
 ``--frame 480x854``: each frame first centred in a larger one of no depth
 (its colour the nearest edge's), as a camera of the same focal length and
@@ -44,7 +46,7 @@ from clothgrasp_ros.evaluation import metrics  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.channels import GARMENTS, KEYPART_CLASSES  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.detector import min_region_px  # noqa: E402
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
@@ -93,7 +95,8 @@ def dump(dataset, labels, params, frame_size=None):
         if not frame.garment.any():
             continue
         rec["solidity"] = _solidity(np.asarray(frame.garment_outline, bool))
-        prob = kd.probabilities(frame)
+        prob, garment = kd.outputs(frame)
+        rec["garment"] = None if garment is None else [float(v) for v in garment]
         h, w = prob.shape[1:]
         res_w, res_h = kd.model.resolution  # the detector's threshold at any aspect ratio
         unit = min_region_px(1.0, (res_h, res_w), frame.plane)
@@ -112,10 +115,14 @@ def dump(dataset, labels, params, frame_size=None):
                 continue
             sums = prob[2:, region].sum(axis=1)
             label = KEYPART_CLASSES[int(np.argmax(sums))]
-            m = kd.frame_region(frame, label, region)
-            dist = None
-            if truth is not None and m.any():
-                dist = metrics.keypart_distance(cloud.xyz, m, truth)
+            as_kind = {}  # the region kept as a neck and as a waist: (empty, distance)
+            for kind, as_label in (("neck", L.NECK_SHIRT), ("waist", L.WAIST)):
+                m = kd.frame_region(frame, as_label, region)
+                dist = None
+                if truth is not None and m.any():
+                    dist = metrics.keypart_distance(cloud.xyz, m, truth)
+                as_kind[kind] = (not m.any(), dist)
+            empty, dist = as_kind["waist" if label == L.WAIST else "neck"]
             rec["regions"].append(
                 dict(
                     label=label,
@@ -123,17 +130,43 @@ def dump(dataset, labels, params, frame_size=None):
                     area=area,
                     shares=(sums / sums.sum()).tolist(),
                     edge=float(np.count_nonzero(region & ~inner)) / np.count_nonzero(region),
-                    empty=not m.any(),
+                    empty=empty,
                     dist=dist,
+                    empty_neck=as_kind["neck"][0],
+                    dist_neck=as_kind["neck"][1],
+                    empty_waist=as_kind["waist"][0],
+                    dist_waist=as_kind["waist"][1],
                 )
             )
     return out
 
 
-def answer(rec, keep, conf=0.6, area=3000.0, veto=None):
-    """(kind, right): 'loc' for a visible key part (located?), 'rej' otherwise (rejected?)."""
+def _as_garment(rec, best, use):
+    """``best`` read with the frame's garment head (``net_garment_head``'s ``use``), or None."""
+    g = rec.get("garment")
+    if g is None or best is None or use == "off":
+        return best
+    if use in ("reject", "both") and GARMENTS[int(np.argmax(g))] == L.NONE:
+        return None
+    if use in ("label", "both"):
+        kinds = [k for k, name in enumerate(GARMENTS) if name != L.NONE]
+        label = L.LABEL_OF_GARMENT[GARMENTS[kinds[int(np.argmax([g[k] for k in kinds]))]]]
+        kind = "waist" if label == L.WAIST else "neck"
+        if "empty_" + kind in best:
+            best = dict(best, label=label, empty=best["empty_" + kind], dist=best["dist_" + kind])
+        else:
+            best = dict(best, label=label)
+    return best
+
+
+def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="off"):
+    """(kind, right): 'loc' for a visible key part (located?), 'rej' otherwise (rejected?).
+
+    ``head``: how the frame's garment head is read (``net_garment_head``; none dumped: off).
+    """
     cands = [r for r in rec["regions"] if r["conf"] >= conf and r["area"] >= area and keep(r)]
     best = max(cands, key=lambda r: r["conf"]) if cands else None
+    best = _as_garment(rec, best, head)
     if best is not None and (best["empty"] or (veto is not None and veto(rec, best))):
         best = None
     if rec["truth"] == "none":
@@ -168,6 +201,12 @@ RULES = {
     "no detection when a neck and a waist both stand (0.8, 1000 px)": dict(
         keep=lambda r: True, veto=_conflict
     ),
+    # a net with a garment head (net_garment_head); the same as the detector's without one
+    "garment head: the key part of the most probable garment (label)": dict(
+        keep=lambda r: True, head="label"
+    ),
+    "garment head: no detection for a textile (reject)": dict(keep=lambda r: True, head="reject"),
+    "garment head: both": dict(keep=lambda r: True, head="both"),
 }
 
 

@@ -65,7 +65,7 @@ def test_a_samples_garment_code():
 
 
 def test_the_parameter_takes_only_its_choices():
-    assert GraspDetectorConfig().net_garment_head == "both"
+    assert GraspDetectorConfig().net_garment_head == "reject"
     with pytest.raises(ValueError, match="net_garment_head"):
         GraspDetectorConfig(net_garment_head="always")
 
@@ -116,7 +116,7 @@ def test_a_net_with_the_head_exports_and_reads_as_torch_runs_it():
     load_onnx_weights(again, data)
     with torch.no_grad():
         np.testing.assert_allclose(again(torch.from_numpy(x))[1].numpy(), want_g, atol=1e-4)
-    with pytest.raises(ValueError, match="has a garment head, this net none"):
+    with pytest.raises(ValueError, match=r"has 1 garment head\(s\), this net none"):
         load_onnx_weights(build_unet(len(CHANNELS), len(CLASSES)), data)
     # metadata naming other garment classes, or a head the graph lacks, is refused
     bad = dict(meta, garments=["none", "dress"])

@@ -113,6 +113,13 @@ def register(p):
         metavar="S",
         help="training seed (net; default 0): same seed, same samples, same net",
     )
+    p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="S0,S1,...",
+        help="net: one net trained per seed, combined into one file whose answer is the mean "
+        "of their probabilities (the bundled net: 0,1; one forward pass per seed)",
+    )
     add_config_arguments(p, model=False)
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -134,6 +141,25 @@ def _widths(text: str, base) -> tuple:
     if base is not None:
         raise ValueError("--widths: a fine-tuning keeps its --base net's widths")
     return widths
+
+
+def _seeds(args, detector: str):
+    """``--seeds``: two or more distinct integers, for the net only and not beside ``--seed``."""
+    if args.seeds is None:
+        return None
+    try:
+        seeds = [int(v) for v in args.seeds.split(",")]
+    except ValueError:
+        seeds = []
+    if len(seeds) < 2 or len(set(seeds)) != len(seeds):
+        raise ValueError(
+            f"--seeds must be two or more distinct integers S0,S1,..., got {args.seeds!r}"
+        )
+    if args.seed is not None:
+        raise ValueError("--seeds and --seed: give one of them")
+    if detector != "net":
+        raise ValueError(f"--seeds: keypart_detector {detector!r} trains one model (net only)")
+    return seeds
 
 
 def run(args) -> int:
@@ -188,16 +214,26 @@ def run(args) -> int:
     base = args.base
     if base is not None and base != "bundled" and not os.path.isfile(base):
         raise ValueError(f"{base}: model file not found")
+    seeds = _seeds(args, config.keypart_detector)
     try:
-        trained = trainer(
-            samples,
-            config,
+        kw = dict(
             loader=functools.partial(_load, labels_of),
             base=base,
             jobs=args.jobs,
             progress=not args.quiet,
             **options,
         )
+        if seeds is None:
+            trained = trainer(samples, config, **kw)
+        else:
+            # torch: the learn extra (a net's trainer only)
+            from ..perception.keypart.net.ensemble import combine
+
+            nets = []
+            for seed in seeds:
+                nets.append(trainer(samples, config, seed=seed, **kw))
+                print(f"seed {seed}: {nets[-1].summary()}")
+            trained = combine(nets)
     except TypeError as exc:
         bad = [k for k in options if f"'{k}'" in str(exc)]
         if bad and "unexpected keyword" in str(exc):

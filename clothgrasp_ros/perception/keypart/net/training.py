@@ -36,8 +36,7 @@ from tqdm import tqdm
 from ...config import GraspDetectorConfig
 from .augment import augment
 from .cache import cached_example, default_cache_dir
-from .channels import CHANNELS, CLASSES, GARMENTS, KEYPART_CLASSES, RESOLUTION
-from .detector import best_region, garment_answer, min_region_px
+from .channels import CHANNELS, CLASSES, GARMENTS, RESOLUTION
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
 from .unet import (
     DEFAULT_MID_DILATION,
@@ -46,6 +45,7 @@ from .unet import (
     export_onnx,
     load_onnx_weights,
 )
+from .validation import _evaluate, _split, answer_of
 
 __all__ = [
     "TrainedNet",
@@ -101,12 +101,6 @@ def examples(
             ys.append(y)
             gs.append(g)
     return names, np.stack(xs), np.stack(ys), np.asarray(gs, np.int64)
-
-
-def answer_of(y: np.ndarray) -> Optional[str]:
-    """The key-part label of a label image (its key-part class with the most pixels), or None."""
-    counts = [np.count_nonzero(y == CLASSES.index(k)) for k in KEYPART_CLASSES]
-    return KEYPART_CLASSES[int(np.argmax(counts))] if max(counts) > 0 else None
 
 
 def epoch_indices(train: np.ndarray, own=None, own_share: Optional[float] = None) -> np.ndarray:
@@ -171,9 +165,11 @@ class TrainedNet:
     def summary(self) -> str:
         """The last epoch's figures, a few lines."""
         last = self.history[-1] if self.history else {}
+        members = int(self.model.meta.get("arch", {}).get("members", 1))
+        what = f"{members} nets (their mean)" if members > 1 else f"{len(self.history)} epochs"
         lines = [
             f"net trained on {self.n_train} samples, {self.n_val} held out, "
-            f"{len(self.history)} epochs, {len(self.data) / 1024:.0f} KB",
+            f"{what}, {len(self.data) / 1024:.0f} KB",
         ]
         if last:
             lines.append(
@@ -193,53 +189,6 @@ def _class_weights(Y: np.ndarray, power: float) -> np.ndarray:
     share = np.maximum(counts / counts.sum(), 1e-4)
     w = share ** -float(power)
     return (w / w.min()).clip(max=50.0).astype(np.float32)
-
-
-def _split(out):
-    """(pixel scores, garment scores or None) of the net's output."""
-    return out if isinstance(out, tuple) else (out, None)
-
-
-def _evaluate(net, Xn, Y, G, weights, config, batch):
-    """(loss, key-part IoU, answers right, garments right or nan) on the held-out samples."""
-    # torch: the learn extra, training only
-    import torch
-    import torch.nn.functional as F
-
-    if len(Xn) == 0:
-        return float("nan"), float("nan"), float("nan"), float("nan")
-    net.eval()
-    loss, inter, union, right = 0.0, np.zeros(3), np.zeros(3), 0
-    g_right, g_count = 0, 0
-    # the area as seen (no plane: as at 1 m): the cache keeps no table distance
-    min_area = min_region_px(config.net_min_area_px, Y.shape[1:])
-    with torch.no_grad():
-        for i in range(0, len(Xn), batch):
-            xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])
-            z, gz = _split(net(xb))
-            loss += float(F.cross_entropy(z, yb.long(), weight=weights, reduction="sum"))
-            prob = torch.softmax(z, 1).numpy()
-            gprob = torch.softmax(gz, 1).numpy() if gz is not None else [None] * len(prob)
-            for p, y, gp, g in zip(prob, Y[i : i + batch], gprob, G[i : i + batch]):
-                arg = p.argmax(0)
-                for j, k in enumerate(range(2, len(CLASSES))):
-                    inter[j] += np.count_nonzero((arg == k) & (y == k))
-                    union[j] += np.count_nonzero((arg == k) | (y == k))
-                found = best_region(
-                    p,
-                    config.net_min_confidence,
-                    min_area,
-                    merge=config.net_region == "keypart",
-                )
-                found = garment_answer(found, gp, config.net_garment_head)
-                right += (found[0] if found else None) == answer_of(y)
-                if gp is not None and g >= 0:
-                    g_right += int(np.argmax(gp)) == int(g)
-                    g_count += 1
-    present = union > 0
-    iou = float((inter[present] / union[present]).mean()) if present.any() else float("nan")
-    garments = g_right / g_count if g_count else float("nan")
-    return loss / Y.size, iou, right / len(Xn), garments
 
 
 def train_net(
@@ -362,7 +311,7 @@ def train_net(
                 "--dataset after the labelled frames)"
             )
     cache_dir = cache_dir or default_cache_dir()
-    base_net = None
+    base_net, members = None, 1
     if base is not None:
         base_net = base.model if isinstance(getattr(base, "model", None), NetModel) else base
         if not isinstance(base_net, NetModel):
@@ -372,6 +321,7 @@ def train_net(
         resolution = base_net.resolution
         channels = base_net.channels
         garment_head = bool(base_net.garments)
+        members = int(base_net.meta["arch"].get("members", 1))  # an ensemble (.ensemble)
     garment_head = bool(garment_head)
     channels = tuple(channels)
     unknown = [c for c in channels if c not in CHANNELS]
@@ -411,8 +361,9 @@ def train_net(
     torch.set_num_threads(int(threads))
     torch.manual_seed(int(seed))
     net = build_unet(
-        len(channels), len(CLASSES), widths, mid_dilation, len(GARMENTS) if garment_head else 0
-    )
+        len(channels), len(CLASSES), widths, mid_dilation,
+        len(GARMENTS) if garment_head else 0, members,
+    )  # fmt: skip
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
     opt = torch.optim.Adam(net.parameters(), lr=float(lr))
@@ -516,6 +467,7 @@ def train_net(
             "name": "unet3",
             "widths": [int(v) for v in widths],
             "mid_dilation": [int(v) for v in mid_dilation],
+            **({"members": members} if members > 1 else {}),
         },
         "trained": {
             "samples": int(tr.sum()),

@@ -8,7 +8,10 @@ convolution to the class scores.  With ``garment_head``, a second output:
 the garment's class (:data:`.channels.GARMENTS`: a textile, a shirt, a
 t-shirt or pants) from the 1/8 level's features averaged and maximised over
 the whole input, one linear layer (what a neck is depends on the whole
-garment, sleeves or legs, and a textile is a textile everywhere).  Each 3 x 3 convolution is followed by
+garment, sleeves or legs, and a textile is a textile everywhere).  With
+``members`` > 1, that many such nets side by side, their outputs the
+logarithm of their probabilities' mean (an ensemble of nets trained with
+different seeds, :mod:`.ensemble`; the softmax of its output is that mean).  Each 3 x 3 convolution is followed by
 batch normalisation, which the ONNX export folds into it
 (:func:`load_onnx_weights` reads the folded weights back to fine-tune a net).  Three levels: the
 120 rows of a 160 x 120 input divide by 8.
@@ -36,12 +39,14 @@ def build_unet(
     widths: Sequence[int] = DEFAULT_WIDTHS,
     mid_dilation: Sequence[int] = DEFAULT_MID_DILATION,
     garment_head: int = 0,
+    members: int = 1,
 ):
     """A torch ``nn.Module``: (N, in_channels, h, w) float32 -> (N, n_classes, h, w) scores.
 
     ``h`` and ``w`` must be multiples of 8; ``mid_dilation``: of the two convolutions at 1/8.
     ``garment_head`` > 0: the module returns ``(scores, garment)``, ``garment`` (N,
-    garment_head) scores of the whole input's garment class.
+    garment_head) scores of the whole input's garment class.  ``members`` > 1: an
+    ensemble of that many (see the module docstring).
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
@@ -55,6 +60,11 @@ def build_unet(
             nn.ReLU(inplace=True),
         )  # fmt: skip
 
+    if int(members) > 1:
+        return _Ensemble(
+            [build_unet(in_channels, n_classes, widths, mid_dilation, garment_head)
+             for _ in range(int(members))]
+        )  # fmt: skip
     w0, w1, w2, w3 = (int(v) for v in widths)
 
     class UNet(nn.Module):
@@ -67,6 +77,7 @@ def build_unet(
             self.head = nn.Conv2d(w0, n_classes, 1)
             # the 1/8 features' mean and maximum over the input, to the garment's class
             self.garment = nn.Linear(2 * w3, int(garment_head)) if garment_head else None
+            self.has_garment_head = bool(garment_head)
             self.pool = nn.MaxPool2d(2)
             self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
 
@@ -84,6 +95,30 @@ def build_unet(
             return self.head(d0), self.garment(pooled)
 
     return UNet()
+
+
+def _Ensemble(nets):
+    """The ensemble module of :func:`build_unet` (torch imported only when one is built)."""
+    import torch
+    from torch import nn
+
+    class Ensemble(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.members = nn.ModuleList(nets)
+            self.has_garment_head = nets[0].has_garment_head
+
+        def forward(self, x):
+            outs = [m(x) for m in self.members]
+            if not self.has_garment_head:
+                return torch.log(sum(torch.softmax(o, 1) for o in outs) / len(outs))
+            # log of the mean probability: a softmax of it (the detector's) is that mean, and
+            # a cross-entropy on it is the ensemble's (a fine-tuning of the whole)
+            return tuple(
+                torch.log(sum(torch.softmax(o[k], 1) for o in outs) / len(outs)) for k in (0, 1)
+            )
+
+    return Ensemble()
 
 
 def export_onnx(model, in_channels: int, resolution) -> bytes:
@@ -109,7 +144,7 @@ def export_onnx(model, in_channels: int, resolution) -> bytes:
             opset_version=17,
             input_names=["channels"],
             output_names=["scores"]
-            + (["garment"] if getattr(model, "garment", None) is not None else []),
+            + (["garment"] if getattr(model, "has_garment_head", False) else []),
             do_constant_folding=True,
         )
     return buf.getvalue()
@@ -146,11 +181,11 @@ def load_onnx_weights(model, data: bytes) -> None:
     convs = [(i, m) for i, m in enumerate(layers) if isinstance(m, nn.Conv2d)]
     if len(onnx_convs) != len(convs):
         raise ValueError(f"the base net has {len(onnx_convs)} convolutions, this net {len(convs)}")
-    head = getattr(model, "garment", None)
-    if len(onnx_gemms) != (head is not None):
+    heads = [m for m in layers if isinstance(m, nn.Linear)]  # the garment heads, in order
+    if len(onnx_gemms) != len(heads):
         raise ValueError(
-            f"the base net has {'a' if onnx_gemms else 'no'} garment head, this net "
-            f"{'one' if head is not None else 'none'}"
+            f"the base net has {len(onnx_gemms) or 'no'} garment head(s), this net "
+            f"{len(heads) or 'none'}"
         )
     with torch.no_grad():
         for node, (i, conv) in zip(onnx_convs, convs):
@@ -171,7 +206,7 @@ def load_onnx_weights(model, data: bytes) -> None:
                 bn.running_var.fill_(1.0 - bn.eps)
             else:
                 conv.bias.copy_(bias)
-        for node in onnx_gemms:  # the garment head: (out, in) weights (transB), its bias
+        for node, head in zip(onnx_gemms, heads):  # (out, in) weights (transB), the bias
             w, b = (np.asarray(inits[node.input[k]]) for k in (1, 2))
             if tuple(w.shape) != tuple(head.weight.shape):
                 raise ValueError(

@@ -1,0 +1,98 @@
+"""Nets trained with different seeds, combined into one: ``clothgrasp train --seeds 0,1``.
+
+Two nets of one recipe and two seeds differ on the training seeds' held-out
+tenths by as much as any change measured on them (docs/accuracy.md: 203
+against 194 of 248); the mean of their probabilities answers better than
+either (207).  :func:`combine` writes such nets as one ONNX graph
+(:func:`.unet.build_unet` with ``members``), whose outputs are the
+logarithm of the members' mean probabilities, so the detector reads it as
+any net (its softmax is that mean), at the cost of one forward pass per
+member; a fine-tuning (``--base``) trains the members together on the
+ensemble's loss.  Training only (torch: the ``learn`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Sequence
+
+import numpy as np
+
+from .channels import CLASSES, GARMENTS
+from .model import META_KEY, append_metadata
+from .unet import build_unet, export_onnx, load_onnx_weights
+
+__all__ = ["combine"]
+
+#: What the members must share (their metadata's keys), so that one input feeds them all.
+_SHARED = ("channels", "classes", "resolution", "mean", "std", "garments")
+
+
+def combine(nets: Sequence):
+    """One :class:`.training.TrainedNet` of several trained nets' mean probabilities.
+
+    Parameters
+    ----------
+    nets : sequence of TrainedNet
+        At least two, of the same channels, classes, resolution, input
+        normalisation (the same training samples give the same), garment head
+        and widths (each net may be an ensemble itself: its members join).
+
+    Returns
+    -------
+    TrainedNet
+        Its metadata's ``arch`` has ``members``; ``trained`` lists each
+        member's (with its last epoch's figures); its history is empty.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two nets, or nets that differ in what they must share
+        (naming it).
+    """
+    # torch: the learn extra, training only (not on the inference path)
+    import torch
+
+    from .training import TrainedNet
+
+    nets = list(nets)
+    if len(nets) < 2:
+        raise ValueError(f"combine: at least two nets, got {len(nets)}")
+    metas = [n.model.meta for n in nets]
+    first = metas[0]
+    for i, meta in enumerate(metas[1:], 1):
+        for key in _SHARED + ("arch",):
+            a, b = first.get(key), meta.get(key)
+            if key == "arch":
+                a, b = ({k: v for k, v in m.items() if k != "members"} for m in (a, b))
+            if key in ("mean", "std"):
+                same = np.allclose(a, b, rtol=1e-6, atol=1e-7)
+            else:
+                same = a == b
+            if not same:
+                raise ValueError(f"combine: net {i} has another {key} ({b!r}) than net 0 ({a!r})")
+    arch = first["arch"]
+    head = len(GARMENTS) if first.get("garments") else 0
+    members = []
+    for net in nets:
+        n = int(net.model.meta["arch"].get("members", 1))
+        module = build_unet(
+            len(first["channels"]), len(CLASSES), arch["widths"],
+            arch.get("mid_dilation", (1, 1)), head, n,
+        )  # fmt: skip
+        load_onnx_weights(module, net.data)
+        members.extend(module.members if n > 1 else [module])
+    ensemble = build_unet(
+        len(first["channels"]), len(CLASSES), arch["widths"], arch.get("mid_dilation", (1, 1)),
+        head, len(members),
+    )  # fmt: skip
+    with torch.no_grad():
+        for dst, src in zip(ensemble.members, members):
+            dst.load_state_dict(src.state_dict())
+    meta = dict(first)
+    meta["arch"] = dict(arch, members=len(members))
+    meta["trained"] = {"members": [m.get("trained") for m in metas]}
+    data = export_onnx(ensemble, len(first["channels"]), tuple(first["resolution"]))
+    data = append_metadata(data, META_KEY, json.dumps(meta))
+    # no history of its own: each member's is in its metadata (``trained``)
+    return TrainedNet(data, [], nets[0].n_train, nets[0].n_val)

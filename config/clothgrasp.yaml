@@ -50,7 +50,7 @@
     # net: what a key-part region is: class (connected pixels whose most probable class is one key-part class) or keypart (connected pixels whose key-part classes together outweigh the table and the garment, labelled by the largest of them) [one of: class, keypart]
     net_region: keypart
     # net: how the answer of a net with a garment head (the whole garment's class) is used: label (the key part is the one of the most probable garment), reject (no detection when a textile is the most probable), both, or off (the regions alone; a net without the head is always read so) [one of: off, label, reject, both]
-    net_garment_head: both
+    net_garment_head: reject
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]
     entropy_radius_px: 6

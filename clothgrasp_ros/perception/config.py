@@ -155,7 +155,7 @@ class GraspDetectorConfig:
         stage="keypart",
     )
     net_garment_head: str = param(
-        "both",
+        "reject",
         "net: how the answer of a net with a garment head (the whole garment's class) is "
         "used: label (the key part is the one of the most probable garment), reject (no "
         "detection when a textile is the most probable), both, or off (the regions alone; "

@@ -64,16 +64,27 @@ def test_nets_that_cannot_share_an_input_are_not_combined(two):
         combine([nets[0], plain])
 
 
-def test_a_combined_net_is_fine_tuned_whole_and_detect_runs_it(two, tmp_path):
-    from clothgrasp_ros.perception.keypart.net.ensemble import combine
+def test_a_combined_net_splits_back_and_is_fine_tuned_member_by_member(two, tmp_path):
+    from clothgrasp_ros.perception.keypart.net.ensemble import combine, split
     from clothgrasp_ros.perception.keypart.net.training import train_net
 
     nets, paths, cache = two
     both = combine(nets)
-    tuned = train_net(paths[:3], GraspDetectorConfig(), loader=load_sample, base=both.model,
-                      epochs=1, batch_size=2, cache_dir=cache)  # fmt: skip
-    assert tuned.model.meta["arch"]["members"] == 2 and tuned.model.garments
     x = np.random.default_rng(5).normal(size=(len(CHANNELS), 120, 160)).astype(np.float32)
+    members = split(both.model)
+    for member, net in zip(members, nets):  # split undoes combine
+        assert "members" not in member.meta["arch"] and member.garments
+        for got, want in zip(member.outputs(x), net.model.outputs(x)):
+            np.testing.assert_allclose(got, want, atol=1e-5)
+    with pytest.raises(ValueError, match="not a combined net"):
+        split(nets[0].model)
+    kw = dict(loader=load_sample, epochs=1, batch_size=2, cache_dir=cache)
+    tuned = train_net(paths[:3], GraspDetectorConfig(), base=both.model, **kw)
+    assert tuned.model.meta["arch"]["members"] == 2 and tuned.model.garments
+    # each member fine-tuned alone (deterministic on one thread), then combined
+    alone = [train_net(paths[:3], GraspDetectorConfig(), base=m, **kw) for m in members]
+    want = (alone[0].model.outputs(x)[0] + alone[1].model.outputs(x)[0]) / 2
+    np.testing.assert_allclose(tuned.model.outputs(x)[0], want, atol=1e-5)
     assert not np.allclose(tuned.model.outputs(x)[0], both.model.outputs(x)[0], atol=1e-6)
     f = tmp_path / "both.onnx"
     both.save(f)

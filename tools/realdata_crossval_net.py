@@ -9,7 +9,7 @@ frames are also scored with the base net alone.  Needs torch (the ``learn``
 extra).
 
     python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR]
-        [--mix DIR:N ...] [--own-share S] [--json OUT.json]
+        [--mix DIR:N ...] [--own-share S] [--json OUT.json] [-p NAME:=VALUE ...]
 
 ``--mix DIR:N``: the first N labelled samples of the synthetic dataset DIR
 join every fine-tuning (as ``clothgrasp train --dataset FRAMES --labels
@@ -34,8 +34,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from realdata_crossval import FRAMES, LABELS, session_crossval  # noqa: E402
 
+from clothgrasp_ros.commands._common import _parse_overrides  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample  # noqa: E402
-from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
+from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.training import LR_FINE_TUNE, train_net  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
@@ -66,13 +67,18 @@ def main(argv=None) -> int:
         "(clothgrasp train --own-share)",
     )
     ap.add_argument("--json", help="write the per-frame records and the summary here")
+    ap.add_argument(
+        "-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+        help="a detector parameter for the base's and the fine-tuned nets' detections "
+        "(e.g. net_garment_head:=off)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.own_share is not None and not args.mix:
         ap.error("--own-share needs --mix")
     if not FRAMES.is_dir():
         print(f"{FRAMES}: the real frames are not here (shared/ folder)", file=sys.stderr)
         return 2
-    config = GraspDetectorConfig(keypart_detector="net")
+    config = config_from_dict({**_parse_overrides(args.param), "keypart_detector": "net"})
     base = None if args.base == "bundled" else args.base
     samples = list(iter_dataset(FRAMES, LABELS))
     det0 = GraspDetector(config, model=base)

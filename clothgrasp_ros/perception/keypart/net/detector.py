@@ -156,17 +156,17 @@ def garment_answer(found, garment: Optional[np.ndarray], use: str = "both"):
     garment : (G,) float or None
         The garment head's probabilities in :data:`.channels.GARMENTS` order;
         None (a net without the head): ``found`` itself.
-    use : {"off", "label", "reject", "both"}
+    use : {"regions", "label", "reject", "both"}
         ``label``: the region's label is the key part of the most probable of
         the garments (shirt, t-shirt, pants); ``reject``: None when the most
-        probable class of all is a textile (``none``); ``both``; ``off``:
+        probable class of all is a textile (``none``); ``both``; ``regions``:
         ``found`` itself.
 
     Returns
     -------
     (label str, region, confidence float) or None
     """
-    if garment is None or use == "off" or found is None:
+    if garment is None or use == "regions" or found is None:
         return found
     garment = np.asarray(garment, np.float64)
     if use in ("reject", "both") and GARMENTS[int(np.argmax(garment))] == L.NONE:

@@ -7,8 +7,12 @@ either (207).  :func:`combine` writes such nets as one ONNX graph
 (:func:`.unet.build_unet` with ``members``), whose outputs are the
 logarithm of the members' mean probabilities, so the detector reads it as
 any net (its softmax is that mean), at the cost of one forward pass per
-member; a fine-tuning (``--base``) trains the members together on the
-ensemble's loss.  Training only (torch: the ``learn`` extra).
+member.  A fine-tuning (``--base``) fine-tunes each member as it was
+trained, alone (:func:`split`), and combines them again: trained together
+on the mean's loss, the two members of the bundled net, fine-tuned on the
+real frames of the other capture sessions, rejected every frame of the
+held-out one, its 4 collars too (docs/accuracy.md).  Training only (torch:
+the ``learn`` extra).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from .channels import CLASSES, GARMENTS
 from .model import META_KEY, append_metadata
 from .unet import build_unet, export_onnx, load_onnx_weights
 
-__all__ = ["combine"]
+__all__ = ["combine", "split"]
 
 #: What the members must share (their metadata's keys), so that one input feeds them all.
 _SHARED = ("channels", "classes", "resolution", "mean", "std", "garments")
@@ -96,3 +100,48 @@ def combine(nets: Sequence):
     data = append_metadata(data, META_KEY, json.dumps(meta))
     # no history of its own: each member's is in its metadata (``trained``)
     return TrainedNet(data, [], nets[0].n_train, nets[0].n_val)
+
+
+def split(model):
+    """The members of a combined net, each a :class:`.model.NetModel` of its own.
+
+    Parameters
+    ----------
+    model : NetModel
+        A net whose metadata's ``arch`` has ``members`` (:func:`combine`).
+
+    Returns
+    -------
+    list of NetModel
+        Each with the ensemble's metadata but one member (``trained``: its own,
+        when the ensemble lists it).
+
+    Raises
+    ------
+    ValueError
+        ``model`` is not a combined net.
+    """
+    # torch: the learn extra, training only
+    from .model import NetModel
+
+    arch = model.meta.get("arch", {})
+    n = int(arch.get("members", 1))
+    if n < 2:
+        raise ValueError(f"{model.source}: not a combined net (no arch.members)")
+    head = len(GARMENTS) if model.garments else 0
+    whole = build_unet(
+        len(model.channels), len(CLASSES), arch["widths"], arch.get("mid_dilation", (1, 1)),
+        head, n,
+    )  # fmt: skip
+    load_onnx_weights(whole, model.data)
+    trained = (model.meta.get("trained") or {}).get("members") or [None] * n
+    out = []
+    for i, member in enumerate(whole.members):
+        meta = dict(model.meta)
+        meta["arch"] = {k: v for k, v in arch.items() if k != "members"}
+        meta["trained"] = trained[i] if i < len(trained) else None
+        data = export_onnx(member, len(model.channels), model.resolution)
+        out.append(
+            NetModel(append_metadata(data, META_KEY, json.dumps(meta)), f"{model.source}[{i}]")
+        )
+    return out

@@ -311,17 +311,25 @@ def train_net(
                 "--dataset after the labelled frames)"
             )
     cache_dir = cache_dir or default_cache_dir()
-    base_net, members = None, 1
+    base_net = None
     if base is not None:
         base_net = base.model if isinstance(getattr(base, "model", None), NetModel) else base
         if not isinstance(base_net, NetModel):
             base_net = load_net(None if base == "bundled" else base)
+        if int(base_net.meta["arch"].get("members", 1)) > 1:
+            # a combined net: each member fine-tuned alone, as it was trained, then combined
+            # again (.ensemble); the same settings, each member its own checkpoint
+            from .ensemble import combine, split
+
+            kw = dict(loader=loader, jobs=jobs, progress=progress, epochs=epochs, seed=seed,
+                      batch_size=batch_size, lr=lr, cache_dir=cache_dir, threads=threads,
+                      weight_power=weight_power, own=own, own_share=own_share)  # fmt: skip
+            return combine([train_net(samples, config, base=m, **kw) for m in split(base_net)])
         widths = tuple(base_net.meta["arch"]["widths"])
         mid_dilation = tuple(base_net.meta["arch"].get("mid_dilation", (1, 1)))
         resolution = base_net.resolution
         channels = base_net.channels
         garment_head = bool(base_net.garments)
-        members = int(base_net.meta["arch"].get("members", 1))  # an ensemble (.ensemble)
     garment_head = bool(garment_head)
     channels = tuple(channels)
     unknown = [c for c in channels if c not in CHANNELS]
@@ -362,7 +370,7 @@ def train_net(
     torch.manual_seed(int(seed))
     net = build_unet(
         len(channels), len(CLASSES), widths, mid_dilation,
-        len(GARMENTS) if garment_head else 0, members,
+        len(GARMENTS) if garment_head else 0,
     )  # fmt: skip
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
@@ -467,7 +475,6 @@ def train_net(
             "name": "unet3",
             "widths": [int(v) for v in widths],
             "mid_dilation": [int(v) for v in mid_dilation],
-            **({"members": members} if members > 1 else {}),
         },
         "trained": {
             "samples": int(tr.sum()),

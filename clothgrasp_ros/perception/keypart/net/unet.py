@@ -112,8 +112,7 @@ def _Ensemble(nets):
             outs = [m(x) for m in self.members]
             if not self.has_garment_head:
                 return torch.log(sum(torch.softmax(o, 1) for o in outs) / len(outs))
-            # log of the mean probability: a softmax of it (the detector's) is that mean, and
-            # a cross-entropy on it is the ensemble's (a fine-tuning of the whole)
+            # log of the mean probability: a softmax of it (the detector's) is that mean
             return tuple(
                 torch.log(sum(torch.softmax(o[k], 1) for o in outs) / len(outs)) for k in (0, 1)
             )

@@ -39,8 +39,8 @@
     # pixel offset of the central differences of the normals [1 - 10]
     normal_step_px: 2
     # -- 3-7. key-part detector (paper: stages 3-7 below) and its model: keypart_node
-    # key-part detector: paper (the paper's orientation entropy, active contours, VFH and k-NN: the entropy to classifier parameters), net (a small fully convolutional network labelling every pixel: the net_ parameters), another detector's name, or package.module:Class for a detector of one's own
-    keypart_detector: paper
+    # key-part detector: net (a small fully convolutional network labelling every pixel: the net_ parameters), paper (the paper's orientation entropy, active contours, VFH and k-NN: the entropy to classifier parameters), another detector's name, or package.module:Class for a detector of one's own
+    keypart_detector: net
     # the key-part detector's model file (paper: a k-NN model .npz; net: an .onnx net); empty: the model bundled with the package
     model_path: ""
     # net: least mean probability of its class over a key-part region for a detection (lower: more detections, more false ones) [0.0 - 1.0]
@@ -49,7 +49,7 @@
     net_min_area_px: 3000
     # net: what a key-part region is: class (connected pixels whose most probable class is one key-part class) or keypart (connected pixels whose key-part classes together outweigh the table and the garment, labelled by the largest of them) [one of: class, keypart]
     net_region: keypart
-    # net: how the answer of a net with a garment head (the whole garment's class) is used: label (the key part is the one of the most probable garment), reject (no detection when a textile is the most probable), both, or off (the regions alone; a net without the head is always read so) [one of: off, label, reject, both]
+    # net: how the answer of a net with a garment head (the whole garment's class) is used: label (the key part is the one of the most probable garment), reject (no detection when a textile is the most probable), both, or regions (the regions alone; a net without the head is always read so) [one of: regions, label, reject, both]
     net_garment_head: reject
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]

@@ -37,3 +37,38 @@ def model_path(synth_dir, tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "positives.npz"
     model.save(path)
     return str(path)
+
+
+#: The paper's chain: the detector of the model_path fixture's k-NN model (the default
+#: detector is the learned net).
+PAPER = {"keypart_detector": "paper"}
+
+
+def paper_parameters(model_path):
+    """keypart_node's parameters for the :func:`model_path` model: the paper's detector, that
+    model (a list of ``rclpy.parameter.Parameter``)."""
+    from rclpy.parameter import Parameter
+
+    return [
+        Parameter("keypart_detector", value="paper"),
+        Parameter("model_path", value=model_path),
+    ]
+
+
+def write_paper_yaml(folder) -> str:
+    """config/clothgrasp.yaml with ``keypart_detector: paper`` (for the model_path model),
+    written into ``folder``; its path."""
+    import pathlib
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "config" / "clothgrasp.yaml").read_text()
+    if "    keypart_detector: net\n" not in text:
+        raise ValueError("config/clothgrasp.yaml: no 'keypart_detector: net' line to change")
+    path = pathlib.Path(folder) / "clothgrasp_paper.yaml"
+    path.write_text(text.replace("    keypart_detector: net\n", "    keypart_detector: paper\n"))
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def paper_yaml(tmp_path_factory):
+    """:func:`write_paper_yaml` once a session."""
+    return write_paper_yaml(tmp_path_factory.mktemp("params"))

@@ -25,6 +25,8 @@ def test_evaluate_end_to_end_on_synthetic_samples(tmp_path):
             "--json",
             str(out),
             "--quiet",
+            "-p",
+            "keypart_detector:=paper",  # the paper's protocol: its k-NN model trained on 6
         ]
     )
     assert rc == 0
@@ -47,10 +49,11 @@ def test_bundled_model_matches_the_default_descriptor():
     from clothgrasp_ros.perception.config import GraspDetectorConfig
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
-    assert GraspDetector().model.n_features == 329  # vfh (308) + 5 shape + 16 context features
+    paper = GraspDetectorConfig(keypart_detector="paper")
+    assert GraspDetector(paper).model.n_features == 329  # vfh (308) + 5 shape + 16 context
     for other in ("vfh", "vfh+shape"):
         with pytest.raises(ValueError, match="descriptor"):
-            GraspDetector(GraspDetectorConfig(descriptor=other)).model
+            GraspDetector(paper.replace(descriptor=other)).model
 
 
 def test_sample_examples_caps_negatives_and_seeds_positives(tmp_path):
@@ -60,7 +63,9 @@ def test_sample_examples_caps_negatives_and_seeds_positives(tmp_path):
 
     generate_dataset(str(tmp_path / "d"), count=1, seed=3)  # one shirt
     sample = next(iter_dataset(str(tmp_path / "d")))
-    det = GraspDetector()
+    from clothgrasp_ros.perception.config import GraspDetectorConfig
+
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="paper"))
     label = sample.meta["keypart"]["label"]
     counts = {}
     for cap in (0, 1, 2, None):

@@ -251,9 +251,23 @@ def test_labels_then_train_then_evaluate(tmp_path, capsys):
         store.save(name, labels_body(meta, mask))
     model = tmp_path / "model.npz"
     args = ["--dataset", str(folder), "--labels", str(labels), "--quiet"]
-    assert main(["train", *args, "--out", str(model)]) == 0
+    assert main(["train", *args, "--detector", "paper", "--out", str(model)]) == 0
     out = tmp_path / "eval.json"
-    assert main(["evaluate", *args, "--model", str(model), "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                *args,
+                "--model",
+                str(model),
+                "--json",
+                str(out),
+                "-p",
+                "keypart_detector:=paper",
+            ]
+        )
+        == 0
+    )
     result = json.loads(out.read_text())
     assert result["protocol"]["labels"] == str(labels.resolve())
     assert result["protocol"]["test_samples"] == 4

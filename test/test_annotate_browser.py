@@ -160,6 +160,8 @@ def test_label_one_frame_by_keys_and_clicks_then_train(tmp_path, driver):
     code = main(
         [
             "train",
+            "--detector",
+            "paper",
             "--dataset",
             str(frames),
             "--labels",

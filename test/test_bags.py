@@ -12,7 +12,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from bag_helpers import CLOUD, T0_NS, frame_of, storage_file, write_bag  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+from nodes_fixtures import model_path, paper_parameters, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -228,10 +228,30 @@ def _same_detection(a, b):
 
 def test_detect_bag_equals_detect_pcds_and_writes_a_bag(bag, pcds, model_path, tmp_path, capsys):
     path, stamps = bag
-    assert cli.main(["detect", *pcds, "--json", "--model", model_path]) == 0
+    assert (
+        cli.main(
+            ["detect", *pcds, "--json", "--model", model_path, "-p", "keypart_detector:=paper"]
+        )
+        == 0
+    )
     from_pcds = _json_lines(capsys.readouterr().out)
     out_bag = str(tmp_path / "run")
-    assert cli.main(["detect", path, "--json", "--model", model_path, "--bag", out_bag]) == 0
+    assert (
+        cli.main(
+            [
+                "detect",
+                path,
+                "--json",
+                "--model",
+                model_path,
+                "-p",
+                "keypart_detector:=paper",
+                "--bag",
+                out_bag,
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     from_bag = _json_lines(captured.out)
     assert f"wrote {out_bag} ({len(pcds)} frame(s) on 6 topics)" in captured.err
@@ -272,7 +292,12 @@ def test_detect_bag_equals_detect_pcds_and_writes_a_bag(bag, pcds, model_path, t
             atol=6e-6,
         )
     # the bag written from a bag replays the same detections again
-    assert cli.main(["detect", out_bag, "--json", "--model", model_path]) == 0
+    assert (
+        cli.main(
+            ["detect", out_bag, "--json", "--model", model_path, "-p", "keypart_detector:=paper"]
+        )
+        == 0
+    )
     again = _json_lines(capsys.readouterr().out)
     assert all(_same_detection(a, b) for a, b in zip(from_bag, again))
     # never overwritten
@@ -445,7 +470,7 @@ def test_bag_through_the_graph_gives_the_poses_of_detect(ctx, bag, pcds, model_p
         with_replay=True,
         overrides={
             "replay_node": [Parameter("path", value=path), Parameter("bag_rate", value=0.5)],
-            "keypart_node": [Parameter("model_path", value=model_path)],
+            "keypart_node": paper_parameters(model_path),
         },
         diagnostics_period_s=0.0,
     )
@@ -464,7 +489,7 @@ def test_bag_through_the_graph_gives_the_poses_of_detect(ctx, bag, pcds, model_p
     try:
         assert spin_until(ex, lambda: len(got) == len(pcds), timeout=90), sorted(got)
         keypart = nodes[1]
-        detector = GraspDetector(keypart.config, model=load_model(model_path))
+        detector = GraspDetector(keypart.config, model=load_model(model_path, keypart.config))
         found = 0
         for i, pcd in enumerate(pcds):
             det = detector.detect(read_pcd(pcd))

@@ -27,7 +27,8 @@ def scenes(tmp_path_factory):
 
 
 def _detect(argv, capsys):
-    rc = cli.main(["detect", *argv])
+    # the paper's chain, whose answers FOUND names (the net's: test_keypart_net.py)
+    rc = cli.main(["detect", "-p", "keypart_detector:=paper", *argv])
     captured = capsys.readouterr()
     return rc, captured.out, captured.err
 

@@ -292,7 +292,7 @@ def test_evaluate_command_end_to_end(tmp_path, monkeypatch, capsys):
     # 5 per class at 0.6 -> 3 train, 2 test per class
     assert res["protocol"]["train_samples"] == 9 and res["protocol"]["test_samples"] == 6
     assert record["train"] == res["protocol"]["train_names"] and record["train_cloud_ok"]
-    assert record["detector"] == "paper"  # the config's keypart_detector trains
+    assert record["detector"] == "net"  # the config's keypart_detector (the default) trains
     test_names = {r["name"] for r in res["records"]}
     assert test_names.isdisjoint(record["train"])
     assert os.path.basename(record["model"]) == "model" and not os.path.exists(

@@ -37,16 +37,17 @@ def _model(described, j, n_waist, n_tshirt=0):
         labels += ["none"] * (10 - len(labels))
         X.extend([d] * 10)
         y.extend(labels)
-    return KeypartClassifier(k=10, meta={"config": GraspDetectorConfig().to_dict()}).fit(
-        np.array(X), y
-    )
+    return KeypartClassifier(
+        k=10, meta={"config": GraspDetectorConfig(keypart_detector="paper").to_dict()}
+    ).fit(np.array(X), y)
 
 
 def _detect(cloud, model, min_votes):
     # the region as the contour gave it (no waistband extension or neck ring)
     config = GraspDetectorConfig(
-        fallback_min_votes=min_votes, waist_band_extend=False, neck_ring_px=0
-    )
+        keypart_detector="paper", fallback_min_votes=min_votes, waist_band_extend=False,
+        neck_ring_px=0,
+    )  # fmt: skip
     det = GraspDetector(config, model=model, parallel=False)
     return det.detect_keypart(det.prepare(cloud))
 

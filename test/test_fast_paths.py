@@ -320,7 +320,7 @@ def test_snake_regions_on_real_frame_equal_numpy_loop(realdata, monkeypatch):
     from clothgrasp_ros.perception.keypart.paper.detector import PaperDetector
     from clothgrasp_ros.perception.pipeline import GraspDetector
 
-    det = GraspDetector()
+    det = GraspDetector(GraspDetector().config.replace(keypart_detector="paper"))
     for path in realdata[:3]:
         prep = det.prepare(read_pcd(path))
         if not prep.garment.any():

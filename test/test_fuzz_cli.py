@@ -181,15 +181,43 @@ def test_detect_bad_models(tmp_path, good_pcd, capsys):
         ("missing.npz", missing, "label_names"),
     ):
         path = _model_variant(tmp_path, name, change)
-        _one_error(capsys, ["detect", "--model", path, good_pcd], path, needle)
+        _one_error(
+            capsys,
+            ["detect", "-p", "keypart_detector:=paper", "--model", path, good_pcd],
+            path,
+            needle,
+        )
     corrupt = tmp_path / "corrupt.npz"
     corrupt.write_bytes(open(MODEL, "rb").read()[:5000])
-    _one_error(capsys, ["detect", "--model", str(corrupt), good_pcd], str(corrupt))
+    _one_error(
+        capsys,
+        ["detect", "-p", "keypart_detector:=paper", "--model", str(corrupt), good_pcd],
+        str(corrupt),
+    )
     text = tmp_path / "text.npz"
     text.write_text("not a model\n")
-    _one_error(capsys, ["detect", "--model", str(text), good_pcd], str(text))
-    _one_error(capsys, ["detect", "--model", str(tmp_path / "none.npz"), good_pcd], "none.npz")
-    _one_error(capsys, ["detect", "--model", str(tmp_path), good_pcd], str(tmp_path))
+    _one_error(
+        capsys,
+        ["detect", "-p", "keypart_detector:=paper", "--model", str(text), good_pcd],
+        str(text),
+    )
+    _one_error(
+        capsys,
+        [
+            "detect",
+            "-p",
+            "keypart_detector:=paper",
+            "--model",
+            str(tmp_path / "none.npz"),
+            good_pcd,
+        ],
+        "none.npz",
+    )
+    _one_error(
+        capsys,
+        ["detect", "-p", "keypart_detector:=paper", "--model", str(tmp_path), good_pcd],
+        str(tmp_path),
+    )
 
 
 @pytest.mark.parametrize(

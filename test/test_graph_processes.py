@@ -13,7 +13,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+from nodes_fixtures import PAPER, model_path, paper_yaml, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import child_env as _env  # noqa: E402
@@ -22,6 +22,7 @@ from ros_helpers import spin_until  # noqa: E402
 from clothgrasp_ros.benchmark.processes import GraphProcesses, proc_cpu_seconds, proc_rss_mib  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
+from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -42,12 +43,13 @@ def _poses_probe(context, frame_id):
 
 
 def _expected_positions(pcd, model_path):
-    det = GraspDetector(model=load_model(model_path)).detect(read_pcd(pcd))
+    paper = GraspDetectorConfig(**PAPER)
+    det = GraspDetector(paper, model=load_model(model_path, paper)).detect(read_pcd(pcd))
     assert len(det.grasp.xyz) == 2
     return det.grasp.xyz.astype(np.float64)
 
 
-def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
+def test_separate_processes_over_dds(synth_dir, model_path, paper_yaml, tmp_path):
     """replay_node, keypart_node, wrinkle_node, grasp_node: four processes; the PoseArray comes back."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
     frame_id = f"proc_graph_{os.getpid()}"
@@ -62,7 +64,7 @@ def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
         context.get_domain_id(),
         frame_id,
         str(tmp_path),
-        params_file=YAML,
+        params_file=paper_yaml,
         model_path=model_path,
     )
     try:
@@ -86,7 +88,7 @@ def test_separate_processes_over_dds(synth_dir, model_path, tmp_path):
     }  # Ctrl-C: clean
 
 
-def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
+def test_bringup_process_with_params_file(synth_dir, model_path, paper_yaml, tmp_path):
     """clothgrasp_bringup: one process, --params-file + -p overrides (which win over the file)."""
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
     frame_id = f"bringup_{os.getpid()}"
@@ -102,7 +104,7 @@ def test_bringup_process_with_params_file(synth_dir, model_path, tmp_path):
             "clothgrasp_ros.nodes.bringup",
             "--ros-args",
             "--params-file",
-            YAML,
+            paper_yaml,
             "-p",
             f"path:={pcd}",
             "-p",
@@ -226,6 +228,8 @@ def test_startup_errors_one_line_no_traceback(tmp_path, model_path):
             "--ros-args",
             "-p",
             f"model_path:={tmp_path / 'corrupt.npz'}",
+            "-p",
+            "keypart_detector:=paper",
         ],
         "bringup": ["clothgrasp_ros.nodes.bringup", "--ros-args", "--params-file", str(unknown)],
         "wrinkle": [
@@ -257,7 +261,7 @@ def test_startup_errors_one_line_no_traceback(tmp_path, model_path):
     assert "roughness_variant" in out["wrinkle"][1] and "'max'" in out["wrinkle"][1]
 
 
-def test_graph_benchmark_short_run(synth_dir, model_path, tmp_path):
+def test_graph_benchmark_short_run(synth_dir, model_path, paper_yaml, tmp_path):
     """bench --graph's measurement on a 3 s run: every figure present, children stopped."""
     from clothgrasp_ros.benchmark.graph import format_report, run_graph_benchmark
 
@@ -267,7 +271,7 @@ def test_graph_benchmark_short_run(synth_dir, model_path, tmp_path):
         rate_hz=2.0,
         duration_s=3.0,
         warmup_s=3.0,
-        params_file=YAML,
+        params_file=paper_yaml,
         model_path=model_path,
         domain_id=int(os.environ["ROS_DOMAIN_ID"]),
         log_dir=str(tmp_path),

@@ -47,7 +47,7 @@ def test_a_textile_rejects_only_where_asked():
     textile = _g(0.4, 0.3, 0.2, 0.1)
     assert garment_answer(found, textile, "reject") is None
     assert garment_answer(found, textile, "both") is None
-    assert garment_answer(found, textile, "off") == found
+    assert garment_answer(found, textile, "regions") == found
     # reject alone keeps the region's own label when a garment is the most probable
     assert garment_answer(found, _g(0.2, 0.5, 0.2, 0.1), "reject") == found
 

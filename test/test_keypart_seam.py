@@ -46,10 +46,14 @@ def _visible(meta):
 
 
 # -------------------------------------------------------------------- the registry
-def test_paper_is_the_default_and_is_registered():
-    assert GraspDetectorConfig().keypart_detector == "paper"
+def test_net_is_the_default_and_paper_is_registered():
+    from clothgrasp_ros.perception.keypart.net import NetDetector
+
+    assert GraspDetectorConfig().keypart_detector == "net"
+    assert isinstance(GraspDetector().keypart_detector, NetDetector)
     assert seam.detector_class("paper") is PaperDetector
-    assert isinstance(GraspDetector().keypart_detector, seam.KeypartDetector)
+    paper = GraspDetector(GraspDetectorConfig(keypart_detector="paper"))
+    assert isinstance(paper.keypart_detector, seam.KeypartDetector)
     assert seam.detector_trainer("paper").__name__ == "train_detector_model"
 
 

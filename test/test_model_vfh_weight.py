@@ -17,40 +17,52 @@ def _model(meta_config, n=N_DEFAULT):
 
 
 def test_matching_weight_accepted():
-    cfg = GraspDetectorConfig(descriptor_vfh_weight=1.0)
+    cfg = GraspDetectorConfig(keypart_detector="paper", descriptor_vfh_weight=1.0)
     det = GraspDetector(cfg, model=_model(cfg.to_dict()))
     assert det.model.n_features == N_DEFAULT
 
 
 def test_other_weight_refused_with_reason():
-    made = GraspDetectorConfig(descriptor_vfh_weight=0.5).to_dict()
+    made = GraspDetectorConfig(keypart_detector="paper", descriptor_vfh_weight=0.5).to_dict()
     with pytest.raises(ValueError, match=r"descriptor_vfh_weight 0\.5 but the config has 1\.0"):
-        GraspDetector(GraspDetectorConfig(descriptor_vfh_weight=1.0), model=_model(made))
+        GraspDetector(
+            GraspDetectorConfig(keypart_detector="paper", descriptor_vfh_weight=1.0),
+            model=_model(made),
+        )
 
 
 def test_model_without_record_accepted():
-    det = GraspDetector(GraspDetectorConfig(descriptor_vfh_weight=2.0), model=_model(None))
+    det = GraspDetector(
+        GraspDetectorConfig(keypart_detector="paper", descriptor_vfh_weight=2.0),
+        model=_model(None),
+    )
     assert det.model.n_features == N_DEFAULT
 
 
 def test_bundled_model_matches_default_config():
     assert (
-        GraspDetector().model.meta["config"]["descriptor_vfh_weight"]
-        == GraspDetectorConfig().descriptor_vfh_weight
+        GraspDetector(GraspDetectorConfig(keypart_detector="paper")).model.meta["config"][
+            "descriptor_vfh_weight"
+        ]
+        == GraspDetectorConfig(keypart_detector="paper").descriptor_vfh_weight
     )
 
 
 def test_vfh_shape_model_weight_checked_too():
-    cfg = GraspDetectorConfig(descriptor="vfh+shape", descriptor_vfh_weight=1.0)
+    cfg = GraspDetectorConfig(
+        keypart_detector="paper", descriptor="vfh+shape", descriptor_vfh_weight=1.0
+    )
     assert GraspDetector(cfg, model=_model(cfg.to_dict(), n=313)).model.n_features == 313
-    made = GraspDetectorConfig(descriptor="vfh+shape", descriptor_vfh_weight=0.5).to_dict()
+    made = GraspDetectorConfig(
+        keypart_detector="paper", descriptor="vfh+shape", descriptor_vfh_weight=0.5
+    ).to_dict()
     with pytest.raises(ValueError, match=r"descriptor_vfh_weight 0\.5 but the config has 1\.0"):
         GraspDetector(cfg, model=_model(made, n=313))
 
 
 def test_model_of_another_descriptor_refused():
-    made = GraspDetectorConfig(descriptor="vfh+shape").to_dict()
+    made = GraspDetectorConfig(keypart_detector="paper", descriptor="vfh+shape").to_dict()
     with pytest.raises(
         ValueError, match=r"313-value descriptors \(descriptor 'vfh\+shape'\).*makes 329"
     ):
-        GraspDetector(GraspDetectorConfig(), model=_model(made, n=313))
+        GraspDetector(GraspDetectorConfig(keypart_detector="paper"), model=_model(made, n=313))

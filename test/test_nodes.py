@@ -17,7 +17,7 @@ import yaml
 rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PolygonStamped, PoseArray  # noqa: E402
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+from nodes_fixtures import PAPER, model_path, paper_parameters, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -99,7 +99,7 @@ def test_chain_one_executor_equals_detector(ctx, synth_dir, model_path):
                 Parameter("frame_id", value=FRAME),
             ],
             "keypart_node": [
-                Parameter("model_path", value=model_path),
+                *paper_parameters(model_path),
                 Parameter("debug", value=True),
             ],
         },
@@ -140,7 +140,9 @@ def test_chain_one_executor_equals_detector(ctx, synth_dir, model_path):
         assert stamp_of(poses) in sent and poses.header.frame_id == FRAME  # the input's header
         cloud = read_pcd(pcd)
         keypart = nodes[1]
-        det = GraspDetector(keypart.config, model=load_model(model_path)).detect(cloud)
+        det = GraspDetector(keypart.config, model=load_model(model_path, keypart.config)).detect(
+            cloud
+        )
         assert det.label is not None and len(det.grasp.xyz) == 2
         pos = np.array([[p.position.x, p.position.y, p.position.z] for p in poses.poses])
         quat = np.array(
@@ -285,7 +287,7 @@ def test_nodes_use_the_params_file(tmp_path, model_path):
 def test_refused_parameters_keep_the_old_value(ctx, model_path, tmp_path):
     keypart = KeypartNode(
         context=ctx,
-        parameter_overrides=[Parameter("model_path", value=model_path)],
+        parameter_overrides=paper_parameters(model_path),
         diagnostics_period_s=0.0,
     )
     wrinkle = WrinkleNode(context=ctx, diagnostics_period_s=0.0)
@@ -422,13 +424,14 @@ def test_params_file_checks(tmp_path):
 
 
 def test_model_errors(tmp_path, model_path):
+    paper = GraspDetectorConfig(**PAPER)  # the k-NN model files of the paper's chain
     with pytest.raises(NodeError, match=r"model_path .*missing\.npz: no such model file"):
-        load_model(str(tmp_path / "missing.npz"))
+        load_model(str(tmp_path / "missing.npz"), paper)
     (tmp_path / "corrupt.npz").write_bytes(b"\x00" * 64)
     with pytest.raises(
         NodeError, match=r"model_path .*corrupt\.npz: not a valid clothgrasp model"
     ):
-        load_model(str(tmp_path / "corrupt.npz"))
+        load_model(str(tmp_path / "corrupt.npz"), paper)
     with np.load(model_path, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
     arrays["params"] = np.array(
@@ -436,7 +439,7 @@ def test_model_errors(tmp_path, model_path):
     )
     np.savez(tmp_path / "v99.npz", **arrays)
     with pytest.raises(NodeError, match=r"v99\.npz: .*format version 'clothgrasp-model/99'"):
-        load_model(str(tmp_path / "v99.npz"))
+        load_model(str(tmp_path / "v99.npz"), paper)
 
 
 # ---------------------------------------------------------------------- bad messages
@@ -462,7 +465,7 @@ def test_bad_clouds_dropped_then_next_frame_processed(ctx, model_path, synth_dir
     """Over DDS: each malformed cloud is logged and dropped, the next good frame is processed."""
     keypart = KeypartNode(
         context=ctx,
-        parameter_overrides=[Parameter("model_path", value=model_path)],
+        parameter_overrides=paper_parameters(model_path),
         diagnostics_period_s=0.0,
     )
     wrinkle = WrinkleNode(context=ctx, diagnostics_period_s=0.0)
@@ -734,7 +737,7 @@ def test_max_rate_picks_frames_by_stamp(ctx, model_path):
         context=ctx,
         diagnostics_period_s=0.0,
         parameter_overrides=[
-            Parameter("model_path", value=model_path),
+            *paper_parameters(model_path),
             Parameter("max_rate_hz", value=4.0),
         ],
         subscribe=False,
@@ -802,7 +805,7 @@ def test_topic_remapping(model_path):
         with_replay=False,
         shared_input=False,
         diagnostics_period_s=0.0,
-        overrides={"keypart_node": [Parameter("model_path", value=model_path)]},
+        overrides={"keypart_node": paper_parameters(model_path)},
     )
     ns = GraspNode(context=context, namespace="/perception", diagnostics_period_s=0.0)
     try:
@@ -882,7 +885,7 @@ def test_fuzzed_messages_never_escape_and_the_next_frame_is_processed(ctx, model
     rng = np.random.default_rng(8)
     keypart = KeypartNode(
         context=ctx,
-        parameter_overrides=[Parameter("model_path", value=model_path)],
+        parameter_overrides=paper_parameters(model_path),
         diagnostics_period_s=0.0,
         subscribe=False,
     )

@@ -66,6 +66,10 @@ def test_none_sample_gives_only_none_even_on_a_region_covering_everything():
 def test_synthetic_napkin_gives_only_none_descriptors():
     cloud, meta, mask = make_sample("napkin", sample_seed(5, 0))
     sample = types.SimpleNamespace(meta=meta, cloud=cloud, mask=mask)
-    descs, labels = sample_examples(GraspDetector(), sample, max_negatives=None)
+    descs, labels = sample_examples(
+        GraspDetector(GraspDetector().config.replace(keypart_detector="paper")),
+        sample,
+        max_negatives=None,
+    )
     assert len(labels) >= 1 and set(labels) == {"none"}
     assert all(d.ndim == 1 and np.isfinite(d).all() for d in descs)

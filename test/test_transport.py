@@ -18,18 +18,19 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from nodes_fixtures import model_path, synth_dir  # noqa: E402,F401  (fixtures)
+from nodes_fixtures import PAPER, model_path, synth_dir, write_paper_yaml  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
 from clothgrasp_ros.nodes.keypart_node import load_model  # noqa: E402
+from clothgrasp_ros.perception.config import GraspDetectorConfig  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 HERE = pathlib.Path(__file__).resolve().parent
-YAML = str(HERE.parent / "config" / "clothgrasp.yaml")
+PAPER_CONFIG = GraspDetectorConfig(**PAPER)  # the detector of the model_path fixture's model
 NODES = ("keypart_node", "wrinkle_node", "grasp_node")
 
 
@@ -86,7 +87,7 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
         context.get_domain_id(),
         frame_id,
         str(tmp_path),
-        params_file=YAML,
+        params_file=write_paper_yaml(tmp_path),
         model_path=model_path,
         dds_profile=dds_profile,
     )
@@ -154,7 +155,7 @@ def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(
         )  # matched the driver's reliable publisher
         assert probe.diag[name]["messages_lost"] == "0"
     expected = (
-        GraspDetector(model=load_model(model_path))
+        GraspDetector(PAPER_CONFIG, model=load_model(model_path, PAPER_CONFIG))
         .detect(read_pcd(pcd))
         .grasp.xyz.astype(np.float64)
     )
@@ -250,7 +251,7 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
         context.get_domain_id(),
         "unused",
         str(tmp_path),
-        params_file=YAML,
+        params_file=write_paper_yaml(tmp_path),
         model_path=model_path,
         dds_profile=None,
     )
@@ -270,7 +271,7 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
             sorted(probe.poses),
             graph.log_tail("replay_node"),
         )
-        detector = GraspDetector(model=load_model(model_path))
+        detector = GraspDetector(PAPER_CONFIG, model=load_model(model_path, PAPER_CONFIG))
         for i, pcd in enumerate(pcds):
             expected = detector.detect(read_pcd(pcd)).grasp.xyz.astype(np.float64).reshape(-1, 3)
             got = [[p.position.x, p.position.y, p.position.z] for p in frames[i].poses]

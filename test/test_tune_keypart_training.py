@@ -60,7 +60,7 @@ def test_replay_equals_clothgrasp_train_and_detect(tmp_path):
     assert y == y_ref and np.array_equal(np.stack(X), X_ref)
     # detection: the same label as the pipeline, on every sample (the bundled model, which
     # recognises these scenes; a 4-sample model recognises none)
-    det = GraspDetector()
+    det = GraspDetector(GraspDetector().config.replace(keypart_detector="paper"))
     model = det.model
     labels = []
     for s, path in zip(samples, paths):

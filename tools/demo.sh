@@ -14,9 +14,9 @@ mkdir -p "$out"
 echo "== clothgrasp synth --engine physics: 4 simulated scenes (MuJoCo cloth: a standing collar, folds; a few s each)"
 "$bin/clothgrasp" synth --engine physics --out "$out/physics" --count 4 --seed 7 --quiet \
   --preview "$out/physics_preview.png" --preview-count 4
-echo "== clothgrasp detect -p keypart_detector:=net: the learned detector on them (seed 7: not trained on;"
-echo "   it finds 68 % of such key parts, the paper's chain 9 %: docs/accuracy.md)"
-"$bin/clothgrasp" detect "$out"/physics/*.pcd --json -p keypart_detector:=net > "$out/physics_detections.jsonl"
+echo "== clothgrasp detect: the learned detector (the default) on them (seed 7: not trained on;"
+echo "   it finds 74 % of such key parts, the paper's chain 9 %: docs/accuracy.md)"
+"$bin/clothgrasp" detect "$out"/physics/*.pcd --json > "$out/physics_detections.jsonl"
 "$bin/python" - "$out/physics_detections.jsonl" <<'PY'
 import json, sys
 for line in open(sys.argv[1]):
@@ -28,7 +28,7 @@ for line in open(sys.argv[1]):
 PY
 echo "== clothgrasp synth: 12 labelled scenes (shirts, t-shirts, pants; 15 % textiles, 10 % hidden key parts)"
 "$bin/clothgrasp" synth --out "$out/data" --count 12 --seed 2026 --wrinkle medium --preview "$out/preview.png"
-echo "== clothgrasp detect (the default detector, the paper's chain, bundled model)"
+echo "== clothgrasp detect (the default detector, the learned net, bundled)"
 "$bin/clothgrasp" detect "$out"/data/*.pcd --json --figure "$out/figures/detect.png" > "$out/detections.jsonl"
 "$bin/python" - "$out/detections.jsonl" <<'PY'
 import json, sys
@@ -37,7 +37,7 @@ for line in open(sys.argv[1]):
     pts = ", ".join(f"({p['uv'][0]}, {p['uv'][1]})" for p in d["grasp_points"]) or "-"
     print(f"{d['file'].split('/')[-1]:<28} {str(d['label']):<12} grasp uv {pts:<24} {d['timings_ms']['total']:.0f} ms")
 PY
-echo "== clothgrasp evaluate (bundled model, all 12 scenes)"
+echo "== clothgrasp evaluate (the bundled net, all 12 scenes; -p keypart_detector:=paper: the paper's chain)"
 "$bin/clothgrasp" evaluate --dataset "$out/data" --model bundled --json "$out/evaluation.json" \
   --markdown "$out/evaluation.md" --figures "$out/figures" --quiet
 echo "demo written to $out/: physics_preview.png, physics_detections.jsonl, preview.png, detections.jsonl,"

@@ -144,7 +144,7 @@ def dump(dataset, labels, params, frame_size=None):
 def _as_garment(rec, best, use):
     """``best`` read with the frame's garment head (``net_garment_head``'s ``use``), or None."""
     g = rec.get("garment")
-    if g is None or best is None or use == "off":
+    if g is None or best is None or use == "regions":
         return best
     if use in ("reject", "both") and GARMENTS[int(np.argmax(g))] == L.NONE:
         return None
@@ -159,7 +159,7 @@ def _as_garment(rec, best, use):
     return best
 
 
-def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="off"):
+def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="regions"):
     """(kind, right): 'loc' for a visible key part (located?), 'rej' otherwise (rejected?).
 
     ``head``: how the frame's garment head is read (``net_garment_head``; none dumped: off).

@@ -25,9 +25,10 @@ VFH + k-NN).  Publishes, with the cloud's header (RELIABLE):
   entropy candidates as circles coloured by their k-NN label and the chosen
   contour in yellow).
 
-The detector is the ``keypart_detector`` parameter's (``paper``: the paper's
-chain) and its model the ``model_path`` parameter's file, or the detector's
-bundled model (``clothgrasp_ros/data/keypart_model.npz``) when empty; an
+The detector is the ``keypart_detector`` parameter's (``net``, the default:
+the learned net; ``paper``: the paper's chain) and its model the
+``model_path`` parameter's file, or the detector's bundled model
+(``clothgrasp_ros/data/keypart_net.onnx``, ``keypart_model.npz``) when empty; an
 unknown detector or a missing, corrupt or wrong-version model stops the node
 at start-up with one line naming the parameter and the file (and a run-time
 change to a bad one is refused, the old detector kept).

@@ -116,10 +116,10 @@ class GraspDetectorConfig:
     )
     # -- 3-7. key part ----------------------------------------------------
     keypart_detector: str = param(
-        "paper",
-        "key-part detector: paper (the paper's orientation entropy, active contours, VFH and "
-        "k-NN: the entropy to classifier parameters), net (a small fully convolutional "
-        "network labelling every pixel: the net_ parameters), another detector's name, or "
+        "net",
+        "key-part detector: net (a small fully convolutional network labelling every pixel: "
+        "the net_ parameters), paper (the paper's orientation entropy, active contours, VFH "
+        "and k-NN: the entropy to classifier parameters), another detector's name, or "
         "package.module:Class for a detector of one's own",
         pattern=DETECTOR_NAME,
         stage="keypart",
@@ -158,9 +158,9 @@ class GraspDetectorConfig:
         "reject",
         "net: how the answer of a net with a garment head (the whole garment's class) is "
         "used: label (the key part is the one of the most probable garment), reject (no "
-        "detection when a textile is the most probable), both, or off (the regions alone; "
+        "detection when a textile is the most probable), both, or regions (the regions alone; "
         "a net without the head is always read so)",
-        choices=("off", "label", "reject", "both"),
+        choices=("regions", "label", "reject", "both"),
         stage="keypart",
     )
     # -- 3. entropy -------------------------------------------------------

@@ -57,7 +57,7 @@ def combine(nets: Sequence):
     # torch: the learn extra, training only (not on the inference path)
     import torch
 
-    from .training import TrainedNet
+    from .trained import TrainedNet
 
     nets = list(nets)
     if len(nets) < 2:

@@ -99,6 +99,7 @@ def build_unet(
 
 def _Ensemble(nets):
     """The ensemble module of :func:`build_unet` (torch imported only when one is built)."""
+    # torch: the learn extra, training only (not on the inference path)
     import torch
     from torch import nn
 

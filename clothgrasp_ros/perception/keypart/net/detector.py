@@ -146,7 +146,7 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge:
     return best
 
 
-def garment_answer(found, garment: Optional[np.ndarray], use: str = "both"):
+def garment_answer(found, garment: Optional[np.ndarray], use: str = "reject"):
     """:func:`best_region`'s answer read with the garment head's probabilities.
 
     Parameters
@@ -156,7 +156,7 @@ def garment_answer(found, garment: Optional[np.ndarray], use: str = "both"):
     garment : (G,) float or None
         The garment head's probabilities in :data:`.channels.GARMENTS` order;
         None (a net without the head): ``found`` itself.
-    use : {"regions", "label", "reject", "both"}
+    use : {"reject", "label", "both", "regions"}
         ``label``: the region's label is the key part of the most probable of
         the garments (shirt, t-shirt, pants); ``reject``: None when the most
         probable class of all is a textile (``none``); ``both``; ``regions``:

@@ -99,3 +99,16 @@ def test_detect_gives_the_same_answer_in_every_process(realdata):
         outputs.append(lines)
     assert len(outputs[0]) == len(files)
     assert outputs[0] == outputs[1]
+
+
+def test_overrides_read_yaml_and_an_empty_value_is_the_empty_string():
+    from clothgrasp_ros.commands._common import _parse_overrides
+
+    got = _parse_overrides(["model_path:=", "entropy_bins:=32", "keypart_detector:=paper",
+                            "frangi_sigmas:=[1.0, 2.0]", "waist_band_extend:=false"])  # fmt: skip
+    assert got == {
+        "model_path": "", "entropy_bins": 32, "keypart_detector": "paper",
+        "frangi_sigmas": [1.0, 2.0], "waist_band_extend": False,
+    }  # fmt: skip
+    with pytest.raises(ValueError, match="expected NAME:=VALUE"):
+        _parse_overrides(["model_path"])

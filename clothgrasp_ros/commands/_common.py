@@ -43,13 +43,15 @@ def add_config_arguments(p, model: bool = True):
 
 
 def _parse_overrides(items):
-
+    """``{name: value}`` of ``-p NAME:=VALUE`` items, each value read as YAML (as ROS 2
+    reads ``--ros-args -p``); an empty value is the empty string (``-p model_path:=``:
+    the bundled model), not YAML's null."""
     out = {}
     for item in items:
         if ":=" not in item:
             raise ValueError(f"-p {item!r}: expected NAME:=VALUE")
         name, value = item.split(":=", 1)
-        out[name.strip()] = yaml.safe_load(value)
+        out[name.strip()] = yaml.safe_load(value) if value.strip() else ""
     return out
 
 

@@ -692,7 +692,8 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     out = tmp_path / "tuned.onnx"
     argv = ["train", "--detector", "net", "--dataset", str(scenes), "--out", str(out)]
     assert cli.main(argv + ["--base", path, "--epochs", "1", "--quiet"]) == 0
-    assert "net trained on" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "net trained on" in captured.out and "from scratch" not in captured.err
     tuned = NetModel(out.read_bytes(), str(out))
     base = NetModel(open(path, "rb").read(), path)
     np.testing.assert_array_equal(tuned.mean, base.mean)  # fine-tuning keeps the normalisation

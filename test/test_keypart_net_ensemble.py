@@ -122,7 +122,10 @@ def test_train_command_seeds_writes_one_net_of_their_mean(two, tmp_path, monkeyp
     out = tmp_path / "seeds.onnx"
     argv = ["train", "--detector", "net", "--dataset", scenes, "--out", str(out), "--quiet"]
     assert cli.main(argv + ["--epochs", "1", "--seeds", "0,1", "--garment-head"]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
+    # six samples from scratch: a note that a fine-tuning is what few frames are for
+    assert "trained from scratch on 6 samples" in captured.err and "--base bundled" in captured.err
     assert "seed 0:" in printed and "seed 1:" in printed and "2 nets (their mean)" in printed
     meta = json.loads(read_metadata(out.read_bytes())[META_KEY])
     assert meta["arch"]["members"] == 2 and meta["garments"]

@@ -143,6 +143,11 @@ def _widths(text: str, base) -> tuple:
     return widths
 
 
+#: Fewer samples than this, trained from scratch into a net, get a note that fine-tuning
+#: (``--base bundled``) is what a few labelled frames are for.
+FEW_SAMPLES = 200
+
+
 def _seeds(args, detector: str):
     """``--seeds``: two or more distinct integers, for the net only and not beside ``--seed``."""
     if args.seeds is None:
@@ -215,6 +220,14 @@ def run(args) -> int:
     if base is not None and base != "bundled" and not os.path.isfile(base):
         raise ValueError(f"{base}: model file not found")
     seeds = _seeds(args, config.keypart_detector)
+    if config.keypart_detector == "net" and base is None and len(samples) < FEW_SAMPLES:
+        # a net from scratch on a robot's few frames: a long run (at least 16,000 examples)
+        # for a net that knows only them; the fine-tuning is what few frames are for
+        print(
+            f"note: a net trained from scratch on {len(samples)} samples (fewer than "
+            f"{FEW_SAMPLES}); to adapt the bundled net to your frames, add --base bundled",
+            file=sys.stderr,
+        )
     try:
         kw = dict(
             loader=functools.partial(_load, labels_of),

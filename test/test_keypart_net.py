@@ -600,6 +600,62 @@ def test_a_fine_tuning_starts_at_its_own_learning_rate(tiny, monkeypatch):
             training.train_net(paths, lr=bad, **kw)
 
 
+def _convs_by_module(path):
+    """{top-level module name: its convolutions' and linear layers' weights} of a net file."""
+    torch = pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.unet import build_unet, load_onnx_weights
+
+    model = load_net(path)
+    arch = model.meta["arch"]
+    net = build_unet(len(model.channels), len(CLASSES), arch["widths"], arch["mid_dilation"],
+                     len(model.garments or ()))  # fmt: skip
+    load_onnx_weights(net, model.data)
+    out = {}
+    for name, m in net.named_modules():
+        if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear)):
+            out.setdefault(name.split(".")[0], []).append(m.weight.detach().numpy().copy())
+    return out
+
+
+@pytest.mark.parametrize(
+    "layers, kept, learnt",
+    [
+        ("decoder", ("enc0", "enc1", "enc2", "mid"), ("dec2", "dec1", "dec0", "head")),
+        ("head", ("enc0", "mid", "dec2", "dec0"), ("head",)),
+    ],
+)
+def test_a_fine_tuning_of_some_layers_keeps_the_others_as_the_bases(
+    tiny, tmp_path, layers, kept, learnt
+):
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net import training
+
+    _, path, cache, paths = tiny
+    tuned = training.train_net(paths, loader=load_sample, batch_size=3, cache_dir=cache,
+                               epochs=1, base=path, train_layers=layers)  # fmt: skip
+    out = tmp_path / f"{layers}.onnx"
+    tuned.save(out)
+    assert load_net(str(out)).meta["trained"]["train_layers"] == layers
+    before, after = _convs_by_module(path), _convs_by_module(str(out))
+    for name in kept:  # the round trip through the export's folding: float rounding only
+        for a, b in zip(before[name], after[name]):
+            np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-7)
+    for name in learnt:
+        assert any(np.abs(b - a).max() > 1e-4 for a, b in zip(before[name], after[name])), name
+
+
+def test_train_layers_are_refused_from_scratch_or_unknown(tiny):
+    pytest.importorskip("torch")
+    from clothgrasp_ros.perception.keypart.net.training import train_net
+
+    _, path, cache, paths = tiny
+    kw = dict(loader=load_sample, epochs=1, cache_dir=cache)
+    with pytest.raises(ValueError, match="train_layers 'decoder' keeps a base net's layers"):
+        train_net(paths, train_layers="decoder", **kw)
+    with pytest.raises(ValueError, match="train_layers must be one of"):
+        train_net(paths, base=path, train_layers="encoder", **kw)
+
+
 def test_the_papers_protocol_trains_and_evaluates_a_net(scenes, tmp_path, monkeypatch):
     pytest.importorskip("torch")
     from clothgrasp_ros import cli
@@ -701,6 +757,8 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     assert "takes no --max-negatives" in capsys.readouterr().err
     assert cli.main(argv + ["--base", path, "--epochs", "1", "--lr", "0", "--quiet"]) == 2
     assert "lr must be a number in (0, 1), got 0.0" in capsys.readouterr().err
+    assert cli.main(argv + ["--train-layers", "decoder", "--epochs", "1", "--quiet"]) == 2
+    assert "--train-layers decoder: keeps a --base net's other layers" in capsys.readouterr().err
 
 
 def test_train_command_takes_several_datasets_and_some_channels(

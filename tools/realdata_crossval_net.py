@@ -9,7 +9,8 @@ frames are also scored with the base net alone.  Needs torch (the ``learn``
 extra).
 
     python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR]
-        [--mix DIR:N ...] [--own-share S] [--json OUT.json] [-p NAME:=VALUE ...]
+        [--mix DIR:N ...] [--own-share S] [--train-layers all|decoder|head] [--json OUT.json]
+        [-p NAME:=VALUE ...]
 
 ``--mix DIR:N``: the first N labelled samples of the synthetic dataset DIR
 join every fine-tuning (as ``clothgrasp train --dataset FRAMES --labels
@@ -66,6 +67,12 @@ def main(argv=None) -> int:
         help="with --mix: share of each epoch's examples that are the real frames "
         "(clothgrasp train --own-share)",
     )
+    ap.add_argument(
+        "--train-layers",
+        choices=("all", "decoder", "head"),
+        default="all",
+        help="what each fine-tuning learns (clothgrasp train --train-layers; default all)",
+    )
     ap.add_argument("--json", help="write the per-frame records and the summary here")
     ap.add_argument(
         "-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
@@ -98,9 +105,8 @@ def main(argv=None) -> int:
         share = {}
         if args.own_share is not None:
             share = {"own": [p in real for p in paths], "own_share": args.own_share}
-        tuned = train_net(
-            paths, config, loader=loader, base=args.base, epochs=args.epochs, lr=args.lr, **share
-        )
+        kw = dict(base=args.base, epochs=args.epochs, lr=args.lr, train_layers=args.train_layers)
+        tuned = train_net(paths, config, loader=loader, **kw, **share)
         print(tuned.summary().splitlines()[0], file=sys.stderr)
         return GraspDetector(config, model=tuned.model)
 

@@ -107,6 +107,13 @@ def register(p):
         "weigh as much as 200 synthetic scenes; default: every sample once an epoch)",
     )
     p.add_argument(
+        "--train-layers",
+        choices=("all", "decoder", "head"),
+        default=None,
+        help="net with --base: what the fine-tuning learns (default all; decoder: the "
+        "levels up and the outputs, the base's encoder kept; head: the outputs alone)",
+    )
+    p.add_argument(
         "--seed",
         type=int,
         default=None,
@@ -208,6 +215,13 @@ def run(args) -> int:
             raise ValueError("--own-share needs a second --dataset (e.g. synthetic scenes)")
         options["own_share"] = args.own_share
         options["own"] = [i < first for i in range(len(samples))]
+    if args.train_layers is not None and args.train_layers != "all":
+        if args.base is None:
+            raise ValueError(
+                f"--train-layers {args.train_layers}: keeps a --base net's other layers "
+                "(a net from scratch learns all of them)"
+            )
+        options["train_layers"] = args.train_layers
     if args.widths is not None:
         options["widths"] = _widths(args.widths, args.base)
     if args.garment_head:

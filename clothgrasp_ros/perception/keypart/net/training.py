@@ -18,7 +18,9 @@ its ``class``): a cross-entropy on the whole image, weighed
 samples whose garment it names right, per epoch).
 
 ``base``: a net to start from (a file, or ``"bundled"``): fine-tuning keeps
-its architecture and input normalisation.
+its architecture and input normalisation; ``train_layers`` (:data:`TRAIN_LAYERS`)
+may keep its first layers as they are, learning only the later ones from a
+robot's few frames.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ __all__ = [
     "epoch_indices",
     "DEFAULT_EPOCHS",
     "MIN_EXAMPLES",
+    "TRAIN_LAYERS",
 ]
 
 #: Epochs of a training without ``epochs``.
@@ -73,6 +76,15 @@ LR_FINE_TUNE = 1e-3
 #: Weight of the garment head's loss (one cross-entropy per image) beside the pixels' (their
 #: mean cross-entropy): about a third of it at the start, where the pixels' is larger.
 GARMENT_LOSS_WEIGHT = 0.2
+#: What a fine-tuning learns (``train_layers``), by the U-Net's modules (:mod:`.unet`):
+#: ``all`` of them; ``decoder``: the levels up and the outputs, the encoder (the three
+#: levels down and the 1/8 level, with the garment head's features) kept as the base's;
+#: ``head``: only the 1 x 1 class scores and the garment head's linear layer.
+TRAIN_LAYERS = {
+    "all": None,
+    "decoder": ("dec2", "dec1", "dec0", "head", "garment"),
+    "head": ("head", "garment"),
+}
 
 
 def _example(task):
@@ -167,6 +179,7 @@ def train_net(
     own=None,
     own_share: Optional[float] = None,
     garment_head: bool = False,
+    train_layers: str = "all",
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -225,6 +238,9 @@ def train_net(
     garment_head : bool
         A second output, the whole garment's class (:func:`.unet.build_unet`), learnt
         from the samples' ``class`` (ignored with ``base``: the base's).
+    train_layers : str
+        A fine-tuning's learnt layers, a key of :data:`TRAIN_LAYERS` (``all``; ``decoder``
+        or ``head`` keep the rest of the base as it is); from scratch, ``all`` only.
 
     Returns
     -------
@@ -233,8 +249,9 @@ def train_net(
     Raises
     ------
     ValueError
-        No sample, samples given as paths without a loader, unknown channels, or a base
-        net refused.
+        No sample, samples given as paths without a loader, unknown channels,
+        ``train_layers`` unknown or other than ``all`` without ``base``, or a base net
+        refused.
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
@@ -264,6 +281,13 @@ def train_net(
                 "own_share needs both the own frames and other samples (e.g. a synthetic "
                 "--dataset after the labelled frames)"
             )
+    if train_layers not in TRAIN_LAYERS:
+        raise ValueError(f"train_layers must be one of {list(TRAIN_LAYERS)}, got {train_layers!r}")
+    if train_layers != "all" and base is None:
+        raise ValueError(
+            f"train_layers {train_layers!r} keeps a base net's layers: it needs base "
+            "(a net from scratch learns all of them)"
+        )
     cache_dir = cache_dir or default_cache_dir()
     base_net = None
     if base is not None:
@@ -277,7 +301,8 @@ def train_net(
 
             kw = dict(loader=loader, jobs=jobs, progress=progress, epochs=epochs, seed=seed,
                       batch_size=batch_size, lr=lr, cache_dir=cache_dir, threads=threads,
-                      weight_power=weight_power, own=own, own_share=own_share)  # fmt: skip
+                      weight_power=weight_power, own=own, own_share=own_share,
+                      train_layers=train_layers)  # fmt: skip
             return combine([train_net(samples, config, base=m, **kw) for m in split(base_net)])
         widths = tuple(base_net.meta["arch"]["widths"])
         mid_dilation = tuple(base_net.meta["arch"].get("mid_dilation", (1, 1)))
@@ -328,7 +353,10 @@ def train_net(
     )  # fmt: skip
     if base_net is not None:
         load_onnx_weights(net, base_net.data)
-    opt = torch.optim.Adam(net.parameters(), lr=float(lr))
+    learnt = TRAIN_LAYERS[train_layers]
+    for name, p in net.named_parameters():
+        p.requires_grad_(learnt is None or name.split(".")[0] in learnt)
+    opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=float(lr))
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, int(epochs), eta_min=0.05 * lr)
     # The examples' content too, not only their names: datasets made again (another engine
     # version, other settings) keep their sample names, and a checkpoint of the old ones must
@@ -351,6 +379,8 @@ def train_net(
     }
     if own_share is not None:  # (only then: the runs of before keep their checkpoints' names)
         run["epoch_samples"] = np.bincount(idx, minlength=len(names)).tolist()
+    if train_layers != "all":  # (the same)
+        run["train_layers"] = train_layers
     if garment_head:  # (the same)
         run["garment_head"] = True
         run["garments"] = hashlib.sha1(G.tobytes()).hexdigest()
@@ -436,6 +466,7 @@ def train_net(
             "epochs": int(epochs),
             "seed": int(seed),
             "base": run["base"],
+            **({"train_layers": train_layers} if train_layers != "all" else {}),
             "history": history[-1:] if history else [],
         },
     }

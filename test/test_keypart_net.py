@@ -759,6 +759,9 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     assert "lr must be a number in (0, 1), got 0.0" in capsys.readouterr().err
     assert cli.main(argv + ["--train-layers", "decoder", "--epochs", "1", "--quiet"]) == 2
     assert "--train-layers decoder: keeps a --base net's other layers" in capsys.readouterr().err
+    paper = argv + ["--detector", "paper", "--base", path, "--train-layers", "head", "--quiet"]
+    assert cli.main(paper) == 2
+    assert "keypart_detector 'paper' takes no --train-layers" in capsys.readouterr().err
 
 
 def test_train_command_takes_several_datasets_and_some_channels(

@@ -603,15 +603,10 @@ def test_a_fine_tuning_starts_at_its_own_learning_rate(tiny, monkeypatch):
 def _convs_by_module(path):
     """{top-level module name: its convolutions' and linear layers' weights} of a net file."""
     torch = pytest.importorskip("torch")
-    from clothgrasp_ros.perception.keypart.net.unet import build_unet, load_onnx_weights
+    from clothgrasp_ros.perception.keypart.net.ensemble import torch_net
 
-    model = load_net(path)
-    arch = model.meta["arch"]
-    net = build_unet(len(model.channels), len(CLASSES), arch["widths"], arch["mid_dilation"],
-                     len(model.garments or ()))  # fmt: skip
-    load_onnx_weights(net, model.data)
     out = {}
-    for name, m in net.named_modules():
+    for name, m in torch_net(load_net(path)).named_modules():
         if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear)):
             out.setdefault(name.split(".")[0], []).append(m.weight.detach().numpy().copy())
     return out

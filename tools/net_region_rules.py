@@ -46,8 +46,11 @@ from clothgrasp_ros.evaluation import metrics  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.channels import GARMENTS, KEYPART_CLASSES  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.detector import min_region_px  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
+    garment_answer,
+    min_region_px,
+)
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 from clothgrasp_ros.types import OrganizedCloud  # noqa: E402
@@ -142,21 +145,21 @@ def dump(dataset, labels, params, frame_size=None):
 
 
 def _as_garment(rec, best, use):
-    """``best`` read with the frame's garment head (``net_garment_head``'s ``use``), or None."""
-    g = rec.get("garment")
-    if g is None or best is None or use == "regions":
-        return best
-    if use in ("reject", "both") and GARMENTS[int(np.argmax(g))] == L.NONE:
+    """``best`` read with the frame's garment head (the detector's :func:`garment_answer`
+    for ``net_garment_head``'s ``use``), or None; relabelled, its emptiness and distance
+    those of the region kept as the new label's kind."""
+    if best is None:
         return None
-    if use in ("label", "both"):
-        kinds = [k for k, name in enumerate(GARMENTS) if name != L.NONE]
-        label = L.LABEL_OF_GARMENT[GARMENTS[kinds[int(np.argmax([g[k] for k in kinds]))]]]
-        kind = "waist" if label == L.WAIST else "neck"
-        if "empty_" + kind in best:
-            best = dict(best, label=label, empty=best["empty_" + kind], dist=best["dist_" + kind])
-        else:
-            best = dict(best, label=label)
-    return best
+    found = garment_answer((best["label"], best, best["conf"]), rec.get("garment"), use)
+    if found is None:
+        return None
+    label = found[0]
+    if label == best["label"]:
+        return best
+    kind = "waist" if label == L.WAIST else "neck"
+    if "empty_" + kind in best:
+        return dict(best, label=label, empty=best["empty_" + kind], dist=best["dist_" + kind])
+    return dict(best, label=label)
 
 
 def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="regions"):

@@ -26,10 +26,28 @@ from .channels import CLASSES, GARMENTS
 from .model import META_KEY, append_metadata
 from .unet import build_unet, export_onnx, load_onnx_weights
 
-__all__ = ["combine", "split"]
+__all__ = ["combine", "split", "torch_net"]
 
 #: What the members must share (their metadata's keys), so that one input feeds them all.
 _SHARED = ("channels", "classes", "resolution", "mean", "std", "garments")
+
+
+def _unet(meta: dict, members: int):
+    """An untrained torch module of a net file's architecture (its metadata's), ``members`` of it."""
+    arch = meta["arch"]
+    head = len(GARMENTS) if meta.get("garments") else 0
+    return build_unet(
+        len(meta["channels"]), len(CLASSES), arch["widths"], arch.get("mid_dilation", (1, 1)),
+        head, members,
+    )  # fmt: skip
+
+
+def torch_net(model):
+    """The torch module of a :class:`.model.NetModel`, its weights read back from the file
+    (:func:`.unet.load_onnx_weights`); a combined net's is an ensemble module."""
+    net = _unet(model.meta, int(model.meta["arch"].get("members", 1)))
+    load_onnx_weights(net, model.data)
+    return net
 
 
 def combine(nets: Sequence):
@@ -75,26 +93,16 @@ def combine(nets: Sequence):
                 same = a == b
             if not same:
                 raise ValueError(f"combine: net {i} has another {key} ({b!r}) than net 0 ({a!r})")
-    arch = first["arch"]
-    head = len(GARMENTS) if first.get("garments") else 0
     members = []
     for net in nets:
-        n = int(net.model.meta["arch"].get("members", 1))
-        module = build_unet(
-            len(first["channels"]), len(CLASSES), arch["widths"],
-            arch.get("mid_dilation", (1, 1)), head, n,
-        )  # fmt: skip
-        load_onnx_weights(module, net.data)
-        members.extend(module.members if n > 1 else [module])
-    ensemble = build_unet(
-        len(first["channels"]), len(CLASSES), arch["widths"], arch.get("mid_dilation", (1, 1)),
-        head, len(members),
-    )  # fmt: skip
+        module = torch_net(net.model)
+        members.extend(module.members if hasattr(module, "members") else [module])
+    ensemble = _unet(first, len(members))
     with torch.no_grad():
         for dst, src in zip(ensemble.members, members):
             dst.load_state_dict(src.state_dict())
     meta = dict(first)
-    meta["arch"] = dict(arch, members=len(members))
+    meta["arch"] = dict(first["arch"], members=len(members))
     meta["trained"] = {"members": [m.get("trained") for m in metas]}
     data = export_onnx(ensemble, len(first["channels"]), tuple(first["resolution"]))
     data = append_metadata(data, META_KEY, json.dumps(meta))
@@ -128,12 +136,7 @@ def split(model):
     n = int(arch.get("members", 1))
     if n < 2:
         raise ValueError(f"{model.source}: not a combined net (no arch.members)")
-    head = len(GARMENTS) if model.garments else 0
-    whole = build_unet(
-        len(model.channels), len(CLASSES), arch["widths"], arch.get("mid_dilation", (1, 1)),
-        head, n,
-    )  # fmt: skip
-    load_onnx_weights(whole, model.data)
+    whole = torch_net(model)
     trained = (model.meta.get("trained") or {}).get("members") or [None] * n
     out = []
     for i, member in enumerate(whole.members):

@@ -211,9 +211,10 @@ class NetModel:
         declared = input_shape(self.data)
         want = [(1, len(CLASSES), h, w)] + ([(1, len(GARMENTS))] if self.garments else [])
         try:
-            with self._lock:
-                self.net.setInput(np.zeros((1, len(self.channels), h, w), np.float32))
-                got = [tuple(o.shape) for o in self.net.forward(self._outputs)]
+            got = [
+                o.shape
+                for o in self.forward_all(np.zeros((1, len(self.channels), h, w), np.float32))
+            ]
         except cv2.error:
             got = None
         if declared != (1, len(self.channels), h, w) or got != want:

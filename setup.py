@@ -35,15 +35,19 @@ if os.environ.get("AMENT_PREFIX_PATH") and not os.environ.get("VIRTUAL_ENV"):
 setup(
     name=package_name,
     version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*", "tools", "tools.*"]),
+    # annotate/static holds the labelling page's files, no Python: named here so that
+    # setuptools ships it as a data folder of its own (it warns about a folder that Python
+    # could import but `packages` leaves out)
+    packages=find_packages(exclude=["test", "test.*", "tools", "tools.*"])
+    + [package_name + ".annotate.static"],
     package_data={
         package_name: [
             "data/*.npz",
             "data/*.onnx",
             "data/*.json",
             "data/*.yaml",
-            "annotate/static/*",
-        ]
+        ],
+        package_name + ".annotate.static": ["*.html", "*.js", "*.css"],
     },
     include_package_data=True,
     data_files=[
@@ -97,7 +101,6 @@ setup(
     maintainer_email="clothgrasp@example.com",
     description="Grasp points to unfold garments from an overhead RGB-D camera (ROS 2 Jazzy).",
     license="BSD-3-Clause",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": ["clothgrasp = clothgrasp_ros.cli:main"] + names["console_scripts"](),
     },

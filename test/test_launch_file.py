@@ -6,6 +6,7 @@ own ``clothgrasp_ros.nodes.names``, as it does when installed); the checks are
 that every executable, node name, parameter, remapped topic and installed file
 it names exists in this package."""
 
+import fnmatch
 import importlib.util
 import re
 import runpy
@@ -180,3 +181,32 @@ def test_arguments_default_to_installed_files(description):
     assert max(i for i, k in enumerate(kinds) if k == "SetEnvironmentVariable") < kinds.index(
         "Node"
     )
+
+
+def test_setup_ships_every_file_the_package_reads_at_run_time(monkeypatch):
+    """The bundled models and the labelling page's files are in the packages and their data
+    (a folder Python could import but ``packages`` left out made setuptools warn, and a later
+    setuptools drops it)."""
+    kw = _setup_kwargs(monkeypatch)
+    packages = set(kw["packages"])
+    data = kw["package_data"]
+    assert "tests_require" not in kw  # unknown to setuptools: a warning on every install
+    shipped = []
+    for folder in (
+        ROOT / "clothgrasp_ros" / "annotate" / "static",
+        ROOT / "clothgrasp_ros" / "data",
+    ):
+        for f in sorted(folder.iterdir()):
+            if f.suffix in (".py", ".md") or f.name == "__pycache__":
+                continue
+            rel = f.relative_to(ROOT)
+            # a pattern of a package the file lies under, relative to that package's folder
+            owners = [p for p in packages if rel.as_posix().startswith(p.replace(".", "/") + "/")]
+            assert any(
+                fnmatch.fnmatch(rel.relative_to(p.replace(".", "/")).as_posix(), pat)
+                for p in owners
+                for pat in data.get(p, [])
+            ), rel
+            shipped.append(rel.as_posix())
+    assert "clothgrasp_ros/annotate/static/index.html" in shipped
+    assert "clothgrasp_ros/data/keypart_net.onnx" in shipped

@@ -7,6 +7,7 @@ without it).
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -15,7 +16,7 @@ from clothgrasp_ros.perception.config import GraspDetectorConfig
 from clothgrasp_ros.perception.keypart import detector as seam
 from clothgrasp_ros.perception.keypart.net.cache import garment_code
 from clothgrasp_ros.perception.keypart.net.channels import CHANNELS, CLASSES, GARMENTS
-from clothgrasp_ros.perception.keypart.net.detector import garment_answer
+from clothgrasp_ros.perception.keypart.net.detector import garment_answer, min_region_px
 from clothgrasp_ros.perception.keypart.net.model import (
     META_KEY,
     NetModel,
@@ -159,5 +160,36 @@ def test_a_tiny_training_with_the_head_learns_it_and_detect_reads_it(scenes, tmp
     frame = det.prepare(load_sample(paths[0]).cloud)
     prob, garment = detector.outputs(frame)
     assert prob.shape == (len(CLASSES), 120, 160) and garment.shape == (len(GARMENTS),)
-    result = det.detect_keypart(frame)
-    assert result.label in ("none", "neck_shirt", "neck_tshirt", "waist")
+    # the detector reads the head as net_garment_head says: a confident neck region on the
+    # garment (hand-built outputs of the net) with the head calling the garment each class
+    small = cv2.resize(frame.garment.astype(np.uint8), (160, 120), interpolation=cv2.INTER_NEAREST)
+    rows, cols = np.nonzero(small)
+    r, c = int(np.median(rows)), int(np.median(cols))
+    region = np.zeros((120, 160), bool)
+    region[r - 12 : r + 12, c - 12 : c + 12] = True
+    region &= small > 0
+    least = min_region_px(GraspDetectorConfig().net_min_area_px, (120, 160), frame.plane)
+    assert np.count_nonzero(region) > least  # a region the area threshold keeps
+    fake = np.zeros((len(CLASSES), 120, 160), np.float32)
+    fake[CLASSES.index("garment")] = 1.0
+    fake[:, region] = 0.0
+    fake[CLASSES.index("neck_shirt"), region] = 0.9
+    fake[CLASSES.index("garment"), region] = 0.1
+    answers = {}
+    for use in ("regions", "reject", "label", "both"):
+        for head in ("none", "pants"):
+            g = _g(*(0.7 if k == head else 0.1 for k in GARMENTS))
+            model = detector.model
+            model.outputs = lambda channels, g=g: (fake, g)  # this instance only
+            cfg = GraspDetectorConfig(keypart_detector="net", net_garment_head=use)
+            answers[use, head] = GraspDetector(cfg, model=model).detect_keypart(frame).label
+    assert answers == {
+        ("regions", "none"): "neck_shirt",
+        ("regions", "pants"): "neck_shirt",
+        ("reject", "none"): None,
+        ("reject", "pants"): "neck_shirt",
+        ("label", "none"): "neck_shirt",  # of the garments, a shirt's 0.1 is the first best
+        ("label", "pants"): "waist",
+        ("both", "none"): None,
+        ("both", "pants"): "waist",
+    }

@@ -51,6 +51,12 @@
     net_region: keypart
     # net: how the answer of a net with a garment head (the whole garment's class) is used: label (the key part is the one of the most probable garment), reject (no detection when a textile is the most probable), both, or regions (the regions alone; a net without the head is always read so) [one of: regions, label, reject, both]
     net_garment_head: reject
+    # net with a garment head: where no region passes net_min_confidence and net_min_area_px, a garment (shirt, t-shirt, pants) the head gives at least this probability takes its key part's most confident region from net_fallback_min_confidence and net_fallback_min_area_px; 0: off [0.0 - 1.0]
+    net_fallback_garment: 0.7
+    # net: least mean probability over the fallback's region (as net_min_confidence) [0.0 - 1.0]
+    net_fallback_min_confidence: 0.4
+    # net: smallest region the fallback takes (pixels of a 640 x 480 frame with the table 1 m from the camera, as net_min_area_px) [0 - 307200]
+    net_fallback_min_area_px: 1500
     # -- 3. orientation entropy (64 x 64 bins in the paper): keypart_node
     # half-side of the square entropy window (pixels) [1 - 31]
     entropy_radius_px: 6

@@ -16,7 +16,12 @@ from clothgrasp_ros.perception.config import GraspDetectorConfig
 from clothgrasp_ros.perception.keypart import detector as seam
 from clothgrasp_ros.perception.keypart.net.cache import garment_code
 from clothgrasp_ros.perception.keypart.net.channels import CHANNELS, CLASSES, GARMENTS
-from clothgrasp_ros.perception.keypart.net.detector import garment_answer, min_region_px
+from clothgrasp_ros.perception.keypart.net.detector import (
+    best_region,
+    garment_answer,
+    head_fallback,
+    min_region_px,
+)
 from clothgrasp_ros.perception.keypart.net.model import (
     META_KEY,
     NetModel,
@@ -57,6 +62,58 @@ def test_no_region_or_no_head_is_the_regions_answer():
     assert garment_answer(None, _g(0, 1, 0, 0), "both") is None
     found = ("waist", REGION, 0.6)
     assert garment_answer(found, None, "both") == found
+
+
+def _doubted():
+    """(5, 20, 20) probabilities: a neck_tshirt region of 30 px at 0.5 and a waist region of
+    40 px at 0.55, both under the detector's 0.6, on a garment."""
+    p = np.zeros((len(CLASSES), 20, 20), np.float32)
+    p[CLASSES.index("garment")] = 1.0
+    for k, conf, rows in (("neck_tshirt", 0.5, slice(2, 5)), ("waist", 0.55, slice(12, 16))):
+        p[:, rows, 5:15] = 0.0
+        p[CLASSES.index(k), rows, 5:15] = conf
+        p[CLASSES.index("garment"), rows, 5:15] = 0.9 - conf
+        p[CLASSES.index("table"), rows, 5:15] = 0.1
+    return p
+
+
+def test_the_fallback_takes_the_sure_garments_key_part_from_a_weaker_region():
+    p = _doubted()
+    assert best_region(p, 0.6, 10, merge=True) is None  # what the detector keeps first
+    label, region, conf = head_fallback(p, _g(0.1, 0.1, 0.75, 0.05), 0.7, 0.4, 10, merge=True)
+    # the t-shirt's neck, though the waist region is the more confident of the two
+    assert (label, int(region.sum()), round(conf, 6)) == ("neck_tshirt", 30, 0.5)
+    label, region, _ = head_fallback(p, _g(0.1, 0.05, 0.1, 0.75), 0.7, 0.4, 10, merge=True)
+    assert (label, int(region.sum())) == ("waist", 40)
+    assert (
+        head_fallback(p, _g(0.1, 0.8, 0.05, 0.05), 0.7, 0.4, 10, merge=True) is None
+    )  # no neck_shirt
+    assert head_fallback(p, _g(0.1, 0.1, 0.65, 0.15), 0.7, 0.4, 10, merge=True) is None  # unsure
+    assert head_fallback(p, _g(0.8, 0.0, 0.2, 0.0), 0.7, 0.4, 10, merge=True) is None  # a textile
+    assert head_fallback(p, _g(0.1, 0.1, 0.75, 0.05), 0.7, 0.55, 10, merge=True) is None
+    assert head_fallback(p, _g(0.1, 0.1, 0.75, 0.05), 0.7, 0.4, 31, merge=True) is None
+    assert head_fallback(p, _g(0.1, 0.1, 0.75, 0.05), 0.0, 0.4, 10, merge=True) is None  # off
+    assert head_fallback(p, None, 0.7, 0.4, 10, merge=True) is None  # a net without the head
+    sure = _g(0.1, 0.1, 0.75, 0.05)
+    assert head_fallback(p, sure, 0.7, 0.4, 10, merge=True, use="regions") is None
+    # per class (net_region: class) alike
+    assert head_fallback(p, sure, 0.7, 0.4, 10)[0] == "neck_tshirt"
+
+
+def test_best_region_of_one_label():
+    p = _doubted()
+    assert best_region(p, 0.4, 10, merge=True)[0] == "waist"
+    assert best_region(p, 0.4, 10, merge=True, only="neck_tshirt")[0] == "neck_tshirt"
+    assert best_region(p, 0.4, 10, only="neck_tshirt")[0] == "neck_tshirt"
+    assert best_region(p, 0.4, 10, merge=True, only="neck_shirt") is None
+
+
+def test_the_fallbacks_parameters():
+    c = GraspDetectorConfig()
+    assert (c.net_fallback_garment, c.net_fallback_min_confidence) == (0.7, 0.4)
+    assert c.net_fallback_min_area_px == 1500
+    with pytest.raises(ValueError, match="net_fallback_garment"):
+        GraspDetectorConfig(net_fallback_garment=1.5)
 
 
 def test_a_samples_garment_code():
@@ -183,6 +240,22 @@ def test_a_tiny_training_with_the_head_learns_it_and_detect_reads_it(scenes, tmp
             model.outputs = lambda channels, g=g: (fake, g)  # this instance only
             cfg = GraspDetectorConfig(keypart_detector="net", net_garment_head=use)
             answers[use, head] = GraspDetector(cfg, model=model).detect_keypart(frame).label
+    # a region under net_min_confidence: the fallback's, when the head is sure of a shirt
+    fake[CLASSES.index("neck_shirt"), region] = 0.5
+    fake[CLASSES.index("garment"), region] = 0.45
+    fake[CLASSES.index("table"), region] = 0.05
+    for head, off, want in (
+        ("shirt", 0.7, "neck_shirt"),
+        ("pants", 0.7, None),
+        ("shirt", 0, None),
+    ):
+        g = _g(*(0.75 if k == head else 25 / 300 for k in GARMENTS))
+        detector.model.outputs = lambda channels, g=g: (fake, g)
+        cfg = GraspDetectorConfig(keypart_detector="net", net_fallback_garment=off)
+        got = GraspDetector(cfg, model=detector.model).detect_keypart(frame)
+        assert got.label == want, (head, off)
+        if want:
+            assert got.mask.any() and not (got.mask & ~frame.garment).any()
     assert answers == {
         ("regions", "none"): "neck_shirt",
         ("regions", "pants"): "neck_shirt",

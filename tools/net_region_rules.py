@@ -3,6 +3,7 @@
     python tools/net_region_rules.py dump DATASET [--labels LABELS] --json OUT.json [-p NAME:=VALUE ...]
         [--frame ROWSxCOLS]
     python tools/net_region_rules.py score OUT.json [OUT2.json ...]
+    python tools/net_region_rules.py grid OUT.json [OUT2.json ...]
 
 ``dump``: every connected key-part region of the net on each frame
 (``net_region: keypart``, the detector's grouping; regions of at least 500
@@ -28,9 +29,13 @@ ratios").
 dump and in all: the figure the net's thresholds were chosen by
 (``tools/net_experiments.py --tune``).  Choose on the training seeds'
 held-out tenths, then read the reporting sets.
+
+``grid``: the garment head's fallback (``net_fallback_*``) over
+:data:`FALLBACK_GRID`, with ``net_garment_head: reject``, best first.
 """
 
 import argparse
+import itertools
 import json
 import pathlib
 import sys
@@ -46,7 +51,7 @@ from clothgrasp_ros.evaluation import metrics  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.channels import GARMENTS, KEYPART_CLASSES  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
     garment_answer,
     min_region_px,
@@ -162,22 +167,43 @@ def _as_garment(rec, best, use):
     return dict(best, label=label)
 
 
-def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="regions"):
+def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="regions", fallback=None):
     """(kind, right): 'loc' for a visible key part (located?), 'rej' otherwise (rejected?).
 
     ``head``: how the frame's garment head is read (``net_garment_head``; none dumped: off).
+    ``fallback``: ``(net_fallback_garment, net_fallback_min_confidence,
+    net_fallback_min_area_px)``, the detector's :func:`head_fallback` where no region is kept.
     """
     cands = [r for r in rec["regions"] if r["conf"] >= conf and r["area"] >= area and keep(r)]
     best = max(cands, key=lambda r: r["conf"]) if cands else None
     best = _as_garment(rec, best, head)
     if best is not None and (best["empty"] or (veto is not None and veto(rec, best))):
         best = None
+    if best is None and fallback is not None and head != "regions" and rec.get("garment"):
+        best = _fallback(rec, *fallback)
     if rec["truth"] == "none":
         return "rej", best is None
     ok = best is not None and best["label"] == rec["truth"]
     return "loc", bool(
         ok and best["dist"] is not None and best["dist"] <= metrics.LOCATE_DISTANCE_M
     )
+
+
+def _fallback(rec, min_garment, min_conf, min_area):
+    """The dumped region :func:`head_fallback` takes (the garment's key part, the most
+    confident from the lower thresholds), or None; None too when it lies off the garment."""
+    g = rec["garment"]
+    k = int(np.argmax(g))
+    if not min_garment > 0 or GARMENTS[k] == L.NONE or g[k] < min_garment:
+        return None
+    want = L.LABEL_OF_GARMENT[GARMENTS[k]]
+    cands = [
+        r
+        for r in rec["regions"]
+        if r["conf"] >= min_conf and r["area"] >= min_area and r["label"] == want
+    ]
+    best = max(cands, key=lambda r: r["conf"]) if cands else None
+    return None if best is None or best["empty"] else best
 
 
 def _conflict(rec, best):
@@ -210,7 +236,17 @@ RULES = {
     ),
     "garment head: no detection for a textile (reject)": dict(keep=lambda r: True, head="reject"),
     "garment head: both": dict(keep=lambda r: True, head="both"),
+    "garment head: reject, and its fallback (0.7, 0.4, 1500 px; the detector's default)": dict(
+        keep=lambda r: True, head="reject", fallback=(0.7, 0.4, 1500.0)
+    ),
 }
+
+#: The grid the fallback's thresholds were chosen on (the tuning tenths, ``grid``).
+FALLBACK_GRID = dict(
+    garment=(0.5, 0.6, 0.7, 0.8, 0.9),
+    conf=(0.3, 0.4, 0.5, 0.6),
+    area=(500.0, 1000.0, 1500.0, 2000.0, 3000.0),
+)
 
 
 def score(dumps):
@@ -227,6 +263,25 @@ def score(dumps):
         print(f"{name}: {total}  ({'; '.join(parts)})")
 
 
+def grid(dumps, most=12):
+    """The fallback's grid (:data:`FALLBACK_GRID`) with ``net_garment_head: reject``, best first."""
+    rows = []
+    for fb in itertools.product(*FALLBACK_GRID.values()):
+        total, parts = 0, []
+        for path, recs in dumps.items():
+            got = [answer(r, keep=lambda r: True, head="reject", fallback=fb) for r in recs]
+            loc = sum(ok for k, ok in got if k == "loc")
+            rej = sum(ok for k, ok in got if k == "rej")
+            total += loc + rej
+            parts.append(f"{pathlib.Path(path).stem} {loc} + {rej}")
+        rows.append((total, fb, parts))
+    rows.sort(key=lambda t: -t[0])
+    for total, fb, parts in rows[:most]:
+        print(
+            f"garment {fb[0]}, confidence {fb[1]}, area {fb[2]:g}: {total}  ({'; '.join(parts)})"
+        )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -238,6 +293,8 @@ def main(argv=None):
     d.add_argument("--frame", metavar="ROWSxCOLS", help="widen each frame to this size first")
     s = sub.add_parser("score")
     s.add_argument("dumps", nargs="+")
+    g = sub.add_parser("grid")
+    g.add_argument("dumps", nargs="+")
     args = ap.parse_args(argv)
     if args.cmd == "dump":
         size = None
@@ -257,7 +314,7 @@ def main(argv=None):
         for p in args.dumps:
             with open(p, encoding="utf-8") as fh:
                 dumps[p] = json.load(fh)
-        score(dumps)
+        (score if args.cmd == "score" else grid)(dumps)
     return 0
 
 

@@ -147,6 +147,31 @@ class GraspDetectorConfig:
         choices=("regions", "label", "reject", "both"),
         stage="keypart",
     )
+    net_fallback_garment: float = param(
+        0.7,
+        "net with a garment head: where no region passes net_min_confidence and "
+        "net_min_area_px, a garment (shirt, t-shirt, pants) the head gives at least this "
+        "probability takes its key part's most confident region from "
+        "net_fallback_min_confidence and net_fallback_min_area_px; 0: off",
+        low=0.0,
+        high=1.0,
+        stage="keypart",
+    )
+    net_fallback_min_confidence: float = param(
+        0.4,
+        "net: least mean probability over the fallback's region (as net_min_confidence)",
+        low=0.0,
+        high=1.0,
+        stage="keypart",
+    )
+    net_fallback_min_area_px: int = param(
+        1500,
+        "net: smallest region the fallback takes (pixels of a 640 x 480 frame with the table "
+        "1 m from the camera, as net_min_area_px)",
+        low=0,
+        high=307200,
+        stage="keypart",
+    )
     # -- 3. entropy -------------------------------------------------------
     entropy_radius_px: int = param(
         6, "half-side of the square entropy window (pixels)", low=1, high=31, stage="entropy"

@@ -19,7 +19,9 @@ A net with a garment head also gives the whole garment's class (a
 textile, a shirt, a t-shirt, pants): with ``net_garment_head`` the key
 part is the one of the most probable garment (``label``) and a frame whose
 most probable class is a textile gets no detection (``reject``):
-:func:`garment_answer`.
+:func:`garment_answer`.  Where no region passes, a garment the head is
+sure of (``net_fallback_garment``) takes its key part's most confident
+region from lower thresholds (:func:`head_fallback`).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from ..openings import waist_band_region
 from .channels import CLASSES, GARMENTS, KEYPART_CLASSES, frame_channels, frame_part
 from .model import NetModel, load_net
 
-__all__ = ["NetDetector", "best_region", "garment_answer", "min_region_px"]
+__all__ = ["NetDetector", "best_region", "garment_answer", "head_fallback", "min_region_px"]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 #: Least share of the net's waist region that the waistband found from it must cover to
@@ -92,7 +94,13 @@ def min_region_px(min_area_px: float, net_shape, plane=None) -> float:
     return px
 
 
-def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge: bool = False):
+def best_region(
+    prob: np.ndarray,
+    min_confidence: float,
+    min_area: float,
+    merge: bool = False,
+    only: Optional[str] = None,
+):
     """The most confident connected key-part region of per-pixel class probabilities.
 
     Parameters
@@ -111,6 +119,8 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge:
         key-part class of the largest summed probability over the region (a
         neck the net is unsure whether of a shirt or a t-shirt, or of a waist,
         is still one region).
+    only : str, optional
+        A key-part class: the regions of that label alone.
 
     Returns
     -------
@@ -125,7 +135,7 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge:
         masks = [
             (label, (arg == k).astype(np.uint8), prob[k])
             for k, label in enumerate(CLASSES)
-            if label in KEYPART_CLASSES
+            if label in KEYPART_CLASSES and (only is None or label == only)
         ]
     best = None
     for label, mask, score in masks:
@@ -138,11 +148,12 @@ def best_region(prob: np.ndarray, min_confidence: float, min_area: float, merge:
             region = comp == c
             conf = float(score[region].mean())
             if conf >= min_confidence and (best is None or conf > best[2]):
-                if label is None:
+                kind = label
+                if kind is None:
                     sums = prob[first:, region].sum(axis=1)
-                    best = (KEYPART_CLASSES[int(np.argmax(sums))], region, conf)
-                else:
-                    best = (label, region, conf)
+                    kind = KEYPART_CLASSES[int(np.argmax(sums))]
+                if only is None or kind == only:
+                    best = (kind, region, conf)
     return best
 
 
@@ -176,6 +187,56 @@ def garment_answer(found, garment: Optional[np.ndarray], use: str = "reject"):
         best = GARMENTS[kinds[int(np.argmax(garment[kinds]))]]
         return (L.LABEL_OF_GARMENT[best],) + tuple(found[1:])
     return found
+
+
+def head_fallback(
+    prob: np.ndarray,
+    garment: Optional[np.ndarray],
+    min_garment: float,
+    min_confidence: float,
+    min_area: float,
+    merge: bool = False,
+    use: str = "reject",
+):
+    """The key part of a garment the head is sure of, from a weaker region: ``net_fallback_*``.
+
+    Where no region passes the detector's thresholds, a garment head that
+    calls the garment a shirt, a t-shirt or pants with probability at least
+    ``min_garment`` says that its key part lies somewhere: the most
+    confident region of that key part's class is taken from the lower
+    ``min_confidence`` and ``min_area`` (:func:`best_region` with ``only``).
+    Chosen on the training seeds' held-out tenths (docs/accuracy.md, "The
+    garment head's fallback"): it finds the necks and waists of physics
+    t-shirts and pants whose region the net draws but doubts.
+
+    Parameters
+    ----------
+    prob : (K, h, w) float32
+        Class probabilities in :data:`.channels.CLASSES` order.
+    garment : (G,) float or None
+        The garment head's probabilities (:data:`.channels.GARMENTS` order);
+        None (a net without the head): None.
+    min_garment : float
+        Least probability of the most probable garment; 0: no fallback.
+    min_confidence, min_area : float
+        As :func:`best_region`'s (``min_area`` in pixels of ``prob``).
+    merge : bool
+        As :func:`best_region`'s.
+    use : str
+        ``net_garment_head``: ``regions`` (the head unread) gives None.
+
+    Returns
+    -------
+    (label str, region (h, w) bool, confidence float) or None
+    """
+    if garment is None or use == "regions" or not min_garment > 0:
+        return None
+    garment = np.asarray(garment, np.float64)
+    k = int(np.argmax(garment))
+    if GARMENTS[k] == L.NONE or garment[k] < min_garment:
+        return None
+    want = L.LABEL_OF_GARMENT[GARMENTS[k]]
+    return best_region(prob, min_confidence, min_area, merge=merge, only=want)
 
 
 class NetDetector:
@@ -262,20 +323,31 @@ class NetDetector:
         # net_min_area_px: pixels of a 640 x 480 frame with the table 1 m away, the same
         # share of a 4:3 view at any resolution (a frame of another aspect ratio is seen at
         # the scale of a 4:3 one) and the same area on the table at any distance
+        c = self.config
+        merge = c.net_region == "keypart"
         found = best_region(
             prob,
-            self.config.net_min_confidence,
-            min_region_px(self.config.net_min_area_px, (h, w), frame.plane),
-            merge=self.config.net_region == "keypart",
+            c.net_min_confidence,
+            min_region_px(c.net_min_area_px, (h, w), frame.plane),
+            merge=merge,
         )
-        found = garment_answer(found, garment, self.config.net_garment_head)
-        if found is None:
-            return None, None, 0.0
-        label, region, conf = found
-        mask = self.frame_region(frame, label, region)
-        if not mask.any():
-            return None, None, 0.0
-        return label, mask, conf
+        found = garment_answer(found, garment, c.net_garment_head)
+        mask = None if found is None else self.frame_region(frame, found[0], found[1])
+        if mask is None or not mask.any():
+            # none kept on the garment: a garment the head is sure of, from a weaker region
+            found = head_fallback(
+                prob,
+                garment,
+                c.net_fallback_garment,
+                c.net_fallback_min_confidence,
+                min_region_px(c.net_fallback_min_area_px, (h, w), frame.plane),
+                merge=merge,
+                use=c.net_garment_head,
+            )
+            mask = None if found is None else self.frame_region(frame, found[0], found[1])
+            if mask is None or not mask.any():
+                return None, None, 0.0
+        return found[0], mask, found[2]
 
     def frame_region(self, frame: Frame, label: str, region: np.ndarray) -> np.ndarray:
         """(H, W) bool: a region of the net's output brought to the frame and kept on the garment.

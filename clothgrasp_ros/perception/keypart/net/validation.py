@@ -7,7 +7,7 @@ from typing import Optional
 import numpy as np
 
 from .channels import CLASSES, KEYPART_CLASSES
-from .detector import best_region, garment_answer, min_region_px
+from .detector import best_region, garment_answer, head_fallback, min_region_px
 
 __all__ = ["answer_of"]
 
@@ -36,6 +36,7 @@ def _evaluate(net, Xn, Y, G, weights, config, batch):
     g_right, g_count = 0, 0
     # the area as seen (no plane: as at 1 m): the cache keeps no table distance
     min_area = min_region_px(config.net_min_area_px, Y.shape[1:])
+    fallback_area = min_region_px(config.net_fallback_min_area_px, Y.shape[1:])
     with torch.no_grad():
         for i in range(0, len(Xn), batch):
             xb, yb = torch.from_numpy(Xn[i : i + batch]), torch.from_numpy(Y[i : i + batch])
@@ -55,6 +56,16 @@ def _evaluate(net, Xn, Y, G, weights, config, batch):
                     merge=config.net_region == "keypart",
                 )
                 found = garment_answer(found, gp, config.net_garment_head)
+                if found is None:
+                    found = head_fallback(
+                        p,
+                        gp,
+                        config.net_fallback_garment,
+                        config.net_fallback_min_confidence,
+                        fallback_area,
+                        merge=config.net_region == "keypart",
+                        use=config.net_garment_head,
+                    )
                 right += (found[0] if found else None) == answer_of(y)
                 if gp is not None and g >= 0:
                     g_right += int(np.argmax(gp)) == int(g)

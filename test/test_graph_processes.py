@@ -167,6 +167,19 @@ def test_stop_kills_a_stuck_child_and_keeps_its_stacks(tmp_path):
     assert "stuck_here" in graph.hung_logs["wrinkle_node"], graph.hung_logs
 
 
+def test_log_tail_reads_a_log_after_stop_closed_it(tmp_path):
+    """A failed check's message reads the children's logs after the graph stopped."""
+    graph = _StuckGraph("unused.pcd", 1.0, 0, "f", str(tmp_path))
+    graph.start("wrinkle_node")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and "ready" not in graph.log_tail("wrinkle_node"):
+        time.sleep(0.05)
+    graph.stop(timeout=0.5)
+    tail = graph.log_tail("wrinkle_node", lines=80)  # raised ValueError before
+    assert tail.startswith("ready") and "stuck_here" in tail, tail
+    assert graph.log_tail("grasp_node") == ""  # never started
+
+
 def test_executable_prints_its_stacks_on_sigusr1_and_goes_on(tmp_path):
     """``kill -USR1`` on a node: every thread's stack on stderr; it keeps running; Ctrl-C exits 0."""
     log = tmp_path / "wrinkle_node.log"

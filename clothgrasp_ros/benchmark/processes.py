@@ -216,8 +216,12 @@ class GraphProcesses:
         return None
 
     def log_tail(self, name: str, lines: int = 3) -> str:
+        """The last ``lines`` lines of a child's log, joined by " | " ("" for an unknown child);
+        also after :meth:`stop` has closed the log."""
         try:
-            self._logs[name].flush()
+            log = self._logs[name]
+            if not log.closed:
+                log.flush()
             text = (
                 pathlib.Path(self.log_dir, f"{name}.log")
                 .read_text(errors="replace")

@@ -757,6 +757,18 @@ def test_train_command_trains_and_fine_tunes_a_net(tiny, scenes, tmp_path, monke
     paper = argv + ["--detector", "paper", "--base", path, "--train-layers", "head", "--quiet"]
     assert cli.main(paper) == 2
     assert "keypart_detector 'paper' takes no --train-layers" in capsys.readouterr().err
+    # the loss's class weights: recorded in the net's metadata, checked, the net's only
+    weighted = tmp_path / "weighted.onnx"
+    heavy = ["--base", path, "--epochs", "1", "--weight-power", "1", "--quiet"]
+    assert cli.main(argv[:-1] + [str(weighted)] + heavy) == 0
+    capsys.readouterr()
+    assert NetModel(weighted.read_bytes(), str(weighted)).meta["trained"]["weight_power"] == 1.0
+    assert "weight_power" not in tuned.meta["trained"]  # the default, 0.5
+    assert cli.main(argv + ["--weight-power", "-1", "--quiet"]) == 2
+    assert "--weight-power must be a number in [0, 4], got -1.0" in capsys.readouterr().err
+    paper = argv + ["--detector", "paper", "--weight-power", "1", "--quiet"]
+    assert cli.main(paper) == 2
+    assert "keypart_detector 'paper' takes no --weight-power" in capsys.readouterr().err
 
 
 def test_train_command_takes_several_datasets_and_some_channels(

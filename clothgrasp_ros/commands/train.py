@@ -107,6 +107,14 @@ def register(p):
         "weigh as much as 200 synthetic scenes; default: every sample once an epoch)",
     )
     p.add_argument(
+        "--weight-power",
+        type=float,
+        default=None,
+        metavar="P",
+        help="net: the loss's class weights, each class's pixel share to the power -P "
+        "(default 0.5, the bundled net's; 0: unweighted)",
+    )
+    p.add_argument(
         "--train-layers",
         choices=("all", "decoder", "head"),
         default=None,
@@ -215,6 +223,12 @@ def run(args) -> int:
             raise ValueError("--own-share needs a second --dataset (e.g. synthetic scenes)")
         options["own_share"] = args.own_share
         options["own"] = [i < first for i in range(len(samples))]
+    if args.weight_power is not None:
+        if not (args.weight_power >= 0 and args.weight_power <= 4):
+            raise ValueError(
+                f"--weight-power must be a number in [0, 4], got {args.weight_power!r}"
+            )
+        options["weight_power"] = args.weight_power
     if args.train_layers is not None and args.train_layers != "all":
         if args.base is None:
             raise ValueError(

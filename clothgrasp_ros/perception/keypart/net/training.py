@@ -467,6 +467,7 @@ def train_net(
             "seed": int(seed),
             "base": run["base"],
             **({"train_layers": train_layers} if train_layers != "all" else {}),
+            **({"weight_power": float(weight_power)} if weight_power != 0.5 else {}),
             "history": history[-1:] if history else [],
         },
     }

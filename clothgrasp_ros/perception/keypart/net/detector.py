@@ -245,7 +245,8 @@ class NetDetector:
     Parameters
     ----------
     config : GraspDetectorConfig, optional
-        ``net_min_confidence`` and ``net_min_area_px``.
+        ``net_min_confidence``, ``net_min_area_px``, ``net_region``, ``net_garment_head`` and
+        the fallback's ``net_fallback_*``.
     model : NetModel
         The loaded net.
     """

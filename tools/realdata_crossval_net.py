@@ -38,7 +38,11 @@ from realdata_crossval import FRAMES, LABELS, session_crossval  # noqa: E402
 from clothgrasp_ros.commands._common import _parse_overrides  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset, list_samples, load_sample  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.training import LR_FINE_TUNE, train_net  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.training import (  # noqa: E402
+    LR_FINE_TUNE,
+    TRAIN_LAYERS,
+    train_net,
+)
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
 
 
@@ -69,7 +73,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--train-layers",
-        choices=("all", "decoder", "head"),
+        choices=tuple(TRAIN_LAYERS),
         default="all",
         help="what each fine-tuning learns (clothgrasp train --train-layers; default all)",
     )

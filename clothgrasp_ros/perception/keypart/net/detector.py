@@ -40,7 +40,14 @@ from ..openings import waist_band_region
 from .channels import CLASSES, GARMENTS, KEYPART_CLASSES, frame_channels, frame_part
 from .model import NetModel, load_net
 
-__all__ = ["NetDetector", "best_region", "garment_answer", "head_fallback", "min_region_px"]
+__all__ = [
+    "NetDetector",
+    "best_region",
+    "config_fallback",
+    "garment_answer",
+    "head_fallback",
+    "min_region_px",
+]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
 #: Least share of the net's waist region that the waistband found from it must cover to
@@ -239,6 +246,22 @@ def head_fallback(
     return best_region(prob, min_confidence, min_area, merge=merge, only=want)
 
 
+def config_fallback(
+    prob: np.ndarray, garment: Optional[np.ndarray], config: GraspDetectorConfig, min_area: float
+):
+    """:func:`head_fallback` with ``config``'s ``net_fallback_*``, ``net_region`` and
+    ``net_garment_head`` (``min_area``: ``net_fallback_min_area_px`` in pixels of ``prob``)."""
+    return head_fallback(
+        prob,
+        garment,
+        config.net_fallback_garment,
+        config.net_fallback_min_confidence,
+        min_area,
+        merge=config.net_region == "keypart",
+        use=config.net_garment_head,
+    )
+
+
 class NetDetector:
     """``keypart_detector: net`` (see the module docstring).
 
@@ -325,26 +348,18 @@ class NetDetector:
         # share of a 4:3 view at any resolution (a frame of another aspect ratio is seen at
         # the scale of a 4:3 one) and the same area on the table at any distance
         c = self.config
-        merge = c.net_region == "keypart"
         found = best_region(
             prob,
             c.net_min_confidence,
             min_region_px(c.net_min_area_px, (h, w), frame.plane),
-            merge=merge,
+            merge=c.net_region == "keypart",
         )
         found = garment_answer(found, garment, c.net_garment_head)
         mask = None if found is None else self.frame_region(frame, found[0], found[1])
         if mask is None or not mask.any():
             # none kept on the garment: a garment the head is sure of, from a weaker region
-            found = head_fallback(
-                prob,
-                garment,
-                c.net_fallback_garment,
-                c.net_fallback_min_confidence,
-                min_region_px(c.net_fallback_min_area_px, (h, w), frame.plane),
-                merge=merge,
-                use=c.net_garment_head,
-            )
+            area = min_region_px(c.net_fallback_min_area_px, (h, w), frame.plane)
+            found = config_fallback(prob, garment, c, area)
             mask = None if found is None else self.frame_region(frame, found[0], found[1])
             if mask is None or not mask.any():
                 return None, None, 0.0

@@ -7,7 +7,7 @@ from typing import Optional
 import numpy as np
 
 from .channels import CLASSES, KEYPART_CLASSES
-from .detector import best_region, garment_answer, head_fallback, min_region_px
+from .detector import best_region, config_fallback, garment_answer, min_region_px
 
 __all__ = ["answer_of"]
 
@@ -57,15 +57,7 @@ def _evaluate(net, Xn, Y, G, weights, config, batch):
                 )
                 found = garment_answer(found, gp, config.net_garment_head)
                 if found is None:
-                    found = head_fallback(
-                        p,
-                        gp,
-                        config.net_fallback_garment,
-                        config.net_fallback_min_confidence,
-                        fallback_area,
-                        merge=config.net_region == "keypart",
-                        use=config.net_garment_head,
-                    )
+                    found = config_fallback(p, gp, config, fallback_area)
                 right += (found[0] if found else None) == answer_of(y)
                 if gp is not None and g >= 0:
                     g_right += int(np.argmax(gp)) == int(g)

@@ -138,3 +138,46 @@ def test_components_within_equals_labelling_the_whole_frame():
             np.testing.assert_array_equal(
                 components_within(mask, outline, frac), reference(mask, outline, frac)
             )
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_an_outline_holding_none_of_the_raised_garment_gives_way_to_it(monkeypatch, parallel):
+    """Where the outline keeps no raised patch (it lies elsewhere: the table's depth bands
+    taken for a fine check pattern), the frame's garment is what stands above the table and
+    its outline is that too (before, the frame had no garment)."""
+    from clothgrasp_ros.perception.pipeline import GraspDetector
+    from clothgrasp_ros.perception.scene import prepare
+    from clothgrasp_ros.perception.scene.segmentation import segment_garment
+
+    z, rgb, truth = _scene()
+    z[truth] -= 0.01  # 13 mm: the whole rectangle stands above the table
+    cloud = _cloud(z, rgb)
+    det = GraspDetector(parallel=parallel)
+    c = det.config
+    raised = segment_garment(
+        cloud,
+        min_height=c.min_height,
+        plane=det.prepare(cloud).plane,
+        distance=c.table_distance,
+        min_area=c.min_garment_area_px,
+    )
+    assert raised[truth].mean() > 0.99 and _iou(raised, truth) > 0.99
+
+    right = det.prepare(cloud)  # the outline holds the garment
+    assert right.outline is not None and _iou(right.outline, truth) > 0.95
+    np.testing.assert_array_equal(right.garment, raised)
+
+    wrong = np.zeros((H, W), bool)
+    wrong[:, 300:] = True  # a band along the frame's border, away from anything raised
+    monkeypatch.setattr(prepare, "outline_of", lambda config, cloud, ransac: wrong.copy())
+    f = det.prepare(cloud)
+    np.testing.assert_array_equal(f.garment, raised)
+    assert f.outline is None
+    np.testing.assert_array_equal(f.garment_outline, raised)
+
+    monkeypatch.setattr(
+        prepare, "outline_of", lambda config, cloud, ransac: np.zeros((H, W), bool)
+    )
+    f = det.prepare(cloud)  # no outline at all: the same
+    np.testing.assert_array_equal(f.garment, raised)
+    assert f.outline is None

@@ -123,7 +123,16 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
             # candidates start), less the patches that lie mostly off the whole garment
             # (the table's edge, a depth artefact).
             with t("components"):
-                garment = components_within(garment, outline)
+                kept = components_within(garment, outline)
+            if kept.any() or not garment.any():
+                garment = kept
+            else:
+                # Not one raised patch lies mostly within the outline: the outline is not of
+                # this garment (a fine check pattern, whose colour evidence alternates
+                # check by check, breaks into pieces its openings drop, and the table's
+                # depth bands are taken instead).  What stands above the table is the
+                # garment, and its outline too.
+                outline = None
     with t("prepare_wait"):
         normals = normals_f.result()
         depth = depth_f.result()

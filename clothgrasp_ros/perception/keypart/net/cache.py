@@ -60,8 +60,9 @@ def scene_key(paths: dict, config: GraspDetectorConfig, resolution: Tuple[int, i
         "resolution": list(resolution),
         # 2: the colour channels of block means (channels.py); 3: frames of another aspect
         # ratio than the net's at a 4:3 frame's scale, not squeezed (channels.content_box);
-        # 4: the sample's garment class beside its labels (garment_code)
-        "version": 4,
+        # 4: the sample's garment class beside its labels (garment_code); 5: an outline that
+        # holds none of the raised mask gives way to it (scene.prepare)
+        "version": 5,
     }
     return hashlib.sha1(json.dumps(ident, sort_keys=True, default=list).encode()).hexdigest()
 

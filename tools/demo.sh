@@ -15,7 +15,7 @@ echo "== clothgrasp synth --engine physics: 4 simulated scenes (MuJoCo cloth: a 
 "$bin/clothgrasp" synth --engine physics --out "$out/physics" --count 4 --seed 7 --quiet \
   --preview "$out/physics_preview.png" --preview-count 4
 echo "== clothgrasp detect: the learned detector (the default) on them (seed 7: not trained on;"
-echo "   it finds 79 % of such key parts, the paper's chain 9 %: docs/accuracy.md)"
+echo "   it finds 80 % of such key parts, the paper's chain 9 %: docs/accuracy.md)"
 "$bin/clothgrasp" detect "$out"/physics/*.pcd --json > "$out/physics_detections.jsonl"
 "$bin/python" - "$out/physics_detections.jsonl" <<'PY'
 import json, sys

@@ -167,6 +167,49 @@ def test_stop_kills_a_stuck_child_and_keeps_its_stacks(tmp_path):
     assert "stuck_here" in graph.hung_logs["wrinkle_node"], graph.hung_logs
 
 
+class _StuckInDestroyGraph(GraphProcesses):
+    """Children that stop on SIGINT into a function of ``rclpy/node.py`` named ``destroy_node``
+    (as a node whose DDS participant's deletion hangs), or, for ``keypart_node``, elsewhere."""
+
+    def command(self, name):
+        where = "destroy_node" if name != "keypart_node" else "flush_logs"
+        code = (
+            "import faulthandler, signal, sys, time\n"
+            "faulthandler.register(signal.SIGUSR1, all_threads=True)\n"
+            f"sys.path.insert(0, {self.log_dir!r})\n"
+            "from rclpy_stub import node\n"
+            "print('ready', flush=True)\n"
+            "try:\n"
+            "    time.sleep(120)\n"
+            "except KeyboardInterrupt:\n"
+            f"    node.{where}()\n"
+        )
+        return [sys.executable, "-c", code]
+
+
+def test_children_stuck_in_destroy_node_are_named(tmp_path):
+    stub = tmp_path / "rclpy_stub"
+    stub.mkdir()
+    (stub / "__init__.py").write_text("")
+    (stub / "node.py").write_text(
+        "import time\n\ndef destroy_node():\n    time.sleep(120)\n\n"
+        "def flush_logs():\n    time.sleep(120)\n"
+    )
+    graph = _StuckInDestroyGraph("unused.pcd", 1.0, 0, "f", str(tmp_path))
+    assert graph.stuck_in_dds_teardown() == []  # nothing stopped yet
+    for name in ("keypart_node", "grasp_node"):
+        graph.start(name)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(
+        "ready" in graph.log_tail(n) for n in ("keypart_node", "grasp_node")
+    ):
+        time.sleep(0.05)
+    assert graph.stop(timeout=1.0) == {"keypart_node": None, "grasp_node": None}
+    assert "in destroy_node" in graph.hung_logs["grasp_node"], graph.hung_logs
+    assert "in flush_logs" in graph.hung_logs["keypart_node"], graph.hung_logs
+    assert graph.stuck_in_dds_teardown() == ["grasp_node"]
+
+
 def test_log_tail_reads_a_log_after_stop_closed_it(tmp_path):
     """A failed check's message reads the children's logs after the graph stopped."""
     graph = _StuckGraph("unused.pcd", 1.0, 0, "f", str(tmp_path))

@@ -10,6 +10,7 @@ import pathlib
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -69,12 +70,29 @@ def _probe_in_own_context(frame_id):
     return context, probe, ex
 
 
-def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
+class _DdsTeardownHang(AssertionError):
+    """The run passed, but a node stopped cleanly and then hung in rclpy's ``destroy_node``
+    (:meth:`GraphProcesses.stuck_in_dds_teardown`)."""
+
+
+def _run_graph(*args, **kwargs):
     """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output).
 
     ``dds_profile``: None (Fast DDS defaults everywhere) or "shm" (the package's shared-memory
-    profile in every process, the driver's too).
+    profile in every process, the driver's too).  A run that passed but whose teardown hung in
+    Fast DDS's participant deletion (a deadlock of the middleware when the processes stop
+    together; :meth:`GraphProcesses.stuck_in_dds_teardown`) is run once more: a second such
+    hang, or any other failure, fails the test.
     """
+    try:
+        return _run_graph_once(*args, **kwargs)
+    except _DdsTeardownHang as exc:
+        warnings.warn(f"the graph is run once more: {exc}", stacklevel=2)
+        return _run_graph_once(*args, **kwargs)
+
+
+def _run_graph_once(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
+    """One run of :func:`_run_graph`."""
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         assert var not in os.environ, (
             f"{var} is set: this test is about running without a DDS profile"
@@ -93,6 +111,7 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
     )
     assert ("FASTDDS_DEFAULT_PROFILES_FILE" in graph.env()) == (dds_profile is not None)
     driver = None
+    passed = False
     try:
         for name in NODES:
             graph.start(name)
@@ -127,6 +146,7 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
             ex.spin_once(timeout_sec=0.1)
         out = driver.communicate(timeout=30)[0].decode() if driver.poll() is not None else ""
         assert driver.returncode == 0 and f"sent {count}" in out, out
+        passed = True
         return probe, graph, out
     finally:
         if driver is not None and driver.poll() is None:
@@ -137,6 +157,9 @@ def _run_graph(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
         ex.shutdown()
         probe.node.destroy_node()
         rclpy.try_shutdown(context=context)
+        stuck = graph.stuck_in_dds_teardown()
+        if passed and stuck and all(status[n] == 0 for n in NODES if n not in stuck):
+            raise _DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
         assert status == {n: 0 for n in NODES}, (status, graph.hung_logs)
 
 
@@ -281,3 +304,23 @@ def test_bag_replayed_by_a_replay_node_process(synth_dir, model_path, tmp_path):
         ex.shutdown()
         probe.node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_a_dds_teardown_hang_runs_the_graph_once_more(monkeypatch):
+    """:func:`_run_graph` runs again after one teardown hang only; a second one fails."""
+    calls = []
+
+    def once(hangs):
+        calls.append(1)
+        if len(calls) <= hangs:
+            raise _DdsTeardownHang("['grasp_node'] stuck in destroy_node")
+        return "ran"
+
+    monkeypatch.setattr(sys.modules[__name__], "_run_graph_once", once)
+    with pytest.warns(UserWarning, match="run once more"):
+        assert _run_graph(1) == "ran"
+    assert len(calls) == 2
+    calls.clear()
+    with pytest.warns(UserWarning), pytest.raises(_DdsTeardownHang):
+        _run_graph(2)
+    assert len(calls) == 2

@@ -270,12 +270,42 @@ class GraphProcesses:
         self.exit_status = dict(status)
         return status
 
+    def stuck_in_dds_teardown(self) -> List[str]:
+        """The children the last :meth:`stop` killed while rclpy's ``destroy_node`` ran.
+
+        A node stopped by SIGINT leaves its executor and destroys its node:
+        rclpy then deletes the node's DDS participant, and Fast DDS can
+        deadlock there while the other processes delete theirs at the same
+        moment (its issue tracker has several such deadlocks on destruction,
+        e.g. eProsima/Fast-DDS#6193).  Such a child had stopped its work
+        cleanly; its stack (:attr:`hung_logs`) ends in ``destroy_node``.
+        Nothing else counts: a child stuck anywhere else is not listed.
+        """
+        return [
+            name
+            for name, s in self.exit_status.items()
+            if s is None and _in_destroy_node(self.hung_logs.get(name, ""))
+        ]
+
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.stop()
         return False
+
+
+def _in_destroy_node(stacks: str) -> bool:
+    """Whether a thread's innermost frame in a faulthandler dump is rclpy's
+    ``Node.destroy_node`` (faulthandler prints each thread's most recent call first);
+    ``stacks``: lines, or the lines :meth:`GraphProcesses.log_tail` joins with " | "."""
+    lines = [line.strip() for line in stacks.replace(" | ", "\n").splitlines()]
+    return any(
+        "most recent call first" in head
+        and "rclpy" in first
+        and first.endswith(" in destroy_node")
+        for head, first in zip(lines, lines[1:])
+    )
 
 
 def private_domain_id() -> int:

@@ -342,3 +342,20 @@ def test_graph_benchmark_short_run(synth_dir, model_path, paper_yaml, tmp_path):
     assert "latency" in format_report(r)
     for name in r["nodes"]:
         assert "Traceback" not in (tmp_path / f"{name}.log").read_text()
+
+
+def test_stuck_in_dds_teardown_reads_the_innermost_frame():
+    from clothgrasp_ros.benchmark.processes import stuck_in_dds_teardown
+
+    head = "Current thread 0x00007f (most recent call first):"
+    destroy = '  File "/venv/site-packages/rclpy/node.py", line 1965 in destroy_node'
+    spin = '  File "/venv/site-packages/rclpy/executors.py", line 700 in spin_once'
+    logs = {
+        "keypart_node": " | ".join([head, destroy, '  File "x.py", line 1 in main']),
+        "wrinkle_node": " | ".join([head, spin, destroy]),  # destroy_node not innermost
+        "grasp_node": "\n".join(["Thread 0x00007e (most recent call first):", destroy]),
+        "replay_node": " | ".join([head, destroy]),
+    }
+    status = {"keypart_node": None, "wrinkle_node": None, "grasp_node": None, "replay_node": 0}
+    assert stuck_in_dds_teardown(status, logs) == ["keypart_node", "grasp_node"]
+    assert stuck_in_dds_teardown({"keypart_node": None}, {}) == []

@@ -3,6 +3,7 @@
 import json
 import os
 import pathlib
+import warnings
 
 import pytest
 from nodes_fixtures import synth_dir  # noqa: F401  (fixture)
@@ -120,19 +121,34 @@ def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
     """~10 s of the real machinery at 2 Hz: report keys, samples, every node alive and stopped cleanly."""
     pytest.importorskip("rclpy")
     from clothgrasp_ros.benchmark.graph import run_graph_benchmark
+    from clothgrasp_ros.benchmark.processes import stuck_in_dds_teardown
 
     soak = _soak_module()
-    report = run_graph_benchmark(
-        str(synth_dir),
-        rate_hz=2.0,
-        duration_s=8.0,
-        warmup_s=1.0,
-        params_file=str(ROOT / "config" / "clothgrasp.yaml"),
-        domain_id=int(os.environ["ROS_DOMAIN_ID"]),
-        log_dir=str(tmp_path),
-        sample_period_s=1.0,
-        raise_on_exit=False,
-    )
+
+    def run():
+        return run_graph_benchmark(
+            str(synth_dir),
+            rate_hz=2.0,
+            duration_s=8.0,
+            warmup_s=1.0,
+            params_file=str(ROOT / "config" / "clothgrasp.yaml"),
+            domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+            log_dir=str(tmp_path),
+            sample_period_s=1.0,
+            raise_on_exit=False,
+        )
+
+    report = run()
+    stuck = stuck_in_dds_teardown(report["exit_status"], report["hung_logs"])
+    if (
+        report["failure"] is None
+        and stuck
+        and all(s == 0 for n, s in report["exit_status"].items() if n not in stuck)
+    ):
+        # a clean run whose teardown hung in Fast DDS's participant deletion (test_transport's
+        # _run_graph): once more; a second hang fails below
+        warnings.warn(f"the soak is run once more: {stuck} stuck in destroy_node", stacklevel=1)
+        report = run()
     assert report["failure"] is None
     assert report["alive_at_end"] == {n: True for n in NODES}
     # SIGINT: clean stop (a node killed instead would leave its threads' stacks in hung_logs)

@@ -28,6 +28,7 @@ __all__ = [
     "proc_cpu_seconds",
     "proc_rss_mib",
     "private_domain_id",
+    "stuck_in_dds_teardown",
 ]
 
 PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -281,11 +282,7 @@ class GraphProcesses:
         cleanly; its stack (:attr:`hung_logs`) ends in ``destroy_node``.
         Nothing else counts: a child stuck anywhere else is not listed.
         """
-        return [
-            name
-            for name, s in self.exit_status.items()
-            if s is None and _in_destroy_node(self.hung_logs.get(name, ""))
-        ]
+        return stuck_in_dds_teardown(self.exit_status, self.hung_logs)
 
     def __enter__(self):
         return self
@@ -293,6 +290,16 @@ class GraphProcesses:
     def __exit__(self, *exc):
         self.stop()
         return False
+
+
+def stuck_in_dds_teardown(exit_status: dict, hung_logs: dict) -> List[str]:
+    """:meth:`GraphProcesses.stuck_in_dds_teardown` of a stop's ``exit_status`` and
+    ``hung_logs`` (a graph benchmark's report keeps both)."""
+    return [
+        name
+        for name, s in exit_status.items()
+        if s is None and _in_destroy_node(hung_logs.get(name, ""))
+    ]
 
 
 def _in_destroy_node(stacks: str) -> bool:

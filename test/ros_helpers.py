@@ -39,3 +39,14 @@ def spin_until(executor, condition, timeout=30.0, step=0.02):
         if condition():
             return True
     return False
+
+
+def only_dds_teardown_hangs(exit_status, hung_logs):
+    """The children of a stop that hung in Fast DDS's participant deletion
+    (:func:`~clothgrasp_ros.benchmark.processes.stuck_in_dds_teardown`) when every other child
+    exited 0, else []: a graph test runs such a stop's graph once more."""
+    from clothgrasp_ros.benchmark.processes import stuck_in_dds_teardown
+
+    stuck = stuck_in_dds_teardown(exit_status, hung_logs)
+    others_clean = all(s == 0 for n, s in exit_status.items() if n not in stuck)
+    return stuck if others_clean else []

@@ -17,7 +17,7 @@ from nodes_fixtures import PAPER, model_path, paper_yaml, synth_dir  # noqa: E40
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import child_env as _env  # noqa: E402
-from ros_helpers import spin_until  # noqa: E402
+from ros_helpers import only_dds_teardown_hangs, spin_until  # noqa: E402
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses, proc_cpu_seconds, proc_rss_mib  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
@@ -359,3 +359,8 @@ def test_stuck_in_dds_teardown_reads_the_innermost_frame():
     status = {"keypart_node": None, "wrinkle_node": None, "grasp_node": None, "replay_node": 0}
     assert stuck_in_dds_teardown(status, logs) == ["keypart_node", "grasp_node"]
     assert stuck_in_dds_teardown({"keypart_node": None}, {}) == []
+    # a graph is run once more only when the others stopped cleanly
+    assert only_dds_teardown_hangs(status, logs) == []  # wrinkle_node hung elsewhere
+    del status["wrinkle_node"]
+    assert only_dds_teardown_hangs(status, logs) == ["keypart_node", "grasp_node"]
+    assert only_dds_teardown_hangs({**status, "replay_node": 1}, logs) == []

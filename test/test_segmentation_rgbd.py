@@ -143,8 +143,8 @@ def test_components_within_equals_labelling_the_whole_frame():
 @pytest.mark.parametrize("parallel", [False, True])
 def test_an_outline_holding_none_of_the_raised_garment_gives_way_to_it(monkeypatch, parallel):
     """Where the outline keeps no raised patch (it lies elsewhere: the table's depth bands
-    taken for a fine check or stripe pattern), the frame's garment is what stands above the table and
-    its outline is that too (before, the frame had no garment)."""
+    taken for a fine check or stripe pattern), the frame's garment is what stands above the
+    table and its outline is that too (before, the frame had no garment)."""
     from clothgrasp_ros.perception.pipeline import GraspDetector
     from clothgrasp_ros.perception.scene import prepare
     from clothgrasp_ros.perception.scene.segmentation import segment_garment

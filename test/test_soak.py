@@ -120,8 +120,9 @@ def test_command_line_checks():
 def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
     """~10 s of the real machinery at 2 Hz: report keys, samples, every node alive and stopped cleanly."""
     pytest.importorskip("rclpy")
+    from ros_helpers import only_dds_teardown_hangs
+
     from clothgrasp_ros.benchmark.graph import run_graph_benchmark
-    from clothgrasp_ros.benchmark.processes import stuck_in_dds_teardown
 
     soak = _soak_module()
 
@@ -139,12 +140,8 @@ def test_short_soak_all_nodes_alive(synth_dir, tmp_path):  # noqa: F811
         )
 
     report = run()
-    stuck = stuck_in_dds_teardown(report["exit_status"], report["hung_logs"])
-    if (
-        report["failure"] is None
-        and stuck
-        and all(s == 0 for n, s in report["exit_status"].items() if n not in stuck)
-    ):
+    stuck = only_dds_teardown_hangs(report["exit_status"], report["hung_logs"])
+    if report["failure"] is None and stuck:
         # a clean run whose teardown hung in Fast DDS's participant deletion (test_transport's
         # _run_graph): once more; a second hang fails below
         warnings.warn(f"the soak is run once more: {stuck} stuck in destroy_node", stacklevel=1)

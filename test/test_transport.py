@@ -22,6 +22,7 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from nodes_fixtures import PAPER, model_path, synth_dir, write_paper_yaml  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import only_dds_teardown_hangs  # noqa: E402
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
@@ -157,8 +158,8 @@ def _run_graph_once(tmp_path, pcd, model_path, qos, rate, count, dds_profile=Non
         ex.shutdown()
         probe.node.destroy_node()
         rclpy.try_shutdown(context=context)
-        stuck = graph.stuck_in_dds_teardown()
-        if passed and stuck and all(status[n] == 0 for n in NODES if n not in stuck):
+        stuck = only_dds_teardown_hangs(status, graph.hung_logs)
+        if passed and stuck:
             raise _DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
         assert status == {n: 0 for n in NODES}, (status, graph.hung_logs)
 

@@ -51,10 +51,11 @@ from clothgrasp_ros.evaluation import metrics  # noqa: E402
 from clothgrasp_ros.io.dataset import iter_dataset  # noqa: E402
 from clothgrasp_ros.perception import labels as L  # noqa: E402
 from clothgrasp_ros.perception.config import config_from_dict  # noqa: E402
-from clothgrasp_ros.perception.keypart.net.channels import GARMENTS, KEYPART_CLASSES  # noqa: E402
+from clothgrasp_ros.perception.keypart.net.channels import KEYPART_CLASSES  # noqa: E402
 from clothgrasp_ros.perception.keypart.net.detector import (  # noqa: E402
     garment_answer,
     min_region_px,
+    sure_keypart,
 )
 from clothgrasp_ros.perception.keypart.paper.training import polygon_mask  # noqa: E402
 from clothgrasp_ros.perception.pipeline import GraspDetector  # noqa: E402
@@ -192,11 +193,9 @@ def answer(rec, keep, conf=0.6, area=3000.0, veto=None, head="regions", fallback
 def _fallback(rec, min_garment, min_conf, min_area):
     """The dumped region :func:`head_fallback` takes (the garment's key part, the most
     confident from the lower thresholds), or None; None too when it lies off the garment."""
-    g = rec["garment"]
-    k = int(np.argmax(g))
-    if not min_garment > 0 or GARMENTS[k] == L.NONE or g[k] < min_garment:
+    want = sure_keypart(rec["garment"], min_garment)
+    if want is None:
         return None
-    want = L.LABEL_OF_GARMENT[GARMENTS[k]]
     cands = [
         r
         for r in rec["regions"]

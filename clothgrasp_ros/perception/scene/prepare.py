@@ -130,8 +130,8 @@ def prepare_frame(config, cloud: OrganizedCloud, garment_mask=None, pool=None) -
                 # Not one raised patch lies mostly within the outline: the outline is not of
                 # this garment (a fine check or stripe pattern, whose colour evidence
                 # alternates from check to check, breaks into pieces its openings drop,
-                # and the table's depth bands are taken instead).  What stands above the table is the
-                # garment, and its outline too.
+                # and the table's depth bands are taken instead).  What stands above the
+                # table is the garment, and its outline too.
                 outline = None
     with t("prepare_wait"):
         normals = normals_f.result()

@@ -47,6 +47,7 @@ __all__ = [
     "garment_answer",
     "head_fallback",
     "min_region_px",
+    "sure_keypart",
 ]
 
 NECKS = (L.NECK_SHIRT, L.NECK_TSHIRT)
@@ -236,14 +237,23 @@ def head_fallback(
     -------
     (label str, region (h, w) bool, confidence float) or None
     """
-    if garment is None or use == "regions" or not min_garment > 0:
+    want = None if use == "regions" else sure_keypart(garment, min_garment)
+    if want is None:
+        return None
+    return best_region(prob, min_confidence, min_area, merge=merge, only=want)
+
+
+def sure_keypart(garment: Optional[np.ndarray], min_garment: float) -> Optional[str]:
+    """The key-part label of the garment the head gives at least ``min_garment`` (its most
+    probable class, a shirt, a t-shirt or pants), or None (a textile, unsure, no head, or
+    ``min_garment`` 0: the fallback off)."""
+    if garment is None or not min_garment > 0:
         return None
     garment = np.asarray(garment, np.float64)
     k = int(np.argmax(garment))
     if GARMENTS[k] == L.NONE or garment[k] < min_garment:
         return None
-    want = L.LABEL_OF_GARMENT[GARMENTS[k]]
-    return best_region(prob, min_confidence, min_area, merge=merge, only=want)
+    return L.LABEL_OF_GARMENT[GARMENTS[k]]
 
 
 def config_fallback(

@@ -135,6 +135,22 @@ def register(p):
         help="net: one net trained per seed, combined into one file whose answer is the mean "
         "of their probabilities (the bundled net: 0,1; one forward pass per seed)",
     )
+    p.add_argument(
+        "--teacher",
+        default=None,
+        metavar="NET|bundled",
+        help="net from scratch: also learn this net's per-pixel answers (distillation: e.g. "
+        "one net of the bundled two-net mean's accuracy at half its cost); its channels, "
+        "resolution, normalisation and garment head are kept",
+    )
+    p.add_argument(
+        "--distill-weight",
+        type=float,
+        default=None,
+        metavar="A",
+        help="net with --teacher: the teacher's share of the loss, the labels' 1 - A "
+        "(default 0.5)",
+    )
     add_config_arguments(p, model=False)
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -242,6 +258,21 @@ def run(args) -> int:
         if args.base is not None:
             raise ValueError("--garment-head: a fine-tuning keeps its --base net's outputs")
         options["garment_head"] = True
+    if args.teacher is not None:
+        for flag, given in (("--base", args.base), ("--channels", args.channels),
+                            ("--garment-head", args.garment_head or None)):  # fmt: skip
+            if given is not None:
+                raise ValueError(f"--teacher and {flag}: the student reads the teacher's "
+                                 "input and outputs, from scratch")  # fmt: skip
+        if args.teacher != "bundled" and not os.path.isfile(args.teacher):
+            raise ValueError(f"{args.teacher}: teacher net file not found")
+        options["teacher"] = args.teacher
+    if args.distill_weight is not None:
+        if args.teacher is None:
+            raise ValueError("--distill-weight needs --teacher")
+        if not 0.0 <= args.distill_weight <= 1.0:
+            raise ValueError(f"--distill-weight must be in [0, 1], got {args.distill_weight!r}")
+        options["distill_weight"] = args.distill_weight
     if args.channels is not None:
         options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     base = args.base

@@ -12,19 +12,37 @@ parameter makes a new entry and retraining skips the scene stage.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
+from concurrent.futures import ProcessPoolExecutor
 from typing import Optional, Tuple
 
 import numpy as np
+from tqdm import tqdm
 
 from ...config import GraspDetectorConfig
 from ...scene.prepare import prepare_cloud
-from .channels import CHANNELS, CLASSES, GARMENTS, fit_size, frame_channels, label_image
+from .channels import (
+    CHANNELS,
+    CLASSES,
+    GARMENTS,
+    RESOLUTION,
+    fit_size,
+    frame_channels,
+    label_image,
+)
 
-__all__ = ["default_cache_dir", "scene_key", "make_example", "cached_example", "garment_code"]
+__all__ = [
+    "default_cache_dir",
+    "scene_key",
+    "make_example",
+    "cached_example",
+    "examples",
+    "garment_code",
+]
 
 #: The config stages whose parameters change a frame's channels.
 SCENE_STAGES = ("segmentation", "normals")
@@ -125,3 +143,32 @@ def cached_example(
         np.savez_compressed(tmp, name=sample.name, x=x, y=y, garment=g)
         os.replace(tmp, entry)
     return sample.name, x.astype(np.float32), y, g
+
+
+def _example(task):
+    config, sample, loader, resolution, cache_dir = task
+    return cached_example(config, sample, loader, resolution, cache_dir)
+
+
+def examples(
+    samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False, jobs=1
+):
+    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8, G (N,) int64)`` of the
+    samples (cached); ``G`` their :func:`.cache.garment_code`.
+
+    ``jobs`` > 1: the scene stages of samples given as paths run in that many processes
+    (the same examples, in the same order).
+    """
+    names, xs, ys, gs = [], [], [], []
+    tasks = [(config, s, loader, resolution, cache_dir) for s in samples]
+    paths = all(isinstance(s, (str, os.PathLike)) for s in samples)
+    parallel = int(jobs) > 1 and paths and len(tasks) > 1
+    with ProcessPoolExecutor(int(jobs)) if parallel else contextlib.nullcontext() as pool:
+        results = pool.map(_example, tasks, chunksize=4) if parallel else map(_example, tasks)
+        for name, x, y, g in tqdm(results, total=len(tasks), desc="scenes", unit="sample",
+                                  disable=not progress):  # fmt: skip
+            names.append(name)
+            xs.append(x)
+            ys.append(y)
+            gs.append(g)
+    return names, np.stack(xs), np.stack(ys), np.asarray(gs, np.int64)

@@ -20,16 +20,15 @@ samples whose garment it names right, per epoch).
 ``base``: a net to start from (a file, or ``"bundled"``): fine-tuning keeps
 its architecture and input normalisation; ``train_layers`` (:data:`TRAIN_LAYERS`)
 may keep its first layers as they are, learning only the later ones from a
-robot's few frames.
+robot's few frames.  ``teacher``: a net whose answers a net from scratch
+learns beside the labels (:mod:`.distill`: one net of a combined net's accuracy).
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor
 from typing import List, Optional
 
 import numpy as np
@@ -37,8 +36,9 @@ from tqdm import tqdm
 
 from ...config import GraspDetectorConfig
 from .augment import augment
-from .cache import cached_example, default_cache_dir
+from .cache import default_cache_dir, examples
 from .channels import CHANNELS, CLASSES, GARMENTS, RESOLUTION
+from .distill import DISTILL_WEIGHT, distill_loss, load_teacher, teacher_key, teacher_module
 from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
 from .trained import TrainedNet
 from .unet import (
@@ -85,35 +85,6 @@ TRAIN_LAYERS = {
     "decoder": ("dec2", "dec1", "dec0", "head", "garment"),
     "head": ("head", "garment"),
 }
-
-
-def _example(task):
-    config, sample, loader, resolution, cache_dir = task
-    return cached_example(config, sample, loader, resolution, cache_dir)
-
-
-def examples(
-    samples, config, loader, resolution=RESOLUTION, cache_dir=None, progress=False, jobs=1
-):
-    """``(names list, X (N, C, h, w) float32, Y (N, h, w) uint8, G (N,) int64)`` of the
-    samples (cached); ``G`` their :func:`.cache.garment_code`.
-
-    ``jobs`` > 1: the scene stages of samples given as paths run in that many processes
-    (the same examples, in the same order).
-    """
-    names, xs, ys, gs = [], [], [], []
-    tasks = [(config, s, loader, resolution, cache_dir) for s in samples]
-    paths = all(isinstance(s, (str, os.PathLike)) for s in samples)
-    parallel = int(jobs) > 1 and paths and len(tasks) > 1
-    with ProcessPoolExecutor(int(jobs)) if parallel else contextlib.nullcontext() as pool:
-        results = pool.map(_example, tasks, chunksize=4) if parallel else map(_example, tasks)
-        for name, x, y, g in tqdm(results, total=len(tasks), desc="scenes", unit="sample",
-                                  disable=not progress):  # fmt: skip
-            names.append(name)
-            xs.append(x)
-            ys.append(y)
-            gs.append(g)
-    return names, np.stack(xs), np.stack(ys), np.asarray(gs, np.int64)
 
 
 def epoch_indices(train: np.ndarray, own=None, own_share: Optional[float] = None) -> np.ndarray:
@@ -180,6 +151,8 @@ def train_net(
     own_share: Optional[float] = None,
     garment_head: bool = False,
     train_layers: str = "all",
+    teacher=None,
+    distill_weight: Optional[float] = None,
 ) -> TrainedNet:
     """Train the net on labelled samples (see the module docstring).
 
@@ -241,6 +214,12 @@ def train_net(
     train_layers : str
         A fine-tuning's learnt layers, a key of :data:`TRAIN_LAYERS` (``all``; ``decoder``
         or ``head`` keep the rest of the base as it is); from scratch, ``all`` only.
+    teacher : str or NetModel, optional
+        A net file, ``"bundled"`` or a net whose answers a net from scratch learns beside
+        the labels (:mod:`.distill`); its channels, resolution, input normalisation and
+        garment head are the student's.
+    distill_weight : float in [0, 1], optional
+        The teacher's share of the loss (default :data:`.distill.DISTILL_WEIGHT`).
 
     Returns
     -------
@@ -250,8 +229,8 @@ def train_net(
     ------
     ValueError
         No sample, samples given as paths without a loader, unknown channels,
-        ``train_layers`` unknown or other than ``all`` without ``base``, or a base net
-        refused.
+        ``train_layers`` unknown or other than ``all`` without ``base``, a base or teacher
+        net refused, or a teacher beside ``base``.
     """
     # torch: the learn extra, training only (not on the inference path)
     import torch
@@ -289,7 +268,16 @@ def train_net(
             "(a net from scratch learns all of them)"
         )
     cache_dir = cache_dir or default_cache_dir()
-    base_net = None
+    base_net = teacher_net = None
+    if teacher is not None:
+        if base is not None:
+            raise ValueError("teacher: a net from scratch learns from it (no base)")
+        teacher_net = load_teacher(teacher)
+        distill_weight = DISTILL_WEIGHT if distill_weight is None else distill_weight
+        if not (isinstance(distill_weight, (int, float)) and 0 <= float(distill_weight) <= 1):
+            raise ValueError(f"distill_weight must be a number in [0, 1], got {distill_weight!r}")
+        resolution, channels = teacher_net.resolution, teacher_net.channels
+        garment_head = bool(teacher_net.garments)
     if base is not None:
         base_net = base.model if isinstance(getattr(base, "model", None), NetModel) else base
         if not isinstance(base_net, NetModel):
@@ -333,8 +321,9 @@ def train_net(
         )
     if lr is None:
         lr = LR_FINE_TUNE if base_net is not None else LR_SCRATCH
-    if base_net is not None:
-        mean, std = base_net.mean, base_net.std
+    given = base_net if base_net is not None else teacher_net
+    if given is not None:
+        mean, std = given.mean, given.std
     else:
         # per channel, so that no copy of the whole training set is made
         mean = np.array([X[tr, j].mean() for j in pick], np.float32)
@@ -384,6 +373,9 @@ def train_net(
     if garment_head:  # (the same)
         run["garment_head"] = True
         run["garments"] = hashlib.sha1(G.tobytes()).hexdigest()
+    if teacher_net is not None:  # (the same)
+        run["teacher"], run["distill_weight"] = teacher_key(teacher_net), float(distill_weight)
+        teacher_torch = teacher_module(teacher_net)
     run_key = hashlib.sha1(json.dumps(run, sort_keys=True).encode()).hexdigest()
     ckpt = os.path.join(cache_dir, f"run-{run_key}.pt")
     history: List[dict] = []
@@ -409,9 +401,15 @@ def train_net(
             xb = torch.from_numpy(np.stack([norm(b[0]) for b in batch]).astype(np.float32))
             yb = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.int64))
             z, gz = _split(net(xb))
-            loss = F.cross_entropy(z, yb, weight=weights)
             gb = torch.from_numpy(G[order[i : i + int(batch_size)]])
-            if gz is not None and bool((gb >= 0).any()):
+            if teacher_net is not None:
+                with torch.no_grad():
+                    t_out = teacher_torch(xb)
+                loss = distill_loss(z, gz, t_out, yb, gb, weights, distill_weight,
+                                    GARMENT_LOSS_WEIGHT)  # fmt: skip
+            else:
+                loss = F.cross_entropy(z, yb, weight=weights)
+            if teacher_net is None and gz is not None and bool((gb >= 0).any()):
                 # the whole image's garment class (a sample of no known class left out)
                 loss = loss + GARMENT_LOSS_WEIGHT * F.cross_entropy(gz, gb, ignore_index=-1)
             opt.zero_grad()
@@ -468,6 +466,11 @@ def train_net(
             "base": run["base"],
             **({"train_layers": train_layers} if train_layers != "all" else {}),
             **({"weight_power": float(weight_power)} if weight_power != 0.5 else {}),
+            **(
+                {"teacher": run["teacher"], "distill_weight": float(distill_weight)}
+                if teacher_net is not None
+                else {}
+            ),  # fmt: skip
             "history": history[-1:] if history else [],
         },
     }

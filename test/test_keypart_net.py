@@ -456,6 +456,29 @@ def test_onnx_equals_torch_and_onnxruntime_equals_cv2():
 
 
 # -------------------------------------------------------------------- training
+def test_an_untrained_nets_export_reads_back_with_its_shared_biases():
+    torch = pytest.importorskip("torch")
+    import onnx
+
+    from clothgrasp_ros.perception.keypart.net.unet import (
+        build_unet,
+        export_onnx,
+        load_onnx_weights,
+    )
+
+    torch.manual_seed(3)
+    net = build_unet(len(CHANNELS), len(CLASSES)).eval()
+    data = export_onnx(net, len(CHANNELS), (160, 120))
+    # the exporter keeps one copy of the equal (zero) folded biases, the others by Identity
+    assert any(n.op_type == "Identity" for n in onnx.load_from_string(data).graph.node)
+    torch.manual_seed(4)
+    again = build_unet(len(CHANNELS), len(CLASSES))
+    load_onnx_weights(again, data)
+    x = torch.from_numpy(np.random.default_rng(2).normal(size=(1, len(CHANNELS), 120, 160)))
+    with torch.no_grad():
+        np.testing.assert_allclose(again.eval()(x.float()), net(x.float()), atol=1e-5)
+
+
 def test_tiny_training_lowers_the_loss_and_the_net_runs_in_detect(tiny, scenes):
     torch = pytest.importorskip("torch")
     from clothgrasp_ros.perception.keypart.net.training import examples

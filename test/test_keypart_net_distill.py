@@ -75,10 +75,8 @@ def _waist_teacher():
     net = build_unet(len(meta["channels"]), 5, meta["arch"]["widths"],
                      meta["arch"]["mid_dilation"], len(meta["garments"]))  # fmt: skip
     with torch.no_grad():
-        for i, bn in enumerate(m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):
-            bn.bias.fill_(0.01 * (i + 1))  # folded biases of their own (equal ones are merged)
         for layer in (net.head, net.garment):
-            layer.weight.mul_(1e-3)  # (not zero: the exporter would fold it away)
+            layer.weight.zero_()
             layer.bias.zero_()
             layer.bias[-1] = 6.0  # waist; pants
     data = export_onnx(net, len(meta["channels"]), tuple(meta["resolution"]))

@@ -175,6 +175,11 @@ def load_onnx_weights(model, data: bytes) -> None:
 
     graph = onnx.load_from_string(data).graph
     inits = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
+    # the exporter keeps one copy of equal initializers (an untrained net's zero biases) and
+    # feeds the others through Identity nodes
+    for node in graph.node:
+        if node.op_type == "Identity" and node.input[0] in inits:
+            inits[node.output[0]] = inits[node.input[0]]
     onnx_convs = [n for n in graph.node if n.op_type == "Conv"]
     onnx_gemms = [n for n in graph.node if n.op_type == "Gemm"]
     layers = list(model.modules())

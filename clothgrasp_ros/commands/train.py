@@ -174,6 +174,13 @@ def _widths(text: str, base) -> tuple:
     return widths
 
 
+def _existing(path: str, what: str) -> str:
+    """``--base`` or ``--teacher``: ``bundled`` or a file that exists."""
+    if path != "bundled" and not os.path.isfile(path):
+        raise ValueError(f"{path}: {what} file not found")
+    return path
+
+
 #: Fewer samples than this, trained from scratch into a net, get a note that fine-tuning
 #: (``--base bundled``) is what a few labelled frames are for.
 FEW_SAMPLES = 200
@@ -264,9 +271,7 @@ def run(args) -> int:
             if given is not None:
                 raise ValueError(f"--teacher and {flag}: the student reads the teacher's "
                                  "input and outputs, from scratch")  # fmt: skip
-        if args.teacher != "bundled" and not os.path.isfile(args.teacher):
-            raise ValueError(f"{args.teacher}: teacher net file not found")
-        options["teacher"] = args.teacher
+        options["teacher"] = _existing(args.teacher, "teacher net")
     if args.distill_weight is not None:
         if args.teacher is None:
             raise ValueError("--distill-weight needs --teacher")
@@ -275,9 +280,7 @@ def run(args) -> int:
         options["distill_weight"] = args.distill_weight
     if args.channels is not None:
         options["channels"] = tuple(c.strip() for c in args.channels.split(",") if c.strip())
-    base = args.base
-    if base is not None and base != "bundled" and not os.path.isfile(base):
-        raise ValueError(f"{base}: model file not found")
+    base = None if args.base is None else _existing(args.base, "model")
     seeds = _seeds(args, config.keypart_detector)
     if config.keypart_detector == "net" and base is None and len(samples) < FEW_SAMPLES:
         # a net from scratch on a robot's few frames: a long run (at least 16,000 examples)

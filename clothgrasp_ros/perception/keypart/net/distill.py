@@ -28,30 +28,13 @@ from __future__ import annotations
 
 import hashlib
 
-from .model import NetModel, load_net
+from .model import NetModel
 
-__all__ = ["DISTILL_WEIGHT", "load_teacher", "teacher_module", "distill_loss", "teacher_key"]
+__all__ = ["DISTILL_WEIGHT", "teacher_module", "distill_loss", "teacher_key"]
 
 #: ``a`` of the loss (the module docstring) when none is given: the labels and the teacher
 #: weigh the same.
 DISTILL_WEIGHT = 0.5
-
-
-def load_teacher(teacher) -> NetModel:
-    """The teacher as a :class:`.model.NetModel`: a net file, ``"bundled"``, or a net.
-
-    Raises
-    ------
-    ValueError
-        Naming the file: not a net this version reads.
-    OSError
-        The file cannot be read.
-    """
-    if isinstance(getattr(teacher, "model", None), NetModel):
-        return teacher.model
-    if isinstance(teacher, NetModel):
-        return teacher
-    return load_net(None if teacher == "bundled" else teacher)
 
 
 def teacher_key(model: NetModel) -> str:
@@ -105,14 +88,21 @@ def distill_loss(z, gz, teacher_out, yb, gb, weights, weight: float, garment_wei
     a = float(weight)
     tz, tg = teacher_out if isinstance(teacher_out, tuple) else (teacher_out, None)
     hard = F.cross_entropy(z, yb, weight=weights)
-    log_t = F.log_softmax(tz, 1)
-    kl = (log_t.exp() * (log_t - F.log_softmax(z, 1))).sum(1)  # (N, h, w)
+    kl = _kl(tz, z)  # (N, h, w)
     w = weights[yb]
     loss = (1.0 - a) * hard + a * (w * kl).sum() / w.sum()
     if gz is not None and tg is not None:
-        log_tg = F.log_softmax(tg, 1)
-        g_soft = (log_tg.exp() * (log_tg - F.log_softmax(gz, 1))).sum(1).mean()
+        g_soft = _kl(tg, gz).mean()
         known = gb >= 0
         g_hard = F.cross_entropy(gz, gb, ignore_index=-1) if bool(known.any()) else torch.zeros(())
         loss = loss + float(garment_weight) * ((1.0 - a) * g_hard + a * g_soft)
     return loss
+
+
+def _kl(teacher, student):
+    """KL(teacher || student) over dimension 1 of two score tensors (logits or log-probabilities)."""
+    # torch: the learn extra, training only
+    import torch.nn.functional as F
+
+    log_t = F.log_softmax(teacher, 1)
+    return (log_t.exp() * (log_t - F.log_softmax(student, 1))).sum(1)

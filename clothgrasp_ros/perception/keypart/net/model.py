@@ -324,3 +324,20 @@ def load_net(path: Optional[str] = None) -> NetModel:
         )
     with open(path, "rb") as fh:
         return NetModel(fh.read(), path)
+
+
+def as_net(net) -> NetModel:
+    """A net given as a file, ``"bundled"``, a :class:`NetModel` or a trained net (its ``model``).
+
+    Raises
+    ------
+    ValueError
+        Naming the file: not a net this version reads.
+    OSError
+        The file cannot be read.
+    """
+    if isinstance(getattr(net, "model", None), NetModel):
+        return net.model
+    if isinstance(net, NetModel):
+        return net
+    return load_net(None if net == "bundled" else net)

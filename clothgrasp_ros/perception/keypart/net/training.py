@@ -38,8 +38,8 @@ from ...config import GraspDetectorConfig
 from .augment import augment
 from .cache import default_cache_dir, examples
 from .channels import CHANNELS, CLASSES, GARMENTS, RESOLUTION
-from .distill import DISTILL_WEIGHT, distill_loss, load_teacher, teacher_key, teacher_module
-from .model import FORMAT, FORMAT_VERSION, META_KEY, NetModel, append_metadata, load_net
+from .distill import DISTILL_WEIGHT, distill_loss, teacher_key, teacher_module
+from .model import FORMAT, FORMAT_VERSION, META_KEY, append_metadata, as_net
 from .trained import TrainedNet
 from .unet import (
     DEFAULT_MID_DILATION,
@@ -272,16 +272,14 @@ def train_net(
     if teacher is not None:
         if base is not None:
             raise ValueError("teacher: a net from scratch learns from it (no base)")
-        teacher_net = load_teacher(teacher)
+        teacher_net = as_net(teacher)
         distill_weight = DISTILL_WEIGHT if distill_weight is None else distill_weight
         if not (isinstance(distill_weight, (int, float)) and 0 <= float(distill_weight) <= 1):
             raise ValueError(f"distill_weight must be a number in [0, 1], got {distill_weight!r}")
         resolution, channels = teacher_net.resolution, teacher_net.channels
         garment_head = bool(teacher_net.garments)
     if base is not None:
-        base_net = base.model if isinstance(getattr(base, "model", None), NetModel) else base
-        if not isinstance(base_net, NetModel):
-            base_net = load_net(None if base == "bundled" else base)
+        base_net = as_net(base)
         if int(base_net.meta["arch"].get("members", 1)) > 1:
             # a combined net: each member fine-tuned alone, as it was trained, then combined
             # again (.ensemble); the same settings, each member its own checkpoint

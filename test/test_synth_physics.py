@@ -221,6 +221,11 @@ def test_meshes_sewn_and_labelled(kind):
         assert (uses == 2).mean() > 0.9
         # the key part: a band along the neck or waist, a few percent of the cloth
         assert 0.01 < m.vert_key.mean() < 0.25
+        # ... and only there: nothing of it beyond the opening's half width and a collar
+        # (a back cuff's outline points were once taken for back cloth seen through the neck)
+        p = make_pattern(kind, np.random.default_rng(seed))
+        half = p.params.get("neck_half_width", p.params.get("waist_half_width"))
+        assert np.abs(m.verts[m.vert_key, 0]).max() < half + 0.08
         assert len(m.grasp) == 2 and m.vert_key[m.grasp].all() == (kind == "pants")
 
 

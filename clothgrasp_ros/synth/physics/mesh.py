@@ -235,7 +235,11 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
         hem_dist.append(hd[own])
         key_dist[0][index[shared]] = np.minimum(key_dist[0][index[shared]], bd[shared])
         # Back cloth seen through the front's neck cut-out: the key part's opening.
-        through = ~Path(panels[0].xy).contains_points(bp[own])
+        # Not the back's points on the front's outline (a cuff's, whose edge is an opening of
+        # both panels, not sewn): Path calls some of them outside, and they were the neck's.
+        outline = panels[0].xy
+        off = _seg_dist(bp[own], outline, np.roll(outline, -1, axis=0)) > 1e-6
+        through = ~Path(outline).contains_points(bp[own]) & off
         key_dist.append(np.where(through, 0.0, bd[own]))
         behind.append(through)
         n += own.sum()

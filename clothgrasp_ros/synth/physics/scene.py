@@ -35,7 +35,7 @@ __all__ = [
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 7
+ENGINE_VERSION = 8
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. The real frames' garments
@@ -45,10 +45,18 @@ TEXTILES = ("towel", "napkin", "blanket")
 #: third to two thirds) filled 23 % (18-27 %) on seed 2026; mostly spread and dragged
 #: (spread 0.35, drag 0.25, folds 0.35) 32 %, but lying flatter than the real ones (90th
 #: percentile 13 mm). So: a smaller flap folded over in nearly half the scenes, the rest
-#: laid out spread or dragged, a drop one in twenty.
+#: laid out spread or dragged, a drop one in twenty. Version 8 folds a fifth as laundry is
+#: folded (a top's sleeves in along the body, its collar in view: the real polos of session
+#: s2 lie so, a sleeve over the body beside the collar), taken from the other poses' shares.
 POSE_ODDS = {
-    "garment": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.35, 0.2, 0.3, 0.1)),
-    "textile": (("drop", "spread", "drag", "fold1", "fold2"), (0.05, 0.25, 0.25, 0.3, 0.15)),
+    "garment": (
+        ("drop", "spread", "drag", "fold1", "fold2", "laundry"),
+        (0.05, 0.3, 0.15, 0.2, 0.1, 0.2),
+    ),
+    "textile": (
+        ("drop", "spread", "drag", "fold1", "fold2", "laundry"),
+        (0.05, 0.2, 0.2, 0.25, 0.1, 0.2),
+    ),
 }
 
 
@@ -217,7 +225,7 @@ def make_physics_scene(kind: str, seed: int, config: PhysicsConfig = None, hidde
     else:
         poses, odds = POSE_ODDS["textile" if textile else "garment"]
         pose = poses[rng.choice(len(poses), p=odds)]
-    start, vel, grip, pose_info = start_pose(mesh, pose, rng, cfg.sim)
+    start, vel, grip, pose_info = start_pose(mesh, pose, rng, cfg.sim, pattern)
     try:
         settled, sim_info = simulate(mesh, kind, start, vel, grip, cfg.sim, pose)
     except SimulationDiverged:

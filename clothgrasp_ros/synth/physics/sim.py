@@ -6,8 +6,10 @@ pants lying flat slipped through the back one on 10 % of the garment's
 pixels), edge equality constraints (``solref`` 0.008 1), MuJoCo's
 ``discrete`` integrator and the CG solver (30 iterations), an 8 ms step for
 every pose. The flex's rest lengths are those of the flat pattern, and
-every starting pose is an isometry of it (rigid motions, cylindrical bends,
-folds around a rod), so the simulation starts without stretched edges.
+every starting pose is an isometry of each layer (rigid motions, cylindrical
+bends, folds around a rod), so the simulation starts with few stretched
+edges: only where a second fold turns the first's turn, whose ends lie at
+other heights (fold2: 3-12 % of the edges stretched by more than 5 %).
 
 Where the time goes (a t-shirt dragged flat, one core): the contact rows of
 the two layers lying on each other, about 5 contacts a vertex, each solved
@@ -32,7 +34,11 @@ Starting poses (:data:`POSES`):
 * ``"fold1"``, ``"fold2"``: folded once or twice along random lines, then
   nudged by a short drag.
 * ``"hide"``: a garment's far part folded over its key part (for hidden
-  key parts, :mod:`clothgrasp_ros.synth.hidden`).
+  key parts, :mod:`clothgrasp_ros.synth.hidden`);
+* ``"laundry"``: folded as laundry is, the key part in view (a top's sides
+  and sleeves folded in, its hem up; pants leg over leg or their legs up; a
+  textile in halves: :func:`~.folds.laundry_lines`), then put down with a
+  nudge of 2-6 cm.
 
 MuJoCo runs single-threaded here: the same model and the same starting
 state give the same bytes.
@@ -47,6 +53,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .collar import PART_CODES
+from .folds import fold_line, laundry_lines, rod_fold, rotz
 from .stiff import stiff_flexes
 
 __all__ = [
@@ -58,7 +65,9 @@ __all__ = [
     "require_mujoco",
 ]
 
-POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide")
+POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide", "laundry")
+#: Poses folded before they are let go: they run at the smaller time step.
+FOLDED_POSES = ("fold1", "fold2", "hide", "laundry")
 #: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
 
@@ -152,58 +161,9 @@ class SimSettings:
         return replace(self, collar_young=0.0, rib_young=0.0, waistband_young=0.0, hem_young=0.0)
 
 
-def _rod_fold(p, n, c, rod):
-    """Fold the points ``p`` (N, 3) beyond the line ``n . xy = c`` back over it, around a rod.
-
-    A point at in-plane distance ``s`` beyond the line and height ``z`` turns on
-    a circle of radius ``zc - z`` around a rod at height ``zc`` (above the
-    highest point by ``rod``) for an arc length ``s``, then lies flat on the
-    other side: an isometry of each layer.
-    """
-    p = p.copy()
-    zc = p[:, 2].max() + rod
-    s = p[:, :2] @ n - c
-    moving = s > 0
-    rho = zc - p[moving, 2]
-    sm = s[moving]
-    ang = np.minimum(sm / rho, np.pi)
-    rest = np.maximum(sm - np.pi * rho, 0.0)
-    base = p[moving, :2] - sm[:, None] * n  # the foot on the fold line
-    along = rho * np.sin(ang) - rest
-    p[moving, :2] = base + along[:, None] * n
-    p[moving, 2] = zc - rho * np.cos(ang)
-    return p
-
-
-def _rotz(p, theta, centre):
-    c, s = np.cos(theta), np.sin(theta)
-    q = p.copy()
-    d = p[:, :2] - centre
-    q[:, 0] = centre[0] + c * d[:, 0] - s * d[:, 1]
-    q[:, 1] = centre[1] + s * d[:, 0] + c * d[:, 1]
-    return q
-
-
-def _fold_line(rest_xy, rng, hide_key=None, flap=(0.6, 0.8)):
-    """A random fold line ``(n, c)`` through the cloth (or one folding the hem over the key part)."""
-    if hide_key is not None:
-        # Fold the far part (hem, legs) up over the neck or waist: the line across the
-        # garment between the key part's band and half-way to the hem.
-        ang = np.radians(90.0 + rng.normal(0.0, 6.0))
-        n = np.array([np.cos(ang), np.sin(ang)])
-        proj = rest_xy @ n
-        key = rest_xy[hide_key] @ n
-        lo, hi = key.max() + 0.02, 0.5 * (proj.max() + key.min()) - 0.01
-        return n, rng.uniform(lo, max(lo, hi))
-    ang = rng.uniform(-np.pi, np.pi)
-    n = np.array([np.cos(ang), np.sin(ang)])
-    proj = rest_xy @ n
-    # A flap of a fifth to two fifths of the cloth (version 2's, a third to two thirds, left
-    # too little of the garments in view).
-    return n, rng.uniform(np.quantile(proj, flap[0]), np.quantile(proj, flap[1]))
-
-
-def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None):
+def start_pose(
+    mesh, pose: str, rng: np.random.Generator, settings: SimSettings = None, pattern=None
+):
     """Where the cloth starts, and how a gripper moves it.
 
     Parameters
@@ -213,6 +173,10 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     pose : str
         One of :data:`POSES`.
     rng : numpy.random.Generator
+    settings : SimSettings, optional
+    pattern : Pattern, optional
+        The cloth's pattern (:func:`~.patterns.make_pattern`): ``"laundry"``
+        folds by its kind and dimensions, the other poses do not need it.
 
     Returns
     -------
@@ -227,6 +191,8 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
     """
     if pose not in POSES:
         raise ValueError(f"pose must be one of {POSES}, got {pose!r}")
+    if pose == "laundry" and pattern is None:
+        raise ValueError("pattern is needed for pose 'laundry' (its folds depend on it)")
     st = settings or SimSettings()
     v = mesh.verts.copy()
     v[:, 2] += st.radius + 0.0005 - v[:, 2].min()
@@ -272,14 +238,14 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
         info.update({"held_vertex": k, "bend_radius": float(radius), "release_height": float(top)})
     elif pose in ("drag", "spread"):
         k = int(body[rng.integers(len(body))])
-        v = _rotz(v, rng.uniform(-np.pi, np.pi), centre)
+        v = rotz(v, rng.uniform(-np.pi, np.pi), centre)
         if pose == "drag":
             grip = _drag_grip(v, k, rng, (0.15, 0.4))
             info.update({"held_vertex": k, "drag": grip["length"]})
         else:
             # Laid out by hand, a sleeve, a leg's end or a corner turned over.
-            n, c = _fold_line(v[:, :2], rng, flap=(0.8, 0.92))
-            v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
+            n, c = fold_line(v[:, :2], rng, flap=(0.8, 0.92))
+            v = rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             grip = _drag_grip(v, k, rng, (0.08, 0.2), (0.03, 0.1))
             info.update(
                 {
@@ -288,17 +254,29 @@ def start_pose(mesh, pose: str, rng: np.random.Generator, settings: SimSettings 
                     "fold_lines": [[round(float(x), 5) for x in (*n, c)]],
                 }
             )
+    elif pose == "laundry":
+        lines = []
+        for n, c in laundry_lines(v[:, :2], mesh.vert_key, pattern, rng):
+            v = rod_fold(v, n, c, rng.uniform(0.003, 0.008))
+            lines.append([round(float(x), 5) for x in (*n, c)])
+        v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
+        # Put down by hand: a nudge, the hand barely lifting (a lift of the fold drags
+        # its flap back open).
+        top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
+        k = int(top[rng.integers(len(top))])
+        grip = _drag_grip(v, k, rng, (0.02, 0.06), (0.005, 0.02))
+        info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
         lines = []
         for i in range(folds):
             hide = np.flatnonzero(mesh.vert_key) if pose == "hide" else None
-            n, c = _fold_line(mesh.rest_xy, rng, hide)
+            n, c = fold_line(mesh.rest_xy, rng, hide)
             if i == 1:  # the second fold's line through what lies on the table now
-                n, c = _fold_line(v[:, :2], rng)
-            v = _rod_fold(v, n, c, rng.uniform(0.004, 0.012))
+                n, c = fold_line(v[:, :2], rng)
+            v = rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             lines.append([round(float(x), 5) for x in (*n, c)])
-        v = _rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
+        v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
         top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
         k = int(top[rng.integers(len(top))])
         grip = _drag_grip(v, k, rng, (0.03, 0.12))
@@ -409,7 +387,7 @@ def simulate(mesh, kind: str, start, velocity, grip, settings: SimSettings = Non
     start = np.asarray(start, np.float64)
     if start.shape != mesh.verts.shape:
         raise ValueError(f"start must have shape {mesh.verts.shape}, got {start.shape}")
-    dt = st.fold_timestep if pose in ("fold1", "fold2", "hide") else st.timestep
+    dt = st.fold_timestep if pose in FOLDED_POSES else st.timestep
     model, soft_parts = _compile(mujoco, mesh, st, dt, MASS.get(kind, 0.2))
     data = mujoco.MjData(model)
     n = len(mesh.verts)

@@ -259,13 +259,10 @@ def start_pose(
         for n, c in laundry_lines(v[:, :2], mesh.vert_key, pattern, rng):
             v = rod_fold(v, n, c, rng.uniform(0.003, 0.008))
             lines.append([round(float(x), 5) for x in (*n, c)])
-        v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
         # Put down by hand: a nudge, the hand barely lifting (a lift of the fold drags
         # its flap back open).
-        top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
-        k = int(top[rng.integers(len(top))])
-        grip = _drag_grip(v, k, rng, (0.02, 0.06), (0.005, 0.02))
-        info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
+        v, grip = _turned_and_nudged(v, body, rng, (0.02, 0.06), (0.005, 0.02))
+        info.update({"fold_lines": lines, "held_vertex": grip["vertex"], "drag": grip["length"]})
     else:
         folds = {"fold1": 1, "fold2": 2, "hide": 1}[pose]
         lines = []
@@ -276,12 +273,18 @@ def start_pose(
                 n, c = fold_line(v[:, :2], rng)
             v = rod_fold(v, n, c, rng.uniform(0.004, 0.012))
             lines.append([round(float(x), 5) for x in (*n, c)])
-        v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
-        top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
-        k = int(top[rng.integers(len(top))])
-        grip = _drag_grip(v, k, rng, (0.03, 0.12))
-        info.update({"fold_lines": lines, "held_vertex": k, "drag": grip["length"]})
+        v, grip = _turned_and_nudged(v, body, rng, (0.03, 0.12))
+        info.update({"fold_lines": lines, "held_vertex": grip["vertex"], "drag": grip["length"]})
     return v, vel, grip, info
+
+
+def _turned_and_nudged(v, body, rng, length_range, lift_range=(0.03, 0.25)):
+    """A folded cloth turned about its centre at random, then taken by a vertex of its body's
+    upper layers (top 30 % in height) and drawn a little (:func:`_drag_grip`)."""
+    v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
+    top = body[v[body, 2] >= np.quantile(v[body, 2], 0.7)]
+    k = int(top[rng.integers(len(top))])
+    return v, _drag_grip(v, k, rng, length_range, lift_range)
 
 
 def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):

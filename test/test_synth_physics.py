@@ -283,14 +283,10 @@ def test_samples_of_another_engine_version_are_not_kept(dataset, monkeypatch):
 
 
 def test_collar_band_is_a_closed_ring_that_stands():
-    from dataclasses import replace
-
     from clothgrasp_ros.synth.physics.mesh import LAYER_CODES, PART_CODES, build_mesh
     from clothgrasp_ros.synth.physics.patterns import make_pattern
 
     pat = make_pattern("shirt", np.random.default_rng(3))
-    assert pat.collar_tilt > 0 and pat.params["collar_tilt_deg"] > 0  # drawn for each shirt
-    pat = replace(pat, collar_tilt=0.0, collar_front_tilt=0.0)  # upright
     m = build_mesh(pat, 0.06)
     collar = m.tri_layer == LAYER_CODES["collar"]
     assert set(np.unique(m.tri_part[collar])) == {
@@ -318,70 +314,15 @@ def test_collar_band_is_a_closed_ring_that_stands():
     assert (m.tri_layer[np.any(np.isin(m.tris, m.grasp), 1)] != LAYER_CODES["collar"]).all()
 
 
-def _ring(n=33, r=0.08):
-    """A neckline of two half circles (front y < 0, back y > 0) sharing their ends, at z 0."""
-    a = np.linspace(0.0, np.pi, n)
-    back = np.stack([r * np.cos(a), r * np.sin(a)], 1)
-    rest = np.concatenate([back * [1.0, -1.0], back])  # front first
-    verts = np.concatenate([rest, np.zeros((2 * n, 1))], 1)
-    return verts, rest, [np.arange(n), np.arange(n, 2 * n)]
-
-
-@pytest.mark.parametrize("tilt_deg, front_deg", [(0, 0), (40, 40), (30, -60)])
-def test_collar_band_leans_as_asked(tilt_deg, front_deg):
-    from clothgrasp_ros.synth.physics.collar import MIN_FALL_EDGE, collar_band
-
-    verts, rest, paths = _ring()
-    tilt, front = np.radians(tilt_deg), np.radians(front_deg)
-    width, stand = 0.06, 0.5  # rows every 1 cm: the stand's top is the third row, 3 cm up
-    band = collar_band(verts, rest, paths, width, stand, tilt=tilt, front_tilt=front)
-    # the back's middle, the front's
-    for y0, out, lean in [(0.08, 1.0, tilt), (-0.08, -1.0, front)]:
-        col = np.flatnonzero(
-            np.isclose(band["rest_xy"][:, 0], 0.0, atol=1e-9)
-            & (band["rest_xy"][:, 1] * out > 0.08)
-        )
-        dj = np.abs(band["rest_xy"][col, 1] - y0)
-        v = band["verts"][col]
-        st = dj <= 0.03 + 1e-9
-        # the stand: dj along the lean, outward (y away from the opening's centre) or in
-        np.testing.assert_allclose(v[st, 2], dj[st] * np.cos(lean), atol=1e-12)
-        np.testing.assert_allclose((v[st, 1] - y0) * out, dj[st] * np.sin(lean), atol=1e-12)
-        # the fall's edge: a third of the stand's top's height, never under MIN_FALL_EDGE
-        top = 0.03 * np.cos(lean)
-        edge = v[np.argmax(dj), 2]
-        assert edge == pytest.approx(max(top / 3, MIN_FALL_EDGE), abs=1e-12)
-        # and beyond the neckline: the fall runs outward from the stand's top
-        assert (v[np.argmax(dj), 1] - y0) * out > 0.03 * np.sin(lean)
-    # the shoulders' columns are the back's lean (shared with the front: one closed ring)
-    end = np.flatnonzero(np.isclose(band["rest_xy"][:, 0], 0.08 + 0.01, atol=1e-9))
-    assert band["verts"][end, 2].max() == pytest.approx(0.01 * np.cos(tilt), abs=1e-12)
-
-
-def test_collar_band_checks_its_leans():
-    from clothgrasp_ros.synth.physics.collar import collar_band
-
-    verts, rest, paths = _ring()
-    with pytest.raises(ValueError, match="tilt must be"):
-        collar_band(verts, rest, paths, 0.06, 0.5, tilt=-0.1)
-    with pytest.raises(ValueError, match="front_tilt must be"):
-        collar_band(verts, rest, paths, 0.06, 0.5, front_tilt=np.pi / 2)
-
-
 @needs_mujoco
 def test_collar_is_stiff_and_still_stands_after_settling():
-    from dataclasses import replace
-
     import mujoco
 
     from clothgrasp_ros.synth.physics.mesh import build_mesh
     from clothgrasp_ros.synth.physics.patterns import make_pattern
     from clothgrasp_ros.synth.physics.sim import SimSettings, _mjcf, simulate
 
-    upright = replace(
-        make_pattern("shirt", np.random.default_rng(0)), collar_tilt=0.0, collar_front_tilt=0.0
-    )
-    m = build_mesh(upright, 0.06, 0.0065)
+    m = build_mesh(make_pattern("shirt", np.random.default_rng(0)), 0.06, 0.0065)
     st = SimSettings(duration=0.6)
     model = mujoco.MjModel.from_xml_string(_mjcf(m, st, st.timestep, 0.2))
     assert model.nflex == 7  # the cloth, the collar's four bending flexes, the hems' two
@@ -397,38 +338,6 @@ def test_collar_is_stiff_and_still_stands_after_settling():
     v, info = simulate(m, "shirt", m.verts + [0, 0, 0.003], np.zeros_like(m.verts), None, st)
     collar = np.unique(m.tris[m.tri_part > 0])
     assert np.percentile(v[collar, 2], 90) > 0.018  # lying flat, the band stands 2 cm high
-
-
-@needs_mujoco
-def test_a_collar_leaning_in_narrows_the_opening_after_settling():
-    from dataclasses import replace
-
-    from clothgrasp_ros.synth.physics.collar import PART_CODES
-    from clothgrasp_ros.synth.physics.mesh import build_mesh
-    from clothgrasp_ros.synth.physics.patterns import make_pattern
-    from clothgrasp_ros.synth.physics.sim import SimSettings, simulate
-
-    pat = make_pattern("shirt", np.random.default_rng(0))
-    codes = {
-        k: [PART_CODES[f"collar_{p}_{k}"] for p in ("stand", "fall")] for k in ("front", "back")
-    }
-    gap = {}
-    for front_deg in (0.0, -60.0):
-        lean = replace(pat, collar_tilt=np.radians(30.0), collar_front_tilt=np.radians(front_deg))
-        m = build_mesh(lean, 0.06, 0.0065)
-        v, _ = simulate(
-            m,
-            "shirt",
-            m.verts + [0, 0, 0.003],
-            np.zeros_like(m.verts),
-            None,
-            SimSettings(duration=0.6),
-        )
-        front, back = (np.unique(m.tris[np.isin(m.tri_part, codes[k])]) for k in ("front", "back"))
-        middle = front[np.abs(m.rest_xy[front, 0]) < 0.02]
-        # the opening's depth: from the back collar's centre to the nearest front collar point
-        gap[front_deg] = np.linalg.norm(v[middle, :2] - v[back, :2].mean(0), axis=1).min()
-    assert gap[-60.0] < gap[0.0] - 0.01  # measured 2.0 cm against 3.4 cm
 
 
 @needs_mujoco

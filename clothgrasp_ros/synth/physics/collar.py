@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MIN_FALL_EDGE", "PART_CODES", "collar_band"]
-
-#: Least height of the collar's fall's edge over the neckline at rest, metres: two cloth
-#: contact radii (:class:`~.sim.SimSettings`), so that no collar starts inside the body.
-MIN_FALL_EDGE = 0.006
+__all__ = ["PART_CODES", "collar_band"]
 
 #: Codes of :attr:`~.mesh.ClothMesh.tri_part`, the parts stiffer than the body (:mod:`.sim`;
 #: the part-label image reads its parts per pixel, :mod:`.parts`). The collar's stand and
@@ -35,32 +31,17 @@ PART_CODES = {
 }
 
 
-def collar_band(
-    verts,
-    rest,
-    paths,
-    width: float,
-    stand: float,
-    row: float = 0.01,
-    tilt: float = 0.0,
-    front_tilt: float = None,
-) -> dict:
+def collar_band(verts, rest, paths, width: float, stand: float, row: float = 0.01) -> dict:
     """A collar band sewn along the neckline: a stand rising from it, a fall folded down outward.
 
     The band runs along every neck path (the front's and the back's neckline,
     which share their ends at the shoulder seams: one closed ring). Across it,
-    rows ``row`` apart: the first ``stand`` of its width rises from the
-    neckline, leaning ``tilt`` outward (away from the neck opening's centre)
-    from the vertical, the rest (the fall) turns over at the top and runs down
-    and outward, its edge at a third of the stand's top's height (at least
-    :data:`MIN_FALL_EDGE`). This 3D shape is the band's rest shape (its edge
-    lengths), so that it stands at the start as a real collar is cut to; its
-    bending stiffness (:mod:`.sim`) keeps it so. A collar lying on a table
-    as a polo's does is pressed down: leaning out, its ring is low; its front
-    leaning in over the opening (``front_tilt`` < 0), the ring is flattened
-    and the opening narrow. The front's lean goes over to the back's towards
-    the shoulders (``tilt + (front_tilt - tilt) sin(pi s)``, ``s`` from 0 to 1
-    along the front neckline), so that the ring is continuous there.
+    rows ``row`` apart: the first ``stand`` of its width rises vertically from
+    the neckline, the rest (the fall) turns over at the top and runs down and
+    outward (away from the neck opening's centre), its edge at a third of the
+    stand's height. This 3D shape is the band's rest shape (its edge lengths),
+    so that it stands at the start as a real collar is cut to; its bending
+    stiffness (:mod:`.sim`) keeps it up.
 
     Parameters
     ----------
@@ -76,11 +57,6 @@ def collar_band(
         Share of the width that stands, in (0, 1).
     row : float
         Largest distance between the band's rows, metres.
-    tilt : float
-        The stand's lean outward from the vertical, radians, in [0, pi/2).
-    front_tilt : float, optional
-        The same at the middle of the front's neckline, in (-pi/2, pi/2), negative
-        leaning in over the opening (default ``tilt``).
 
     Returns
     -------
@@ -91,11 +67,6 @@ def collar_band(
     """
     if not width > 0 or not 0 < stand < 1:
         raise ValueError(f"width must be > 0 and stand in (0, 1), got {width!r}, {stand!r}")
-    if not 0 <= tilt < np.pi / 2:
-        raise ValueError(f"tilt must be in [0, pi/2) radians, got {tilt!r}")
-    front_tilt = tilt if front_tilt is None else front_tilt
-    if not -np.pi / 2 < front_tilt < np.pi / 2:
-        raise ValueError(f"front_tilt must be in (-pi/2, pi/2) radians, got {front_tilt!r}")
     n0 = len(verts)
     ring = np.concatenate(paths)
     centre = rest[ring].mean(0)
@@ -103,6 +74,9 @@ def collar_band(
     d = np.linspace(0.0, width, rows + 1)
     hs = stand * width
     fall = width - hs
+    # The fall goes down at the angle that puts its edge at a third of the stand's height.
+    sin_a = min(0.95, (2.0 / 3.0) * hs / max(fall, 1e-9))
+    cos_a = np.sqrt(1.0 - sin_a**2)
     new_v, new_r, new_t, part = [], [], [], []
     index = {}
     # Outward: the neckline's normal in the table plane, away from the opening's centre (the
@@ -121,25 +95,17 @@ def collar_band(
             normal[key] = normal.get(key, 0.0) + nv
     for k, path in enumerate(ordered):
         side = "front" if k == 0 else "back"
-        s_path = np.linspace(0.0, 1.0, len(path))
         cols = []
-        for v, s_v in zip(path, s_path):
+        for v in path:
             key = tuple(np.round(rest[v], 9))
             if key not in index:
                 o = normal[key] / max(np.linalg.norm(normal[key]), 1e-9)
-                lean = tilt + (front_tilt - tilt) * np.sin(np.pi * s_v) if k == 0 else tilt
-                top = hs * np.cos(lean)  # the stand's top's height over the neckline
-                # The fall goes down at the angle that puts its edge at a third of that
-                # height, not nearer the body than MIN_FALL_EDGE.
-                edge = min(top, max(top / 3.0, MIN_FALL_EDGE))
-                sin_a = min(0.95, (top - edge) / max(fall, 1e-9))
-                cos_a = np.sqrt(1.0 - sin_a**2)
                 ids = [int(v)]
                 for dj in d[1:]:
                     up = min(dj, hs)
                     out = max(dj - hs, 0.0)
-                    p = verts[v] + [0.0, 0.0, up * np.cos(lean)]
-                    p[:2] += o * (up * np.sin(lean) + out * cos_a)
+                    p = verts[v] + [0.0, 0.0, up]
+                    p[:2] += o * out * cos_a
                     p[2] -= out * sin_a
                     ids.append(n0 + len(new_v))
                     new_v.append(p)

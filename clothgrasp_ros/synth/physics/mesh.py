@@ -255,13 +255,7 @@ def build_mesh(pattern: Pattern, spacing: float, gap: float = 0.006) -> ClothMes
     if pattern.collar > 0:
         front_neck = _opening(ftag, fnb, key_tag)
         band = collar_band(
-            verts,
-            rest,
-            [front_neck] + back_neck,
-            pattern.collar,
-            pattern.collar_stand,
-            tilt=pattern.collar_tilt,
-            front_tilt=pattern.collar_front_tilt,
+            verts, rest, [front_neck] + back_neck, pattern.collar, pattern.collar_stand
         )
         n0 = len(verts)
         verts = np.concatenate([verts, band["verts"]])

@@ -26,11 +26,6 @@ __all__ = ["Panel", "Pattern", "make_pattern", "PHYSICS_KINDS", "KEY_OPENING"]
 PHYSICS_KINDS = ("shirt", "tshirt", "pants", "towel", "napkin", "blanket")
 #: The opening that is each garment's key part.
 KEY_OPENING = {"shirt": "neck", "tshirt": "neck", "pants": "waist"}
-#: Leans of a collar's stand from the vertical, degrees, drawn uniformly (``tilt`` and
-#: ``front_tilt`` of :func:`~.collar.collar_band`): outward at the back, and at the front's
-#: middle outward or in over the opening (negative).
-COLLAR_TILT_DEG = (0.0, 50.0)
-COLLAR_FRONT_TILT_DEG = (-60.0, 50.0)
 
 
 @dataclass
@@ -73,10 +68,6 @@ class Pattern:
         The drawn dimensions (written into the sample's JSON).
     collar_stand : float
         Share of the collar's width that stands (:func:`~.mesh.collar_band`).
-    collar_tilt, collar_front_tilt : float
-        The collar's stand's lean outward from the vertical at the back and at the
-        front's middle, radians (``tilt`` and ``front_tilt`` of
-        :func:`~.collar.collar_band`).
     """
 
     kind: str
@@ -87,8 +78,6 @@ class Pattern:
     placket: tuple = None
     params: dict = field(default_factory=dict)
     collar_stand: float = 0.4
-    collar_tilt: float = 0.0
-    collar_front_tilt: float = 0.0
 
 
 def _arc(p0, p1, depth, n=9):
@@ -147,21 +136,15 @@ def _top(rng, kind):
         "sleeve_length": sleeve,
         "sleeve_angle_deg": float(np.degrees(angle)),
     }
-    collar, stand, placket, tilt, front_tilt = 0.0, 0.4, None, 0.0, 0.0
+    collar, stand, placket = 0.0, 0.4, None
     if shirt:
-        # A polo's or shirt's collar: a stand of 2-3 cm and a fall folded over it, upright
-        # or pressed down as a collar lies on a table: leaning out, or its front in over
-        # the opening (the real polos' rings lie flattened, their openings a slit).
+        # A polo's or shirt's collar: a stand of 2-3 cm and a fall folded over it.
         collar = rng.uniform(0.05, 0.07)
         placket = (rng.uniform(0.012, 0.018), front_depth, front_depth + rng.uniform(0.10, 0.16))
         stand = rng.uniform(0.35, 0.45)
-        tilt = np.radians(rng.uniform(*COLLAR_TILT_DEG))
-        front_tilt = np.radians(rng.uniform(*COLLAR_FRONT_TILT_DEG))
         params["collar_width"] = collar
         params["collar_stand"] = stand
-        params["collar_tilt_deg"] = float(np.degrees(tilt))
-        params["collar_front_tilt_deg"] = float(np.degrees(front_tilt))
-    return Pattern(kind, panels, grasp, band, collar, placket, params, stand, tilt, front_tilt)
+    return Pattern(kind, panels, grasp, band, collar, placket, params, stand)
 
 
 def _pants(rng):

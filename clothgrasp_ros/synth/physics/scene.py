@@ -35,7 +35,7 @@ __all__ = [
 
 #: Version of the scenes this code makes: bump it whenever the same seed and settings would
 #: give other scenes, so that a resumed run does not keep samples of an older engine.
-ENGINE_VERSION = 9
+ENGINE_VERSION = 8
 
 TEXTILES = ("towel", "napkin", "blanket")
 #: Starting poses and their odds for garments and for textiles. The real frames' garments

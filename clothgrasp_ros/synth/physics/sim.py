@@ -70,6 +70,8 @@ POSES = ("drop", "spread", "drag", "fold1", "fold2", "hide", "laundry")
 FOLDED_POSES = ("fold1", "fold2", "hide", "laundry")
 #: Mass of each kind, kg (a cotton t-shirt weighs about 0.15-0.2 kg, jeans 0.5-0.7 kg).
 MASS = {"shirt": 0.22, "tshirt": 0.18, "pants": 0.45, "towel": 0.3, "napkin": 0.05, "blanket": 0.9}
+#: A gripper's lift before it drags (m), unless the pose asks for another: drawn uniformly.
+DRAG_LIFT = (0.03, 0.25)
 
 
 _LOG = logging.getLogger(__name__)
@@ -278,7 +280,7 @@ def start_pose(
     return v, vel, grip, info
 
 
-def _turned_and_nudged(v, body, rng, length_range, lift_range=(0.03, 0.25)):
+def _turned_and_nudged(v, body, rng, length_range, lift_range=DRAG_LIFT):
     """A folded cloth turned about its centre at random, then taken by a vertex of its body's
     upper layers (top 30 % in height) and drawn a little (:func:`_drag_grip`)."""
     v = rotz(v, rng.uniform(-np.pi, np.pi), v[:, :2].mean(0))
@@ -287,7 +289,7 @@ def _turned_and_nudged(v, body, rng, length_range, lift_range=(0.03, 0.25)):
     return v, _drag_grip(v, k, rng, length_range, lift_range)
 
 
-def _drag_grip(v, k, rng, length_range, lift_range=(0.03, 0.25)):
+def _drag_grip(v, k, rng, length_range, lift_range=DRAG_LIFT):
     """A gripper that takes vertex ``k``, lifts it, drags it along the table and lets go."""
     p0 = v[k].copy()
     ang = rng.uniform(-np.pi, np.pi)

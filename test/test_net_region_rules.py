@@ -78,6 +78,7 @@ def test_dump_agrees_with_the_detector(tool, tmp_path):
     generate_dataset(str(tmp_path), count=4, seed=11, textiles=0.25, hidden=0.0)
     recs = tool.dump(str(tmp_path), None, {})
     assert len(recs) == 4
+    assert [r["textile"] for r in recs] == [False, False, False, True]
     # three garments whose key part the net finds, a textile it rejects
     assert [tool.answer(r, keep=lambda r: True) for r in recs] == [("loc", True)] * 3 + [
         ("rej", True)
@@ -112,3 +113,20 @@ def test_a_widened_frame_keeps_the_cloud_and_the_answers(tool, tmp_path):
     assert [tool.answer(r, keep=lambda r: True) for r in recs] == [("loc", True)] * 3 + [
         ("rej", True)
     ]
+
+
+def test_score_tells_textiles_from_hidden_key_parts(tool, tmp_path, capsys):
+    recs = [
+        dict(name="towel", truth="none", textile=True, regions=[]),  # rejected
+        dict(name="rag", truth="none", textile=True, regions=[_region("waist", 0.9, 5000)]),
+        dict(name="sweater", truth="none", textile=False, regions=[]),  # rejected
+        dict(name="polo", truth="neck_shirt", textile=False, regions=[_region("neck_shirt", 0.9, 5000)]),
+    ]  # fmt: skip
+    got = [tool.answer(r, keep=lambda r: True) for r in recs]
+    assert tool.rejected_split(recs, got) == " (textiles 1/2, hidden 1/1)"
+    # a dump made before the field was recorded: no split
+    old = [{k: v for k, v in r.items() if k != "textile"} for r in recs]
+    assert tool.rejected_split(old, got) == ""
+    tool.score({str(tmp_path / "real.json"): recs})
+    out = capsys.readouterr().out
+    assert "the detector (0.6, 3000 px): 3  (real 1/1 + 2/3 (textiles 1/2, hidden 1/1))" in out

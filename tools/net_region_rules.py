@@ -27,7 +27,8 @@ ratios").
 ``score``: key parts located (right label, within 5 cm) plus samples rejected
 (textiles and hidden key parts given no detection) for each rule below, each
 dump and in all: the figure the net's thresholds were chosen by
-(``tools/net_experiments.py --tune``).  Choose on the training seeds'
+(``tools/net_experiments.py --tune``); the samples rejected are also told
+apart, textiles from garments whose key part is hidden.  Choose on the training seeds'
 held-out tenths, then read the reporting sets.
 
 ``grid``: the garment head's fallback (``net_fallback_*``) over
@@ -96,6 +97,7 @@ def dump(dataset, labels, params, frame_size=None):
         kp = (s.meta or {}).get("keypart") or {}
         visible = bool(kp.get("visible", True)) and kp.get("label") in KEYPART_CLASSES
         rec = dict(name=s.name, truth=kp.get("label") if visible else "none", regions=[])
+        rec["textile"] = (s.meta or {}).get("class") == "none"  # else a garment (hidden key part)
         out.append(rec)
         cloud, (top, left) = (
             (s.cloud, (0, 0)) if frame_size is None else widened(s.cloud, *frame_size)
@@ -248,6 +250,20 @@ FALLBACK_GRID = dict(
 )
 
 
+def rejected_split(recs, got) -> str:
+    """`` (textiles a/b, hidden c/d)``: the samples rejected, textiles apart from garments
+    whose key part is hidden; '' for a dump made before ``textile`` was recorded."""
+    if not recs or any("textile" not in r for r in recs):
+        return ""
+    counts = {True: [0, 0], False: [0, 0]}  # textile?: [rejected, of]
+    for rec, (kind, ok) in zip(recs, got):
+        if kind == "rej":
+            counts[rec["textile"]][0] += ok
+            counts[rec["textile"]][1] += 1
+    (t, nt), (h, nh) = counts[True], counts[False]
+    return f" (textiles {t}/{nt}, hidden {h}/{nh})"
+
+
 def score(dumps):
     for name, rule in RULES.items():
         parts, total = [], 0
@@ -257,6 +273,7 @@ def score(dumps):
             rej = [ok for k, ok in got if k == "rej"]
             parts.append(
                 f"{pathlib.Path(path).stem} {sum(loc)}/{len(loc)} + {sum(rej)}/{len(rej)}"
+                + rejected_split(recs, got)
             )
             total += sum(loc) + sum(rej)
         print(f"{name}: {total}  ({'; '.join(parts)})")

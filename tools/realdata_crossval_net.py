@@ -77,6 +77,11 @@ def main(argv=None) -> int:
         default="all",
         help="what each fine-tuning learns (clothgrasp train --train-layers; default all)",
     )
+    ap.add_argument(
+        "--seed", type=int, default=0,
+        help="fine-tuning seed (clothgrasp train --seed; default 0): the order of the "
+        "frames and their augmentation",
+    )  # fmt: skip
     ap.add_argument("--json", help="write the per-frame records and the summary here")
     ap.add_argument(
         "-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
@@ -109,7 +114,10 @@ def main(argv=None) -> int:
         share = {}
         if args.own_share is not None:
             share = {"own": [p in real for p in paths], "own_share": args.own_share}
-        kw = dict(base=args.base, epochs=args.epochs, lr=args.lr, train_layers=args.train_layers)
+        kw = dict(
+            base=args.base, epochs=args.epochs, lr=args.lr, train_layers=args.train_layers,
+            seed=args.seed,
+        )  # fmt: skip
         tuned = train_net(paths, config, loader=loader, **kw, **share)
         print(tuned.summary().splitlines()[0], file=sys.stderr)
         return GraspDetector(config, model=tuned.model)

@@ -28,8 +28,8 @@ ratios").
 (textiles and hidden key parts given no detection) for each rule below, each
 dump and in all: the figure the net's thresholds were chosen by
 (``tools/net_experiments.py --tune``); the samples rejected are also told
-apart, textiles from garments whose key part is hidden.  Choose on the training seeds'
-held-out tenths, then read the reporting sets.
+apart, textiles from garments whose key part is hidden.  Choose on the
+training seeds' held-out tenths, then read the reporting sets.
 
 ``grid``: the garment head's fallback (``net_fallback_*``) over
 :data:`FALLBACK_GRID`, with ``net_garment_head: reject``, best first.
@@ -97,7 +97,7 @@ def dump(dataset, labels, params, frame_size=None):
         kp = (s.meta or {}).get("keypart") or {}
         visible = bool(kp.get("visible", True)) and kp.get("label") in KEYPART_CLASSES
         rec = dict(name=s.name, truth=kp.get("label") if visible else "none", regions=[])
-        rec["textile"] = (s.meta or {}).get("class") == "none"  # else a garment (hidden key part)
+        rec["textile"] = (s.meta or {}).get("class") == "none"  # towels, blankets, dishcloths
         out.append(rec)
         cloud, (top, left) = (
             (s.cloud, (0, 0)) if frame_size is None else widened(s.cloud, *frame_size)
@@ -255,13 +255,10 @@ def rejected_split(recs, got) -> str:
     whose key part is hidden; '' for a dump made before ``textile`` was recorded."""
     if not recs or any("textile" not in r for r in recs):
         return ""
-    counts = {True: [0, 0], False: [0, 0]}  # textile?: [rejected, of]
-    for rec, (kind, ok) in zip(recs, got):
-        if kind == "rej":
-            counts[rec["textile"]][0] += ok
-            counts[rec["textile"]][1] += 1
-    (t, nt), (h, nh) = counts[True], counts[False]
-    return f" (textiles {t}/{nt}, hidden {h}/{nh})"
+    rej = [(rec["textile"], ok) for rec, (kind, ok) in zip(recs, got) if kind == "rej"]
+    tex = [ok for textile, ok in rej if textile]
+    hid = [ok for textile, ok in rej if not textile]
+    return f" (textiles {sum(tex)}/{len(tex)}, hidden {sum(hid)}/{len(hid)})"
 
 
 def score(dumps):

@@ -9,8 +9,8 @@ frames are also scored with the base net alone.  Needs torch (the ``learn``
 extra).
 
     python tools/realdata_crossval_net.py [--base NET.onnx|bundled] [--epochs N] [--lr LR]
-        [--mix DIR:N ...] [--own-share S] [--train-layers all|decoder|head] [--json OUT.json]
-        [-p NAME:=VALUE ...]
+        [--mix DIR:N ...] [--own-share S] [--train-layers all|decoder|head] [--seed S]
+        [--json OUT.json] [-p NAME:=VALUE ...]
 
 ``--mix DIR:N``: the first N labelled samples of the synthetic dataset DIR
 join every fine-tuning (as ``clothgrasp train --dataset FRAMES --labels

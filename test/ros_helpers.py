@@ -3,6 +3,7 @@
 import os
 import pathlib
 import time
+import warnings
 
 import pytest
 
@@ -50,3 +51,23 @@ def only_dds_teardown_hangs(exit_status, hung_logs):
     stuck = stuck_in_dds_teardown(exit_status, hung_logs)
     others_clean = all(s == 0 for n, s in exit_status.items() if n not in stuck)
     return stuck if others_clean else []
+
+
+class DdsTeardownHang(AssertionError):
+    """The run passed, but a node stopped cleanly and then hung in rclpy's ``destroy_node``
+    (:func:`only_dds_teardown_hangs`)."""
+
+
+def once_more_after_dds_teardown_hang(run):
+    """``run()``, and once more when it raised :class:`DdsTeardownHang`.
+
+    A graph run that passed but whose teardown hung in Fast DDS's participant deletion (a
+    deadlock of the middleware when the processes stop together;
+    :meth:`~clothgrasp_ros.benchmark.processes.GraphProcesses.stuck_in_dds_teardown`) is run
+    once more, with a warning: a second such hang, or any other failure, fails the test.
+    """
+    try:
+        return run()
+    except DdsTeardownHang as exc:
+        warnings.warn(f"the graph is run once more: {exc}", stacklevel=2)
+        return run()

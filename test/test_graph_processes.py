@@ -16,8 +16,13 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from nodes_fixtures import PAPER, model_path, paper_yaml, synth_dir  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    DdsTeardownHang,
+    once_more_after_dds_teardown_hang,
+    only_dds_teardown_hangs,
+    spin_until,
+)
 from ros_helpers import child_env as _env  # noqa: E402
-from ros_helpers import only_dds_teardown_hangs, spin_until  # noqa: E402
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses, proc_cpu_seconds, proc_rss_mib  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
@@ -50,8 +55,19 @@ def _expected_positions(pcd, model_path):
 
 
 def test_separate_processes_over_dds(synth_dir, model_path, paper_yaml, tmp_path):
-    """replay_node, keypart_node, wrinkle_node, grasp_node: four processes; the PoseArray comes back."""
+    """replay_node, keypart_node, wrinkle_node, grasp_node: four processes; the PoseArray comes back.
+
+    A run that passed but whose teardown hung in Fast DDS is run once more
+    (:func:`ros_helpers.once_more_after_dds_teardown_hang`).
+    """
     pcd = str(sorted(pathlib.Path(synth_dir).glob("*.pcd"))[3])
+    once_more_after_dds_teardown_hang(
+        lambda: _separate_processes_once(pcd, model_path, paper_yaml, tmp_path)
+    )
+
+
+def _separate_processes_once(pcd, model_path, paper_yaml, tmp_path):
+    """One run of :func:`test_separate_processes_over_dds`."""
     frame_id = f"proc_graph_{os.getpid()}"
     context = rclpy.Context()
     rclpy.init(context=context)  # this process's ROS_DOMAIN_ID, as the children
@@ -67,6 +83,7 @@ def test_separate_processes_over_dds(synth_dir, model_path, paper_yaml, tmp_path
         params_file=paper_yaml,
         model_path=model_path,
     )
+    passed = False
     try:
         for name in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node"):
             graph.start(name)
@@ -78,14 +95,18 @@ def test_separate_processes_over_dds(synth_dir, model_path, paper_yaml, tmp_path
         msg = got[0]
         pos = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses])
         np.testing.assert_array_equal(pos, _expected_positions(pcd, model_path))
+        passed = True
     finally:
         status = graph.stop()
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+    stuck = only_dds_teardown_hangs(status, graph.hung_logs)
+    if passed and stuck:
+        raise DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
     assert status == {
         n: 0 for n in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node")
-    }  # Ctrl-C: clean
+    }, (status, graph.hung_logs)  # Ctrl-C: clean
 
 
 def test_bringup_process_with_params_file(synth_dir, model_path, paper_yaml, tmp_path):

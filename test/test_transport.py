@@ -10,7 +10,6 @@ import pathlib
 import subprocess
 import sys
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -22,7 +21,11 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from nodes_fixtures import PAPER, model_path, synth_dir, write_paper_yaml  # noqa: E402,F401  (fixtures)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import only_dds_teardown_hangs  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    DdsTeardownHang,
+    once_more_after_dds_teardown_hang,
+    only_dds_teardown_hangs,
+)
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
 from clothgrasp_ros.io.pcd import read_pcd  # noqa: E402
@@ -71,25 +74,14 @@ def _probe_in_own_context(frame_id):
     return context, probe, ex
 
 
-class _DdsTeardownHang(AssertionError):
-    """The run passed, but a node stopped cleanly and then hung in rclpy's ``destroy_node``
-    (:meth:`GraphProcesses.stuck_in_dds_teardown`)."""
-
-
 def _run_graph(*args, **kwargs):
     """The three nodes and a stand-in driver publishing ``count`` clouds; returns (probe, graph, driver output).
 
     ``dds_profile``: None (Fast DDS defaults everywhere) or "shm" (the package's shared-memory
     profile in every process, the driver's too).  A run that passed but whose teardown hung in
-    Fast DDS's participant deletion (a deadlock of the middleware when the processes stop
-    together; :meth:`GraphProcesses.stuck_in_dds_teardown`) is run once more: a second such
-    hang, or any other failure, fails the test.
+    Fast DDS is run once more (:func:`ros_helpers.once_more_after_dds_teardown_hang`).
     """
-    try:
-        return _run_graph_once(*args, **kwargs)
-    except _DdsTeardownHang as exc:
-        warnings.warn(f"the graph is run once more: {exc}", stacklevel=2)
-        return _run_graph_once(*args, **kwargs)
+    return once_more_after_dds_teardown_hang(lambda: _run_graph_once(*args, **kwargs))
 
 
 def _run_graph_once(tmp_path, pcd, model_path, qos, rate, count, dds_profile=None):
@@ -160,7 +152,7 @@ def _run_graph_once(tmp_path, pcd, model_path, qos, rate, count, dds_profile=Non
         rclpy.try_shutdown(context=context)
         stuck = only_dds_teardown_hangs(status, graph.hung_logs)
         if passed and stuck:
-            raise _DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
+            raise DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
         assert status == {n: 0 for n in NODES}, (status, graph.hung_logs)
 
 
@@ -314,7 +306,7 @@ def test_a_dds_teardown_hang_runs_the_graph_once_more(monkeypatch):
     def once(hangs):
         calls.append(1)
         if len(calls) <= hangs:
-            raise _DdsTeardownHang("['grasp_node'] stuck in destroy_node")
+            raise DdsTeardownHang("['grasp_node'] stuck in destroy_node")
         return "ran"
 
     monkeypatch.setattr(sys.modules[__name__], "_run_graph_once", once)
@@ -322,6 +314,6 @@ def test_a_dds_teardown_hang_runs_the_graph_once_more(monkeypatch):
         assert _run_graph(1) == "ran"
     assert len(calls) == 2
     calls.clear()
-    with pytest.warns(UserWarning), pytest.raises(_DdsTeardownHang):
+    with pytest.warns(UserWarning), pytest.raises(DdsTeardownHang):
         _run_graph(2)
     assert len(calls) == 2

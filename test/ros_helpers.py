@@ -58,6 +58,17 @@ class DdsTeardownHang(AssertionError):
     (:func:`only_dds_teardown_hangs`)."""
 
 
+def check_clean_exit(exit_status, hung_logs, nodes, passed):
+    """After a graph's stop: every node in ``nodes`` exited 0, else an AssertionError naming the
+    hung children's stacks; a run that ``passed`` and whose exit only Fast DDS teardown hangs
+    spoiled (:func:`only_dds_teardown_hangs`) raises :class:`DdsTeardownHang` instead (for
+    :func:`once_more_after_dds_teardown_hang`)."""
+    stuck = only_dds_teardown_hangs(exit_status, hung_logs)
+    if passed and stuck:
+        raise DdsTeardownHang(f"{stuck} stuck in destroy_node: {hung_logs}")
+    assert exit_status == {n: 0 for n in nodes}, (exit_status, hung_logs)
+
+
 def once_more_after_dds_teardown_hang(run):
     """``run()``, and once more when it raised :class:`DdsTeardownHang`.
 

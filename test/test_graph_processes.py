@@ -18,6 +18,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import (  # noqa: E402
     DdsTeardownHang,
+    check_clean_exit,
     once_more_after_dds_teardown_hang,
     only_dds_teardown_hangs,
     spin_until,
@@ -101,12 +102,8 @@ def _separate_processes_once(pcd, model_path, paper_yaml, tmp_path):
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    stuck = only_dds_teardown_hangs(status, graph.hung_logs)
-    if passed and stuck:
-        raise DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
-    assert status == {
-        n: 0 for n in ("keypart_node", "wrinkle_node", "grasp_node", "replay_node")
-    }, (status, graph.hung_logs)  # Ctrl-C: clean
+    nodes = ("keypart_node", "wrinkle_node", "grasp_node", "replay_node")
+    check_clean_exit(status, graph.hung_logs, nodes, passed)  # Ctrl-C: clean
 
 
 def test_bringup_process_with_params_file(synth_dir, model_path, paper_yaml, tmp_path):
@@ -385,3 +382,11 @@ def test_stuck_in_dds_teardown_reads_the_innermost_frame():
     del status["wrinkle_node"]
     assert only_dds_teardown_hangs(status, logs) == ["keypart_node", "grasp_node"]
     assert only_dds_teardown_hangs({**status, "replay_node": 1}, logs) == []
+    # after a stop: a passed run spoiled only by such hangs is run again, anything else fails
+    nodes = tuple(status)
+    with pytest.raises(DdsTeardownHang, match="keypart_node"):
+        check_clean_exit(status, logs, nodes, passed=True)
+    with pytest.raises(AssertionError) as failed:
+        check_clean_exit(status, logs, nodes, passed=False)
+    assert failed.type is AssertionError  # a plain failure, not the retry's
+    check_clean_exit({n: 0 for n in nodes}, {}, nodes, passed=True)

@@ -23,8 +23,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import (  # noqa: E402
     DdsTeardownHang,
+    check_clean_exit,
     once_more_after_dds_teardown_hang,
-    only_dds_teardown_hangs,
 )
 
 from clothgrasp_ros.benchmark.processes import GraphProcesses  # noqa: E402
@@ -150,10 +150,7 @@ def _run_graph_once(tmp_path, pcd, model_path, qos, rate, count, dds_profile=Non
         ex.shutdown()
         probe.node.destroy_node()
         rclpy.try_shutdown(context=context)
-        stuck = only_dds_teardown_hangs(status, graph.hung_logs)
-        if passed and stuck:
-            raise DdsTeardownHang(f"{stuck} stuck in destroy_node: {graph.hung_logs}")
-        assert status == {n: 0 for n in NODES}, (status, graph.hung_logs)
+        check_clean_exit(status, graph.hung_logs, NODES, passed)
 
 
 def test_default_reliable_driver_no_profile_95_percent_at_2hz_over_60s(

@@ -111,6 +111,8 @@
     frangi_beta: 0.5
     # Frangi structure-sensitivity gamma; 0: half the largest Hessian norm of the first scale (scikit-image's default) [0.0 - 1000000.0]
     frangi_gamma: 0.0
+    # the depth image is averaged over blocks of this many pixels a side before the Frangi filter, which runs at the sigmas divided by it, and its response is interpolated back (2: a quarter of the work, the grasp points as good); 1: the full-resolution filter (scikit-image's values) [1 - 4]
+    frangi_downsample: 2
     # depth units fed to the vesselness filter per metre (1000: mm) [1.0 - 100000.0]
     depth_scale: 1000.0
     # -- 9. wrinkle candidates (vesselness maxima): wrinkle_node

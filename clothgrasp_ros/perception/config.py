@@ -344,6 +344,16 @@ class GraspDetectorConfig:
         high=1e6,
         stage="vesselness",
     )
+    frangi_downsample: int = param(
+        2,
+        "the depth image is averaged over blocks of this many pixels a side before the "
+        "Frangi filter, which runs at the sigmas divided by it, and its response is "
+        "interpolated back (2: a quarter of the work, the grasp points as good); 1: the "
+        "full-resolution filter (scikit-image's values)",
+        low=1,
+        high=4,
+        stage="vesselness",
+    )
     depth_scale: float = param(
         1000.0,
         "depth units fed to the vesselness filter per metre (1000: mm)",

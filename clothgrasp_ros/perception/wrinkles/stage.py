@@ -12,7 +12,7 @@ from .._threads import StageTimer, one_blas_thread
 from ..config import GraspDetectorConfig
 from ..results import Frame, WrinkleResult
 from .candidates import roughness, wrinkle_candidates
-from .vesselness import frangi
+from .reduced import frangi_reduced
 
 __all__ = ["analyse_wrinkles"]
 
@@ -38,9 +38,10 @@ def analyse_wrinkles(config: GraspDetectorConfig, frame: Frame) -> WrinkleResult
     t = StageTimer(frame.timings_ms)
     with t("vesselness"):
         gamma = c.frangi_gamma if c.frangi_gamma > 0 else None
-        ves = frangi(
+        ves = frangi_reduced(
             frame.depth_filled.astype(np.float32) * np.float32(c.depth_scale),
             c.frangi_sigmas,
+            c.frangi_downsample,
             alpha=c.frangi_alpha,
             beta=c.frangi_beta,
             gamma=gamma,

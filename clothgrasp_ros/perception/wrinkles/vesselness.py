@@ -57,8 +57,9 @@ garment's box ~60 % of the frame; shared 2-core machine, median) the CPU
 time goes from 33 ms (whole frame) to 23 ms per frame.  More is not possible
 with the same values: the 1-D passes already run near the SIMD and memory
 limits, and the first scale's whole frame (for gamma) is a fifth of the
-work.  Large sigmas on a half-size image were tried and dropped: |dV| up to
-0.012 on the garment, the roughness of all 29 frames changes.
+work.  (The wrinkle stage's default since 2026-12-25 filters a half-size
+image instead, :mod:`.reduced`: other values, the same grasp points, a
+quarter of the work.)
 Parity on real frames: float32 against skimage's float64 result, max 2.0e-3
 and 99.9th percentile < 1e-6 (skimage's own float32 result is off by up to
 0.026); float64 against skimage float64: max 3.3e-10.

@@ -6,13 +6,18 @@ import pytest
 from clothgrasp_ros.perception import labels as L
 from clothgrasp_ros.perception.grasp.improved import (
     NECK_OFFSETS,
+    NECK_REGION,
     WAIST_INSET,
     neck_targets,
     points_from_candidates,
     waist_targets,
 )
 from clothgrasp_ros.perception.grasp.select import select_grasps
-from clothgrasp_ros.perception.keypart.geometry import contour_extremes, opening_frame
+from clothgrasp_ros.perception.keypart.geometry import (
+    contour_extremes,
+    opening_frame,
+    region_frame,
+)
 
 
 def _neck_mask(shape=(200, 200), centre=(100, 100), outer=(30, 40), hole=(15, 20)):
@@ -95,14 +100,65 @@ def test_select_grasps_improved_and_paper():
         select_grasps(m, rc, sc, xyz, nrm, method="best")
 
 
-def test_select_grasps_improved_falls_back_without_opening():
-    # a neck mask without a hole: the improved rule has no opening -> the paper's rule
+def test_select_grasps_improved_without_opening_takes_the_region_frame():
+    # a neck mask without a hole: the region's own frame gives the points, not the paper's rule
     m = np.zeros((200, 200), np.uint8)
     m[80:120, 70:130] = L.LABEL_CODES[L.NECK_TSHIRT]
     rc, sc, xyz, nrm = _candidates()
     a = select_grasps(m, rc, sc, xyz, nrm, ring_px=15, method="improved")
-    b = select_grasps(m, rc, sc, xyz, nrm, ring_px=15, method="paper")
-    assert a.indices == b.indices and len(a.indices) == 2
+    expect = np.rint(neck_targets(m > 0, L.NECK_TSHIRT, rc)).astype(int)
+    np.testing.assert_array_equal(a.rc, expect)
+    assert a.indices == ()
+    # without the region frame (min_opening 0) a mask with no opening has no targets
+    assert neck_targets(m > 0, L.NECK_TSHIRT, rc, region={"min_opening": 0}) is None
+
+
+def test_region_frame_of_a_band():
+    m = np.zeros((200, 200), bool)
+    m[90:111, 40:161] = True  # rows 90-110, columns 40-160: centre (100, 100)
+    body = np.array([[190.0, 100.0]])  # the garment lies below
+    centre, a, l_ax, u_ax = region_frame(m, body)
+    np.testing.assert_allclose(centre, [100, 100], atol=1e-9)
+    # 2 sqrt(var) of 121 columns (var (121**2 - 1) / 12, the sample variance of a band's
+    # pixels, np.cov's ddof 1 over its 21 x 121 pixels)
+    n = 21 * 121
+    var = (121**2 - 1) / 12 * n / (n - 1)
+    assert abs(a - 2 * np.sqrt(var)) < 1e-9
+    np.testing.assert_allclose(np.abs(l_ax), [0, 1], atol=1e-12)
+    np.testing.assert_allclose(u_ax, [-1, 0], atol=1e-12)  # away from the body
+    np.testing.assert_allclose(region_frame(m, np.array([[10.0, 100.0]]))[3], [1, 0], atol=1e-12)
+    assert region_frame(np.zeros((5, 5), bool)) is None
+    tiny = np.zeros((5, 5), bool)
+    tiny[2, 1:3] = True
+    assert region_frame(tiny) is None  # fewer than 3 pixels
+
+
+def test_neck_targets_from_the_region_frame_where_the_opening_is_small():
+    body = np.array([[190.0, 100.0]])
+    big = _neck_mask()  # opening half width 20 of the ring's ~45: the opening's frame
+    _, a, _, _ = opening_frame(big, body)
+    kl, ku = NECK_OFFSETS[L.NECK_SHIRT]
+    np.testing.assert_allclose(
+        neck_targets(big, L.NECK_SHIRT, body),
+        [[100 - ku * a, 100 - kl * a], [100 - ku * a, 100 + kl * a]],
+        atol=1e-9,
+    )
+    small = _neck_mask(hole=(4, 5))  # a gap, not the opening: the region's frame
+    assert (
+        opening_frame(small, body)[1] < NECK_REGION["min_opening"] * region_frame(small, body)[1]
+    )
+    centre, a_r, l_ax, u_ax = region_frame(small, body)
+    a = NECK_REGION["scale"] * a_r
+    c = centre + NECK_REGION["up"] * a_r * u_ax
+    np.testing.assert_allclose(u_ax, [-1, 0], atol=1e-9)
+    np.testing.assert_allclose(
+        neck_targets(small, L.NECK_SHIRT, body),
+        [[c[0] - ku * a, c[1] - kl * a], [c[0] - ku * a, c[1] + kl * a]],
+        atol=1e-9,
+    )
+    # the rule's values can be given
+    wide = neck_targets(small, L.NECK_SHIRT, body, region={"scale": 1.0})
+    np.testing.assert_allclose(wide[1, 1] - wide[0, 1], 2 * kl * a_r, atol=1e-9)
 
 
 def test_opening_frame_of_a_round_opening_takes_up_from_the_candidates():

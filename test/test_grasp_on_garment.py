@@ -143,9 +143,12 @@ def test_no_allowed_candidate_no_grasp():
         select_grasps(label_mask, rc, scores, xyz, normals, allowed=np.zeros((2, 2), bool))
 
 
-def test_without_an_opening_both_rules_give_the_papers_points():
-    """A neck region with no hole has no improved geometry: either rule falls back to
-    Algorithm 2 on the candidates inside the margin, with the same answer."""
+def test_without_geometry_both_rules_give_the_papers_points(monkeypatch):
+    """A neck region with no hole and the region frame off has no improved geometry: either
+    rule falls back to Algorithm 2 on the candidates inside the margin, with the same answer."""
+    from clothgrasp_ros.perception.grasp import improved
+
+    monkeypatch.setitem(improved.NECK_REGION, "min_opening", 0.0)
     rng = np.random.default_rng(8)
     pairs = 0
     for _ in range(20):

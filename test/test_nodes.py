@@ -943,7 +943,8 @@ def test_fuzzed_messages_never_escape_and_the_next_frame_is_processed(ctx, model
 
 def test_grasp_node_keeps_the_points_on_the_garment_mask(ctx):
     """With a clothgrasp/garment/mask of the frame, grasp_node selects as detect does with the
-    garment outline: candidates off it are never chosen; a bad garment message is dropped."""
+    garment outline: candidates off it are never chosen (the paper's rule, which chooses
+    among them); a bad garment message is dropped."""
     node = GraspNode(
         context=ctx,
         clock=FakeClock(),
@@ -951,6 +952,7 @@ def test_grasp_node_keeps_the_points_on_the_garment_mask(ctx):
         parameter_overrides=[
             Parameter("ring_px", value=10),
             Parameter("grasp_margin_px", value=0),
+            Parameter("grasp_method", value="paper"),
         ],
     )
     out = []
@@ -962,11 +964,13 @@ def test_grasp_node_keeps_the_points_on_the_garment_mask(ctx):
         scores = np.append(scores, np.float32(0.8))
         xyz = np.vstack([xyz, [[0.05, 0.05, 1.0]]]).astype(np.float32)
         normals = np.vstack([normals, [[0.0, 0.0, -1.0]]]).astype(np.float32)
-        free = select_grasps(mask, rc, scores, xyz, normals, ring_px=10)
+        free = select_grasps(mask, rc, scores, xyz, normals, ring_px=10, method="paper")
         garment = np.zeros(mask.shape, bool)
         garment[:, 28:] = True  # the candidate at column 24 is off the garment
         assert any(c < 28 for _, c in free.rc)
-        want = select_grasps(mask, rc, scores, xyz, normals, ring_px=10, allowed=garment)
+        want = select_grasps(
+            mask, rc, scores, xyz, normals, ring_px=10, method="paper", allowed=garment
+        )
         node.guarded("garment", node.on_garment, _mask_msg(garment.astype(np.uint8) * 255, 7))
         node.guarded("mask", node.on_mask, _mask_msg(mask, 7))
         node.guarded("cand", node.on_candidates, _cand_msg(rc, scores, xyz, normals, 7))

@@ -3,7 +3,8 @@
 Replaces the choice among wrinkle candidates of the paper's Algorithms 2 and 3
 (:mod:`.paper`; Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3):
 :func:`neck_targets` places the two neck points in the frame of the neck
-opening (the hole of the key-part mask), :func:`waist_targets` at the waist
+opening (the hole of the key-part mask; the region's own frame where the
+opening is missing or small), :func:`waist_targets` at the waist
 region's ends moved inward, both from the mask alone (and, for the neck's up
 direction, the candidates' centroid); :func:`points_from_candidates` gives
 their 3D point and normal from the nearest wrinkle candidates, so that
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..keypart.geometry import contour_extremes, opening_frame
+from ..keypart.geometry import contour_extremes, opening_frame, region_frame
 
 __all__ = [
     "neck_targets",
@@ -22,6 +23,7 @@ __all__ = [
     "points_from_candidates",
     "NECK_OFFSETS",
     "NECK_MIN_ELONGATION",
+    "NECK_REGION",
     "WAIST_INSET",
 ]
 
@@ -33,22 +35,48 @@ NECK_OFFSETS = {"neck_shirt": (1.40, 0.55), "neck_tshirt": (1.115, 0.41)}
 #: ~1.25) always gives its axes, a t-shirt's rounder one (~1.13) only above 1.15 (best on
 #: the development set).
 NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
+#: Where a neck's opening is missing or small, its points are placed from the region's own
+#: frame (:func:`..keypart.geometry.region_frame`): ``min_opening``, the opening's half width
+#: under which it does not count, as a fraction of the region's; ``scale``, the half width
+#: ``a`` the offsets apply to, as a fraction of the region's; ``up``, the centre moved along
+#: ``u`` by that fraction of the region's half width.  Chosen on the training seeds' held-out
+#: tenths (the physics and procedural necks the bundled net recognises; a plateau of 139-142
+#: against 82 points right, its middle; docs/accuracy.md): a net's neck region is the collar
+#: band, its opening often filled or a gap in the band, which gave points a third of the
+#: neck's width apart.
+NECK_REGION = {"min_opening": 0.35, "scale": 0.7, "up": 0.075}
 #: Inset of the waist grasp points from the ends of the waist region, as a
 #: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).
 WAIST_INSET = 0.035
 
 
-def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None):
+def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None, region=None):
     """Improved Algorithm 2: the two neck grasp points from the opening's geometry.
 
     ``T = centre +- k_l a l + k_u a u`` (see :func:`opening_frame`,
-    :data:`NECK_OFFSETS` and :data:`NECK_MIN_ELONGATION`).
+    :data:`NECK_OFFSETS` and :data:`NECK_MIN_ELONGATION`).  Where the mask has
+    no opening, or one whose half width is under ``region["min_opening"]`` of
+    the region's own (:func:`region_frame`), the region's frame is used: its
+    centre moved ``region["up"]`` of its half width along ``u``, and
+    ``region["scale"]`` of its half width as ``a``.
+
+    Parameters
+    ----------
+    region : dict or None
+        The keys of :data:`NECK_REGION` (None: those); ``{"min_opening": 0}``
+        with no opening: None, as the rule was before the region frame.
 
     Returns
     -------
-    (2, 2) float64 (row, col), ordered by column; or None (no opening).
+    (2, 2) float64 (row, col), ordered by column; or None (no opening and no region).
     """
+    rule = dict(NECK_REGION, **(region or {}))
     frame = opening_frame(keypart_mask, candidates_rc, NECK_MIN_ELONGATION.get(label, 0.0))
+    if rule["min_opening"] > 0:
+        own = region_frame(keypart_mask, candidates_rc)
+        if own is not None and (frame is None or frame[1] < rule["min_opening"] * own[1]):
+            centre, a_r, l_ax, u_ax = own
+            frame = (centre + rule["up"] * a_r * u_ax, rule["scale"] * a_r, l_ax, u_ax)
     if frame is None:
         return None
     centre, a, l_ax, u_ax = frame

@@ -23,6 +23,7 @@ __all__ = [
     "region_contour",
     "mask_holes",
     "opening_frame",
+    "region_frame",
     "padded_box",
     "frame_centroids_rc",
 ]
@@ -282,3 +283,40 @@ def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
         u_ax = -u_ax
     a = 2.0 * float(np.sqrt(max(float(l_ax @ cov @ l_ax), 0.0)))
     return centre, a, l_ax, u_ax
+
+
+def region_frame(keypart_mask, candidates_rc=None):
+    """The key-part region's own frame: centre, half width, axes (a neck without its opening).
+
+    The region's pixels as :func:`opening_frame` takes the opening's: the
+    centre is their mean, the lateral axis ``l`` their major axis, the half
+    width ``a = 2 sqrt(var along l)``, and the up axis ``u`` the minor axis,
+    oriented away from the centroid of ``candidates_rc`` (toward the neck's
+    edge, away from the body; the +row direction without candidates).  What
+    the neck's grasp points are placed from where the region has no opening
+    large enough (a net's neck region is often the collar band with the
+    opening filled, or with a gap in it; :func:`..grasp.improved.neck_targets`).
+
+    Returns
+    -------
+    (centre_rc (2,), a float px, l (2,), u (2,)) float64, or None for a region of fewer
+    than 3 pixels.
+    """
+    m = as_bool_mask(keypart_mask)
+    box = padded_box(m, 0)
+    if box is None:
+        return None
+    pts = (np.argwhere(m[box]) + [box[0].start, box[1].start]).astype(np.float64)
+    if len(pts) < 3:
+        return None
+    centre = pts.mean(axis=0)
+    cov = np.cov((pts - centre).T)
+    w, v = np.linalg.eigh(cov)
+    l_ax, u_ax = v[:, 1], v[:, 0]
+    if candidates_rc is not None and len(candidates_rc):
+        body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
+        if float((centre - body) @ u_ax) < 0:
+            u_ax = -u_ax
+    elif u_ax[0] < 0:
+        u_ax = -u_ax
+    return centre, 2.0 * float(np.sqrt(max(float(w[1]), 0.0))), l_ax, u_ax

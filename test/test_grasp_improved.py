@@ -7,14 +7,13 @@ from clothgrasp_ros.perception import labels as L
 from clothgrasp_ros.perception.grasp.improved import (
     NECK_OFFSETS,
     NECK_REGION,
-    WAIST_INSET,
+    WAIST_REACH,
     neck_targets,
     points_from_candidates,
     waist_targets,
 )
 from clothgrasp_ros.perception.grasp.select import select_grasps
 from clothgrasp_ros.perception.keypart.geometry import (
-    contour_extremes,
     opening_frame,
     region_frame,
 )
@@ -55,16 +54,24 @@ def test_neck_targets_follow_the_offsets():
     np.testing.assert_allclose(t, [[100, 100 - a], [100, 100 + a]], atol=1e-9)
 
 
-def test_waist_targets_are_the_inset_ends():
+def test_waist_targets_along_the_major_axis():
     m = np.zeros((40, 240), bool)
-    m[10:21, 20:221] = True  # ends at columns 20 and 220, middle row 15
+    m[10:21, 20:221] = True  # columns 20-220, rows 10-20: centre (15, 120)
     t = waist_targets(m)
-    e = contour_extremes(
-        m
-    )  # the middle of each end: columns 20 + 2/13 and 220 - 2/13 (end_tol 1.5)
-    np.testing.assert_allclose(e, [[15, 20 + 2 / 13], [15, 220 - 2 / 13]], atol=1e-9)
-    d = (e[1, 1] - e[0, 1]) * WAIST_INSET
-    np.testing.assert_allclose(t, [[15, e[0, 1] + d], [15, e[1, 1] - d]], atol=1e-9)
+    _, a, _, _ = region_frame(m)
+    n = 11 * 201
+    assert abs(a - 2 * np.sqrt((201**2 - 1) / 12 * n / (n - 1))) < 1e-9
+    d = WAIST_REACH * a  # 0.8 half widths: 92.9 px, the band's ends 100 px from its centre
+    np.testing.assert_allclose(t, [[15, 120 - d], [15, 120 + d]], atol=1e-9)
+    assert 90 < d < 100
+    np.testing.assert_allclose(waist_targets(m, reach=0.5), [[15, 120 - a / 2], [15, 120 + a / 2]])
+    # a slanted band: the points on its axis, left end first
+    r, c = np.mgrid[:200, :200]
+    slant = np.abs((r - 100) - 0.5 * (c - 100)) <= 5
+    slant &= np.abs(c - 100) <= 80
+    ts = waist_targets(slant)
+    assert ts[0, 1] < ts[1, 1]
+    np.testing.assert_allclose(ts[:, 0] - 100, 0.5 * (ts[:, 1] - 100), atol=0.5)
     assert waist_targets(np.zeros((5, 5), bool)) is None
 
 

@@ -4,8 +4,8 @@ Replaces the choice among wrinkle candidates of the paper's Algorithms 2 and 3
 (:mod:`.paper`; Martínez & Ruiz-del-Solar, arXiv 1706.06694, Sec. 3.3):
 :func:`neck_targets` places the two neck points in the frame of the neck
 opening (the hole of the key-part mask; the region's own frame where the
-opening is missing or small), :func:`waist_targets` at the waist
-region's ends moved inward, both from the mask alone (and, for the neck's up
+opening is missing or small), :func:`waist_targets` along the waist
+region's major axis, near its ends, both from the mask alone (and, for the neck's up
 direction, the candidates' centroid); :func:`points_from_candidates` gives
 their 3D point and normal from the nearest wrinkle candidates, so that
 grasp_node and the offline detector agree.  Pixels are (row, col) = ``rc``.
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..keypart.geometry import contour_extremes, opening_frame, region_frame
+from ..keypart.geometry import opening_frame, region_frame
 
 __all__ = [
     "neck_targets",
@@ -24,7 +24,7 @@ __all__ = [
     "NECK_OFFSETS",
     "NECK_MIN_ELONGATION",
     "NECK_REGION",
-    "WAIST_INSET",
+    "WAIST_REACH",
 ]
 
 #: Neck grasp points relative to the opening, in units of its half width ``a``: (lateral,
@@ -45,9 +45,13 @@ NECK_MIN_ELONGATION = {"neck_shirt": 0.0, "neck_tshirt": 1.15}
 #: band, its opening often filled or a gap in the band, which gave points a third of the
 #: neck's width apart.
 NECK_REGION = {"min_opening": 0.35, "scale": 0.7, "up": 0.075}
-#: Inset of the waist grasp points from the ends of the waist region, as a
-#: fraction of its length (the generator puts them 15 mm inside the ~0.42 m band).
-WAIST_INSET = 0.035
+#: The waist grasp points lie this many half widths of the waist region
+#: (:func:`..keypart.geometry.region_frame`) to each side of its centre, along its major
+#: axis: 0.8 half widths is 0.46 of a straight band's length, its ends at 0.5.  Chosen on
+#: the training seeds' held-out tenths (the waists the bundled net recognises, Table 3's one
+#: and both points right: 60 on a plateau of 0.75-0.85, against 49 for the region's contour
+#: ends moved 3.5 % of its length in, the rule before; docs/accuracy.md).
+WAIST_REACH = 0.8
 
 
 def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None, region=None):
@@ -87,18 +91,26 @@ def neck_targets(keypart_mask, label, candidates_rc=None, offsets=None, region=N
     return pts[np.lexsort((pts[:, 0], pts[:, 1]))]
 
 
-def waist_targets(keypart_mask, inset=WAIST_INSET, end_tol=1.5):
-    """Improved Algorithm 3: the waist region's two ends moved ``inset`` of its length inward.
+def waist_targets(keypart_mask, reach=WAIST_REACH):
+    """Improved Algorithm 3: the two waist grasp points along the waist region's major axis.
+
+    ``T = centre +- reach a l`` in the region's own frame (centre, half width
+    ``a``, major axis ``l``: :func:`region_frame`).  A frame of the region's
+    pixels rather than its contour's two extremes: a net's waist region ends
+    raggedly, and its extremes moved a fixed fraction of its length inward
+    missed the physics waists' labelled points (2-3 of 18-20 right on the
+    physics reporting sets against 8-11 now).
 
     Returns
     -------
-    (2, 2) float64 (row, col), ordered as :func:`contour_extremes`; or None.
+    (2, 2) float64 (row, col), ordered by column then row; or None (fewer than 3 pixels).
     """
-    ends = contour_extremes(keypart_mask, end_tol)
-    if ends is None:
+    frame = region_frame(keypart_mask)
+    if frame is None:
         return None
-    d = ends[1] - ends[0]
-    return np.array([ends[0] + inset * d, ends[1] - inset * d])
+    centre, a, l_ax, _ = frame
+    pts = np.array([centre - reach * a * l_ax, centre + reach * a * l_ax])
+    return pts[np.lexsort((pts[:, 0], pts[:, 1]))]
 
 
 def points_from_candidates(targets_rc, rc, xyz, normals, k=8):

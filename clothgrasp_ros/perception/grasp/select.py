@@ -334,11 +334,12 @@ def select_grasps(
     method : {"improved", "paper"}
         ``"paper"``: Algorithms 2 and 3 on the wrinkle candidates (true
         minima).  ``"improved"`` (default): the points of
-        :func:`.improved.neck_targets` (the neck opening's frame) or
-        :func:`.improved.waist_targets` (the waist region's ends,
-        inset), their 3D point and normal interpolated from the nearest
-        candidates; where the geometry is missing (no opening inside a neck
-        mask) the paper's rule.
+        :func:`.improved.neck_targets` (the neck opening's frame, or the
+        region's own where the opening is missing or small) or
+        :func:`.improved.waist_targets` (along the waist region's major
+        axis), their 3D point and normal interpolated from the nearest
+        candidates; where the geometry is missing (a region of fewer than
+        3 pixels) the paper's rule.
     allowed : (H, W) bool ndarray or None
         Pixels a grasp point may lie on (the garment); None: any pixel.
     border_px : int

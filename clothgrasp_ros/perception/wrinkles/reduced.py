@@ -41,7 +41,7 @@ def _blocks(image, factor):
     """(H, W) -> (ceil(H / f), ceil(W / f)) block means, the edge repeated to a multiple of f.
 
     ``cv2.resize`` with ``INTER_AREA`` at an integer factor averages the blocks
-    (in float32 for a float32 image; a tenth of the time of a numpy mean over
+    (in float32 for a float32 image; a seventieth of the time of a numpy mean over
     the reshaped blocks, 0.05 against 3.4 ms at 640 x 480).
     """
     h, w = image.shape

@@ -262,25 +262,13 @@ def opening_frame(keypart_mask, candidates_rc=None, min_elongation=1.15):
     k = int(np.argmax(areas))
     box = padded_box(m, 1)  # the holes lie in the mask's bounding box
     pts = (np.argwhere(lab[box] == k + 1) + [box[0].start, box[1].start]).astype(np.float64)
-    centre = pts.mean(axis=0)
-    cov = np.cov((pts - centre).T)
-    w, v = np.linalg.eigh(cov)
-    l_ax = v[:, 1]
-    u_ax = v[:, 0]
-    body = None
-    if candidates_rc is not None and len(candidates_rc):
-        body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
+    centre, cov, w, l_ax, u_ax, body = _pixel_axes(pts, candidates_rc)
     elong = float(np.sqrt(w[1] / w[0])) if w[0] > 0 else np.inf
     if body is not None and elong < min_elongation and np.linalg.norm(centre - body) > 0:
         # A round opening's axes are noise: "up" is then the direction from
         # the candidates' centroid to the opening.
         u_ax = (centre - body) / np.linalg.norm(centre - body)
         l_ax = np.array([-u_ax[1], u_ax[0]])
-    elif body is not None:
-        if float((centre - body) @ u_ax) < 0:
-            u_ax = -u_ax
-    elif u_ax[0] < 0:
-        u_ax = -u_ax
     a = 2.0 * float(np.sqrt(max(float(l_ax @ cov @ l_ax), 0.0)))
     return centre, a, l_ax, u_ax
 
@@ -309,14 +297,26 @@ def region_frame(keypart_mask, candidates_rc=None):
     pts = (np.argwhere(m[box]) + [box[0].start, box[1].start]).astype(np.float64)
     if len(pts) < 3:
         return None
+    centre, _, w, l_ax, u_ax, _ = _pixel_axes(pts, candidates_rc)
+    return centre, 2.0 * float(np.sqrt(max(float(w[1]), 0.0))), l_ax, u_ax
+
+
+def _pixel_axes(pts, candidates_rc):
+    """Centre, covariance, its eigenvalues (ascending), major axis ``l`` and minor axis ``u``
+    of (N, 2) (row, col) pixels, and the candidates' centroid (None without any).
+
+    ``u`` points away from the centroid (toward the neck's edge, away from the body), or
+    along +row without candidates.
+    """
     centre = pts.mean(axis=0)
     cov = np.cov((pts - centre).T)
     w, v = np.linalg.eigh(cov)
     l_ax, u_ax = v[:, 1], v[:, 0]
+    body = None
     if candidates_rc is not None and len(candidates_rc):
         body = np.asarray(candidates_rc, np.float64).reshape(-1, 2).mean(axis=0)
         if float((centre - body) @ u_ax) < 0:
             u_ax = -u_ax
     elif u_ax[0] < 0:
         u_ax = -u_ax
-    return centre, 2.0 * float(np.sqrt(max(float(w[1]), 0.0))), l_ax, u_ax
+    return centre, cov, w, l_ax, u_ax, body

@@ -32,7 +32,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .vesselness import frangi
+from .vesselness import _check_image, _check_sigmas, _check_where, frangi
 
 __all__ = ["frangi_reduced"]
 
@@ -97,27 +97,12 @@ def frangi_reduced(
         return frangi(
             image, sigmas, alpha, beta, gamma, black_ridges, where=where, workers=workers
         )
-    image = np.asarray(image)
-    if image.ndim != 2:
-        raise ValueError(f"image must be 2-D (H, W), got shape {image.shape}")
-    if not np.issubdtype(image.dtype, np.number) or np.iscomplexobj(image):
-        raise TypeError(f"image must be real and numeric, got {image.dtype}")
-    dtype = np.float32 if image.dtype in (np.float16, np.float32) else np.float64
-    sigmas = [float(s) for s in sigmas]
-    if not sigmas or min(sigmas) <= 0:
-        raise ValueError(
-            f"sigmas must be a non-empty sequence of positive numbers, got {sigmas!r}"
-        )
+    image, dtype = _check_image(image)
+    sigmas = _check_sigmas(sigmas)
     h, w = image.shape
     small_where = None
     if where is not None:
-        where = np.asarray(where)
-        if where.dtype != bool:
-            raise TypeError(f"where must be a bool array, got {where.dtype}")
-        if where.shape != image.shape:
-            raise ValueError(
-                f"where must have the shape of image {image.shape}, got {where.shape}"
-            )
+        where = _check_where(where, image.shape)
         if not where.any():
             return np.zeros((h, w), dtype)
         # the blocks holding a pixel of where, and their 8-neighbours: bilinear

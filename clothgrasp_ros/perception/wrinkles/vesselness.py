@@ -265,6 +265,39 @@ def _response(hessian, beta, gamma):
     return arg_b
 
 
+def _check_image(image):
+    """``image`` as an array and the dtype the filter computes in; TypeError / ValueError
+    naming ``image`` for one that is not a real (H, W) array."""
+    image = np.asarray(image)
+    if image.ndim != 2:
+        raise ValueError(f"image must be 2-D (H, W), got shape {image.shape}")
+    if not (np.issubdtype(image.dtype, np.number) or image.dtype == bool):
+        raise TypeError(f"image must be numeric, got {image.dtype}")
+    if np.iscomplexobj(image):
+        raise TypeError("image must be real")
+    return image, (np.float32 if image.dtype in (np.float16, np.float32) else np.float64)
+
+
+def _check_sigmas(sigmas):
+    """The scales as a list of floats; ValueError unless non-empty and all > 0."""
+    sigmas = [float(s) for s in sigmas]
+    if not sigmas or min(sigmas) <= 0:
+        raise ValueError(
+            f"sigmas must be a non-empty sequence of positive numbers, got {sigmas!r}"
+        )
+    return sigmas
+
+
+def _check_where(where, shape):
+    """``where`` as an array: TypeError unless bool, ValueError unless of ``shape``."""
+    where = np.asarray(where)
+    if where.dtype != bool:
+        raise TypeError(f"where must be a bool array, got {where.dtype}")
+    if where.shape != tuple(shape):
+        raise ValueError(f"where must have the shape of image {tuple(shape)}, got {where.shape}")
+    return where
+
+
 def _where_box(where):
     """Bounding box (r0, r1, c0, c1) of the True pixels of ``where``; None when there are none."""
     rows = np.flatnonzero(where.any(axis=1))
@@ -379,22 +412,11 @@ def frangi(
     On float64 input the values equal scikit-image's to ~1e-15; on float32
     both compute in float32 and differ by rounding (criterion of ``docs/design.md``).
     """
-    image = np.asarray(image)
-    if image.ndim != 2:
-        raise ValueError(f"image must be 2-D (H, W), got shape {image.shape}")
-    if not (np.issubdtype(image.dtype, np.number) or image.dtype == bool):
-        raise TypeError(f"image must be numeric, got {image.dtype}")
-    if np.iscomplexobj(image):
-        raise TypeError("image must be real")
-    dtype = np.float32 if image.dtype in (np.float16, np.float32) else np.float64
+    image, dtype = _check_image(image)
     img = np.ascontiguousarray(image, dtype=dtype)
     if not np.isfinite(img).all():
         raise ValueError("image must be finite (NaN-fill the depth first: fill_nan)")
-    sigmas = [float(s) for s in sigmas]
-    if not sigmas or min(sigmas) <= 0:
-        raise ValueError(
-            f"sigmas must be a non-empty sequence of positive numbers, got {sigmas!r}"
-        )
+    sigmas = _check_sigmas(sigmas)
     if not beta > 0:
         raise ValueError(f"beta must be > 0, got {beta!r}")
     if gamma is not None and not gamma > 0:
@@ -406,11 +428,7 @@ def frangi(
     h, w = img.shape
     box = (0, h, 0, w)
     if where is not None:
-        where = np.asarray(where)
-        if where.dtype != bool:
-            raise TypeError(f"where must be a bool array, got {where.dtype}")
-        if where.shape != img.shape:
-            raise ValueError(f"where must have the shape of image {img.shape}, got {where.shape}")
+        where = _check_where(where, img.shape)
         box = _where_box(where)
         if box is None:
             return np.zeros_like(img)

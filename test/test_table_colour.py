@@ -106,3 +106,20 @@ def test_rgb_to_lab_is_opencv_8bit_lab_rescaled_for_every_colour():
     out = rgb_to_lab(rgb)
     assert out.dtype == np.float32 and out.shape == rgb.shape
     np.testing.assert_array_equal(out.view(np.uint32), ref.view(np.uint32))
+
+
+def test_least_squares_equals_lstsq_and_falls_back_on_a_line():
+    from clothgrasp_ros.perception.scene.table_colour import _design, _least_squares
+
+    rng = np.random.default_rng(3)
+    rows, cols = rng.uniform(0, 120, 500), rng.uniform(0, 160, 500)
+    a = _design(rows, cols, (120, 160))
+    b = rng.normal(50.0, 10.0, (500, 3))
+    np.testing.assert_allclose(
+        _least_squares(a, b), np.linalg.lstsq(a, b, rcond=None)[0], rtol=0, atol=1e-9
+    )
+    # pixels of one row: the quadratic is not determined, lstsq's least-norm answer
+    line = _design(np.full(50, 7.0), np.arange(50.0), (120, 160))
+    np.testing.assert_allclose(
+        _least_squares(line, b[:50]), np.linalg.lstsq(line, b[:50], rcond=None)[0], atol=1e-9
+    )

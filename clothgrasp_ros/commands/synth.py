@@ -56,14 +56,6 @@ def register(parser) -> None:
         help="share of the samples that are garments with the key part hidden under a fold "
         "or out of view (default 0.10)",
     )
-    parser.add_argument(
-        "--closed-collars",
-        type=float,
-        default=0.0,
-        metavar="F",
-        help="share of the shirts with their collar buttoned and laid down, the neck opening "
-        "hidden but for a slit (procedural engine; default 0)",
-    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
         "--engine",
@@ -141,11 +133,7 @@ def run(args) -> int:
     if args.out:
         check_at_least(args, count=1, jobs=1, seed=0)
         classes = [c.strip() for c in args.classes.split(",") if c.strip()]
-        if not 0.0 <= args.closed_collars <= 1.0:
-            raise ValueError(f"--closed-collars must be in [0, 1], got {args.closed_collars}")
-        cfg = SynthConfig(
-            wrinkle=args.wrinkle, folds=_folds(args.folds), closed_collars=args.closed_collars
-        )
+        cfg = SynthConfig(wrinkle=args.wrinkle, folds=_folds(args.folds))
         if os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"{args.out}: exists and is not a folder")
         for name in ("textiles", "hidden"):
@@ -157,10 +145,6 @@ def run(args) -> int:
                 f"--textiles + --hidden must be below 1, got {args.textiles} + {args.hidden}"
             )
         physics = getattr(args, "engine", "procedural") == "physics"
-        if physics and args.closed_collars:
-            raise ValueError(
-                "--closed-collars: the procedural engine's option (not --engine physics)"
-            )
         generate, cfg = _physics(args) if physics else (generate_dataset, cfg)
         made = generate(
             args.out,

@@ -18,14 +18,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-__all__ = [
-    "GARMENT_CLASSES",
-    "PART_CODES",
-    "Canvas",
-    "GarmentRaster",
-    "close_collar",
-    "make_garment",
-]
+__all__ = ["GARMENT_CLASSES", "PART_CODES", "Canvas", "GarmentRaster", "make_garment"]
 
 GARMENT_CLASSES = ("shirt", "tshirt", "pants")
 
@@ -430,86 +423,3 @@ def make_garment(cls: str, rng: np.random.Generator, res: float = 0.002) -> Garm
     if cls == "pants":
         return _pants(rng, res)
     return _top_garment(rng, cls, res)
-
-
-def close_collar(g: GarmentRaster, rng: np.random.Generator) -> dict:
-    """Button a shirt's collar and lay it down (in place): its opening hidden but for a slit.
-
-    The shirt :func:`make_garment` draws shows its whole neck opening (the
-    back layer's inside, darker) within a standing collar.  A shirt or a polo
-    put down with its collar buttoned shows little of it: the collar's front
-    and the placket cover the opening but for a crescent at the front, and a
-    collar folded down lies lower than a standing one.  Half the time the
-    top of the shoulders is also folded under along a line across the
-    collar's back, so that the collar lies at the garment's edge, as
-    laundry is put down.
-
-    Parameters
-    ----------
-    g : GarmentRaster
-        A shirt (:func:`make_garment` of ``"shirt"``), before its colours.
-    rng : numpy.random.Generator
-        The collar's own draws (the garment's generator is left as it is).
-
-    Returns
-    -------
-    dict
-        ``slit`` (the share of the opening's height left open, from its
-        front), ``flat`` (the collar's height over the body as a share of
-        the standing one's), ``fold_under`` (metres from the collar's top to
-        the fold line, or None), for the sample's JSON.
-    """
-    if g.cls != "shirt" or not g.opening.any():
-        raise ValueError(f"close_collar: a shirt with a neck opening expected, got {g.cls!r}")
-    X, Y = g.canvas.grid()
-    res = g.canvas.res
-    op = g.opening
-    y0, y1 = float(Y[op].min()), float(Y[op].max())
-    slit_share = float(rng.uniform(0.1, 0.4))
-    slit = op & (Y > y1 - slit_share * (y1 - y0))
-    cover = op & ~slit
-    collar = g.keypart & ~op
-    k = 2 * int(round(0.05 / res)) + 1
-    near = cv2.dilate(g.keypart.view(np.uint8), np.ones((k, k), np.uint8)).view(bool)
-    near &= g.cloth & ~g.keypart
-    body_h = (
-        float(np.median(g.height[near])) if near.any() else float(np.median(g.height[g.cloth]))
-    )
-    flat = float(rng.uniform(0.3, 0.8))
-    g.height[collar] = body_h + flat * (g.height[collar] - body_h)
-    # the collar's front layers over the opening, under its fold: ``flat`` of the lowered
-    # collar's height over the body
-    g.height[cover] = body_h + flat * (float(np.median(g.height[collar])) - body_h)
-    g.part[cover] = PART_CODES["band"]
-    g.opening[:] = slit
-    info = {"slit": round(slit_share, 4), "flat": round(flat, 4), "fold_under": None}
-    if rng.random() < 0.5:
-        top = float(Y[g.keypart].min())
-        depth = float(rng.uniform(0.3, 0.9)) * float(g.params.get("band_width", 0.03))
-        ang = np.radians(rng.normal(0.0, 8.0))
-        n = np.array([np.sin(ang), -np.cos(ang)])  # toward the shoulders' top (-y)
-        c = float(n @ np.array([0.0, top + depth]))
-        if all(float(n @ p) < c - 0.01 for p in g.grasp_xy):  # the grasp points stay in view
-            _fold_under(g, n, c, rng)
-            info["fold_under"] = round(depth, 5)
-    return info
-
-
-def _fold_under(g: GarmentRaster, n: np.ndarray, c: float, rng: np.random.Generator) -> None:
-    """The cloth beyond ``n . p = c`` folded under the rest: out of view, the rest raised over it."""
-    cv = g.canvas
-    X, Y = cv.grid()
-    side = (X * n[0] + Y * n[1]) > c
-    dist = X * n[0] + Y * n[1] - c
-    sx = ((X - 2 * dist * n[0] - cv.x0) / cv.res).astype(np.float32)
-    sy = ((Y - 2 * dist * n[1] - cv.y0) / cv.res).astype(np.float32)
-    moved = (g.cloth & side).view(np.uint8)
-    under = cv2.remap(moved, sx, sy, cv2.INTER_NEAREST, borderValue=0).view(bool)
-    under &= g.cloth & ~side
-    lift = np.float32(rng.uniform(0.003, 0.006))  # the two layers folded under
-    bend = (np.exp(-((dist / 0.008) ** 2)) * 0.003).astype(np.float32)  # the rounded fold
-    keep = g.cloth & ~side
-    g.height[:] = np.where(keep, g.height + np.where(under, lift, 0) + bend, 0).astype(np.float32)
-    for a in (g.cloth, g.keypart, g.opening, g.limb):
-        a &= ~side
-    g.part[side] = PART_CODES["none"]

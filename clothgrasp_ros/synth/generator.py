@@ -23,7 +23,7 @@ from ..io.dataset import save_sample
 from ..perception.labels import LABEL_OF_GARMENT
 from ..types import CameraIntrinsics, OrganizedCloud
 from .appearance import TABLES, garment_albedo, shading, textile_albedo
-from .garments import GARMENT_CLASSES, close_collar, make_garment
+from .garments import GARMENT_CLASSES, make_garment
 from .hidden import HIDDEN_KINDS, hidden_view_scene, hide_by_fold
 from .plan import sample_plan
 from .relief import add_crumpling, add_wrinkles, fold_count, fold_over
@@ -56,9 +56,6 @@ __all__ = [
 ]
 
 FORMAT = "clothgrasp-sample/1"
-#: The stream of a sample's own collar draws (:attr:`SynthConfig.closed_collars`): the
-#: sample's seed and this key seed a generator of their own.
-_COLLAR_STREAM = 0xC011A7
 #: What :func:`make_sample` can draw: the garments, then the textiles of class ``none``.
 SAMPLE_KINDS = GARMENT_CLASSES + TEXTILE_KINDS
 
@@ -74,15 +71,10 @@ class SynthConfig:
     max_tilt_deg: float = 15.0
     res: float = 0.002
     sensor: SensorModel = None
-    #: Share of the shirts whose collar is buttoned and laid down (:func:`.garments.close_collar`),
-    #: drawn from a generator of their own, so that every other sample is the same as at 0.
-    closed_collars: float = 0.0
 
     def __post_init__(self):
         if self.sensor is None:
             self.sensor = SensorModel()
-        if not 0.0 <= float(self.closed_collars) <= 1.0:
-            raise ValueError(f"closed_collars must be in [0, 1], got {self.closed_collars!r}")
 
 
 def sample_seed(seed: int, index: int) -> int:
@@ -148,17 +140,12 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
     cfg = config or SynthConfig()
     rng = np.random.default_rng(int(seed))
     cam = cfg.camera
-    collar = None
     if textile:
         g = make_textile(cls, rng, cfg.res)
         texture = textile_texture(cls, rng)
         albedo, base_colour = textile_albedo(g, rng, texture)
     else:
         g = make_garment(cls, rng, cfg.res)
-        if cls == "shirt" and cfg.closed_collars > 0:
-            crng = np.random.default_rng([int(seed), _COLLAR_STREAM])
-            if crng.random() < cfg.closed_collars:
-                collar = close_collar(g, crng)
         albedo, texture, base_colour = garment_albedo(g, rng, cls)
     g.albedo = albedo
     crumple = float(rng.uniform(0.003, 0.010))
@@ -271,8 +258,6 @@ def make_sample(cls: str, seed: int, config: SynthConfig = None, hidden=None):
     }
     if textile:
         meta["generator"]["textile"] = cls
-    if collar is not None:
-        meta["generator"]["closed_collar"] = collar
     if hidden is not None:
         hides = view_hidden or any(f.get("hides_keypart") for f in folds)
         meta["generator"]["hidden"] = hidden if hides and not keypart["visible"] else None

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from clothgrasp_ros.perception.scene.table_colour import (
+    _design,
+    _least_squares,
     colour_evidence,
     rgb_to_lab,
     table_colour_model,
@@ -109,8 +111,6 @@ def test_rgb_to_lab_is_opencv_8bit_lab_rescaled_for_every_colour():
 
 
 def test_least_squares_equals_lstsq_and_falls_back_on_a_line():
-    from clothgrasp_ros.perception.scene.table_colour import _design, _least_squares
-
     rng = np.random.default_rng(3)
     rows, cols = rng.uniform(0, 120, 500), rng.uniform(0, 160, 500)
     a = _design(rows, cols, (120, 160))

@@ -7,15 +7,19 @@ wrinkle candidates, 75-98 % (median 86 %) lie within 3 px of one of the full
 filter's; one thread, polo01_1: 6 ms against 33 ms.
 """
 
+import glob
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 from clothgrasp_ros.io.pcd import read_pcd
 from clothgrasp_ros.perception.config import GraspDetectorConfig
+from clothgrasp_ros.perception.pipeline import GraspDetector
 from clothgrasp_ros.perception.wrinkles.candidates import wrinkle_candidates
 from clothgrasp_ros.perception.wrinkles.reduced import _blocks, frangi_reduced
 from clothgrasp_ros.perception.wrinkles.vesselness import frangi
+from clothgrasp_ros.synth import generate_dataset
 
 
 def _ridge():
@@ -102,8 +106,6 @@ def test_input_checks():
 
 
 def test_real_frames_close_to_the_full_filter(realdata):
-    from clothgrasp_ros.perception.pipeline import GraspDetector
-
     det = GraspDetector(parallel=False)
     for path in realdata[::6]:
         prep = det.prepare(read_pcd(path))
@@ -121,16 +123,16 @@ def test_real_frames_close_to_the_full_filter(realdata):
         assert near.mean() >= 0.7, path  # measured 0.75-0.98
 
 
-@pytest.mark.parametrize("factor", [1, 2])
+@pytest.mark.parametrize("factor", [1, 2, None])
 def test_wrinkle_stage_uses_frangi_downsample(tmp_path, factor):
-    """analyse_wrinkles filters the scaled depth with the config's factor, on the garment."""
-    import glob
-
-    from clothgrasp_ros.perception.pipeline import GraspDetector
-    from clothgrasp_ros.synth import generate_dataset
-
+    """analyse_wrinkles filters the scaled depth with the config's factor, on the garment;
+    by default (None) the reduced filter at 2."""
     generate_dataset(tmp_path, count=1, seed=3)
-    config = GraspDetectorConfig(frangi_downsample=factor)
+    config = (
+        GraspDetectorConfig() if factor is None else GraspDetectorConfig(frangi_downsample=factor)
+    )
+    factor = factor or 2
+    assert config.frangi_downsample == factor
     det = GraspDetector(config=config, parallel=False)
     frame = det.prepare(read_pcd(sorted(glob.glob(str(tmp_path / "*.pcd")))[0]))
     got = det.analyse_wrinkles(frame).vesselness
@@ -139,7 +141,3 @@ def test_wrinkle_stage_uses_frangi_downsample(tmp_path, factor):
     np.testing.assert_array_equal(got, want)
     if factor == 1:
         np.testing.assert_array_equal(got, frangi(img, config.frangi_sigmas, where=frame.garment))
-
-
-def test_default_is_the_reduced_filter():
-    assert GraspDetectorConfig().frangi_downsample == 2

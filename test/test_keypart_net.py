@@ -434,12 +434,17 @@ def test_augmentation_keeps_labels_heights_and_is_seeded():
 
 
 # -------------------------------------------------------------------- export
-def test_onnx_equals_torch_and_onnxruntime_equals_cv2():
+# the bundled widths, and no full-resolution level (space to depth)
+WIDTHS = [(8, 16, 32, 64), (0, 16, 32, 64)]
+
+
+@pytest.mark.parametrize("widths", WIDTHS)
+def test_onnx_equals_torch_and_onnxruntime_equals_cv2(widths):
     torch = pytest.importorskip("torch")
     from clothgrasp_ros.perception.keypart.net.unet import build_unet, export_onnx
 
     torch.manual_seed(3)
-    net = build_unet(len(CHANNELS), len(CLASSES)).eval()
+    net = build_unet(len(CHANNELS), len(CLASSES), widths).eval()
     x = np.random.default_rng(0).normal(size=(1, len(CHANNELS), 120, 160)).astype(np.float32)
     with torch.no_grad():
         want = net(torch.from_numpy(x)).numpy()
@@ -456,7 +461,8 @@ def test_onnx_equals_torch_and_onnxruntime_equals_cv2():
 
 
 # -------------------------------------------------------------------- training
-def test_an_untrained_nets_export_reads_back_with_its_shared_biases():
+@pytest.mark.parametrize("widths", WIDTHS)
+def test_an_untrained_nets_export_reads_back_with_its_shared_biases(widths):
     torch = pytest.importorskip("torch")
     import onnx
 
@@ -467,12 +473,12 @@ def test_an_untrained_nets_export_reads_back_with_its_shared_biases():
     )
 
     torch.manual_seed(3)
-    net = build_unet(len(CHANNELS), len(CLASSES)).eval()
+    net = build_unet(len(CHANNELS), len(CLASSES), widths).eval()
     data = export_onnx(net, len(CHANNELS), (160, 120))
     # the exporter keeps one copy of the equal (zero) folded biases, the others by Identity
     assert any(n.op_type == "Identity" for n in onnx.load_from_string(data).graph.node)
     torch.manual_seed(4)
-    again = build_unet(len(CHANNELS), len(CLASSES))
+    again = build_unet(len(CHANNELS), len(CLASSES), widths)
     load_onnx_weights(again, data)
     x = torch.from_numpy(np.random.default_rng(2).normal(size=(1, len(CHANNELS), 120, 160)))
     with torch.no_grad():
@@ -874,10 +880,28 @@ def test_train_command_widths(scenes, tmp_path, monkeypatch, capsys):
     assert model.meta["arch"]["widths"] == [16, 16, 32, 32]
     det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(out)))
     assert det.detect(next(iter_dataset(scenes)).cloud).keypart.mask.shape == (480, 640)
+    # no full-resolution level: two blocks of two convolutions fewer, the same answers' shapes
+    half = tmp_path / "half.onnx"
+    argv_half = [a if a != str(out) else str(half) for a in argv]
+    assert cli.main(argv_half + ["--epochs", "1", "--widths", "0,16,32,64"]) == 0
+    model = NetModel(half.read_bytes(), str(half))
+    assert model.meta["arch"]["widths"] == [0, 16, 32, 64]
+    import onnx
+
+    convs = [n for n in onnx.load_from_string(model.data).graph.node if n.op_type == "Conv"]
+    assert len(convs) == 11  # 5 blocks of 2 and the head (the full U-Net: 7 blocks)
+    det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(half)))
+    assert det.keypart_detector.probabilities(
+        det.prepare(next(iter_dataset(scenes)).cloud)
+    ).shape == (
+        len(CLASSES),
+        120,
+        160,
+    )
     capsys.readouterr()
-    for bad in ("8,16,32", "8,16,32,0", "8,16,x,64"):
+    for bad in ("8,16,32", "8,16,32,0", "8,0,32,64", "8,16,x,64"):
         assert cli.main(argv + ["--widths", bad]) == 2
-        assert "--widths must be four positive integers" in capsys.readouterr().err
+        assert "--widths must be four integers" in capsys.readouterr().err
     assert cli.main(argv + ["--widths", "8,16,32,64", "--base", "bundled"]) == 2
     assert "keeps its --base net's widths" in capsys.readouterr().err
 

@@ -88,7 +88,8 @@ def register(p):
         default=None,
         metavar="W0,W1,W2,W3",
         help="net from scratch: the U-Net's channels at full, 1/2, 1/4 and 1/8 resolution "
-        "(default 8,16,32,64, the bundled net's; a fine-tuning keeps its base's)",
+        "(default 8,16,32,64, the bundled net's; W0 0: no full-resolution level, the input's "
+        "2 x 2 blocks as channels at 1/2; a fine-tuning keeps its base's)",
     )
     p.add_argument(
         "--garment-head",
@@ -162,13 +163,16 @@ def _load(labels_of: dict, path):
 
 
 def _widths(text: str, base) -> tuple:
-    """``--widths``: four positive integers, refused with ``--base`` (its architecture is kept)."""
+    """``--widths``: four integers (W0 0: no full-resolution level, the others positive),
+    refused with ``--base`` (its architecture is kept)."""
     try:
         widths = tuple(int(v) for v in text.split(","))
     except ValueError:
         widths = ()
-    if len(widths) != 4 or min(widths) < 1:
-        raise ValueError(f"--widths must be four positive integers W0,W1,W2,W3, got {text!r}")
+    if len(widths) != 4 or widths[0] < 0 or min(widths[1:]) < 1:
+        raise ValueError(
+            f"--widths must be four integers W0,W1,W2,W3 (W0 >= 0, the others >= 1), got {text!r}"
+        )
     if base is not None:
         raise ValueError("--widths: a fine-tuning keeps its --base net's widths")
     return widths

@@ -15,6 +15,15 @@ different seeds, :mod:`.ensemble`; the softmax of its output is that mean).  Eac
 batch normalisation, which the ONNX export folds into it
 (:func:`load_onnx_weights` reads the folded weights back to fine-tune a net).  Three levels: the
 120 rows of a 160 x 120 input divide by 8.
+
+``w0 = 0``: no full-resolution level.  The input's 2 x 2 pixel blocks are
+rearranged into 4 x its channels at 1/2 resolution (space to depth, no
+information lost), the U-Net starts there, and its 1 x 1 head gives 4 x the
+class scores that are rearranged back to full resolution (depth to space,
+the sub-pixel convolution of Shi et al. 2016).  It skips the two levels
+that do the least per multiply-add in ``cv2.dnn`` (8 channels over every
+pixel; a quarter of the net's multiply-adds cut fewer than a third of its
+time, docs/accuracy.md), and answers at the input's resolution.
 """
 
 from __future__ import annotations
@@ -43,7 +52,8 @@ def build_unet(
 ):
     """A torch ``nn.Module``: (N, in_channels, h, w) float32 -> (N, n_classes, h, w) scores.
 
-    ``h`` and ``w`` must be multiples of 8; ``mid_dilation``: of the two convolutions at 1/8.
+    ``h`` and ``w`` must be multiples of 8; ``mid_dilation``: of the two convolutions at 1/8;
+    ``widths[0]`` 0: no full-resolution level (space to depth, the module docstring).
     ``garment_head`` > 0: the module returns ``(scores, garment)``, ``garment`` (N,
     garment_head) scores of the whole input's garment class.  ``members`` > 1: an
     ensemble of that many (see the module docstring).
@@ -66,6 +76,10 @@ def build_unet(
              for _ in range(int(members))]
         )  # fmt: skip
     w0, w1, w2, w3 = (int(v) for v in widths)
+    if w0 < 0 or min(w1, w2, w3) < 1:
+        raise ValueError(f"widths must be W0 >= 0 and W1, W2, W3 >= 1, got {list(widths)}")
+    if w0 == 0:
+        return _HalfUNet(in_channels, n_classes, (w1, w2, w3), mid_dilation, garment_head, block)
 
     class UNet(nn.Module):
         def __init__(self):
@@ -95,6 +109,42 @@ def build_unet(
             return self.head(d0), self.garment(pooled)
 
     return UNet()
+
+
+def _HalfUNet(in_channels, n_classes, widths, mid_dilation, garment_head, block):
+    """The U-Net of ``w0 = 0`` (:func:`build_unet`): its levels at 1/2, 1/4 and 1/8."""
+    # torch: the learn extra, training only (not on the inference path)
+    import torch
+    from torch import nn
+
+    w1, w2, w3 = widths
+
+    class HalfUNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            # the same order of convolutions as the graph's (load_onnx_weights reads them so)
+            self.enc1, self.enc2 = block(4 * in_channels, w1), block(w1, w2)
+            self.mid = block(w2, w3, tuple(int(v) for v in mid_dilation))
+            self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
+            self.head = nn.Conv2d(w1, 4 * n_classes, 1)
+            self.garment = nn.Linear(2 * w3, int(garment_head)) if garment_head else None
+            self.has_garment_head = bool(garment_head)
+            self.pool = nn.MaxPool2d(2)
+            self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
+
+        def forward(self, x):
+            e1 = self.enc1(nn.functional.pixel_unshuffle(x, 2))
+            e2 = self.enc2(self.pool(e1))
+            m = self.mid(self.pool(e2))
+            d2 = self.dec2(torch.cat([self.up(m), e2], 1))
+            d1 = self.dec1(torch.cat([self.up(d2), e1], 1))
+            scores = nn.functional.pixel_shuffle(self.head(d1), 2)
+            if self.garment is None:
+                return scores
+            pooled = torch.cat([m.mean(dim=(2, 3)), m.amax(dim=(2, 3))], 1)
+            return scores, self.garment(pooled)
+
+    return HalfUNet()
 
 
 def _Ensemble(nets):

@@ -22,8 +22,10 @@ information lost), the U-Net starts there, and its 1 x 1 head gives 4 x the
 class scores that are rearranged back to full resolution (depth to space,
 the sub-pixel convolution of Shi et al. 2016).  It skips the two levels
 that do the least per multiply-add in ``cv2.dnn`` (8 channels over every
-pixel; a quarter of the net's multiply-adds cut fewer than a third of its
-time, docs/accuracy.md), and answers at the input's resolution.
+pixel) and still answers at the input's resolution: half the bundled
+architecture's forward pass, better on the synthetic tuning scenes, but it
+loses real collars that the bundled net finds, so it is an option, not the
+bundled net (docs/accuracy.md, "No full-resolution level").
 """
 
 from __future__ import annotations

@@ -891,13 +891,9 @@ def test_train_command_widths(scenes, tmp_path, monkeypatch, capsys):
     convs = [n for n in onnx.load_from_string(model.data).graph.node if n.op_type == "Conv"]
     assert len(convs) == 11  # 5 blocks of 2 and the head (the full U-Net: 7 blocks)
     det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(half)))
-    assert det.keypart_detector.probabilities(
-        det.prepare(next(iter_dataset(scenes)).cloud)
-    ).shape == (
-        len(CLASSES),
-        120,
-        160,
-    )
+    prob = det.keypart_detector.probabilities(det.prepare(next(iter_dataset(scenes)).cloud))
+    assert prob.shape == (len(CLASSES), 120, 160)
+    np.testing.assert_allclose(prob.sum(axis=0), 1.0, atol=1e-4)
     capsys.readouterr()
     for bad in ("8,16,32", "8,16,32,0", "8,0,32,64", "8,16,x,64"):
         assert cli.main(argv + ["--widths", bad]) == 2

@@ -80,17 +80,20 @@ def build_unet(
     w0, w1, w2, w3 = (int(v) for v in widths)
     if w0 < 0 or min(w1, w2, w3) < 1:
         raise ValueError(f"widths must be W0 >= 0 and W1, W2, W3 >= 1, got {list(widths)}")
-    if w0 == 0:
-        return _HalfUNet(in_channels, n_classes, (w1, w2, w3), mid_dilation, garment_head, block)
+    full = w0 > 0  # else no full-resolution level: space to depth (the module docstring)
 
     class UNet(nn.Module):
         def __init__(self):
             super().__init__()
-            self.enc0, self.enc1 = block(in_channels, w0), block(w0, w1)
+            # in the graph's order of convolutions (load_onnx_weights reads them so)
+            if full:
+                self.enc0 = block(in_channels, w0)
+            self.enc1 = block(w0 if full else 4 * in_channels, w1)
             self.enc2, self.mid = block(w1, w2), block(w2, w3, tuple(int(v) for v in mid_dilation))
             self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
-            self.dec0 = block(w1 + w0, w0)
-            self.head = nn.Conv2d(w0, n_classes, 1)
+            if full:
+                self.dec0 = block(w1 + w0, w0)
+            self.head = nn.Conv2d(w0, n_classes, 1) if full else nn.Conv2d(w1, 4 * n_classes, 1)
             # the 1/8 features' mean and maximum over the input, to the garment's class
             self.garment = nn.Linear(2 * w3, int(garment_head)) if garment_head else None
             self.has_garment_head = bool(garment_head)
@@ -98,55 +101,27 @@ def build_unet(
             self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
 
         def forward(self, x):
-            e0 = self.enc0(x)
-            e1 = self.enc1(self.pool(e0))
+            if full:
+                e0 = self.enc0(x)
+                e1 = self.enc1(self.pool(e0))
+            else:
+                e1 = self.enc1(nn.functional.pixel_unshuffle(x, 2))
             e2 = self.enc2(self.pool(e1))
             m = self.mid(self.pool(e2))
             d2 = self.dec2(torch.cat([self.up(m), e2], 1))
             d1 = self.dec1(torch.cat([self.up(d2), e1], 1))
-            d0 = self.dec0(torch.cat([self.up(d1), e0], 1))
-            if self.garment is None:
-                return self.head(d0)
-            pooled = torch.cat([m.mean(dim=(2, 3)), m.amax(dim=(2, 3))], 1)
-            return self.head(d0), self.garment(pooled)
+            if full:
+                d0 = self.dec0(torch.cat([self.up(d1), e0], 1))
+            pooled = None
+            if self.garment is not None:  # (before the head: the bundled graph's node order)
+                pooled = torch.cat([m.mean(dim=(2, 3)), m.amax(dim=(2, 3))], 1)
+            if full:
+                scores = self.head(d0)
+            else:
+                scores = nn.functional.pixel_shuffle(self.head(d1), 2)
+            return scores if pooled is None else (scores, self.garment(pooled))
 
     return UNet()
-
-
-def _HalfUNet(in_channels, n_classes, widths, mid_dilation, garment_head, block):
-    """The U-Net of ``w0 = 0`` (:func:`build_unet`): its levels at 1/2, 1/4 and 1/8."""
-    # torch: the learn extra, training only (not on the inference path)
-    import torch
-    from torch import nn
-
-    w1, w2, w3 = widths
-
-    class HalfUNet(nn.Module):
-        def __init__(self):
-            super().__init__()
-            # the same order of convolutions as the graph's (load_onnx_weights reads them so)
-            self.enc1, self.enc2 = block(4 * in_channels, w1), block(w1, w2)
-            self.mid = block(w2, w3, tuple(int(v) for v in mid_dilation))
-            self.dec2, self.dec1 = block(w3 + w2, w2), block(w2 + w1, w1)
-            self.head = nn.Conv2d(w1, 4 * n_classes, 1)
-            self.garment = nn.Linear(2 * w3, int(garment_head)) if garment_head else None
-            self.has_garment_head = bool(garment_head)
-            self.pool = nn.MaxPool2d(2)
-            self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
-
-        def forward(self, x):
-            e1 = self.enc1(nn.functional.pixel_unshuffle(x, 2))
-            e2 = self.enc2(self.pool(e1))
-            m = self.mid(self.pool(e2))
-            d2 = self.dec2(torch.cat([self.up(m), e2], 1))
-            d1 = self.dec1(torch.cat([self.up(d2), e1], 1))
-            scores = nn.functional.pixel_shuffle(self.head(d1), 2)
-            if self.garment is None:
-                return scores
-            pooled = torch.cat([m.mean(dim=(2, 3)), m.amax(dim=(2, 3))], 1)
-            return scores, self.garment(pooled)
-
-    return HalfUNet()
 
 
 def _Ensemble(nets):

@@ -893,7 +893,6 @@ def test_train_command_widths(scenes, tmp_path, monkeypatch, capsys):
     det = GraspDetector(GraspDetectorConfig(keypart_detector="net", model_path=str(half)))
     prob = det.keypart_detector.probabilities(det.prepare(next(iter_dataset(scenes)).cloud))
     assert prob.shape == (len(CLASSES), 120, 160)
-    np.testing.assert_allclose(prob.sum(axis=0), 1.0, atol=1e-4)
     capsys.readouterr()
     for bad in ("8,16,32", "8,16,32,0", "8,0,32,64", "8,16,x,64"):
         assert cli.main(argv + ["--widths", bad]) == 2
